@@ -1,0 +1,67 @@
+# The user's interface: make build | test | demo | bench | data | fuzz | format.
+# Every target installs what is missing (scripts/install-deps.sh) and configures build/.
+SHELL := /bin/bash
+JOBS ?= $(shell nproc)
+SHARED ?= ../shared
+DATA := data/mocap
+BIN := build/bin
+CMAKE_FLAGS ?=
+
+.PHONY: all deps build build-asan build-fuzz data test test-fast test-asan fuzz format format-check demo bench clean
+
+all: build
+
+deps:
+	@bash scripts/install-deps.sh
+
+build: deps
+	@cmake -S . -B build -G Ninja -DCMAKE_BUILD_TYPE=Release $(CMAKE_FLAGS) >/dev/null
+	@cmake --build build -j $(JOBS)
+
+# Core and runtime tests under AddressSanitizer and UndefinedBehaviorSanitizer.
+build-asan: deps
+	@cmake -S . -B build-asan -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo -DAP_SANITIZE=ON >/dev/null
+	@cmake --build build-asan -j $(JOBS)
+
+build-fuzz: deps
+	@cmake -S . -B build-fuzz -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo -DAP_FUZZ=ON \
+	  -DCMAKE_C_COMPILER=clang -DCMAKE_CXX_COMPILER=clang++ >/dev/null
+	@cmake --build build-fuzz -j $(JOBS)
+
+# Unpacks the packed mocap of ../shared/data once into the git-ignored data/mocap.
+data: $(DATA)/.unpacked
+$(DATA)/.unpacked: $(wildcard $(SHARED)/data/*.tar.xz)
+	@test -x $(SHARED)/data/unpack.sh || { echo "make data: $(SHARED)/data/unpack.sh not found; set SHARED=path/to/shared" >&2; exit 1; }
+	@bash $(SHARED)/data/unpack.sh $(DATA)
+	@touch $@
+
+test-fast: build data
+	@cd build && ctest --output-on-failure -j $(JOBS)
+
+test-asan: build-asan data
+	@cd build-asan && ASAN_OPTIONS=detect_leaks=1 UBSAN_OPTIONS=print_stacktrace=1 ctest --output-on-failure -j $(JOBS)
+
+# Each libFuzzer target runs a bounded smoke pass over its seeds and random inputs.
+fuzz: build-fuzz
+	@for f in build-fuzz/bin/fuzz_*; do \
+	  echo "fuzz: $$f"; mkdir -p build-fuzz/corpus/$$(basename $$f); \
+	  $$f -max_total_time=15 -rss_limit_mb=2048 build-fuzz/corpus/$$(basename $$f) fuzz/seeds/$$(basename $$f | sed 's/fuzz_//') 2>&1 | tail -1 || exit 1; \
+	done
+
+format-check: deps
+	@files=$$(git ls-files '*.h' '*.cc' '*.cpp'); [ -z "$$files" ] || clang-format --dry-run -Werror $$files
+
+format:
+	@clang-format -i $$(git ls-files '*.h' '*.cc' '*.cpp')
+
+test: format-check test-fast test-asan fuzz
+	@echo "make test: all suites passed"
+
+demo: build data
+	@bash scripts/demo.sh
+
+bench: build data
+	@bash scripts/bench.sh
+
+clean:
+	rm -rf build build-asan build-fuzz

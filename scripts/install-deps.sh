@@ -1,0 +1,24 @@
+#!/usr/bin/env bash
+# Installs the Debian 12 packages the build, tests and demo need, skipping those present.
+# Usage: scripts/install-deps.sh [--torch]   (--torch adds libtorch-dev for the trainer)
+set -euo pipefail
+pkgs=(cmake ninja-build g++ clang libclang-rt-14-dev libfuzzer-14-dev libeigen3-dev libzip-dev
+  libpng-dev zlib1g-dev libcli11-dev nlohmann-json3-dev libgtest-dev libgmock-dev
+  libbenchmark-dev assimp-testmodels xz-utils)
+for a in "$@"; do
+  case "$a" in
+    --torch) pkgs+=(libtorch-dev) ;;
+    *) echo "install-deps.sh: unknown option '$a' (known: --torch)" >&2; exit 2 ;;
+  esac
+done
+missing=()
+for p in "${pkgs[@]}"; do
+  dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
+done
+if [ ${#missing[@]} -eq 0 ]; then exit 0; fi
+echo "install-deps.sh: installing ${missing[*]}"
+SUDO=""
+[ "$(id -u)" -eq 0 ] || SUDO=sudo
+export DEBIAN_FRONTEND=noninteractive
+$SUDO apt-get update -qq
+$SUDO apt-get install -y -qq --no-install-recommends "${missing[@]}" >/dev/null

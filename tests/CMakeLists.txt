@@ -1,0 +1,32 @@
+# Tests: tests/core and tests/runtime run in every build (also under ASan/UBSan);
+# tests/offline and tests/tools only in the normal build.
+find_package(GTest REQUIRED)
+include(GoogleTest)
+
+# ap_add_test_dir(dir libs...): one gtest binary per directory, every *.cc in it.
+function(ap_add_test_dir dir)
+  file(GLOB srcs CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/${dir}/*.cc)
+  if(NOT srcs)
+    return()
+  endif()
+  set(tgt test_${dir})
+  add_executable(${tgt} ${srcs})
+  ap_target_defaults(${tgt})
+  target_link_libraries(${tgt} PRIVATE ${ARGN} GTest::gtest_main)
+  target_compile_definitions(${tgt} PRIVATE
+    AP_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
+    AP_DATA_DIR="${PROJECT_SOURCE_DIR}/data/mocap"
+    AP_BIN_DIR="${CMAKE_RUNTIME_OUTPUT_DIRECTORY}")
+  gtest_discover_tests(${tgt} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600)
+endfunction()
+
+ap_add_test_dir(core ap_core)
+if(TARGET ap_runtime)
+  ap_add_test_dir(runtime ap_runtime ap_core)
+endif()
+if(NOT AP_SANITIZE)
+  if(TARGET ap_offline)
+    ap_add_test_dir(offline ap_offline ap_runtime ap_core)
+  endif()
+  ap_add_test_dir(tools ap_core)
+endif()

@@ -1,0 +1,100 @@
+// Skeleton and FK: SMPL-22 rest pose reproduces the table; FK and global-to-local are inverse.
+#include <gtest/gtest.h>
+
+#include <random>
+
+#include "core/motion.h"
+#include "core/skeleton.h"
+
+namespace ap {
+namespace {
+
+TEST(Skeleton, Smpl22MatchesReferenceTable) {
+  const Skeleton& s = Smpl22();
+  ASSERT_EQ(s.size(), 22);
+  EXPECT_EQ(s.Validate(), "");
+  const std::vector<int> parents = {-1, 0, 0, 0, 1,  2,  3,  4,  5,  6,  7,
+                                    8,  9, 9, 9, 12, 13, 14, 16, 17, 18, 19};
+  EXPECT_EQ(s.parents, parents);
+  EXPECT_EQ(s.names[smpl::kHead], "head");
+  EXPECT_EQ(s.Find("left_wrist"), 20);
+  EXPECT_EQ(s.Find("right_wrist"), 21);
+  EXPECT_EQ(s.Find("tail"), -1);
+  // smpl22.md: left_hip - pelvis = (0.069520, -0.091406, -0.006815).
+  EXPECT_NEAR((s.offsets[1] - Vec3(0.069520, -0.091406, -0.006815)).norm(), 0,
+              2e-6);  // table rounding
+}
+
+TEST(Skeleton, FkOfRestPoseReproducesRestJoints) {
+  const Skeleton& s = Smpl22();
+  std::vector<Mat3> local(22, Mat3::Identity());
+  Vec3 trans = Vec3::Zero();
+  std::vector<Vec3> pos(22);
+  ForwardKinematics(s, local.data(), &trans, 1, nullptr, pos.data());
+  // A few rows of the table, exactly.
+  EXPECT_NEAR((pos[0] - Vec3(-0.001795, -0.223333, 0.028219)).norm(), 0, 1e-12);
+  EXPECT_NEAR((pos[15] - Vec3(0.004990, 0.352572, 0.036532)).norm(), 0, 1e-12);
+  EXPECT_NEAR((pos[20] - Vec3(0.681284, 0.222165, -0.043545)).norm(), 0, 1e-12);
+  EXPECT_NEAR((pos[11] - Vec3(-0.117354, -1.142983, 0.096085)).norm(), 0, 1e-12);
+  const auto rest = s.RestPositions();
+  for (int j = 0; j < 22; ++j) EXPECT_NEAR((pos[j] - rest[j]).norm(), 0, 1e-12);
+  // Left is +X: left joints have positive x.
+  for (int j : {1, 4, 7, 10, 13, 16, 18, 20}) EXPECT_GT(pos[j].x(), 0) << s.names[j];
+}
+
+TEST(Skeleton, FkThenGlobalToLocalIsIdentityAndBonesKeepLength) {
+  const Skeleton& s = Smpl22();
+  std::mt19937 rng(7);
+  std::normal_distribution<double> n(0, 1);
+  const std::size_t F = 20, J = 22;
+  std::vector<Mat3> local(F * J), global(F * J), back(F * J);
+  std::vector<Vec3> trans(F), pos(F * J);
+  for (auto& R : local) R = Quat(n(rng), n(rng), n(rng), n(rng)).normalized().toRotationMatrix();
+  for (auto& t : trans) t = Vec3(n(rng), n(rng), n(rng));
+  ForwardKinematics(s, local.data(), trans.data(), F, global.data(), pos.data());
+  GlobalToLocal(s, global.data(), F, back.data());
+  for (std::size_t i = 0; i < F * J; ++i) EXPECT_LT((back[i] - local[i]).norm(), 1e-12);
+  for (std::size_t f = 0; f < F; ++f) {
+    EXPECT_LT((pos[f * J] - (trans[f] + s.offsets[0])).norm(), 1e-12);
+    for (std::size_t j = 1; j < J; ++j) {
+      const double len = (pos[f * J + j] - pos[f * J + s.parents[j]]).norm();
+      EXPECT_NEAR(len, s.offsets[j].norm(), 1e-12);
+    }
+  }
+}
+
+TEST(Skeleton, RotatingTheRootRotatesTheBody) {
+  const Skeleton& s = Smpl22();
+  std::vector<Mat3> local(22, Mat3::Identity());
+  local[0] = Eigen::AngleAxisd(kPi, Vec3::UnitY()).toRotationMatrix();  // turn around
+  Vec3 trans = Vec3::Zero();
+  std::vector<Vec3> pos(22);
+  ForwardKinematics(s, local.data(), &trans, 1, nullptr, pos.data());
+  EXPECT_LT(pos[20].x(), 0);  // the left wrist is now on -X
+}
+
+TEST(Skeleton, ValidateReportsWhatIsWrong) {
+  Skeleton s = Smpl22();
+  s.parents[5] = 7;
+  EXPECT_NE(s.Validate().find("joint 5 ('right_knee') has parent 7"), std::string::npos);
+  s = Smpl22();
+  s.offsets.pop_back();
+  EXPECT_NE(s.Validate().find("must agree"), std::string::npos);
+}
+
+TEST(Motion, GlobalPoseUsesPerFrameTranslations) {
+  Motion m;
+  m.skeleton = Smpl22();
+  m.num_frames = 2;
+  m.rotations.assign(2 * 22, Mat3::Identity());
+  m.translations.resize(2 * 22);
+  for (int f = 0; f < 2; ++f)
+    for (int j = 0; j < 22; ++j) m.translations[f * 22 + j] = m.skeleton.offsets[j];
+  m.translations[22 + 0] += Vec3(1, 0, 0);  // frame 1: root moves 1 m along x
+  std::vector<Vec3> pos;
+  m.GlobalPose(nullptr, &pos);
+  for (int j = 0; j < 22; ++j) EXPECT_NEAR((pos[22 + j] - pos[j] - Vec3(1, 0, 0)).norm(), 0, 1e-12);
+}
+
+}  // namespace
+}  // namespace ap

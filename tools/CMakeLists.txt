@@ -1,0 +1,13 @@
+# The command-line tool: build/bin/avatarposer <subcommand>. Each subcommand is one
+# tools/avatarposer/cmd_*.cc file that registers itself (see command.h).
+find_package(CLI11 REQUIRED)
+file(GLOB AP_TOOL_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/avatarposer/*.cc)
+add_executable(avatarposer ${AP_TOOL_SOURCES})
+ap_target_defaults(avatarposer)
+set(AP_TOOL_LIBS ap_core nlohmann_json::nlohmann_json CLI11::CLI11)
+foreach(lib ap_runtime ap_offline)
+  if(TARGET ${lib})
+    list(APPEND AP_TOOL_LIBS ${lib})
+  endif()
+endforeach()
+target_link_libraries(avatarposer PRIVATE ${AP_TOOL_LIBS})

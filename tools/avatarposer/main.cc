@@ -1,0 +1,47 @@
+// avatarposer: the command-line tool. Subcommands live in cmd_*.cc and register themselves.
+#include <algorithm>
+#include <iostream>
+#include <map>
+
+#include "command.h"
+#include "core/error.h"
+
+namespace ap::tool {
+std::vector<Command>& Commands() {
+  static std::vector<Command> commands;
+  return commands;
+}
+}  // namespace ap::tool
+
+int main(int argc, char** argv) {
+  using namespace ap::tool;
+  CLI::App app{"avatarposer: full-body pose from a headset and two controllers (AvatarPoser)"};
+  app.require_subcommand(1);
+  app.set_version_flag("--version", std::string("avatarposer 0.1.0"));
+  auto& commands = Commands();
+  std::sort(commands.begin(), commands.end(),
+            [](const Command& a, const Command& b) { return a.name < b.name; });
+  std::map<CLI::App*, Action> actions;
+  for (const Command& c : commands) {
+    CLI::App* sub = app.add_subcommand(c.name, c.description);
+    actions[sub] = c.setup(*sub);
+  }
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    return app.exit(e) == 0 ? 0 : 2;
+  }
+  for (auto& [sub, action] : actions) {
+    if (!sub->parsed()) continue;
+    try {
+      return action();
+    } catch (const ap::Error& e) {
+      std::cerr << "avatarposer " << sub->get_name() << ": error: " << e.what() << "\n";
+      return 1;
+    } catch (const std::exception& e) {
+      std::cerr << "avatarposer " << sub->get_name() << ": internal error: " << e.what() << "\n";
+      return 1;
+    }
+  }
+  return 2;
+}

@@ -26,3 +26,12 @@ struct Motion {
 };
 
 }  // namespace ap
+
+namespace ap {
+
+// Resamples to `fps` (> 0): frame k sits at time k / fps, from 0 up to the last source frame;
+// rotations are slerped and translations interpolated linearly between the two nearest source
+// frames. A motion with one frame, or already at `fps`, is returned unchanged.
+Motion Resample(const Motion& motion, double fps);
+
+}  // namespace ap

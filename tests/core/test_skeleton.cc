@@ -3,6 +3,7 @@
 
 #include <random>
 
+#include "core/error.h"
 #include "core/motion.h"
 #include "core/skeleton.h"
 
@@ -94,6 +95,36 @@ TEST(Motion, GlobalPoseUsesPerFrameTranslations) {
   std::vector<Vec3> pos;
   m.GlobalPose(nullptr, &pos);
   for (int j = 0; j < 22; ++j) EXPECT_NEAR((pos[22 + j] - pos[j] - Vec3(1, 0, 0)).norm(), 0, 1e-12);
+}
+
+}  // namespace
+}  // namespace ap
+
+namespace ap {
+namespace {
+
+TEST(Motion, ResampleInterpolatesRotationsAndTranslations) {
+  Motion m;
+  m.skeleton = Smpl22();
+  m.fps = 30;
+  m.num_frames = 3;
+  const int J = 22;
+  m.rotations.assign(3 * J, Mat3::Identity());
+  m.translations.resize(3 * J);
+  for (int f = 0; f < 3; ++f) {
+    for (int j = 0; j < J; ++j) m.translations[f * J + j] = m.skeleton.offsets[j];
+    m.rotations[f * J + 18] = Eigen::AngleAxisd(0.3 * f, Vec3::UnitY()).toRotationMatrix();
+    m.translations[f * J] = Vec3(0.1 * f, 1, 0);
+  }
+  const Motion r = Resample(m, 60);
+  ASSERT_EQ(r.num_frames, 5u);  // 0, 1/60, ..., 4/60 s
+  EXPECT_DOUBLE_EQ(r.fps, 60);
+  for (int k = 0; k < 5; ++k) {
+    EXPECT_NEAR((r.translations[k * J] - Vec3(0.05 * k, 1, 0)).norm(), 0, 1e-12);
+    const Mat3 want = Eigen::AngleAxisd(0.15 * k, Vec3::UnitY()).toRotationMatrix();
+    EXPECT_LT((r.rotations[k * J + 18] - want).norm(), 1e-12) << k;
+  }
+  EXPECT_THROW(Resample(m, 0), Error);
 }
 
 }  // namespace

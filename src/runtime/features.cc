@@ -1,0 +1,79 @@
+// Tracker features and pose targets; see features.h.
+#include "runtime/features.h"
+
+namespace ap {
+
+namespace {
+void Store6D(const Mat3& R, float* out) {
+  for (int c = 0; c < 2; ++c)
+    for (int r = 0; r < 3; ++r) out[3 * c + r] = static_cast<float>(R(r, c));
+}
+void Store3(const Vec3& v, float* out) {
+  for (int r = 0; r < 3; ++r) out[r] = static_cast<float>(v[r]);
+}
+}  // namespace
+
+void TrackerFeatures(const TrackerPose* cur, const TrackerPose* prev, int n, float* out) {
+  for (int i = 0; i < n; ++i) {
+    Store6D(cur[i].rotation, out + 6 * i);
+    Store6D(prev[i].rotation.transpose() * cur[i].rotation, out + 6 * n + 6 * i);
+    Store3(cur[i].position, out + 12 * n + 3 * i);
+    Store3(cur[i].position - prev[i].position, out + 15 * n + 3 * i);
+  }
+}
+
+void SequenceFeatures(const Mat3* global_rot, const Vec3* global_pos, std::size_t frames, int J,
+                      int n, float* out) {
+  const std::vector<int>& joints = TrackerJoints(n);
+  std::vector<TrackerPose> cur(n), prev(n);
+  for (std::size_t f = 0; f < frames; ++f) {
+    for (int i = 0; i < n; ++i) {
+      cur[i].rotation = global_rot[f * J + joints[i]];
+      cur[i].position = global_pos[f * J + joints[i]];
+    }
+    TrackerFeatures(cur.data(), f == 0 ? cur.data() : prev.data(), n, out + f * FeatureDim(n));
+    std::swap(cur, prev);
+  }
+}
+
+namespace {
+void RotateVec(const Mat3& rot, float* v, const Vec3& shift = Vec3::Zero()) {
+  const Vec3 x(v[0], v[1], v[2]);
+  Store3(rot * x + shift, v);
+}
+}  // namespace
+
+void TransformFeatures(float* features, std::size_t frames, int n, const Mat3& rot,
+                       const Vec3& shift) {
+  const int D = FeatureDim(n);
+  for (std::size_t f = 0; f < frames; ++f) {
+    float* x = features + f * D;
+    for (int i = 0; i < n; ++i) {
+      RotateVec(rot, x + 6 * i);
+      RotateVec(rot, x + 6 * i + 3);
+      RotateVec(rot, x + 12 * n + 3 * i, shift);
+      RotateVec(rot, x + 15 * n + 3 * i);
+    }
+  }
+}
+
+void TransformTargets(float* targets, std::size_t frames, const Mat3& rot) {
+  for (std::size_t f = 0; f < frames; ++f) {
+    RotateVec(rot, targets + f * kTargetDim);
+    RotateVec(rot, targets + f * kTargetDim + 3);
+  }
+}
+
+void PoseTargets(const Mat3* local_rot, float* out) {
+  for (int j = 0; j < 22; ++j) Store6D(local_rot[j], out + 6 * j);
+}
+
+void TargetsToLocalRotations(const float* targets, Mat3* local_rot) {
+  for (int j = 0; j < 22; ++j) {
+    Vec6 d;
+    for (int k = 0; k < 6; ++k) d[k] = targets[6 * j + k];
+    local_rot[j] = SixDToMatrix(d);
+  }
+}
+
+}  // namespace ap

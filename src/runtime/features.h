@@ -1,0 +1,52 @@
+// Tracker features and pose targets: the one implementation used by dataset preparation,
+// training windows and the runtime, so training and inference cannot drift.
+// Layout (avatarposer-facts.md), concatenated over trackers, not interleaved per tracker:
+//   [6D global rotation x n][6D rotation velocity R_{t-1}^T R_t x n][position x n][p_t - p_{t-1} x
+//   n]
+// Targets: 6D pelvis global orientation, then 6D local rotations of SMPL joints 1..21 (132).
+#pragma once
+
+#include <cstddef>
+#include <vector>
+
+#include "core/rotation.h"
+
+namespace ap {
+
+// Tracked SMPL joints: head, left wrist, right wrist; the four-input variant adds the pelvis.
+inline const std::vector<int>& TrackerJoints(int num_trackers) {
+  static const std::vector<int> three = {15, 20, 21}, four = {15, 20, 21, 0};
+  return num_trackers == 4 ? four : three;
+}
+constexpr int FeatureDim(int num_trackers) { return 18 * num_trackers; }
+constexpr int kTargetDim = 132;
+
+struct TrackerPose {
+  Mat3 rotation = Mat3::Identity();  // world orientation of the tracked joint
+  Vec3 position = Vec3::Zero();      // world position, metres
+};
+
+// Features of one frame from this frame's and the previous frame's tracker poses
+// (pass the same poses twice for the first frame: zero velocities). `out` has FeatureDim(n).
+void TrackerFeatures(const TrackerPose* current, const TrackerPose* previous, int num_trackers,
+                     float* out);
+
+// Features of a whole sequence from FK results [frame * J + joint]; `out` is frames x dim.
+void SequenceFeatures(const Mat3* global_rot, const Vec3* global_pos, std::size_t frames, int J,
+                      int num_trackers, float* out);
+
+// Applies a world transform x -> rot * x + shift to features in place (frames x dim):
+// rotations and positions rotate, positions shift, velocities rotate, rotation velocities
+// (R_{t-1}^T R_t) are unchanged. Used for the random yaw / translation augmentation.
+void TransformFeatures(float* features, std::size_t frames, int num_trackers, const Mat3& rot,
+                       const Vec3& shift);
+// The same world rotation applied to targets in place (frames x 132): only the pelvis global
+// orientation (the first 6 values) changes.
+void TransformTargets(float* targets, std::size_t frames, const Mat3& rot);
+
+// Targets of one frame from the 22 local rotations (local[0] is the pelvis global orientation).
+void PoseTargets(const Mat3* local_rot, float* out);
+// Back from targets to 22 local rotation matrices (Gram-Schmidt).
+void TargetsToLocalRotations(const float* targets, Mat3* local_rot);
+
+}  // namespace ap

@@ -1,0 +1,99 @@
+// Tracker features: the documented layout, and augmentation equal to recomputing features on a
+// transformed motion.
+#include <gtest/gtest.h>
+
+#include <random>
+
+#include "core/skeleton.h"
+#include "runtime/features.h"
+
+namespace ap {
+namespace {
+
+struct Sequence {
+  std::vector<Mat3> local, global;
+  std::vector<Vec3> trans, pos;
+};
+
+Sequence RandomSequence(std::size_t F, std::mt19937& rng) {
+  std::normal_distribution<double> n(0, 0.3);
+  Sequence s;
+  s.local.resize(F * 22);
+  s.trans.resize(F);
+  for (std::size_t f = 0; f < F; ++f) {
+    for (int j = 0; j < 22; ++j)
+      s.local[f * 22 + j] = AxisAngleToMatrix(Vec3(n(rng), n(rng), n(rng)));
+    s.trans[f] = Vec3(n(rng), 1 + n(rng), n(rng));
+  }
+  s.global.resize(F * 22);
+  s.pos.resize(F * 22);
+  ForwardKinematics(Smpl22(), s.local.data(), s.trans.data(), F, s.global.data(), s.pos.data());
+  return s;
+}
+
+TEST(Features, LayoutMatchesTheOfficialOrder) {
+  std::mt19937 rng(1);
+  const Sequence s = RandomSequence(3, rng);
+  std::vector<float> x(3 * 54);
+  SequenceFeatures(s.global.data(), s.pos.data(), 3, 22, 3, x.data());
+  const int joints[3] = {15, 20, 21};
+  for (int f = 0; f < 3; ++f) {
+    const float* xf = x.data() + f * 54;
+    const int prev = f == 0 ? 0 : f - 1;
+    for (int i = 0; i < 3; ++i) {
+      const Mat3& R = s.global[f * 22 + joints[i]];
+      const Mat3 V = s.global[prev * 22 + joints[i]].transpose() * R;
+      for (int r = 0; r < 3; ++r) {
+        EXPECT_FLOAT_EQ(xf[6 * i + r], static_cast<float>(R(r, 0)));      // column 0 first
+        EXPECT_FLOAT_EQ(xf[6 * i + 3 + r], static_cast<float>(R(r, 1)));  // then column 1
+        EXPECT_FLOAT_EQ(xf[18 + 6 * i + r], static_cast<float>(V(r, 0)));
+        EXPECT_FLOAT_EQ(xf[36 + 3 * i + r], static_cast<float>(s.pos[f * 22 + joints[i]][r]));
+        const double v = s.pos[f * 22 + joints[i]][r] - s.pos[prev * 22 + joints[i]][r];
+        EXPECT_NEAR(xf[45 + 3 * i + r], v, 1e-6);
+      }
+    }
+  }
+  // First frame: zero velocities, identity rotation velocity.
+  EXPECT_FLOAT_EQ(x[18], 1.0f);
+  EXPECT_FLOAT_EQ(x[45], 0.0f);
+}
+
+TEST(Features, TransformEqualsFeaturesOfTransformedMotion) {
+  std::mt19937 rng(2);
+  const std::size_t F = 6;
+  Sequence s = RandomSequence(F, rng);
+  const Mat3 yaw = Eigen::AngleAxisd(1.1, Vec3::UnitY()).toRotationMatrix();
+  const Vec3 shift(0.7, 0, -1.3);
+  for (int n : {3, 4}) {
+    const int D = FeatureDim(n);
+    std::vector<float> a(F * D), b(F * D), ta(F * 132), tb(F * 132);
+    SequenceFeatures(s.global.data(), s.pos.data(), F, 22, n, a.data());
+    TransformFeatures(a.data(), F, n, yaw, shift);
+    for (std::size_t f = 0; f < F; ++f) PoseTargets(&s.local[f * 22], ta.data() + f * 132);
+    TransformTargets(ta.data(), F, yaw);
+    // The same motion, turned and moved in the world.
+    Sequence t = s;
+    for (std::size_t f = 0; f < F; ++f) {
+      t.local[f * 22] = yaw * s.local[f * 22];
+      t.trans[f] = yaw * (s.trans[f] + Smpl22().offsets[0]) + shift - Smpl22().offsets[0];
+    }
+    ForwardKinematics(Smpl22(), t.local.data(), t.trans.data(), F, t.global.data(), t.pos.data());
+    SequenceFeatures(t.global.data(), t.pos.data(), F, 22, n, b.data());
+    for (std::size_t i = 0; i < F * D; ++i) EXPECT_NEAR(a[i], b[i], 1e-5) << i;
+    for (std::size_t f = 0; f < F; ++f) PoseTargets(&t.local[f * 22], tb.data() + f * 132);
+    for (std::size_t i = 0; i < F * 132; ++i) EXPECT_NEAR(ta[i], tb[i], 1e-6) << i;
+  }
+}
+
+TEST(Features, TargetsRoundTrip) {
+  std::mt19937 rng(3);
+  const Sequence s = RandomSequence(1, rng);
+  std::vector<float> t(132);
+  PoseTargets(s.local.data(), t.data());
+  std::vector<Mat3> back(22);
+  TargetsToLocalRotations(t.data(), back.data());
+  for (int j = 0; j < 22; ++j) EXPECT_LT((back[j] - s.local[j]).norm(), 1e-6);
+}
+
+}  // namespace
+}  // namespace ap

@@ -1,0 +1,138 @@
+// AMASS .npz to Motion; see amass.h.
+#include "core/amass.h"
+
+#include <cmath>
+
+#include "core/error.h"
+#include "core/npy.h"
+
+namespace ap {
+namespace {
+
+[[noreturn]] void Fail(const std::string& where, const std::string& what) {
+  throw Error(where + ": " + what);
+}
+
+std::string BaseName(const std::string& path) {
+  const std::size_t slash = path.find_last_of('/');
+  return slash == std::string::npos ? path : path.substr(slash + 1);
+}
+
+std::string JoinNames(const std::vector<std::string>& names) {
+  std::string s;
+  for (const std::string& n : names) s += (s.empty() ? "" : ", ") + n;
+  return s.empty() ? "none" : s;
+}
+
+// The SMPL-22 skeleton to use: options.skeleton, checked, or Smpl22().
+const Skeleton& ChooseSkeleton(const AmassOptions& options, const std::string& path) {
+  if (options.skeleton.names.empty()) return Smpl22();
+  const Skeleton& s = options.skeleton;
+  const std::string err = s.Validate();
+  if (!err.empty()) Fail(path, "AmassOptions::skeleton: " + err);
+  if (s.parents != Smpl22().parents)
+    Fail(path, "AmassOptions::skeleton must be an SMPL-22 skeleton (22 joints, SMPL parents)");
+  return s;
+}
+
+}  // namespace
+
+Mat3 AmassZUpToYUp() { return AxisRotation(0, -kPi / 2); }
+
+AmassSequence LoadAmass(const std::string& path, const AmassOptions& options) {
+  if (BaseName(path) == "shape.npz")
+    Fail(path, "not a motion: shape.npz holds only the body shape (betas, gender)");
+  const Skeleton& skel = ChooseSkeleton(options, path);
+  NpzArchive npz = ReadNpzMembers(
+      path, {"poses", "trans", "betas", "gender", "mocap_framerate", "mocap_frame_rate"});
+  auto poses_it = npz.find("poses");
+  if (poses_it == npz.end())
+    Fail(path, "not a motion: no 'poses' array (members: " + JoinNames(ListNpz(path)) + ")");
+  const NpyArray& poses = poses_it->second;
+
+  // poses: N x K (K >= 66, K % 3 == 0) or N x M x 3 (M >= 22).
+  std::size_t n = 0, stride = 0;
+  if (poses.ndim() == 2 && poses.shape[1] >= 66 && poses.shape[1] % 3 == 0) {
+    n = poses.shape[0];
+    stride = poses.shape[1];
+  } else if (poses.ndim() == 3 && poses.shape[1] >= 22 && poses.shape[2] == 3) {
+    n = poses.shape[0];
+    stride = poses.shape[1] * 3;
+  } else {
+    Fail(poses.origin, "expected N x 156 (or N x 66 or more) axis-angle values, found shape " +
+                           poses.shape_string());
+  }
+  const std::vector<double> pose_values = poses.ToDoubles();
+
+  auto trans_it = npz.find("trans");
+  if (trans_it == npz.end()) Fail(path, "not a motion: no 'trans' array");
+  const NpyArray& trans = trans_it->second;
+  if (trans.ndim() != 2 || trans.shape[0] != n || trans.shape[1] != 3)
+    Fail(trans.origin, "expected shape (" + std::to_string(n) + ", 3) to match poses, found " +
+                           trans.shape_string());
+  const std::vector<double> trans_values = trans.ToDoubles();
+
+  auto fps_it = npz.find("mocap_framerate");
+  if (fps_it == npz.end()) fps_it = npz.find("mocap_frame_rate");
+  if (fps_it == npz.end()) Fail(path, "no 'mocap_framerate'");
+  const double fps = fps_it->second.ToScalar();
+  if (!std::isfinite(fps) || fps <= 0)
+    Fail(fps_it->second.origin, "frame rate must be positive, found " + std::to_string(fps));
+
+  AmassSequence seq;
+  seq.source_fps = fps;
+  if (auto it = npz.find("betas"); it != npz.end()) seq.betas = it->second.ToDoubles();
+  if (auto it = npz.find("gender"); it != npz.end()) seq.gender = it->second.ToString();
+
+  int step = options.frame_step;
+  if (options.target_fps > 0) {
+    if (!std::isfinite(options.target_fps)) Fail(path, "AmassOptions::target_fps is not finite");
+    step = static_cast<int>(std::max(1.0, std::min(1e6, std::round(fps / options.target_fps))));
+  }
+  if (step < 1) Fail(path, "AmassOptions::frame_step must be at least 1");
+
+  const std::size_t J = smpl::kNumJoints;
+  const std::size_t us = static_cast<std::size_t>(step);
+  Motion& m = seq.motion;
+  m.skeleton = skel;
+  m.fps = fps / step;
+  m.num_frames = (n + us - 1) / us;
+  m.rotations.resize(m.num_frames * J);
+  m.translations.resize(m.num_frames * J);
+  const Mat3 C = AmassZUpToYUp();
+  const Vec3 j0 = skel.offsets[0];
+  for (std::size_t f = 0; f < m.num_frames; ++f) {
+    const std::size_t src = f * us;
+    const double* p = pose_values.data() + src * stride;
+    const double* t = trans_values.data() + src * 3;
+    for (std::size_t k = 0; k < 3 * J; ++k)
+      if (!std::isfinite(p[k]))
+        Fail(poses.origin, "frame " + std::to_string(src) + " has a non-finite value");
+    for (std::size_t k = 0; k < 3; ++k)
+      if (!std::isfinite(t[k]))
+        Fail(trans.origin, "frame " + std::to_string(src) + " has a non-finite value");
+    Mat3* R = m.rotations.data() + f * J;
+    Vec3* T = m.translations.data() + f * J;
+    R[0] = C * AxisAngleToMatrix(Vec3(p[0], p[1], p[2]));
+    T[0] = C * (Vec3(t[0], t[1], t[2]) + j0);
+    for (std::size_t j = 1; j < J; ++j) {
+      R[j] = AxisAngleToMatrix(Vec3(p[3 * j], p[3 * j + 1], p[3 * j + 2]));
+      T[j] = skel.offsets[j];
+    }
+  }
+  return seq;
+}
+
+bool IsAmassMotionFile(const std::string& path) {
+  const std::string base = BaseName(path);
+  if (base == "shape.npz" || base.size() < 4 || base.compare(base.size() - 4, 4, ".npz") != 0)
+    return false;
+  try {
+    for (const std::string& name : ListNpz(path))
+      if (name == "poses") return true;
+  } catch (const Error&) {
+  }
+  return false;
+}
+
+}  // namespace ap

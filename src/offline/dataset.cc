@@ -1,0 +1,277 @@
+// Prepared datasets and the window sampler; see dataset.h and docs/dataset-format.md.
+#include "offline/dataset.h"
+
+#include <algorithm>
+#include <cstdio>
+#include <cstring>
+#include <fstream>
+#include <nlohmann/json.hpp>
+#include <numeric>
+#include <sstream>
+
+#include "core/error.h"
+#include "runtime/features.h"
+
+namespace ap {
+
+namespace {
+
+constexpr char kMagic[9] = "APDSET01";
+
+// Per-frame widths of the arrays, in file order.
+std::vector<std::pair<std::string, std::size_t>> ArrayWidths(int feature_dim) {
+  return {{"features", static_cast<std::size_t>(feature_dim)},
+          {"targets", kTargetDim},
+          {"local_aa", 66},
+          {"root", 3},
+          {"positions", 66},
+          {"head", 12}};
+}
+
+std::size_t FloatsPerFrame(int feature_dim) {
+  std::size_t n = 0;
+  for (const auto& a : ArrayWidths(feature_dim)) n += a.second;
+  return n;
+}
+
+}  // namespace
+
+SequenceArrays MakeSequence(const Motion& m, const std::string& name, int num_trackers) {
+  if (m.skeleton.size() != 22) throw Error(name + ": MakeSequence needs an SMPL-22 motion");
+  const std::size_t F = m.num_frames;
+  std::vector<Mat3> G;
+  std::vector<Vec3> P;
+  m.GlobalPose(&G, &P);
+  SequenceArrays s;
+  s.name = name;
+  s.frames = F;
+  s.features.resize(F * FeatureDim(num_trackers));
+  SequenceFeatures(G.data(), P.data(), F, 22, num_trackers, s.features.data());
+  s.targets.resize(F * kTargetDim);
+  s.local_aa.resize(F * 66);
+  s.root.resize(F * 3);
+  s.positions.resize(F * 66);
+  s.head.resize(F * 12);
+  for (std::size_t f = 0; f < F; ++f) {
+    PoseTargets(&m.rotations[f * 22], &s.targets[f * kTargetDim]);
+    for (int j = 0; j < 22; ++j) {
+      const Vec3 aa = MatrixToAxisAngle(m.rotations[f * 22 + j]);
+      for (int c = 0; c < 3; ++c) {
+        s.local_aa[f * 66 + 3 * j + c] = static_cast<float>(aa[c]);
+        s.positions[f * 66 + 3 * j + c] = static_cast<float>(P[f * 22 + j][c]);
+      }
+    }
+    for (int c = 0; c < 3; ++c) s.root[f * 3 + c] = static_cast<float>(P[f * 22][c]);
+    const Mat3& H = G[f * 22 + smpl::kHead];
+    for (int r = 0; r < 3; ++r)
+      for (int c = 0; c < 3; ++c) s.head[f * 12 + 3 * r + c] = static_cast<float>(H(r, c));
+    for (int c = 0; c < 3; ++c)
+      s.head[f * 12 + 9 + c] = static_cast<float>(P[f * 22 + smpl::kHead][c]);
+  }
+  return s;
+}
+
+void WriteDataset(const std::string& path, const DatasetInfo& info,
+                  const std::vector<SequenceArrays>& sequences) {
+  const int D = 18 * info.num_trackers;
+  nlohmann::json h;
+  h["format"] = "avatarposer-dataset";
+  h["version"] = 1;
+  h["fps"] = info.fps;
+  h["num_trackers"] = info.num_trackers;
+  h["feature_dim"] = D;
+  h["description"] = info.description;
+  for (const auto& [name, width] : ArrayWidths(D)) h["arrays"].push_back({name, width});
+  h["sequences"] = nlohmann::json::array();
+  std::size_t offset = 0;
+  for (const auto& s : sequences) {
+    h["sequences"].push_back({{"name", s.name}, {"frames", s.frames}, {"offset", offset}});
+    offset += s.frames * FloatsPerFrame(D);
+  }
+  h["total_floats"] = offset;
+  std::string header = h.dump();
+  header.resize((header.size() + 16 + 63) / 64 * 64 - 16, ' ');  // data starts 64-aligned
+  const std::string tmp = path + ".tmp";
+  FILE* f = std::fopen(tmp.c_str(), "wb");
+  if (!f) throw Error(path + ": cannot write (" + std::strerror(errno) + ")");
+  const std::uint64_t len = header.size();
+  bool ok = std::fwrite(kMagic, 1, 8, f) == 8 && std::fwrite(&len, 8, 1, f) == 1 &&
+            std::fwrite(header.data(), 1, header.size(), f) == header.size();
+  for (const auto& s : sequences) {
+    const std::vector<const std::vector<float>*> arrays = {&s.features, &s.targets,   &s.local_aa,
+                                                           &s.root,     &s.positions, &s.head};
+    const auto widths = ArrayWidths(D);
+    for (std::size_t a = 0; a < arrays.size() && ok; ++a) {
+      if (arrays[a]->size() != s.frames * widths[a].second) {
+        std::fclose(f);
+        std::remove(tmp.c_str());
+        throw Error(path + ": sequence '" + s.name + "' has " + std::to_string(arrays[a]->size()) +
+                    " values in '" + widths[a].first + "', expected " +
+                    std::to_string(s.frames * widths[a].second));
+      }
+      ok = std::fwrite(arrays[a]->data(), sizeof(float), arrays[a]->size(), f) == arrays[a]->size();
+    }
+  }
+  ok = (std::fclose(f) == 0) && ok;
+  if (!ok || std::rename(tmp.c_str(), path.c_str()) != 0) {
+    std::remove(tmp.c_str());
+    throw Error(path + ": write failed (" + std::strerror(errno) + "); the old file is unchanged");
+  }
+}
+
+std::shared_ptr<const Dataset> Dataset::Load(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) throw Error(path + ": cannot open dataset (run `avatarposer prepare` first)");
+  char magic[8];
+  std::uint64_t len = 0;
+  if (!in.read(magic, 8) || std::memcmp(magic, kMagic, 8) != 0)
+    throw Error(path + ": not an avatarposer dataset (bad magic)");
+  if (!in.read(reinterpret_cast<char*>(&len), 8) || len > (1u << 30))
+    throw Error(path + ": truncated or corrupt dataset header");
+  std::string header(len, '\0');
+  if (!in.read(header.data(), static_cast<std::streamsize>(len)))
+    throw Error(path + ": truncated dataset header");
+  auto ds = std::make_shared<Dataset>();
+  std::size_t total = 0;
+  std::vector<std::tuple<std::string, std::size_t, std::size_t>> seqs;
+  try {
+    const auto h = nlohmann::json::parse(header);
+    if (h.at("version").get<int>() != 1) throw Error(path + ": unsupported dataset version");
+    ds->info_.fps = h.at("fps").get<double>();
+    ds->info_.num_trackers = h.at("num_trackers").get<int>();
+    ds->info_.description = h.value("description", "");
+    total = h.at("total_floats").get<std::size_t>();
+    for (const auto& s : h.at("sequences"))
+      seqs.emplace_back(s.at("name").get<std::string>(), s.at("frames").get<std::size_t>(),
+                        s.at("offset").get<std::size_t>());
+  } catch (const nlohmann::json::exception& e) {
+    throw Error(path + ": bad dataset header: " + e.what());
+  }
+  if (ds->info_.num_trackers != 3 && ds->info_.num_trackers != 4)
+    throw Error(path + ": num_trackers must be 3 or 4");
+  ds->blob_.resize(total);
+  if (!in.read(reinterpret_cast<char*>(ds->blob_.data()),
+               static_cast<std::streamsize>(total * sizeof(float))))
+    throw Error(path + ": truncated: the header promises " + std::to_string(total) +
+                " floats of data");
+  const int D = ds->feature_dim();
+  const std::size_t per_frame = FloatsPerFrame(D);
+  for (const auto& [name, frames, offset] : seqs) {
+    if (offset + frames * per_frame > total)
+      throw Error(path + ": sequence '" + name + "' lies outside the data");
+    SequenceView v;
+    v.name = name;
+    v.frames = frames;
+    const float* p = ds->blob_.data() + offset;
+    const float** fields[] = {&v.features, &v.targets, &v.local_aa, &v.root, &v.positions, &v.head};
+    const auto widths = ArrayWidths(D);
+    for (std::size_t a = 0; a < widths.size(); ++a) {
+      *fields[a] = p;
+      p += frames * widths[a].second;
+    }
+    ds->views_.push_back(std::move(v));
+  }
+  return ds;
+}
+
+std::size_t Dataset::total_frames() const {
+  std::size_t n = 0;
+  for (const auto& v : views_) n += v.frames;
+  return n;
+}
+
+void SplitSequences(std::size_t n, double val_fraction, std::uint64_t seed,
+                    std::vector<std::size_t>* train, std::vector<std::size_t>* val) {
+  std::vector<std::size_t> order(n);
+  std::iota(order.begin(), order.end(), 0);
+  std::mt19937_64 rng(seed);
+  std::shuffle(order.begin(), order.end(), rng);
+  const std::size_t n_val =
+      static_cast<std::size_t>(std::clamp(val_fraction, 0.0, 1.0) * static_cast<double>(n) + 0.5);
+  val->assign(order.begin(), order.begin() + static_cast<std::ptrdiff_t>(n_val));
+  train->assign(order.begin() + static_cast<std::ptrdiff_t>(n_val), order.end());
+  std::sort(train->begin(), train->end());
+  std::sort(val->begin(), val->end());
+}
+
+WindowSampler::WindowSampler(std::shared_ptr<const Dataset> data,
+                             std::vector<std::size_t> sequences, SamplerOptions options)
+    : data_(std::move(data)),
+      sequences_(std::move(sequences)),
+      options_(options),
+      rng_(options.seed) {}
+
+void WindowSampler::Sample(int batch, int window, float* features, float* targets) {
+  if (window < 1) throw Error("WindowSampler: window must be at least 1 frame");
+  const std::size_t T = static_cast<std::size_t>(window);
+  // Cumulative window counts of the usable sequences.
+  std::vector<std::size_t> seqs;
+  std::vector<double> weights;
+  for (std::size_t i : sequences_) {
+    const std::size_t F = (*data_)[i].frames;
+    if (F >= T) {
+      seqs.push_back(i);
+      weights.push_back(static_cast<double>(F - T + 1));
+    }
+  }
+  if (seqs.empty())
+    throw Error("WindowSampler: no sequence has " + std::to_string(window) + " frames");
+  std::discrete_distribution<std::size_t> pick(weights.begin(), weights.end());
+  std::uniform_real_distribution<double> unit(0.0, 1.0);
+  const int D = data_->feature_dim();
+  const int n = data_->info().num_trackers;
+  for (int b = 0; b < batch; ++b) {
+    const SequenceView& s = (*data_)[seqs[pick(rng_)]];
+    const std::size_t start = std::uniform_int_distribution<std::size_t>(0, s.frames - T)(rng_);
+    float* x = features + static_cast<std::size_t>(b) * T * D;
+    float* y = targets + static_cast<std::size_t>(b) * T * kTargetDim;
+    std::copy_n(s.features + start * D, T * D, x);
+    std::copy_n(s.targets + start * kTargetDim, T * kTargetDim, y);
+    if (options_.augment) {
+      const Mat3 yaw = AxisRotation(1, 2 * kPi * unit(rng_));
+      const double m = options_.max_shift_m;
+      const Vec3 shift(m * (2 * unit(rng_) - 1), 0, m * (2 * unit(rng_) - 1));
+      TransformFeatures(x, T, n, yaw, shift);
+      TransformTargets(y, T, yaw);
+    }
+  }
+}
+
+std::string WindowSampler::SaveState() const {
+  std::ostringstream s;
+  s << rng_;
+  return s.str();
+}
+
+void WindowSampler::LoadState(const std::string& state) {
+  std::istringstream s(state);
+  s >> rng_;
+  if (!s) throw Error("WindowSampler: bad saved state");
+}
+
+std::unique_ptr<WindowSource> MakeWindowSource(const std::string& spec, double val_fraction,
+                                               std::uint64_t split_seed, bool augment,
+                                               std::uint64_t sampler_seed) {
+  std::string path = spec, part;
+  const auto hash = spec.rfind('#');
+  if (hash != std::string::npos) {
+    path = spec.substr(0, hash);
+    part = spec.substr(hash + 1);
+    if (part != "train" && part != "val")
+      throw Error("dataset '" + spec + "': the part after # must be 'train' or 'val'");
+  }
+  auto data = Dataset::Load(path);
+  std::vector<std::size_t> train, val;
+  if (part.empty()) {
+    train.resize(data->size());
+    std::iota(train.begin(), train.end(), 0);
+  } else {
+    SplitSequences(data->size(), val_fraction, split_seed, &train, &val);
+  }
+  SamplerOptions o;
+  o.augment = augment;
+  o.seed = sampler_seed;
+  return std::make_unique<WindowSampler>(data, part == "val" ? val : train, o);
+}
+
+}  // namespace ap

@@ -1,0 +1,108 @@
+// Prepared datasets: per sequence, at the model rate, the tracker features, the 132-D 6D
+// targets, the ground-truth local rotations, root translation, joint positions and the head
+// transform, in one binary file that loads with a single read (docs/dataset-format.md).
+// Also the training-window sampler (random 40-frame windows with optional yaw / horizontal
+// shift augmentation) that the trainer reads through WindowSource, without copying the data.
+#pragma once
+
+#include <cstdint>
+#include <memory>
+#include <random>
+#include <string>
+#include <vector>
+
+#include "core/motion.h"
+#include "offline/window_source.h"
+
+namespace ap {
+
+// One sequence's arrays, row-major float32, `frames` rows each.
+struct SequenceArrays {
+  std::string name;
+  std::size_t frames = 0;
+  std::vector<float> features;   // frames x feature_dim
+  std::vector<float> targets;    // frames x 132
+  std::vector<float> local_aa;   // frames x 22 x 3: local rotations, axis-angle (AMASS "poses")
+  std::vector<float> root;       // frames x 3: pelvis world position (FK translation)
+  std::vector<float> positions;  // frames x 22 x 3: joint world positions
+  std::vector<float> head;       // frames x 12: head world rotation (row-major 3x3), position
+};
+
+// Builds a sequence from an SMPL-22 motion already at the model rate.
+SequenceArrays MakeSequence(const Motion& smpl_motion, const std::string& name, int num_trackers);
+
+struct DatasetInfo {
+  double fps = 60.0;
+  int num_trackers = 3;
+  std::string description;  // free text: source, split list, command
+};
+
+// Writes atomically (temp file, then rename): a failed write leaves an old file intact.
+void WriteDataset(const std::string& path, const DatasetInfo& info,
+                  const std::vector<SequenceArrays>& sequences);
+
+// A pointer view of one sequence inside a loaded dataset.
+struct SequenceView {
+  std::string name;
+  std::size_t frames = 0;
+  const float* features = nullptr;
+  const float* targets = nullptr;
+  const float* local_aa = nullptr;
+  const float* root = nullptr;
+  const float* positions = nullptr;
+  const float* head = nullptr;
+};
+
+class Dataset {
+ public:
+  // Reads the whole file in one go; throws ap::Error with the path on any inconsistency.
+  static std::shared_ptr<const Dataset> Load(const std::string& path);
+
+  const DatasetInfo& info() const { return info_; }
+  int feature_dim() const { return 18 * info_.num_trackers; }
+  std::size_t size() const { return views_.size(); }
+  const SequenceView& operator[](std::size_t i) const { return views_[i]; }
+  std::size_t total_frames() const;
+
+ private:
+  DatasetInfo info_;
+  std::vector<float> blob_;
+  std::vector<SequenceView> views_;
+};
+
+// Deterministic split of sequence indices into (train, validation): `val_fraction` of the
+// sequences, chosen by `seed`, go to validation.
+void SplitSequences(std::size_t n, double val_fraction, std::uint64_t seed,
+                    std::vector<std::size_t>* train, std::vector<std::size_t>* val);
+
+struct SamplerOptions {
+  bool augment = true;       // random yaw about +Y and horizontal shift of the whole window
+  double max_shift_m = 1.0;  // shift uniform in [-max, max] metres along x and z
+  std::uint64_t seed = 1;
+};
+
+// Random windows of consecutive frames from the chosen sequences; a sequence is drawn with
+// probability proportional to the number of windows it holds (sequences shorter than the
+// window are skipped).
+class WindowSampler : public WindowSource {
+ public:
+  WindowSampler(std::shared_ptr<const Dataset> data, std::vector<std::size_t> sequences,
+                SamplerOptions options);
+  int feature_dim() const override { return data_->feature_dim(); }
+  void Sample(int batch, int window, float* features, float* targets) override;
+  std::string SaveState() const override;
+  void LoadState(const std::string& state) override;
+
+ private:
+  std::shared_ptr<const Dataset> data_;
+  std::vector<std::size_t> sequences_;
+  SamplerOptions options_;
+  std::mt19937_64 rng_;
+};
+
+// "PATH" or "PATH#train" / "PATH#val" (the split of SplitSequences with val_fraction and seed).
+std::unique_ptr<WindowSource> MakeWindowSource(const std::string& spec, double val_fraction,
+                                               std::uint64_t split_seed, bool augment,
+                                               std::uint64_t sampler_seed);
+
+}  // namespace ap

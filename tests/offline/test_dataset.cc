@@ -1,0 +1,142 @@
+// Prepared datasets: write/load round trip, clear errors on bad files, an intact old file after
+// a failed write, and the window sampler (content, augmentation, resumable state).
+#include <gtest/gtest.h>
+
+#include <cstdio>
+#include <fstream>
+
+#include "core/error.h"
+#include "offline/dataset.h"
+#include "runtime/features.h"
+
+namespace ap {
+namespace {
+
+Motion Wave(std::size_t frames) {
+  Motion m;
+  m.skeleton = Smpl22();
+  m.fps = 60;
+  m.num_frames = frames;
+  m.rotations.assign(frames * 22, Mat3::Identity());
+  m.translations.resize(frames * 22);
+  for (std::size_t f = 0; f < frames; ++f) {
+    for (int j = 0; j < 22; ++j) m.translations[f * 22 + j] = m.skeleton.offsets[j];
+    m.translations[f * 22] = Vec3(0.01 * static_cast<double>(f), 0.9, 0);
+    m.rotations[f * 22 + 16] = AxisRotation(2, 0.02 * static_cast<double>(f));
+  }
+  return m;
+}
+
+std::string WriteSmall(const std::string& name) {
+  const std::string path = ::testing::TempDir() + "/" + name;
+  DatasetInfo info;
+  info.description = "test";
+  WriteDataset(path, info, {MakeSequence(Wave(50), "a", 3), MakeSequence(Wave(45), "b", 3)});
+  return path;
+}
+
+TEST(Dataset, RoundTripKeepsEveryArray) {
+  const std::string path = WriteSmall("rt.apds");
+  const auto ds = Dataset::Load(path);
+  ASSERT_EQ(ds->size(), 2u);
+  EXPECT_EQ(ds->total_frames(), 95u);
+  EXPECT_EQ(ds->feature_dim(), 54);
+  EXPECT_EQ((*ds)[1].name, "b");
+  const SequenceArrays want = MakeSequence(Wave(45), "b", 3);
+  const SequenceView& v = (*ds)[1];
+  for (std::size_t i = 0; i < want.features.size(); ++i) ASSERT_EQ(v.features[i], want.features[i]);
+  for (std::size_t i = 0; i < want.head.size(); ++i) ASSERT_EQ(v.head[i], want.head[i]);
+  // Ground truth is consistent: the root array is joint 0 of positions; head position is joint 15.
+  EXPECT_FLOAT_EQ(v.root[3 * 10], v.positions[66 * 10]);
+  EXPECT_FLOAT_EQ(v.head[12 * 10 + 9], v.positions[66 * 10 + 3 * 15]);
+  // Shoulder rotation about z by 0.02 f, stored as axis-angle.
+  EXPECT_NEAR(v.local_aa[66 * 10 + 3 * 16 + 2], 0.2, 1e-6);
+}
+
+TEST(Dataset, BadFilesGiveClearErrors) {
+  const std::string path = WriteSmall("bad.apds");
+  std::ifstream in(path, std::ios::binary);
+  std::string bytes((std::istreambuf_iterator<char>(in)), {});
+  auto write = [](const std::string& p, const std::string& b) {
+    std::ofstream(p, std::ios::binary) << b;
+  };
+  const std::string trunc = ::testing::TempDir() + "/trunc.apds";
+  write(trunc, bytes.substr(0, bytes.size() - 100));
+  try {
+    Dataset::Load(trunc);
+    FAIL();
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("truncated"), std::string::npos) << e.what();
+  }
+  const std::string magic = ::testing::TempDir() + "/magic.apds";
+  write(magic, "NOTADATASET" + bytes);
+  EXPECT_THROW(Dataset::Load(magic), Error);
+  EXPECT_THROW(Dataset::Load(::testing::TempDir() + "/none.apds"), Error);
+}
+
+TEST(Dataset, FailedWriteLeavesOldFileIntact) {
+  const std::string path = WriteSmall("keep.apds");
+  SequenceArrays broken = MakeSequence(Wave(10), "broken", 3);
+  broken.targets.pop_back();  // inconsistent arrays
+  EXPECT_THROW(WriteDataset(path, {}, {broken}), Error);
+  EXPECT_EQ(Dataset::Load(path)->size(), 2u);
+  EXPECT_THROW(WriteDataset("/nonexistent-dir/x.apds", {}, {broken}), Error);
+}
+
+TEST(Sampler, WindowsComeFromTheDataAndStateResumes) {
+  const auto ds = Dataset::Load(WriteSmall("sampler.apds"));
+  SamplerOptions o;
+  o.augment = false;
+  WindowSampler s(ds, {0, 1}, o);
+  const int B = 8, T = 40;
+  std::vector<float> x(B * T * 54), y(B * T * 132);
+  s.Sample(B, T, x.data(), y.data());
+  for (int b = 0; b < B; ++b) {
+    // Find the window in one of the sequences by its first frame's root x (0.01 f).
+    bool found = false;
+    for (std::size_t i = 0; i < ds->size() && !found; ++i) {
+      const SequenceView& v = (*ds)[i];
+      for (std::size_t start = 0; start + T <= v.frames && !found; ++start)
+        found = std::equal(x.begin() + b * T * 54, x.begin() + (b + 1) * T * 54,
+                           v.features + start * 54) &&
+                std::equal(y.begin() + b * T * 132, y.begin() + (b + 1) * T * 132,
+                           v.targets + start * 132);
+    }
+    EXPECT_TRUE(found) << "window " << b;
+  }
+  const std::string state = s.SaveState();
+  std::vector<float> x1(x.size()), y1(y.size()), x2(x.size()), y2(y.size());
+  s.Sample(B, T, x1.data(), y1.data());
+  s.LoadState(state);
+  s.Sample(B, T, x2.data(), y2.data());
+  EXPECT_EQ(x1, x2);
+  EXPECT_THROW(s.Sample(1, 60, x.data(), y.data()), Error);  // no sequence has 60 frames
+}
+
+TEST(Sampler, AugmentationIsARigidYawAndShift) {
+  const auto ds = Dataset::Load(WriteSmall("aug.apds"));
+  SamplerOptions o;
+  o.seed = 3;
+  WindowSampler s(ds, {0}, o);  // sequence 0 has 50 frames: 11 possible windows
+  const int T = 40;
+  std::vector<float> x(T * 54), y(T * 132);
+  s.Sample(1, T, x.data(), y.data());
+  // Rotation velocities are unchanged by a world yaw; the head's height too.
+  const SequenceView& v = (*ds)[0];
+  bool matched = false;
+  for (std::size_t start = 0; start + T <= v.frames; ++start) {
+    bool ok = true;
+    for (int t = 0; t < T && ok; ++t)
+      for (int k = 18; k < 36 && ok; ++k)
+        ok = std::abs(x[t * 54 + k] - v.features[(start + t) * 54 + k]) < 1e-5f;
+    for (int t = 0; t < T && ok; ++t)
+      ok = std::abs(x[t * 54 + 37] - v.features[(start + t) * 54 + 37]) < 1e-5f;
+    matched |= ok;
+  }
+  EXPECT_TRUE(matched);
+  // The pelvis orientation's first column stays a unit vector.
+  EXPECT_NEAR(std::hypot(y[0], y[1], y[2]), 1.0, 1e-5);
+}
+
+}  // namespace
+}  // namespace ap

@@ -1,11 +1,45 @@
 // avatarposer retarget: carry a humanoid BVH take onto the SMPL-22 skeleton, written as BVH.
+#include <cstdio>
 #include <iostream>
+
+#include "core/error.h"
 
 #include "command.h"
 #include "core/bvh.h"
+#include "core/render.h"
 #include "offline/retarget.h"
 
 namespace {
+
+// Source (scaled to SMPL size, pelvis on SMPL's pelvis) over the retargeted SMPL-22 body.
+void DrawComparison(const ap::Motion& src, const ap::RetargetResult& r,
+                    std::vector<std::size_t> frames, const std::string& name,
+                    const std::string& png) {
+  const std::size_t F = r.motion.num_frames;
+  if (frames.empty())
+    for (int i = 0; i < 4; ++i) frames.push_back(F * (2 * i + 1) / 8);
+  std::vector<std::vector<ap::RenderSkeleton>> rows;
+  std::vector<std::string> labels;
+  const double scale = r.unit_scale * r.height_ratio;
+  for (std::size_t f : frames) {
+    if (f >= F)
+      throw ap::Error("--frames: frame " + std::to_string(f) + " is past the end (" +
+                      std::to_string(F) + " frames)");
+    ap::RenderSkeleton s = ap::RenderSkeletonFromMotion(src, f, {230, 120, 30}, scale);
+    ap::RenderSkeleton t = ap::RenderSkeletonFromMotion(r.motion, f, {40, 100, 200});
+    const ap::Vec3 shift = t.positions[0] - s.positions[r.source_index[0]];
+    for (auto& p : s.positions) p += shift;
+    rows.push_back({t, s});
+    labels.push_back("frame " + std::to_string(f));
+  }
+  ap::RenderOptions o;
+  o.caption = name + ": source (orange) over SMPL-22 (blue)";
+  ap::WritePng(png, ap::RenderFilmstrip(rows, o, labels));
+  std::printf("%s: drew frames", png.c_str());
+  for (std::size_t f : frames) std::printf(" %zu", f);
+  std::printf("\n");
+}
+
 ap::tool::Registration reg(
     "retarget", "Retarget a humanoid BVH take to the SMPL-22 skeleton (BVH, metres)",
     [](CLI::App& app) {
@@ -18,6 +52,12 @@ ap::tool::Registration reg(
       app.add_option("--map", *map, "joint map: auto, bandai, cmu-daz, cmu-31 or a JSON file")
           ->capture_default_str();
       app.add_option("--fps-override", *fps, "use this frame rate instead of the header's");
+      auto png = std::make_shared<std::string>();
+      auto frames = std::make_shared<std::vector<std::size_t>>();
+      app.add_option("--png", *png, "also draw source (orange) over SMPL-22 (blue) to this PNG");
+      app.add_option("--frames", *frames,
+                     "frames to draw with --png (default: 4 spread over the take)")
+          ->delimiter(',');
       app.footer(
           "Example:\n  avatarposer retarget /usr/share/assimp/models/BVH/01_01.bvh 01_01-smpl.bvh");
       return [=] {
@@ -29,6 +69,7 @@ ap::tool::Registration reg(
         const ap::RetargetResult r = ap::Retarget(src, m, {});
         ap::WriteBvh(*out, r.motion);
         const ap::RetargetReport q = ap::EvaluateRetarget(src, r);
+        if (!png->empty()) DrawComparison(src, r, *frames, *in, *png);
         std::printf(
             "%s: %zu frames at %g Hz, map %s, scale %.4f m/unit; mean bone direction "
             "error %.2f deg; head/wrist offset drift %.1e deg\n",

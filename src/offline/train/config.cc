@@ -1,0 +1,241 @@
+// TrainConfig <-> JSON, --set overrides, the dataset-loader registry, window-source opening and
+// malloc tuning: the torch-free part of the trainer (trainer.h).
+#include <malloc.h>
+
+#include <fstream>
+#include <nlohmann/json.hpp>
+#include <sstream>
+
+#include "core/error.h"
+#include "offline/train/synthetic_source.h"
+#include "offline/train/trainer.h"
+
+namespace ap {
+
+using nlohmann::json;
+
+namespace {
+
+json ToJsonObject(const TrainConfig& c) {
+  json j;
+  j["model"] = {{"variant", c.model.variant},
+                {"input_dim", c.model.input_dim},
+                {"d_model", c.model.d_model},
+                {"layers", c.model.layers},
+                {"heads", c.model.heads},
+                {"ff", c.model.ff},
+                {"dropout", c.model.dropout},
+                {"stabilizer_hidden", c.model.stabilizer_hidden},
+                {"decoder_hidden", c.model.decoder_hidden},
+                {"window", c.model.window},
+                {"last_frame_fast_path", c.model.last_frame_fast_path}};
+  j["loss"] = {{"w_ori", c.loss.w_ori}, {"w_rot", c.loss.w_rot}, {"w_fk", c.loss.w_fk}};
+  j["train"] = {{"batch", c.train.batch},
+                {"iterations", c.train.iterations},
+                {"lr", c.train.lr},
+                {"lr_step", c.train.lr_step},
+                {"lr_gamma", c.train.lr_gamma},
+                {"lr_milestones", c.train.lr_milestones},
+                {"adam_beta1", c.train.beta1},
+                {"adam_beta2", c.train.beta2},
+                {"adam_eps", c.train.eps},
+                {"weight_decay", c.train.weight_decay}};
+  j["run"] = {{"seed", c.run.seed},
+              {"threads", c.run.threads},
+              {"device", c.run.device},
+              {"out_dir", c.run.out_dir},
+              {"val_every", c.run.val_every},
+              {"val_windows", c.run.val_windows},
+              {"checkpoint_every", c.run.checkpoint_every},
+              {"log_every", c.run.log_every},
+              {"resume", c.run.resume},
+              {"progress", c.run.progress},
+              {"fast_gemm", c.run.fast_gemm}};
+  j["data"] = {{"train", c.data.train},
+               {"val", c.data.val},
+               {"split_seed", c.data.split_seed},
+               {"augment", c.data.augment},
+               {"synthetic", c.data.synthetic},
+               {"synthetic_sequences", c.data.synthetic_sequences},
+               {"synthetic_frames", c.data.synthetic_frames},
+               {"synthetic_pelvis", c.data.synthetic_pelvis}};
+  return j;
+}
+
+template <typename T>
+void Get(const json& j, const char* section, const char* key, T* out) {
+  *out = j.at(section).at(key).get<T>();
+}
+
+TrainConfig FromJsonObject(const json& j) {
+  TrainConfig c;
+  Get(j, "model", "variant", &c.model.variant);
+  Get(j, "model", "input_dim", &c.model.input_dim);
+  Get(j, "model", "d_model", &c.model.d_model);
+  Get(j, "model", "layers", &c.model.layers);
+  Get(j, "model", "heads", &c.model.heads);
+  Get(j, "model", "ff", &c.model.ff);
+  Get(j, "model", "dropout", &c.model.dropout);
+  Get(j, "model", "stabilizer_hidden", &c.model.stabilizer_hidden);
+  Get(j, "model", "decoder_hidden", &c.model.decoder_hidden);
+  Get(j, "model", "window", &c.model.window);
+  Get(j, "model", "last_frame_fast_path", &c.model.last_frame_fast_path);
+  Get(j, "loss", "w_ori", &c.loss.w_ori);
+  Get(j, "loss", "w_rot", &c.loss.w_rot);
+  Get(j, "loss", "w_fk", &c.loss.w_fk);
+  Get(j, "train", "batch", &c.train.batch);
+  Get(j, "train", "iterations", &c.train.iterations);
+  Get(j, "train", "lr", &c.train.lr);
+  Get(j, "train", "lr_step", &c.train.lr_step);
+  Get(j, "train", "lr_gamma", &c.train.lr_gamma);
+  Get(j, "train", "lr_milestones", &c.train.lr_milestones);
+  Get(j, "train", "adam_beta1", &c.train.beta1);
+  Get(j, "train", "adam_beta2", &c.train.beta2);
+  Get(j, "train", "adam_eps", &c.train.eps);
+  Get(j, "train", "weight_decay", &c.train.weight_decay);
+  Get(j, "run", "seed", &c.run.seed);
+  Get(j, "run", "threads", &c.run.threads);
+  Get(j, "run", "device", &c.run.device);
+  Get(j, "run", "out_dir", &c.run.out_dir);
+  Get(j, "run", "val_every", &c.run.val_every);
+  Get(j, "run", "val_windows", &c.run.val_windows);
+  Get(j, "run", "checkpoint_every", &c.run.checkpoint_every);
+  Get(j, "run", "log_every", &c.run.log_every);
+  Get(j, "run", "resume", &c.run.resume);
+  Get(j, "run", "progress", &c.run.progress);
+  Get(j, "run", "fast_gemm", &c.run.fast_gemm);
+  Get(j, "data", "train", &c.data.train);
+  Get(j, "data", "val", &c.data.val);
+  Get(j, "data", "split_seed", &c.data.split_seed);
+  Get(j, "data", "augment", &c.data.augment);
+  Get(j, "data", "synthetic", &c.data.synthetic);
+  Get(j, "data", "synthetic_sequences", &c.data.synthetic_sequences);
+  Get(j, "data", "synthetic_frames", &c.data.synthetic_frames);
+  Get(j, "data", "synthetic_pelvis", &c.data.synthetic_pelvis);
+  return c;
+}
+
+// Sets base[path] = value, where the key must exist in the defaults and keep its JSON kind
+// (numbers may change between integer and float; integers must stay integers).
+void SetKey(json& base, const std::string& path, const json& value, const std::string& origin) {
+  json* node = &base;
+  std::string part;
+  std::istringstream s(path);
+  std::vector<std::string> parts;
+  while (std::getline(s, part, '.')) parts.push_back(part);
+  if (parts.size() != 2) throw Error(origin + ": key '" + path + "' must be section.key");
+  for (const std::string& p : parts) {
+    if (!node->is_object() || !node->contains(p))
+      throw Error(origin + ": unknown key '" + path + "' (see docs/training.md)");
+    node = &(*node)[p];
+  }
+  const bool ok = (node->is_number_integer() && value.is_number_integer()) ||
+                  (node->is_number_float() && value.is_number()) ||
+                  (node->is_boolean() && value.is_boolean()) ||
+                  (node->is_string() && value.is_string()) ||
+                  (node->is_array() && value.is_array());
+  if (!ok)
+    throw Error(origin + ": key '" + path + "' expects a " + node->type_name() + ", got " +
+                value.dump());
+  *node = value;
+}
+
+WindowSourceFactory& Loader() {
+  static WindowSourceFactory f;
+  return f;
+}
+
+}  // namespace
+
+std::string TrainConfig::ToJson() const { return ToJsonObject(*this).dump(2); }
+
+TrainConfig TrainConfig::FromJson(const std::string& text, const std::vector<std::string>& sets,
+                                  const std::string& origin) {
+  json base = ToJsonObject(TrainConfig());
+  json in = json::parse(text, nullptr, false, true);
+  if (in.is_discarded()) throw Error(origin + ": not valid JSON");
+  if (!in.is_object()) throw Error(origin + ": must be a JSON object");
+  for (auto sec = in.begin(); sec != in.end(); ++sec) {
+    if (sec.key() == "comment" || sec.key() == "_comment") continue;
+    if (!sec.value().is_object())
+      throw Error(origin + ": '" + sec.key() + "' must be an object of settings");
+    for (auto kv = sec.value().begin(); kv != sec.value().end(); ++kv)
+      SetKey(base, sec.key() + "." + kv.key(), kv.value(), origin);
+  }
+  for (const std::string& set : sets) {
+    const auto eq = set.find('=');
+    if (eq == std::string::npos) throw Error("--set '" + set + "': expected key=value");
+    const std::string key = set.substr(0, eq), text_value = set.substr(eq + 1);
+    json v = json::parse(text_value, nullptr, false);
+    if (v.is_discarded()) v = text_value;
+    SetKey(base, key, v, "--set");
+  }
+  TrainConfig c = FromJsonObject(base);
+  c.Validate();
+  return c;
+}
+
+TrainConfig TrainConfig::FromFile(const std::string& path, const std::vector<std::string>& sets) {
+  std::ifstream in(path);
+  if (!in) throw Error(path + ": cannot open config file");
+  std::stringstream ss;
+  ss << in.rdbuf();
+  return FromJson(ss.str(), sets, path);
+}
+
+void TrainConfig::Validate() const {
+  auto need = [](bool ok, const std::string& what) {
+    if (!ok) throw Error("config: " + what);
+  };
+  need(model.variant == "paper" || model.variant == "streaming",
+       "model.variant must be \"paper\" or \"streaming\", not \"" + model.variant + "\"");
+  need(model.input_dim > 0 && model.d_model > 0 && model.layers > 0 && model.ff > 0 &&
+           model.stabilizer_hidden > 0 && model.decoder_hidden > 0,
+       "model sizes must be positive");
+  need(model.heads > 0 && model.d_model % model.heads == 0,
+       "model.d_model must be a multiple of model.heads");
+  need(model.dropout >= 0 && model.dropout < 1, "model.dropout must be in [0, 1)");
+  need(model.window >= 1, "model.window must be >= 1");
+  need(train.batch >= 1 && train.iterations >= 0, "train.batch >= 1, train.iterations >= 0");
+  need(train.lr > 0 && train.lr_step >= 1 && train.lr_gamma > 0, "train.lr, lr_step, lr_gamma > 0");
+  need(run.threads >= 1, "run.threads must be >= 1");
+  need(run.device == "auto" || run.device == "cpu" || run.device == "cuda",
+       "run.device must be auto, cpu or cuda");
+  need(
+      run.val_every >= 1 && run.checkpoint_every >= 1 && run.log_every >= 1 && run.val_windows >= 1,
+      "run.val_every, checkpoint_every, log_every, val_windows must be >= 1");
+}
+
+void SetDatasetLoader(WindowSourceFactory factory) { Loader() = std::move(factory); }
+bool HasDatasetLoader() { return static_cast<bool>(Loader()); }
+
+void OpenWindowSources(const TrainConfig& cfg, std::unique_ptr<WindowSource>* train,
+                       std::unique_ptr<WindowSource>* val) {
+  if (cfg.data.synthetic) {
+    const auto seed = static_cast<std::uint64_t>(cfg.run.seed);
+    *train = std::make_unique<SyntheticWindowSource>(
+        cfg.data.synthetic_sequences, cfg.data.synthetic_frames, seed, cfg.data.synthetic_pelvis);
+    *val = std::make_unique<SyntheticWindowSource>(std::max(4, cfg.data.synthetic_sequences / 8),
+                                                   cfg.data.synthetic_frames, seed + 1000003,
+                                                   cfg.data.synthetic_pelvis);
+    return;
+  }
+  if (cfg.data.train.empty())
+    throw Error("config: data.train is empty (set a prepared dataset, or data.synthetic=true)");
+  if (!Loader())
+    throw Error(
+        "config: data.train is set but no dataset loader is built in; use "
+        "data.synthetic=true until the data engine registers one");
+  *train = Loader()(cfg.data.train, cfg.data.split_seed, cfg.data.augment);
+  if (!*train) throw Error(cfg.data.train + ": the dataset loader returned nothing");
+  val->reset();
+  if (!cfg.data.val.empty()) *val = Loader()(cfg.data.val, cfg.data.split_seed, false);
+}
+
+void TuneMallocForTraining() {
+  mallopt(M_MMAP_THRESHOLD, 1 << 30);
+  mallopt(M_TRIM_THRESHOLD, 1 << 30);
+  mallopt(M_TOP_PAD, 64 << 20);
+}
+
+}  // namespace ap

@@ -1,0 +1,400 @@
+// The training loop: Adam with a step schedule, validation (MPJPE / MPJRE), checkpoints with
+// resume, the progress line, the CSV log and the final export; see trainer.h.
+#include "offline/train/trainer.h"
+
+#include <unistd.h>
+
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <iostream>
+#include <nlohmann/json.hpp>
+#include <sstream>
+
+#include "core/error.h"
+#include "core/skeleton.h"
+#include "offline/train/model.h"
+
+namespace ap {
+
+namespace fs = std::filesystem;
+
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+double Seconds(Clock::time_point a, Clock::time_point b) {
+  return std::chrono::duration<double>(b - a).count();
+}
+
+torch::Device ResolveDevice(const std::string& name) {
+  if (name == "cpu") return torch::kCPU;
+  if (name == "cuda") {
+    if (!torch::cuda::is_available())
+      throw Error("config: run.device is \"cuda\" but this libtorch sees no CUDA device");
+    return torch::kCUDA;
+  }
+  return torch::cuda::is_available() ? torch::Device(torch::kCUDA) : torch::Device(torch::kCPU);
+}
+
+double LearningRate(const OptimConfig& o, long long it) {
+  long long drops = 0;
+  if (!o.lr_milestones.empty()) {
+    for (int m : o.lr_milestones) drops += it >= m;
+  } else {
+    drops = it / o.lr_step;
+  }
+  return o.lr * std::pow(o.lr_gamma, static_cast<double>(drops));
+}
+
+std::string ReadFile(const fs::path& p) {
+  std::ifstream in(p, std::ios::binary);
+  if (!in) throw Error(p.string() + ": cannot open");
+  std::stringstream ss;
+  ss << in.rdbuf();
+  return ss.str();
+}
+
+void WriteFile(const fs::path& p, const std::string& s) {
+  std::ofstream out(p, std::ios::binary | std::ios::trunc);
+  out << s;
+  out.flush();
+  if (!out) throw Error(p.string() + ": write failed");
+}
+
+std::string FormatDuration(double s) {
+  if (!std::isfinite(s) || s < 0) return "?";
+  const long long t = static_cast<long long>(s);
+  char buf[64];
+  if (t >= 3600)
+    std::snprintf(buf, sizeof buf, "%lldh%02lldm", t / 3600, (t / 60) % 60);
+  else
+    std::snprintf(buf, sizeof buf, "%lldm%02llds", t / 60, t % 60);
+  return buf;
+}
+
+// A batch of windows as device tensors.
+struct Batch {
+  torch::Tensor features, targets;  // [B, T, F], [B, T, 132]
+};
+
+Batch SampleBatch(WindowSource& src, int batch, int window, torch::Device device) {
+  const int F = src.feature_dim();
+  torch::Tensor f = torch::empty({batch, window, F}, torch::kFloat);
+  torch::Tensor t = torch::empty({batch, window, 132}, torch::kFloat);
+  src.Sample(batch, window, f.data_ptr<float>(), t.data_ptr<float>());
+  return {f.to(device), t.to(device)};
+}
+
+struct ValMetrics {
+  double mpjpe_cm = 0, mpjre_deg = 0;
+};
+
+// pred, target [N, 132] on the CPU: FK on SMPL-22, predicted head placed on the true head.
+ValMetrics Metrics(const torch::Tensor& pred, const torch::Tensor& target) {
+  const Skeleton& skel = Smpl22();
+  const int J = smpl::kNumJoints;
+  const int64_t N = pred.size(0);
+  torch::Tensor p = pred.to(torch::kDouble).contiguous(),
+                t = target.to(torch::kDouble).contiguous();
+  const double* pp = p.data_ptr<double>();
+  const double* tp = t.data_ptr<double>();
+  std::vector<Mat3> lp(J), lt(J);
+  std::vector<Vec3> gp(J), gt(J);
+  const Vec3 zero = Vec3::Zero();
+  double pos_sum = 0, rot_sum = 0;
+  for (int64_t n = 0; n < N; ++n) {
+    for (int j = 0; j < J; ++j) {
+      lp[j] = SixDToMatrix(Vec6(Eigen::Map<const Vec6>(pp + n * 132 + 6 * j)));
+      lt[j] = SixDToMatrix(Vec6(Eigen::Map<const Vec6>(tp + n * 132 + 6 * j)));
+    }
+    ForwardKinematics(skel, lp.data(), &zero, 1, nullptr, gp.data());
+    ForwardKinematics(skel, lt.data(), &zero, 1, nullptr, gt.data());
+    const Vec3 trans = gt[smpl::kHead] - gp[smpl::kHead];
+    for (int j = 0; j < J; ++j) pos_sum += (gp[j] + trans - gt[j]).norm();
+    for (int j = 1; j < J; ++j) {
+      const Vec3 d = MatrixToAxisAngle(lt[j]) - MatrixToAxisAngle(lp[j]);
+      for (int a = 0; a < 3; ++a) rot_sum += std::abs(std::remainder(d[a], 2 * kPi));
+    }
+  }
+  ValMetrics m;
+  m.mpjpe_cm = 100.0 * pos_sum / double(N * J);
+  m.mpjre_deg = Rad2Deg(rot_sum / double(N * (J - 1) * 3));
+  return m;
+}
+
+class Validator {
+ public:
+  Validator(WindowSource& val, int windows, int window, torch::Device device)
+      : data_(SampleBatch(val, windows, window, device)) {}
+  ValMetrics Run(AvatarPoserNet& model) {
+    model->eval();
+    std::vector<torch::Tensor> preds;
+    {
+      torch::InferenceMode guard;
+      const int64_t V = data_.features.size(0);
+      for (int64_t s = 0; s < V; s += 256)
+        preds.push_back(
+            model->ForwardLast(data_.features.narrow(0, s, std::min<int64_t>(256, V - s))));
+    }
+    model->train();
+    torch::Tensor pred = torch::cat(preds, 0).to(torch::kCPU);
+    torch::Tensor target = data_.targets.select(1, data_.targets.size(1) - 1).to(torch::kCPU);
+    return Metrics(pred, target);
+  }
+
+ private:
+  Batch data_;
+};
+
+struct CheckpointState {
+  long long iteration = 0;
+  double wall_s = 0;
+};
+
+void SaveCheckpoint(const fs::path& dir, const TrainConfig& cfg, AvatarPoserNet& model,
+                    torch::optim::Adam& opt, const WindowSource& src, const CheckpointState& st) {
+  const fs::path tmp = dir.string() + ".tmp", old = dir.string() + ".old";
+  fs::remove_all(tmp);
+  fs::create_directories(tmp);
+  WriteFile(tmp / "config.json", cfg.ToJson());
+  torch::save(model, (tmp / "model.pt").string());
+  torch::save(opt, (tmp / "optimizer.pt").string());
+  {
+    auto gen = at::detail::getDefaultCPUGenerator();
+    torch::Tensor rng;
+    {
+      std::lock_guard<std::mutex> lock(gen.mutex());
+      rng = gen.get_state();
+    }
+    torch::save(rng, (tmp / "rng.pt").string());
+  }
+  WriteFile(tmp / "source_state.bin", src.SaveState());
+  nlohmann::json j = {{"iteration", st.iteration}, {"wall_s", st.wall_s}};
+  WriteFile(tmp / "state.json", j.dump(2));
+  fs::remove_all(old);
+  if (fs::exists(dir)) fs::rename(dir, old);
+  fs::rename(tmp, dir);
+  fs::remove_all(old);
+}
+
+bool SameModel(const ModelConfig& a, const ModelConfig& b) {
+  TrainConfig x, y;
+  x.model = a;
+  y.model = b;
+  x.model.last_frame_fast_path = y.model.last_frame_fast_path;  // same weights either way
+  return x.ToJson() == y.ToJson();
+}
+
+CheckpointState LoadCheckpoint(const fs::path& dir, const TrainConfig& cfg, AvatarPoserNet& model,
+                               torch::optim::Adam& opt, WindowSource& src, torch::Device device) {
+  const TrainConfig old = TrainConfig::FromFile((dir / "config.json").string());
+  if (!SameModel(old.model, cfg.model))
+    throw Error(dir.string() +
+                ": the checkpoint's model section differs from the config; use "
+                "another run.out_dir or run.resume=false");
+  torch::load(model, (dir / "model.pt").string(), device);
+  torch::load(opt, (dir / "optimizer.pt").string(), device);
+  torch::Tensor rng;
+  torch::load(rng, (dir / "rng.pt").string());
+  {
+    auto gen = at::detail::getDefaultCPUGenerator();
+    std::lock_guard<std::mutex> lock(gen.mutex());
+    gen.set_state(rng);
+  }
+  src.LoadState(ReadFile(dir / "source_state.bin"));
+  nlohmann::json j = nlohmann::json::parse(ReadFile(dir / "state.json"), nullptr, false);
+  if (j.is_discarded() || !j.contains("iteration"))
+    throw Error((dir / "state.json").string() + ": not a trainer state file");
+  CheckpointState st;
+  st.iteration = j["iteration"].get<long long>();
+  st.wall_s = j.value("wall_s", 0.0);
+  return st;
+}
+
+class Progress {
+ public:
+  Progress(bool on, long long total) : on_(on), total_(total), tty_(isatty(2) != 0) {}
+  void Update(long long it, double loss, double its, double wps, bool force) {
+    if (!on_) return;
+    const auto now = Clock::now();
+    if (!force && Seconds(last_, now) < (tty_ ? 0.5 : 30.0)) return;
+    last_ = now;
+    const double eta = its > 0 ? double(total_ - it) / its : -1;
+    char buf[256];
+    std::snprintf(buf, sizeof buf, "it %lld/%lld  loss %.5f  %.2f it/s  %.0f windows/s  ETA %s", it,
+                  total_, loss, its, wps, FormatDuration(eta).c_str());
+    if (tty_)
+      std::cerr << "\r\033[K" << buf << std::flush;
+    else
+      std::cerr << buf << "\n";
+  }
+  void Done() {
+    if (on_ && tty_) std::cerr << "\n";
+  }
+
+ private:
+  bool on_;
+  long long total_;
+  bool tty_;
+  Clock::time_point last_ = Clock::now() - std::chrono::hours(1);
+};
+
+}  // namespace
+
+int RunTraining(const TrainConfig& cfg, WindowSource& train, WindowSource* val,
+                TrainSummary* summary) {
+  cfg.Validate();
+  TuneMallocForTraining();
+  torch::set_num_threads(cfg.run.threads);
+  SetFastGemm(cfg.run.fast_gemm);
+  if (train.feature_dim() != cfg.model.input_dim)
+    throw Error("config: model.input_dim is " + std::to_string(cfg.model.input_dim) +
+                " but the training data has " + std::to_string(train.feature_dim()) +
+                " features per frame");
+  if (val && val->feature_dim() != cfg.model.input_dim)
+    throw Error("config: the validation data has " + std::to_string(val->feature_dim()) +
+                " features per frame, the model expects " + std::to_string(cfg.model.input_dim));
+  const torch::Device device = ResolveDevice(cfg.run.device);
+  torch::manual_seed(static_cast<uint64_t>(cfg.run.seed));
+  if (device.is_cuda()) torch::cuda::manual_seed_all(static_cast<uint64_t>(cfg.run.seed));
+
+  AvatarPoserNet model(cfg.model);
+  model->to(device);
+  model->train();
+  torch::optim::Adam opt(model->parameters(), torch::optim::AdamOptions(cfg.train.lr)
+                                                  .betas({cfg.train.beta1, cfg.train.beta2})
+                                                  .eps(cfg.train.eps)
+                                                  .weight_decay(cfg.train.weight_decay));
+  const TorchFk fk(device);
+  const fs::path out(cfg.run.out_dir);
+  fs::create_directories(out);
+  const fs::path ckpt = out / "checkpoint";
+
+  CheckpointState st;
+  if (cfg.run.resume && fs::exists(ckpt / "state.json"))
+    st = LoadCheckpoint(ckpt, cfg, model, opt, train, device);
+  const long long start = st.iteration, total = cfg.train.iterations;
+  const long long params = model->ParameterCount();
+  if (cfg.run.progress)
+    std::cerr << "avatarposer train: " << cfg.model.variant << " model, " << params
+              << " parameters, device " << (device.is_cuda() ? "cuda" : "cpu") << ", "
+              << cfg.run.threads << " threads, fast gemm "
+              << (cfg.run.fast_gemm && FastGemmAvailable() ? "on" : "off") << ", iterations "
+              << start << " -> " << total << "\n";
+
+  std::unique_ptr<Validator> validator;
+  if (val)
+    validator = std::make_unique<Validator>(*val, cfg.run.val_windows, cfg.model.window, device);
+
+  const fs::path log_path = out / "log.csv";
+  const bool new_log = start == 0 || !fs::exists(log_path);
+  std::ofstream log(log_path, new_log ? std::ios::trunc : std::ios::app);
+  if (!log) throw Error(log_path.string() + ": cannot write the training log");
+  if (new_log)
+    log << "iteration,wall_s,loss,loss_ori,loss_rot,loss_fk,lr,val_mpjpe_cm,val_mpjre_deg\n";
+
+  TrainSummary sum;
+  sum.start_iteration = static_cast<int>(start);
+  sum.parameters = params;
+  Progress progress(cfg.run.progress, total);
+  const auto t_run = Clock::now();
+  double step_s = 0;
+  long long steps = 0, interval_n = 0;
+  torch::Tensor acc = torch::zeros({4}, torch::TensorOptions().device(device));
+  bool first_logged = false;
+  double last_loss = NAN;
+  const int B = cfg.train.batch, T = cfg.model.window;
+
+  for (long long it = start; it < total; ++it) {
+    const auto t0 = Clock::now();
+    const double lr = LearningRate(cfg.train, it);
+    for (auto& group : opt.param_groups())
+      static_cast<torch::optim::AdamOptions&>(group.options()).lr(lr);
+    Batch batch = SampleBatch(train, B, T, device);
+    torch::Tensor pred = model->forward(batch.features);
+    torch::Tensor target = batch.targets;
+    if (cfg.model.streaming()) {
+      pred = pred.reshape({-1, 132});
+      target = target.reshape({-1, 132});
+    } else {
+      target = target.select(1, T - 1);
+    }
+    LossParts loss = AvatarPoserLoss(pred, target, cfg.loss, fk);
+    opt.zero_grad();
+    loss.total.backward();
+    opt.step();
+    acc += torch::stack({loss.total, loss.ori, loss.rot, loss.fk}).detach();
+    ++interval_n;
+    ++steps;
+    step_s += Seconds(t0, Clock::now());
+
+    const long long done = it + 1;
+    const bool do_val = validator && (done % cfg.run.val_every == 0 || done == total);
+    const bool do_log = do_val || done % cfg.run.log_every == 0 || done == total;
+    const double its = double(steps) / std::max(step_s, 1e-9);
+    if (do_log) {
+      torch::Tensor a = (acc / double(interval_n)).to(torch::kCPU);
+      const float* m = a.data_ptr<float>();
+      last_loss = m[0];
+      if (!first_logged) {
+        sum.first_loss = m[0];
+        first_logged = true;
+      }
+      sum.last_loss = m[0];
+      std::string vp, vr;
+      if (do_val) {
+        const ValMetrics vm = validator->Run(model);
+        sum.val_mpjpe_cm = vm.mpjpe_cm;
+        sum.val_mpjre_deg = vm.mpjre_deg;
+        char b1[32], b2[32];
+        std::snprintf(b1, sizeof b1, "%.4f", vm.mpjpe_cm);
+        std::snprintf(b2, sizeof b2, "%.4f", vm.mpjre_deg);
+        vp = b1;
+        vr = b2;
+      }
+      const double wall = st.wall_s + Seconds(t_run, Clock::now());
+      char row[256];
+      std::snprintf(row, sizeof row, "%lld,%.3f,%.6f,%.6f,%.6f,%.6f,%.3g,", done, wall, m[0], m[1],
+                    m[2], m[3], lr);
+      log << row << vp << "," << vr << "\n" << std::flush;
+      acc.zero_();
+      interval_n = 0;
+    }
+    if (done % cfg.run.checkpoint_every == 0 || done == total) {
+      CheckpointState now{done, st.wall_s + Seconds(t_run, Clock::now())};
+      SaveCheckpoint(ckpt, cfg, model, opt, train, now);
+    }
+    progress.Update(done, last_loss, its, its * B, done == total);
+  }
+  progress.Done();
+  sum.iterations = static_cast<int>(total);
+  if (steps > 0) {
+    sum.ms_per_step = 1000.0 * step_s / double(steps);
+    sum.windows_per_s = double(steps) * B / step_s;
+  }
+  if (start == total && !fs::exists(ckpt / "state.json"))
+    SaveCheckpoint(ckpt, cfg, model, opt, train, {total, st.wall_s});
+  ExportSafetensors(model, cfg, total, (out / "model.safetensors").string(), false);
+  if (summary) *summary = sum;
+  return 0;
+}
+
+void ExportCheckpoint(const std::string& checkpoint_dir, const std::string& out_path, bool fp16) {
+  const fs::path dir(checkpoint_dir);
+  if (!fs::exists(dir / "model.pt") || !fs::exists(dir / "config.json"))
+    throw Error(checkpoint_dir + ": not a checkpoint folder (needs config.json and model.pt)");
+  const TrainConfig cfg = TrainConfig::FromFile((dir / "config.json").string());
+  long long iteration = 0;
+  if (fs::exists(dir / "state.json")) {
+    nlohmann::json j = nlohmann::json::parse(ReadFile(dir / "state.json"), nullptr, false);
+    if (!j.is_discarded()) iteration = j.value("iteration", 0LL);
+  }
+  AvatarPoserNet model(cfg.model);
+  torch::load(model, (dir / "model.pt").string());
+  ExportSafetensors(model, cfg, iteration, out_path, fp16);
+}
+
+}  // namespace ap

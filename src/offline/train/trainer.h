@@ -1,0 +1,125 @@
+// The AvatarPoser trainer's public, torch-free interface: the training configuration (JSON, see
+// docs/training.md), the dataset-loader hook the data engine registers, training and export.
+// Everything that touches libtorch lives in the .cc files of src/offline/train/.
+#pragma once
+
+#include <functional>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "offline/window_source.h"
+
+namespace ap {
+
+struct ModelConfig {
+  std::string variant =
+      "paper";         // "paper": output at the last frame; "streaming": causal, every frame
+  int input_dim = 54;  // 54 (head + wrists) or 72 (with the pelvis tracker)
+  int d_model = 256;
+  int layers = 3;
+  int heads = 8;
+  int ff = 2048;
+  double dropout = 0.1;
+  int stabilizer_hidden = 256;
+  int decoder_hidden = 256;
+  int window = 40;
+  // Paper variant: run the last encoder layer's query, attention and feed-forward on the last
+  // frame only (the same result, much cheaper).
+  bool last_frame_fast_path = true;
+  bool streaming() const { return variant == "streaming"; }
+};
+
+struct LossConfig {
+  double w_ori = 0.05;  // paper; the official code uses 0.02
+  double w_rot = 1.0;
+  double w_fk = 1.0;
+};
+
+struct OptimConfig {
+  int batch = 256;
+  int iterations = 100000;
+  double lr = 1e-4;
+  int lr_step = 20000;  // lr *= lr_gamma every lr_step iterations ...
+  double lr_gamma = 0.5;
+  std::vector<int> lr_milestones;  // ... or at these iterations when not empty (official code)
+  double beta1 = 0.9, beta2 = 0.999, eps = 1e-8, weight_decay = 0.0;
+};
+
+struct RunConfig {
+  int seed = 1;
+  int threads = 2;              // torch::set_num_threads
+  std::string device = "auto";  // "auto" | "cpu" | "cuda"
+  std::string out_dir = "runs/avatarposer";
+  int val_every = 1000;
+  int val_windows = 1024;
+  int checkpoint_every = 5000;
+  int log_every = 100;
+  bool resume = true;     // continue from out_dir/checkpoint when it exists
+  bool progress = true;   // the one-line progress bar on stderr
+  bool fast_gemm = true;  // use oneDNN's sgemm (bundled with libtorch) on the CPU
+};
+
+struct DataConfig {
+  std::string train, val;  // dataset paths, opened by the registered loader
+  int split_seed = 0;
+  bool augment = false;
+  bool synthetic = false;  // train on SyntheticWindowSource instead (tests, smoke runs)
+  int synthetic_sequences = 64;
+  int synthetic_frames = 600;
+  bool synthetic_pelvis = false;  // add the pelvis tracker (72 features)
+};
+
+struct TrainConfig {
+  ModelConfig model;
+  LossConfig loss;
+  OptimConfig train;
+  RunConfig run;
+  DataConfig data;
+
+  // The full configuration as JSON (every key, with its value).
+  std::string ToJson() const;
+  // Starts from the defaults, applies a JSON object (unknown keys are errors), then
+  // `sets` of the form "section.key=value" (value parsed as JSON, else taken as a string).
+  static TrainConfig FromJson(const std::string& json, const std::vector<std::string>& sets = {},
+                              const std::string& origin = "config");
+  static TrainConfig FromFile(const std::string& path, const std::vector<std::string>& sets = {});
+  // Throws ap::Error when a value is out of range.
+  void Validate() const;
+};
+
+// Dataset hook: the data engine registers a loader of prepared datasets.
+using WindowSourceFactory = std::function<std::unique_ptr<WindowSource>(
+    const std::string& path, int split_seed, bool augment)>;
+void SetDatasetLoader(WindowSourceFactory factory);
+bool HasDatasetLoader();
+// Opens data.train (augment as configured) and data.val (no augmentation; null when data.val
+// is empty), or synthetic sources when data.synthetic is set.
+void OpenWindowSources(const TrainConfig& cfg, std::unique_ptr<WindowSource>* train,
+                       std::unique_ptr<WindowSource>* val);
+
+struct TrainSummary {
+  int start_iteration = 0, iterations = 0;
+  double first_loss = 0, last_loss = 0;          // mean loss of the first / last logged interval
+  double val_mpjpe_cm = -1, val_mpjre_deg = -1;  // last validation (-1: none)
+  double ms_per_step = 0, windows_per_s = 0;
+  long long parameters = 0;
+};
+
+// Raises glibc malloc's mmap and trim thresholds (large tensors are reused instead of mapped
+// and unmapped every step; same effect as GLIBC_TUNABLES).
+void TuneMallocForTraining();
+
+// Trains to cfg.train.iterations, resuming from cfg.run.out_dir/checkpoint when asked. Writes
+// out_dir/log.csv, checkpoints to out_dir/checkpoint and exports out_dir/model.safetensors.
+// Returns 0; throws ap::Error on bad configuration or data.
+int RunTraining(const TrainConfig& cfg, WindowSource& train, WindowSource* val,
+                TrainSummary* summary = nullptr);
+
+// Exports the model of a checkpoint folder to safetensors (F16 when asked).
+void ExportCheckpoint(const std::string& checkpoint_dir, const std::string& out_path, bool fp16);
+
+// Number of parameters of the network a configuration describes.
+long long CountParameters(const ModelConfig& cfg);
+
+}  // namespace ap

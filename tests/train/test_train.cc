@@ -1,0 +1,436 @@
+// Tests of the libtorch trainer: network size and names, the fast paths against plain torch,
+// torch FK against core FK, training drives the loss down (both variants), exact resume from a
+// checkpoint, export to safetensors and reproduction of the outputs by a plain C++ forward.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <random>
+
+#include "core/error.h"
+#include "core/safetensors.h"
+#include "core/skeleton.h"
+#include "offline/train/model.h"
+#include "offline/train/synthetic_source.h"
+#include "offline/train/trainer.h"
+
+namespace ap {
+namespace {
+
+namespace fs = std::filesystem;
+
+fs::path TempDir(const std::string& name) {
+  fs::path p = fs::path(::testing::TempDir()) / ("ap_train_" + name);
+  fs::remove_all(p);
+  return p;
+}
+
+ModelConfig SmallModel(const std::string& variant = "paper") {
+  ModelConfig m;
+  m.variant = variant;
+  m.d_model = 32;
+  m.layers = 2;
+  m.heads = 4;
+  m.ff = 64;
+  m.stabilizer_hidden = 32;
+  m.decoder_hidden = 32;
+  m.window = 12;
+  return m;
+}
+
+TrainConfig SmallRun(const std::string& dir, const std::string& variant, int iterations) {
+  TrainConfig c;
+  c.model = SmallModel(variant);
+  c.train.batch = 32;
+  c.train.iterations = iterations;
+  c.train.lr = 2e-3;
+  c.train.lr_step = 1000;
+  c.run.out_dir = dir;
+  c.run.threads = 1;
+  c.run.progress = false;
+  c.run.val_every = 100;
+  c.run.val_windows = 64;
+  c.run.log_every = 20;
+  c.run.checkpoint_every = 1000;
+  c.data.synthetic = true;
+  c.data.synthetic_sequences = 16;
+  c.data.synthetic_frames = 200;
+  return c;
+}
+
+TEST(TrainModel, PaperConfigHasAbout4MParameters) {
+  const ModelConfig m;  // defaults = paper
+  const long long n = CountParameters(m);
+  std::cout << "paper model parameters: " << n << "\n";
+  EXPECT_GE(n, 3900000);
+  EXPECT_LE(n, 4300000);
+  // Exact count from the layer sizes.
+  const long long D = 256, F = 54, ff = 2048;
+  const long long layer = 3 * D * D + 3 * D + D * D + D + D * ff + ff + ff * D + D + 4 * D;
+  const long long expect =
+      F * D + D + 3 * layer + (D * 256 + 256 + 256 * 6 + 6) + (D * 256 + 256 + 256 * 126 + 126);
+  EXPECT_EQ(n, expect);
+}
+
+TEST(TrainModel, TensorNamesFollowPyTorch) {
+  AvatarPoserNet net(ModelConfig{});
+  std::map<std::string, std::vector<int64_t>> shapes;
+  for (const auto& p : net->named_parameters()) shapes[p.key()] = p.value().sizes().vec();
+  EXPECT_EQ(shapes["linear_embedding.weight"], (std::vector<int64_t>{256, 54}));
+  EXPECT_EQ(shapes["transformer_encoder.layers.0.self_attn.in_proj_weight"],
+            (std::vector<int64_t>{768, 256}));
+  EXPECT_EQ(shapes["transformer_encoder.layers.2.self_attn.out_proj.bias"],
+            (std::vector<int64_t>{256}));
+  EXPECT_EQ(shapes["transformer_encoder.layers.1.linear1.weight"],
+            (std::vector<int64_t>{2048, 256}));
+  EXPECT_EQ(shapes["transformer_encoder.layers.1.norm2.weight"], (std::vector<int64_t>{256}));
+  EXPECT_EQ(shapes["stabilizer.2.weight"], (std::vector<int64_t>{6, 256}));
+  EXPECT_EQ(shapes["joint_rotation_decoder.2.bias"], (std::vector<int64_t>{126}));
+  EXPECT_EQ(shapes.size(), 2u + 3u * 12u + 8u);
+}
+
+TEST(TrainModel, FastGemmMatchesTorchOpsWithGradients) {
+  if (!FastGemmAvailable()) GTEST_SKIP() << "dnnl_sgemm not found";
+  torch::manual_seed(3);
+  torch::Tensor x = torch::randn({5, 7, 9}, torch::requires_grad());
+  torch::Tensor w = torch::randn({11, 9}, torch::requires_grad());
+  torch::Tensor b = torch::randn({11}, torch::requires_grad());
+  torch::Tensor a = torch::randn({6, 4, 8}, torch::requires_grad());
+  torch::Tensor c = torch::randn({6, 5, 8}, torch::requires_grad());
+  torch::Tensor e = torch::randn({6, 8, 3}, torch::requires_grad());
+  auto run = [&](bool fast) {
+    SetFastGemm(fast);
+    torch::Tensor y = LinearOp(x, w, b);
+    torch::Tensor s = BmmOp(a, c, true);
+    torch::Tensor t = BmmOp(a, e, false);
+    (y.sin().sum() + s.cos().sum() + (t * t).sum()).backward();
+    std::vector<torch::Tensor> out = {y.detach(), s.detach(), t.detach()};
+    for (torch::Tensor* p : {&x, &w, &b, &a, &c, &e}) {
+      out.push_back(p->grad().clone());
+      p->mutable_grad().zero_();
+    }
+    return out;
+  };
+  auto fast = run(true), ref = run(false);
+  SetFastGemm(true);
+  for (size_t i = 0; i < ref.size(); ++i)
+    EXPECT_TRUE(torch::allclose(fast[i], ref[i], 1e-4, 1e-4)) << "output " << i;
+}
+
+TEST(TrainModel, TorchFkMatchesCoreFk) {
+  std::mt19937 gen(5);
+  std::normal_distribution<double> nd(0.0, 0.8);
+  const int N = 16, J = smpl::kNumJoints;
+  std::vector<Mat3> R(N * J);
+  std::vector<double> sixd(N * J * 6);
+  for (int i = 0; i < N * J; ++i) {
+    // A non-orthonormal 6D input exercises the Gram-Schmidt of both sides.
+    for (int k = 0; k < 6; ++k) sixd[i * 6 + k] = nd(gen) + (k == 0 || k == 4 ? 1.0 : 0.0);
+    R[i] = SixDToMatrix(Vec6(Eigen::Map<const Vec6>(&sixd[i * 6])));
+  }
+  std::vector<Vec3> pos(N * J), zero(N, Vec3::Zero());
+  ForwardKinematics(Smpl22(), R.data(), zero.data(), N, nullptr, pos.data());
+  TorchFk fk(torch::kCPU);
+  torch::Tensor d = torch::from_blob(sixd.data(), {N, J, 6}, torch::kDouble).clone();
+  for (auto dtype : {torch::kDouble, torch::kFloat}) {
+    torch::Tensor Rt = SixDToMatrixTorch(d.to(dtype));
+    torch::Tensor p = fk.Positions(Rt).to(torch::kDouble).contiguous();
+    double max_err = 0, max_rot_err = 0;
+    for (int i = 0; i < N * J; ++i) {
+      for (int a = 0; a < 3; ++a) {
+        max_err = std::max(max_err, std::abs(p.data_ptr<double>()[i * 3 + a] - pos[i][a]));
+        for (int b2 = 0; b2 < 3; ++b2)
+          max_rot_err = std::max(
+              max_rot_err,
+              std::abs(Rt.to(torch::kDouble)[i / J][i % J][a][b2].item<double>() - R[i](a, b2)));
+      }
+    }
+    EXPECT_LT(max_err, dtype == torch::kDouble ? 1e-12 : 1e-5) << "positions";
+    EXPECT_LT(max_rot_err, dtype == torch::kDouble ? 1e-12 : 1e-5) << "6D -> matrix";
+  }
+}
+
+TEST(TrainModel, LastFrameFastPathIsExact) {
+  torch::manual_seed(1);
+  AvatarPoserNet net(SmallModel("paper"));
+  net->eval();
+  torch::Tensor x = torch::randn({3, 12, 54});
+  torch::NoGradGuard ng;
+  EXPECT_TRUE(torch::allclose(net->forward(x), net->ForwardFull(x), 1e-5, 1e-5));
+}
+
+TEST(TrainModel, StreamingIsCausalAndPerFrame) {
+  torch::manual_seed(2);
+  AvatarPoserNet net(SmallModel("streaming"));
+  net->eval();
+  torch::NoGradGuard ng;
+  torch::Tensor x = torch::randn({2, 12, 54});
+  torch::Tensor y = net->forward(x);
+  ASSERT_EQ(y.sizes().vec(), (std::vector<int64_t>{2, 12, 132}));
+  // Changing frames after t leaves outputs up to t unchanged; the output at t equals the last
+  // frame of the window [0..t].
+  torch::Tensor x2 = x.clone();
+  x2.narrow(1, 7, 5).normal_();
+  torch::Tensor y2 = net->forward(x2);
+  EXPECT_TRUE(torch::allclose(y.narrow(1, 0, 7), y2.narrow(1, 0, 7), 1e-5, 1e-5));
+  EXPECT_FALSE(torch::allclose(y.narrow(1, 7, 5), y2.narrow(1, 7, 5), 1e-3, 1e-3));
+  torch::Tensor last6 = net->ForwardLast(x.narrow(1, 0, 7));
+  EXPECT_TRUE(torch::allclose(last6, y.select(1, 6), 1e-5, 1e-5));
+  EXPECT_TRUE(torch::allclose(net->ForwardLast(x), y.select(1, 11), 1e-5, 1e-5));
+}
+
+TEST(TrainModel, SyntheticFeaturesFollowTheLayout) {
+  SyntheticWindowSource src(2, 50, 9);
+  std::vector<float> f(4 * 54), t(4 * 132);
+  src.Sample(1, 4, f.data(), t.data());
+  for (int fr = 0; fr < 4; ++fr) {
+    const float* r = &f[fr * 54];
+    for (int k = 0; k < 3; ++k) {  // unit columns of the global rotations
+      EXPECT_NEAR(std::hypot(r[6 * k], r[6 * k + 1], r[6 * k + 2]), 1.0, 1e-5);
+      EXPECT_NEAR(std::hypot(r[6 * k + 3], r[6 * k + 4], r[6 * k + 5]), 1.0, 1e-5);
+    }
+    if (fr > 0) {  // velocity = p_t - p_{t-1}
+      for (int i = 0; i < 9; ++i)
+        EXPECT_NEAR(r[45 + i], r[36 + i] - f[(fr - 1) * 54 + 36 + i], 1e-5);
+    }
+  }
+  SyntheticWindowSource p(2, 50, 9, true);
+  EXPECT_EQ(p.feature_dim(), 72);
+}
+
+TEST(TrainLoop, LossDropsOnSyntheticData) {
+  const fs::path dir = TempDir("drop");
+  TrainConfig c = SmallRun(dir.string(), "paper", 300);
+  std::unique_ptr<WindowSource> train, val;
+  OpenWindowSources(c, &train, &val);
+  TrainSummary s;
+  ASSERT_EQ(RunTraining(c, *train, val.get(), &s), 0);
+  std::cout << "paper loss " << s.first_loss << " -> " << s.last_loss << ", val MPJPE "
+            << s.val_mpjpe_cm << " cm, MPJRE " << s.val_mpjre_deg << " deg\n";
+  EXPECT_LT(s.last_loss, 0.6 * s.first_loss);
+  EXPECT_GT(s.val_mpjpe_cm, 0);
+  EXPECT_LT(s.val_mpjpe_cm, 30);
+  EXPECT_TRUE(fs::exists(dir / "model.safetensors"));
+  EXPECT_TRUE(fs::exists(dir / "checkpoint" / "model.pt"));
+  // The CSV log has a header and 300 / 20 rows.
+  std::ifstream log(dir / "log.csv");
+  std::string line;
+  int rows = 0;
+  std::getline(log, line);
+  EXPECT_EQ(line, "iteration,wall_s,loss,loss_ori,loss_rot,loss_fk,lr,val_mpjpe_cm,val_mpjre_deg");
+  while (std::getline(log, line)) ++rows;
+  EXPECT_EQ(rows, 15);
+  fs::remove_all(dir);
+}
+
+TEST(TrainLoop, StreamingVariantTrains) {
+  const fs::path dir = TempDir("stream");
+  TrainConfig c = SmallRun(dir.string(), "streaming", 150);
+  std::unique_ptr<WindowSource> train, val;
+  OpenWindowSources(c, &train, &val);
+  TrainSummary s;
+  RunTraining(c, *train, val.get(), &s);
+  std::cout << "streaming loss " << s.first_loss << " -> " << s.last_loss << "\n";
+  EXPECT_LT(s.last_loss, 0.7 * s.first_loss);
+  SafeTensors st = SafeTensors::Load((dir / "model.safetensors").string());
+  EXPECT_EQ(st.Meta("variant"), "streaming");
+  fs::remove_all(dir);
+}
+
+std::map<std::string, std::vector<float>> AllTensors(const fs::path& file) {
+  SafeTensors st = SafeTensors::Load(file.string());
+  std::map<std::string, std::vector<float>> m;
+  for (const std::string& n : st.Names()) m[n] = st.Floats(n);
+  return m;
+}
+
+TEST(TrainLoop, ResumeFromCheckpointIsExact) {
+  const fs::path a = TempDir("resume_a"), b = TempDir("resume_b");
+  TrainConfig ca = SmallRun(a.string(), "paper", 24);
+  ca.run.checkpoint_every = 8;
+  ca.run.val_every = 12;
+  std::unique_ptr<WindowSource> train, val;
+  OpenWindowSources(ca, &train, &val);
+  TrainSummary sa;
+  RunTraining(ca, *train, val.get(), &sa);
+
+  TrainConfig cb = ca;
+  cb.run.out_dir = b.string();
+  cb.train.iterations = 16;
+  OpenWindowSources(cb, &train, &val);
+  RunTraining(cb, *train, val.get());
+  cb.train.iterations = 24;
+  OpenWindowSources(cb, &train, &val);  // fresh sources: the state comes from the checkpoint
+  TrainSummary sb;
+  RunTraining(cb, *train, val.get(), &sb);
+  EXPECT_EQ(sb.start_iteration, 16);
+  EXPECT_EQ(sa.last_loss, sb.last_loss);
+  EXPECT_EQ(sa.val_mpjpe_cm, sb.val_mpjpe_cm);
+  auto ta = AllTensors(a / "model.safetensors"), tb = AllTensors(b / "model.safetensors");
+  ASSERT_EQ(ta.size(), tb.size());
+  for (const auto& [name, v] : ta) EXPECT_EQ(v, tb[name]) << name;
+  fs::remove_all(a);
+  fs::remove_all(b);
+}
+
+// A plain C++ forward of the paper variant from the exported weights, as the runtime will do.
+std::vector<double> ReferenceForward(const SafeTensors& st, const ModelConfig& m, const float* x,
+                                     int T) {
+  const int D = m.d_model, H = m.heads, hd = D / H;
+  auto W = [&](const std::string& n) { return st.Floats(n); };
+  auto linear = [&](const std::vector<double>& in, int rows, int k, const std::string& name) {
+    const auto w = W(name + ".weight"), b = W(name + ".bias");
+    const int n = static_cast<int>(b.size());
+    std::vector<double> out(rows * n);
+    for (int r = 0; r < rows; ++r)
+      for (int o = 0; o < n; ++o) {
+        double s = b[o];
+        for (int i = 0; i < k; ++i) s += in[r * k + i] * w[o * k + i];
+        out[r * n + o] = s;
+      }
+    return out;
+  };
+  auto layer_norm = [&](std::vector<double>& v, int rows, const std::string& name) {
+    const auto g = W(name + ".weight"), b = W(name + ".bias");
+    for (int r = 0; r < rows; ++r) {
+      double mean = 0, var = 0;
+      for (int i = 0; i < D; ++i) mean += v[r * D + i] / D;
+      for (int i = 0; i < D; ++i) var += (v[r * D + i] - mean) * (v[r * D + i] - mean) / D;
+      for (int i = 0; i < D; ++i)
+        v[r * D + i] = (v[r * D + i] - mean) / std::sqrt(var + 1e-5) * g[i] + b[i];
+    }
+  };
+  std::vector<double> h =
+      linear(std::vector<double>(x, x + T * m.input_dim), T, m.input_dim, "linear_embedding");
+  for (int l = 0; l < m.layers; ++l) {
+    const std::string p = "transformer_encoder.layers." + std::to_string(l) + ".";
+    const auto wi = W(p + "self_attn.in_proj_weight"), bi = W(p + "self_attn.in_proj_bias");
+    std::vector<double> qkv(T * 3 * D);
+    for (int t = 0; t < T; ++t)
+      for (int o = 0; o < 3 * D; ++o) {
+        double s = bi[o];
+        for (int i = 0; i < D; ++i) s += h[t * D + i] * wi[o * D + i];
+        qkv[t * 3 * D + o] = s;
+      }
+    std::vector<double> att(T * D, 0.0);
+    for (int hh = 0; hh < H; ++hh)
+      for (int t = 0; t < T; ++t) {
+        std::vector<double> s(T);
+        double mx = -1e300;
+        for (int u = 0; u < T; ++u) {
+          double d = 0;
+          for (int i = 0; i < hd; ++i)
+            d += qkv[t * 3 * D + hh * hd + i] * qkv[u * 3 * D + D + hh * hd + i];
+          s[u] = d / std::sqrt(double(hd));
+          mx = std::max(mx, s[u]);
+        }
+        double z = 0;
+        for (double& e : s) z += (e = std::exp(e - mx));
+        for (int u = 0; u < T; ++u)
+          for (int i = 0; i < hd; ++i)
+            att[t * D + hh * hd + i] += s[u] / z * qkv[u * 3 * D + 2 * D + hh * hd + i];
+      }
+    std::vector<double> o = linear(att, T, D, p + "self_attn.out_proj");
+    for (int i = 0; i < T * D; ++i) h[i] += o[i];
+    layer_norm(h, T, p + "norm1");
+    std::vector<double> f = linear(h, T, D, p + "linear1");
+    for (double& e : f) e = std::max(e, 0.0);
+    f = linear(f, T, m.ff, p + "linear2");
+    for (int i = 0; i < T * D; ++i) h[i] += f[i];
+    layer_norm(h, T, p + "norm2");
+  }
+  std::vector<double> last(h.end() - D, h.end());
+  auto mlp = [&](const std::string& n, int hidden) {
+    std::vector<double> a = linear(last, 1, D, n + ".0");
+    for (double& e : a) e = std::max(e, 0.0);
+    return linear(a, 1, hidden, n + ".2");
+  };
+  std::vector<double> out = mlp("stabilizer", m.stabilizer_hidden);
+  std::vector<double> pose = mlp("joint_rotation_decoder", m.decoder_hidden);
+  out.insert(out.end(), pose.begin(), pose.end());
+  return out;
+}
+
+TEST(TrainExport, SafetensorsReproducesParametersAndOutputs) {
+  const fs::path dir = TempDir("export");
+  TrainConfig c = SmallRun(dir.string(), "paper", 10);
+  std::unique_ptr<WindowSource> train, val;
+  OpenWindowSources(c, &train, &val);
+  RunTraining(c, *train, val.get());
+  // Export from the checkpoint (F32 and F16) and compare with the checkpoint's model.
+  const fs::path f32 = dir / "export32.safetensors", f16 = dir / "export16.safetensors";
+  ExportCheckpoint((dir / "checkpoint").string(), f32.string(), false);
+  ExportCheckpoint((dir / "checkpoint").string(), f16.string(), true);
+  AvatarPoserNet ref(c.model);
+  torch::load(ref, (dir / "checkpoint" / "model.pt").string());
+  SafeTensors st = SafeTensors::Load(f32.string());
+  SafeTensors st16 = SafeTensors::Load(f16.string());
+  EXPECT_EQ(st.Meta("format"), "avatarposer");
+  EXPECT_EQ(st.Meta("iteration"), "10");
+  EXPECT_EQ(TrainConfig::FromJson(st.Meta("config")).model.d_model, 32);
+  for (const auto& p : ref->named_parameters()) {
+    torch::Tensor t = p.value().detach().contiguous();
+    const auto v = st.Floats(p.key(), t.sizes().vec());
+    const auto h = st16.Floats(p.key(), t.sizes().vec());
+    ASSERT_EQ(v.size(), static_cast<size_t>(t.numel()));
+    for (size_t i = 0; i < v.size(); ++i) {
+      ASSERT_EQ(v[i], t.data_ptr<float>()[i]) << p.key();
+      ASSERT_NEAR(h[i], v[i], 1e-3 * std::abs(v[i]) + 1e-7) << p.key();
+    }
+  }
+  // A fresh model loaded from the file gives the same outputs; so does the plain C++ forward.
+  AvatarPoserNet loaded(c.model);
+  LoadSafetensors(loaded, f32.string());
+  ref->eval();
+  loaded->eval();
+  torch::NoGradGuard ng;
+  torch::Tensor x = torch::randn({2, 12, 54});
+  torch::Tensor y_ref = ref->forward(x), y = loaded->forward(x);
+  EXPECT_TRUE(torch::equal(y_ref, y));
+  for (int b = 0; b < 2; ++b) {
+    torch::Tensor xb = x[b].contiguous();
+    std::vector<double> r = ReferenceForward(st, c.model, xb.data_ptr<float>(), 12);
+    ASSERT_EQ(r.size(), 132u);
+    for (int i = 0; i < 132; ++i) EXPECT_NEAR(r[i], y[b][i].item<float>(), 2e-4) << b << "," << i;
+  }
+  fs::remove_all(dir);
+}
+
+TEST(TrainConfigJson, DefaultsOverridesAndErrors) {
+  TrainConfig c =
+      TrainConfig::FromJson(R"({"model": {"variant": "streaming"}, "loss": {"w_ori": 0.02}})",
+                            {"train.batch=64", "run.device=cpu"});
+  EXPECT_EQ(c.model.variant, "streaming");
+  EXPECT_DOUBLE_EQ(c.loss.w_ori, 0.02);
+  EXPECT_EQ(c.train.batch, 64);
+  EXPECT_EQ(c.run.device, "cpu");
+  EXPECT_EQ(c.model.d_model, 256);
+  // Round trip through ToJson.
+  TrainConfig d = TrainConfig::FromJson(c.ToJson());
+  EXPECT_EQ(d.ToJson(), c.ToJson());
+  EXPECT_THROW(TrainConfig::FromJson(R"({"model": {"dmodel": 3}})"), Error);
+  EXPECT_THROW(TrainConfig::FromJson(R"({"model": {"d_model": "big"}})"), Error);
+  EXPECT_THROW(TrainConfig::FromJson("{}", {"train.batch"}), Error);
+  EXPECT_THROW(TrainConfig::FromJson(R"({"model": {"variant": "lstm"}})"), Error);
+  EXPECT_THROW(TrainConfig::FromJson(R"({"model": {"heads": 7}})"), Error);
+  // The shipped configs parse; the paper one has the paper's loss weights and schedule.
+  TrainConfig paper =
+      TrainConfig::FromFile(std::string(AP_SOURCE_DIR) + "/configs/avatarposer-paper.json");
+  EXPECT_EQ(paper.model.variant, "paper");
+  EXPECT_DOUBLE_EQ(paper.loss.w_ori, 0.05);
+  EXPECT_EQ(paper.train.lr_step, 20000);
+  TrainConfig stream =
+      TrainConfig::FromFile(std::string(AP_SOURCE_DIR) + "/configs/avatarposer-streaming.json");
+  EXPECT_EQ(stream.model.variant, "streaming");
+  // Without a registered loader a dataset path is a clear error.
+  TrainConfig real;
+  real.data.train = "some/dataset";
+  std::unique_ptr<WindowSource> t, v;
+  if (!HasDatasetLoader()) {
+    EXPECT_THROW(OpenWindowSources(real, &t, &v), Error);
+  }
+}
+
+}  // namespace
+}  // namespace ap

@@ -1,0 +1,94 @@
+// BVH motion files: a fast, strict reader (any channel order, 0-6 channels on any joint, End
+// Sites, frame-rate override, unit scale) and an atomic writer, from a BvhFile (the layout as
+// read) or from a plain Motion (6 channels on the root, 3 rotation channels elsewhere).
+#pragma once
+
+#include <cstdint>
+#include <string>
+#include <string_view>
+#include <vector>
+
+#include "core/motion.h"
+#include "core/rotation.h"
+
+namespace ap {
+
+// One BVH channel. Rotation channels are in degrees, applied in the listed order as intrinsic
+// rotations (Zrotation Xrotation Yrotation -> R = Rz * Rx * Ry). Position channels replace the
+// matching component of the joint's OFFSET as its per-frame local translation.
+enum class BvhChannel : std::uint8_t {
+  kXposition,
+  kYposition,
+  kZposition,
+  kXrotation,
+  kYrotation,
+  kZrotation,
+};
+// "Xposition", ...; the parser accepts any letter case.
+const char* BvhChannelName(BvhChannel c);
+inline bool IsPositionChannel(BvhChannel c) { return c <= BvhChannel::kZposition; }
+// 0, 1 or 2 for X, Y, Z.
+inline int ChannelAxis(BvhChannel c) { return static_cast<int>(c) % 3; }
+
+// What a BVH joint has beyond the skeleton: its channels in file order and its End Site.
+struct BvhJoint {
+  std::vector<BvhChannel> channels;
+  bool has_end_site = false;
+  Vec3 end_site = Vec3::Zero();  // End Site OFFSET (scaled like all offsets)
+};
+
+// A parsed BVH file. `motion` is what everybody else uses (skeleton offsets = OFFSET, per-frame
+// local rotations and translations, fps); `joints` (parallel to motion.skeleton) and the header
+// frame time are what is needed to write the file back.
+struct BvhFile {
+  Motion motion;
+  std::vector<BvhJoint> joints;
+  double header_frame_time = 0.0;  // "Frame Time:" as written in the file, seconds
+  int num_channels() const;        // values per frame line
+};
+
+struct BvhReadOptions {
+  // > 0: use this frame rate instead of the header's (the CMU salsa takes say 120 Hz, are 60).
+  double fps_override = 0.0;
+  // Multiplies every OFFSET, End Site and position channel (0.01: centimetres to metres).
+  double scale = 1.0;
+};
+
+// Parses BVH text held in memory. `source` names it in error messages ("source:line: ...").
+// Throws ap::Error on any malformed input; never reads out of bounds.
+BvhFile ParseBvh(std::string_view text, const std::string& source = "<memory>",
+                 const BvhReadOptions& options = {});
+// Reads a whole file in one go and parses it.
+BvhFile ReadBvh(const std::string& path, const BvhReadOptions& options = {});
+// ReadBvh(path, options).motion.
+Motion ReadBvhMotion(const std::string& path, const BvhReadOptions& options = {});
+
+// Which joints get position channels when writing a plain Motion.
+enum class BvhPositionChannels {
+  kRootOnly,  // only the root; other joints' translations are taken to equal their offsets
+  kAnimated,  // the root and every joint whose translation differs from its offset in a frame
+  kAll,       // every joint
+};
+
+struct BvhWriteOptions {
+  // Rotation order of the 3 rotation channels written for a plain Motion.
+  EulerOrder order;  // default ZXY
+  BvhPositionChannels positions = BvhPositionChannels::kAnimated;
+  // Seconds per frame; 0: 1 / motion.fps.
+  double frame_time = 0.0;
+  // Significant digits of every number (%.<precision>g); 6 keeps files compact, 17 is exact.
+  int precision = 6;
+  // Multiplies offsets, End Sites and positions on the way out (100: metres to centimetres).
+  double scale = 1.0;
+};
+
+// BVH text for a file with the given layout (bvh.joints), angles from bvh.motion.
+std::string FormatBvh(const BvhFile& bvh, const BvhWriteOptions& options = {});
+// BVH text for a plain Motion; leaf joints get an End Site at OFFSET 0 0 0.
+std::string FormatBvh(const Motion& motion, const BvhWriteOptions& options = {});
+// Atomic writes (temporary file in the same folder, then rename): a failed write leaves an
+// existing file untouched. Throw ap::Error naming the path.
+void WriteBvh(const std::string& path, const BvhFile& bvh, const BvhWriteOptions& options = {});
+void WriteBvh(const std::string& path, const Motion& motion, const BvhWriteOptions& options = {});
+
+}  // namespace ap

@@ -1,0 +1,188 @@
+// `avatarposer inspect`: runs the built binary (AP_BIN_DIR) on BVH files and checks its JSON
+// and text against what the files say.
+#include <gtest/gtest.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <nlohmann/json.hpp>
+#include <regex>
+#include <sstream>
+#include <string>
+
+namespace {
+
+namespace fs = std::filesystem;
+
+struct RunResult {
+  int status = -1;
+  std::string out, err;
+};
+
+std::string Slurp(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  std::stringstream ss;
+  ss << in.rdbuf();
+  return ss.str();
+}
+
+// Runs `avatarposer args`, capturing stdout and stderr.
+RunResult Inspect(const std::string& args) {
+  const std::string err_file =
+      (fs::temp_directory_path() / ("ap_inspect_err_" + std::to_string(::getpid()))).string();
+  const std::string cmd =
+      std::string("'") + AP_BIN_DIR + "/avatarposer' " + args + " 2>'" + err_file + "'";
+  RunResult r;
+  FILE* p = ::popen(cmd.c_str(), "r");
+  if (!p) return r;
+  char buf[4096];
+  std::size_t n;
+  while ((n = std::fread(buf, 1, sizeof buf, p)) > 0) r.out.append(buf, n);
+  const int st = ::pclose(p);
+  r.status = WIFEXITED(st) ? WEXITSTATUS(st) : -1;
+  r.err = Slurp(err_file);
+  fs::remove(err_file);
+  return r;
+}
+
+// Independent of the parser: joint names after ROOT/JOINT, and the Frames: value.
+struct Expected {
+  std::vector<std::string> joints;
+  long frames = -1;
+  double frame_time = 0;
+};
+Expected ScanText(const std::string& path) {
+  Expected e;
+  std::istringstream in(Slurp(path));
+  std::string line;
+  const std::regex joint(R"(^\s*(ROOT|JOINT)\s+(\S+)\s*$)");
+  std::smatch m;
+  while (std::getline(in, line)) {
+    if (!line.empty() && line.back() == '\r') line.pop_back();
+    if (std::regex_match(line, m, joint)) e.joints.push_back(m[2]);
+    if (line.rfind("Frames:", 0) == 0) e.frames = std::stol(line.substr(7));
+    if (line.rfind("Frame Time:", 0) == 0) e.frame_time = std::stod(line.substr(11));
+  }
+  return e;
+}
+
+void CheckJson(const std::string& path, const nlohmann::json& j, const Expected& e) {
+  EXPECT_EQ(j.at("file"), path);
+  EXPECT_EQ(j.at("format"), "bvh");
+  EXPECT_EQ(j.at("num_frames").get<long>(), e.frames);
+  EXPECT_NEAR(j.at("fps").get<double>(), 1.0 / e.frame_time, 1e-9);
+  EXPECT_NEAR(j.at("duration").get<double>(), static_cast<double>(e.frames) * e.frame_time, 1e-9);
+  ASSERT_EQ(j.at("num_joints").get<std::size_t>(), e.joints.size());
+  const auto& joints = j.at("joints");
+  ASSERT_EQ(joints.size(), e.joints.size());
+  for (std::size_t k = 0; k < e.joints.size(); ++k) {
+    EXPECT_EQ(joints[k].at("name"), e.joints[k]);
+    EXPECT_EQ(joints[k].at("index"), k);
+    EXPECT_EQ(joints[k].at("offset").size(), 3u);
+  }
+  EXPECT_TRUE(joints[0].at("parent").is_null());
+  EXPECT_EQ(joints[0].at("parent_index"), -1);
+}
+
+TEST(Inspect, JsonOfCmu0101) {
+  const std::string path = "/usr/share/assimp/models/BVH/01_01.bvh";
+  if (!fs::exists(path)) GTEST_SKIP() << path << " not installed";
+  const RunResult r = Inspect("inspect '" + path + "' --json");
+  ASSERT_EQ(r.status, 0) << r.err;
+  const nlohmann::json j = nlohmann::json::parse(r.out);
+  const Expected e = ScanText(path);
+  ASSERT_EQ(e.frames, 2752);  // the file's header
+  ASSERT_EQ(e.joints.size(), 31u);
+  CheckJson(path, j, e);
+  const auto& joints = j.at("joints");
+  EXPECT_EQ(joints[0].at("name"), "Hips");
+  EXPECT_EQ(joints[0].at("channels"), nlohmann::json({"Xposition", "Yposition", "Zposition",
+                                                      "Zrotation", "Yrotation", "Xrotation"}));
+  EXPECT_EQ(joints[1].at("parent"), "Hips");
+  EXPECT_EQ(joints[1].at("channels").size(), 3u);
+  EXPECT_EQ(j.at("num_channels"), 6 + 30 * 3);
+  // LeftToeBase ends in an End Site at 0 0 1.18966 (the file's).
+  EXPECT_EQ(joints[5].at("name"), "LeftToeBase");
+  EXPECT_NEAR(joints[5].at("end_site")[2].get<double>(), 1.18966, 1e-12);
+  EXPECT_TRUE(joints[4].at("end_site").is_null());
+}
+
+class InspectFile : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    path_ = (fs::temp_directory_path() / ("ap_inspect_" + std::to_string(::getpid()) + ".bvh"))
+                .string();
+    std::ofstream(path_) << "HIERARCHY\nROOT root\n{\n OFFSET 1 2 3\n CHANNELS 6 Xposition "
+                            "Yposition Zposition Zrotation Xrotation Yrotation\n JOINT child\n "
+                            "{\n  OFFSET 0 10 0\n  CHANNELS 3 Zrotation Xrotation Yrotation\n  "
+                            "End Site\n  {\n   OFFSET 0 5 0\n  }\n }\n}\nMOTION\nFrames: 4\nFrame "
+                            "Time: 0.04\n"
+                         << "0 0 0 0 0 0 0 0 0\n1 1 1 1 1 1 1 1 1\n2 2 2 2 2 2 2 2 2\n"
+                            "3 3 3 3 3 3 3 3 3\n";
+  }
+  void TearDown() override { fs::remove(path_); }
+  std::string path_;
+};
+
+TEST_F(InspectFile, JsonAndFpsOverride) {
+  RunResult r = Inspect("inspect '" + path_ + "' --json");
+  ASSERT_EQ(r.status, 0) << r.err;
+  nlohmann::json j = nlohmann::json::parse(r.out);
+  CheckJson(path_, j, ScanText(path_));
+  EXPECT_EQ(j.at("num_frames"), 4);
+  EXPECT_DOUBLE_EQ(j.at("fps").get<double>(), 25.0);
+  EXPECT_EQ(j.at("joints")[1].at("parent"), "root");
+  EXPECT_EQ(j.at("joints")[1].at("depth"), 1);
+  EXPECT_EQ(j.at("joints")[1].at("end_site"), nlohmann::json({0.0, 5.0, 0.0}));
+  EXPECT_EQ(j.at("joints")[0].at("offset"), nlohmann::json({1.0, 2.0, 3.0}));
+  EXPECT_EQ(j.at("fps_overridden"), false);
+
+  r = Inspect("inspect '" + path_ + "' --json --fps 100");
+  ASSERT_EQ(r.status, 0) << r.err;
+  j = nlohmann::json::parse(r.out);
+  EXPECT_DOUBLE_EQ(j.at("fps").get<double>(), 100.0);
+  EXPECT_DOUBLE_EQ(j.at("header_fps").get<double>(), 25.0);
+  EXPECT_DOUBLE_EQ(j.at("duration").get<double>(), 0.04);
+  EXPECT_EQ(j.at("fps_overridden"), true);
+}
+
+TEST_F(InspectFile, Text) {
+  const RunResult r = Inspect("inspect '" + path_ + "'");
+  ASSERT_EQ(r.status, 0) << r.err;
+  EXPECT_NE(r.out.find("2 joints, 9 channels per frame"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("frames:     4\n"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("frame rate: 25 Hz"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("duration:   0.16 s"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("\n  root  [6: Xposition Yposition Zposition Zrotation Xrotation "
+                       "Yrotation]  offset 1 2 3\n    child  [3: Zrotation Xrotation "
+                       "Yrotation]  offset 0 10 0\n      End Site  offset 0 5 0\n"),
+            std::string::npos)
+      << r.out;
+}
+
+TEST(Inspect, ErrorsAndHelp) {
+  RunResult r = Inspect("inspect /nonexistent/x.bvh");
+  EXPECT_EQ(r.status, 1);
+  EXPECT_NE(r.err.find("/nonexistent/x.bvh"), std::string::npos) << r.err;
+  r = Inspect("inspect");
+  EXPECT_EQ(r.status, 2);
+  r = Inspect("inspect x.bvh --fps -3");
+  EXPECT_EQ(r.status, 2);
+  r = Inspect("inspect --help");
+  EXPECT_EQ(r.status, 0);
+  EXPECT_NE(r.out.find("--json"), std::string::npos);
+  EXPECT_NE(r.out.find("Example"), std::string::npos);
+  // A malformed file: exit 1 and the line of the problem.
+  const std::string bad =
+      (fs::temp_directory_path() / ("ap_inspect_bad_" + std::to_string(::getpid()) + ".bvh"))
+          .string();
+  std::ofstream(bad) << "HIERARCHY\nROOT r\n{\n OFFSET 0 0 x\n";
+  r = Inspect("inspect '" + bad + "'");
+  fs::remove(bad);
+  EXPECT_EQ(r.status, 1);
+  EXPECT_NE(r.err.find(bad + ":4: bad number 'x'"), std::string::npos) << r.err;
+}
+
+}  // namespace

@@ -7,7 +7,7 @@ DATA := data/mocap
 BIN := build/bin
 CMAKE_FLAGS ?=
 
-.PHONY: all deps build build-asan build-fuzz data test test-fast test-asan fuzz format format-check demo bench clean
+.PHONY: prepared all deps build build-asan build-fuzz data test test-fast test-asan fuzz format format-check demo bench clean
 
 all: build
 
@@ -34,6 +34,20 @@ $(DATA)/.unpacked: $(wildcard $(SHARED)/data/*.tar.xz)
 	@test -x $(SHARED)/data/unpack.sh || { echo "make data: $(SHARED)/data/unpack.sh not found; set SHARED=path/to/shared" >&2; exit 1; }
 	@bash $(SHARED)/data/unpack.sh $(DATA)
 	@touch $@
+
+# The prepared datasets of the protocols (PROTOCOLS.md): P1 train/test (Bandai Namco), P2 (the
+# CMU subset; salsa's headers say 120 Hz, the takes are 60 Hz) and the two Debian CMU takes.
+PREP := data/prepared
+SPLITS := $(SHARED)/data/splits
+prepared: $(PREP)/p1-train.apds $(PREP)/p1-test.apds $(PREP)/p2-cmu.apds $(PREP)/cmu-debian.apds
+$(PREP)/p1-train.apds: | build data
+	$(BIN)/avatarposer prepare --root $(DATA)/bandai-namco --list $(SPLITS)/bandai-namco/train.txt --out $@
+$(PREP)/p1-test.apds: | build data
+	$(BIN)/avatarposer prepare --root $(DATA)/bandai-namco --list $(SPLITS)/bandai-namco/test.txt --out $@
+$(PREP)/p2-cmu.apds: | build data
+	$(BIN)/avatarposer prepare --root $(DATA)/cmu-subset --fps-override salsa/=60 --out $@
+$(PREP)/cmu-debian.apds: | build data
+	$(BIN)/avatarposer prepare /usr/share/assimp/models/BVH/01_01.bvh /usr/share/assimp/models/BVH/01_03.bvh --out $@
 
 test-fast: build data
 	@cd build && ctest --output-on-failure -j $(JOBS)

@@ -1,0 +1,138 @@
+// The C API (include/avatarposer/avatarposer.h) over PoseEngine. Nothing throws across it.
+#include "avatarposer/avatarposer.h"
+
+#include <cstring>
+#include <memory>
+#include <string>
+
+#include "core/error.h"
+#include "core/skeleton.h"
+#include "runtime/network_model.h"
+
+struct ap_engine {
+  std::unique_ptr<ap::PoseEngine> engine;
+  std::string error;
+};
+
+namespace {
+void CopyError(const std::string& msg, char* buf, size_t size) {
+  if (!buf || size == 0) return;
+  const size_t n = std::min(size - 1, msg.size());
+  std::memcpy(buf, msg.data(), n);
+  buf[n] = '\0';
+}
+void Store(const ap::Quat& q, float* out) {
+  out[0] = static_cast<float>(q.w());
+  out[1] = static_cast<float>(q.x());
+  out[2] = static_cast<float>(q.y());
+  out[3] = static_cast<float>(q.z());
+}
+}  // namespace
+
+extern "C" {
+
+void ap_options_default(ap_options* o) {
+  if (!o) return;
+  const ap::EngineOptions d;
+  o->model_fps = d.model_fps;
+  o->ik = AP_IK_ANALYTIC;
+  o->ik_wrist_rotation = 0;
+  o->ease_s = d.ease_s;
+  o->reset_gap_s = d.reset_gap_s;
+}
+
+ap_engine* ap_engine_create(const char* weights_path, const ap_options* options, char* error,
+                            size_t error_size) {
+  try {
+    if (!weights_path) throw ap::Error("ap_engine_create: weights_path is NULL");
+    ap_options o;
+    ap_options_default(&o);
+    if (options) o = *options;
+    ap::EngineOptions e;
+    e.model_fps = o.model_fps;
+    e.ik = o.ik != AP_IK_OFF;
+    if (o.ik < AP_IK_OFF || o.ik > AP_IK_LM) throw ap::Error("ap_engine_create: unknown ik mode");
+    e.ik_method = o.ik == AP_IK_ADAM ? ap::IkMethod::kAdam
+                  : o.ik == AP_IK_LM ? ap::IkMethod::kLevenbergMarquardt
+                                     : ap::IkMethod::kAnalytic;
+    e.ik_wrist_rotation = o.ik_wrist_rotation != 0;
+    e.ease_s = o.ease_s;
+    e.reset_gap_s = o.reset_gap_s;
+    if (!(e.ease_s > 0) || !(e.reset_gap_s > 0))
+      throw ap::Error("ap_engine_create: ease_s and reset_gap_s must be positive");
+    auto h = std::make_unique<ap_engine>();
+    h->engine = ap::MakeNetworkEngine(weights_path, e);
+    CopyError("", error, error_size);
+    return h.release();
+  } catch (const std::exception& ex) {
+    CopyError(ex.what(), error, error_size);
+    return nullptr;
+  } catch (...) {
+    CopyError("ap_engine_create: unknown error", error, error_size);
+    return nullptr;
+  }
+}
+
+void ap_engine_destroy(ap_engine* engine) { delete engine; }
+
+int ap_engine_num_trackers(const ap_engine* engine) {
+  return engine ? engine->engine->num_trackers() : 0;
+}
+
+int ap_engine_push(ap_engine* engine, double time_s, const ap_tracker* trackers, int num_trackers) {
+  if (!engine) return -1;
+  try {
+    if (!trackers) throw ap::Error("ap_engine_push: trackers is NULL");
+    if (num_trackers != engine->engine->num_trackers())
+      throw ap::Error("ap_engine_push: the model takes " +
+                      std::to_string(engine->engine->num_trackers()) + " trackers, got " +
+                      std::to_string(num_trackers));
+    ap::TrackerFrame f;
+    f.time = time_s;
+    for (int i = 0; i < num_trackers; ++i) {
+      const ap_tracker& t = trackers[i];
+      f.trackers[i].position = ap::Vec3(t.position[0], t.position[1], t.position[2]);
+      f.trackers[i].rotation = ap::Quat(t.rotation[0], t.rotation[1], t.rotation[2], t.rotation[3]);
+      f.trackers[i].valid = t.valid != 0;
+    }
+    engine->error.clear();
+    return engine->engine->Push(f);
+  } catch (const std::exception& ex) {
+    engine->error = ex.what();
+    return -1;
+  }
+}
+
+int ap_engine_get_pose(const ap_engine* engine, ap_pose* pose) {
+  if (!engine || !pose || !engine->engine->has_pose()) return -1;
+  const ap::BodyPose& b = engine->engine->pose();
+  pose->time = b.time;
+  for (int j = 0; j < AP_NUM_JOINTS; ++j) {
+    Store(ap::Quat(b.local[j]), pose->local_rotation[j]);
+    Store(ap::Quat(b.global[j]), pose->global_rotation[j]);
+    for (int c = 0; c < 3; ++c) pose->position[j][c] = static_cast<float>(b.position[j][c]);
+  }
+  for (int c = 0; c < 3; ++c) pose->root_translation[c] = static_cast<float>(b.root_translation[c]);
+  pose->tracking = b.tracking ? 1 : 0;
+  return 0;
+}
+
+void ap_engine_reset(ap_engine* engine) {
+  if (engine) engine->engine->Reset();
+}
+
+const char* ap_engine_last_error(const ap_engine* engine) {
+  return engine ? engine->error.c_str() : "no engine";
+}
+
+const char* ap_joint_name(int index) {
+  if (index < 0 || index >= AP_NUM_JOINTS) return nullptr;
+  return ap::Smpl22().names[index].c_str();
+}
+
+int ap_joint_parent(int index) {
+  if (index < 0 || index >= AP_NUM_JOINTS) return -2;
+  return ap::Smpl22().parents[index];
+}
+
+}  // extern "C"

@@ -1,0 +1,165 @@
+// The real-time pose pipeline; see pose_engine.h.
+#include "runtime/pose_engine.h"
+
+#include <cmath>
+
+#include "core/error.h"
+#include "core/skeleton.h"
+#include "runtime/features.h"
+
+namespace ap {
+
+namespace {
+bool Finite(const Vec3& v) { return v.allFinite(); }
+TrackerSample Blend(const TrackerSample& a, const TrackerSample& b, double t) {
+  TrackerSample s;
+  s.position = (1 - t) * a.position + t * b.position;
+  s.rotation = Slerp(a.rotation, b.rotation, t);
+  s.valid = a.valid && b.valid;
+  return s;
+}
+}  // namespace
+
+PoseEngine::PoseEngine(std::unique_ptr<FrameModel> model, EngineOptions options)
+    : model_(std::move(model)), options_(options) {
+  if (!model_) throw Error("PoseEngine: no model");
+  if (!(options_.model_fps > 0)) throw Error("PoseEngine: model_fps must be positive");
+  const int n = model_->num_trackers();
+  if (n != 3 && n != 4) throw Error("PoseEngine: the model must take 3 or 4 trackers");
+}
+
+void PoseEngine::Reset() {
+  model_->Reset();
+  started_ = false;
+  have_prev_tick_ = false;
+  held_ = {};
+  ticks_ = 0;
+}
+
+void PoseEngine::Sanitize(TrackerFrame* frame) {
+  const int n = model_->num_trackers();
+  for (int i = 0; i < n; ++i) {
+    TrackerSample& s = frame->trackers[i];
+    const double norm = s.rotation.coeffs().norm();
+    bool ok = s.valid && Finite(s.position) && s.rotation.coeffs().allFinite() && norm > 1e-6;
+    if (ok && std::abs(norm - 1.0) > 1e-3) ++stats_.renormalised;
+    if (ok) s.rotation.coeffs() /= norm;
+    Held& h = held_[i];
+    if (!ok) {
+      ++stats_.invalid_samples;
+      if (!h.lost) h.lost = true;
+      s = h.pose;  // hold the last pose (identity at the origin before any was seen)
+      s.valid = false;
+      continue;
+    }
+    if (h.lost && h.have) {  // tracking returned: ease from the held pose
+      h.ease_start = frame->time;
+      h.ease_from = h.pose;
+    }
+    h.lost = false;
+    h.have = true;
+    if (h.ease_start >= 0) {
+      const double a = (frame->time - h.ease_start) / options_.ease_s;
+      if (a >= 1) {
+        h.ease_start = -1;
+      } else {
+        const TrackerSample target = s;
+        s = Blend(h.ease_from, target, std::max(0.0, a));
+        s.valid = false;  // still easing: not fully tracked
+        h.pose = target;
+        h.pose.valid = true;
+        continue;
+      }
+    }
+    h.pose = s;
+  }
+}
+
+int PoseEngine::Push(const TrackerFrame& in) {
+  produced_.clear();
+  ++stats_.frames_in;
+  if (!std::isfinite(in.time) || (started_ && in.time <= last_in_.time)) {
+    ++stats_.dropped_backwards;
+    return 0;
+  }
+  if (started_ && in.time - last_in_.time > options_.reset_gap_s) {
+    ++stats_.resets;
+    const auto held = held_;
+    Reset();
+    held_ = held;  // keep the last known poses for trackers that are still lost
+  }
+  TrackerFrame frame = in;
+  Sanitize(&frame);
+  if (!started_) {
+    started_ = true;
+    last_in_ = frame;
+    stream_start_ = next_tick_ = frame.time;
+    ticks_ = 0;
+  }
+  // Model frames at next_tick_, next_tick_ + 1/fps, ... up to this frame's time, interpolated
+  // between the previous input frame and this one.
+  const double dt = 1.0 / options_.model_fps;
+  const int n = model_->num_trackers();
+  while (next_tick_ <= frame.time + 1e-9) {
+    std::array<TrackerSample, 4> at;
+    const double span = frame.time - last_in_.time;
+    const double a = span > 0 ? std::clamp((next_tick_ - last_in_.time) / span, 0.0, 1.0) : 1.0;
+    for (int i = 0; i < n; ++i) at[i] = Blend(last_in_.trackers[i], frame.trackers[i], a);
+    Tick(next_tick_, at);
+    ++ticks_;
+    next_tick_ = stream_start_ + static_cast<double>(ticks_) * dt;
+  }
+  last_in_ = frame;
+  return static_cast<int>(produced_.size());
+}
+
+void PoseEngine::Tick(double t, const std::array<TrackerSample, 4>& trackers) {
+  const int n = model_->num_trackers();
+  std::array<TrackerPose, 4> cur, prev;
+  bool tracking = true;
+  for (int i = 0; i < n; ++i) {
+    cur[i].rotation = trackers[i].rotation.toRotationMatrix();
+    cur[i].position = trackers[i].position;
+    tracking = tracking && trackers[i].valid;
+    const TrackerSample& p = have_prev_tick_ ? prev_tick_[i] : trackers[i];
+    prev[i].rotation = p.rotation.toRotationMatrix();
+    prev[i].position = p.position;
+  }
+  prev_tick_ = trackers;
+  have_prev_tick_ = true;
+
+  float features[18 * 4];
+  float out[kTargetDim];
+  TrackerFeatures(cur.data(), prev.data(), n, features);
+  model_->Push(features, out);
+
+  BodyPose& b = pose_;
+  b.time = t;
+  b.tracking = tracking;
+  TargetsToLocalRotations(out, b.local.data());
+  const Skeleton& skel = Smpl22();
+  // Global translation: put the predicted head on the tracked head.
+  const Vec3 zero = Vec3::Zero();
+  ForwardKinematics(skel, b.local.data(), &zero, 1, b.global.data(), b.position.data());
+  b.root_translation = cur[0].position - b.position[smpl::kHead];
+  if (options_.ik) {
+    ArmIkJob job;
+    job.skeleton = &skel;
+    job.local_rotations = b.local.data();
+    job.root_translation = b.root_translation;
+    job.target_wrist[0] = cur[1].position;
+    job.target_wrist[1] = cur[2].position;
+    job.method = options_.ik_method;
+    if (options_.ik_wrist_rotation) {
+      job.target_wrist_rotation[0] = &cur[1].rotation;
+      job.target_wrist_rotation[1] = &cur[2].rotation;
+    }
+    job.Run(nullptr);  // Validate only fails on non-finite targets, which Sanitize removed
+  }
+  ForwardKinematics(skel, b.local.data(), &b.root_translation, 1, b.global.data(),
+                    b.position.data());
+  ++stats_.model_frames;
+  produced_.push_back(b);
+}
+
+}  // namespace ap

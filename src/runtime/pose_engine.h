@@ -1,0 +1,109 @@
+// The real-time pose pipeline of the paper: raw tracker poses at any rate -> resampled to the
+// model rate -> tracker features (runtime/features.h, the same code as dataset preparation) ->
+// a per-frame pose model (the network, or a baseline) -> FK -> global translation from the
+// tracked head -> arm IK onto the tracked wrists. Bad input is handled, never crashed on:
+// non-finite or zero quaternions and positions (the tracker counts as lost), non-unit
+// quaternions (normalised), timestamps that go backwards (dropped), lost tracking (the last
+// pose is held, then eased back when tracking returns), long gaps (the stream restarts).
+#pragma once
+
+#include <array>
+#include <memory>
+#include <vector>
+
+#include "core/rotation.h"
+#include "runtime/ik.h"
+
+namespace ap {
+
+// A per-frame pose model: features of one model frame in, 132 targets (6D pelvis global
+// orientation, 21 x 6D local rotations) out. It keeps whatever history it needs (the network's
+// window of 40 frames, a GRU's state); Reset starts a new stream (growing windows).
+class FrameModel {
+ public:
+  virtual ~FrameModel() = default;
+  virtual int num_trackers() const = 0;
+  virtual void Reset() = 0;
+  virtual void Push(const float* features, float* out132) = 0;
+};
+
+struct TrackerSample {
+  Vec3 position = Vec3::Zero();  // world, metres, +Y up
+  Quat rotation = Quat::Identity();
+  bool valid = true;  // false: the device lost tracking this frame
+};
+
+// Trackers in order: head, left wrist, right wrist (then pelvis for the four-input model).
+struct TrackerFrame {
+  double time = 0.0;  // seconds, increasing
+  std::array<TrackerSample, 4> trackers;
+};
+
+struct BodyPose {
+  double time = 0.0;
+  std::array<Mat3, 22> local;            // local rotations (local[0]: pelvis global orientation)
+  std::array<Mat3, 22> global;           // global rotations
+  std::array<Vec3, 22> position;         // joint world positions
+  Vec3 root_translation = Vec3::Zero();  // as ForwardKinematics takes it
+  bool tracking = true;                  // false while any tracker is held (lost) or easing back
+};
+
+struct EngineOptions {
+  double model_fps = 60.0;
+  bool ik = true;
+  IkMethod ik_method = IkMethod::kAnalytic;
+  bool ik_wrist_rotation = false;  // also set the wrists' global orientation to the tracked one
+  double ease_s = 0.25;            // a tracker that returns is blended in over this time
+  double reset_gap_s = 2.0;        // no input for longer than this restarts the stream
+};
+
+struct EngineStats {
+  long frames_in = 0, model_frames = 0;
+  long dropped_backwards = 0;  // timestamps not after the previous frame's
+  long invalid_samples = 0;    // tracker samples that were lost, non-finite or zero
+  long renormalised = 0;       // quaternions that were not of unit length
+  long resets = 0;             // stream restarts after long gaps
+};
+
+class PoseEngine {
+ public:
+  PoseEngine(std::unique_ptr<FrameModel> model, EngineOptions options = {});
+
+  // Pushes one input frame; model frames are produced at the model rate up to its time.
+  // Returns how many were produced (their bodies are in produced()).
+  int Push(const TrackerFrame& frame);
+  // The most recent body (valid after the first Push).
+  const BodyPose& pose() const { return pose_; }
+  const std::vector<BodyPose>& produced() const { return produced_; }
+  bool has_pose() const { return stats_.model_frames > 0; }
+  const EngineStats& stats() const { return stats_; }
+  const EngineOptions& options() const { return options_; }
+  int num_trackers() const { return model_->num_trackers(); }
+  void Reset();
+
+ private:
+  struct Held {
+    TrackerSample pose;  // what the engine uses for this tracker now
+    bool have = false, lost = false;
+    double ease_start = -1;   // time tracking returned (easing while < ease_s ago)
+    TrackerSample ease_from;  // the held pose easing starts from
+  };
+  void Sanitize(TrackerFrame* frame);
+  void Tick(double t, const std::array<TrackerSample, 4>& trackers);
+
+  std::unique_ptr<FrameModel> model_;
+  EngineOptions options_;
+  EngineStats stats_;
+  std::array<Held, 4> held_;
+  bool started_ = false;
+  TrackerFrame last_in_;     // the previous accepted (sanitised) input frame
+  double stream_start_ = 0;  // time of the stream's first model frame
+  double next_tick_ = 0;     // time of the next model frame
+  long ticks_ = 0;
+  std::array<TrackerSample, 4> prev_tick_;  // tracker poses of the previous model frame
+  bool have_prev_tick_ = false;
+  BodyPose pose_;
+  std::vector<BodyPose> produced_;
+};
+
+}  // namespace ap

@@ -1,0 +1,169 @@
+// The pose pipeline with a stand-in model: head placement, IK onto the wrists, resampling from
+// any input rate, and every kind of bad input (NaN, non-unit quaternions, time going backwards,
+// lost tracking with hold and ease-back, long gaps).
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <limits>
+
+#include "core/error.h"
+#include "core/skeleton.h"
+#include "runtime/features.h"
+#include "runtime/pose_engine.h"
+
+namespace ap {
+namespace {
+
+// Predicts the rest pose with the elbows bent a little; records what it was given.
+class RestModel : public FrameModel {
+ public:
+  int num_trackers() const override { return 3; }
+  void Reset() override { ++resets; }
+  void Push(const float* features, float* out) override {
+    last_features.assign(features, features + 54);
+    std::array<Mat3, 22> local;
+    local.fill(Mat3::Identity());
+    local[18] = AxisRotation(1, -0.5);
+    local[19] = AxisRotation(1, 0.5);
+    PoseTargets(local.data(), out);
+    ++pushes;
+  }
+  int resets = 0, pushes = 0;
+  std::vector<float> last_features;
+};
+
+TrackerFrame RestTrackers(double t, const Vec3& shift = Vec3::Zero()) {
+  const auto rest = Smpl22().RestPositions();
+  TrackerFrame f;
+  f.time = t;
+  const int joints[3] = {15, 20, 21};
+  for (int i = 0; i < 3; ++i) f.trackers[i].position = rest[joints[i]] + shift;
+  return f;
+}
+
+TEST(PoseEngine, PutsTheHeadOnTheTrackerAndTheWristsOnTheirs) {
+  auto model = std::make_unique<RestModel>();
+  PoseEngine engine(std::move(model));
+  TrackerFrame f = RestTrackers(0.0, Vec3(0.3, 1.2, -0.4));
+  f.trackers[1].position += Vec3(-0.05, 0.02, 0.1);  // left wrist a bit in front
+  ASSERT_EQ(engine.Push(f), 1);
+  const BodyPose& b = engine.pose();
+  EXPECT_LT((b.position[15] - f.trackers[0].position).norm(), 1e-9);
+  EXPECT_LT((b.position[20] - f.trackers[1].position).norm(), 1e-6);
+  EXPECT_LT((b.position[21] - f.trackers[2].position).norm(), 1e-6);
+  for (const auto& p : b.position) EXPECT_TRUE(p.allFinite());
+}
+
+TEST(PoseEngine, WithoutIkTheArmsAreTheModels) {
+  EngineOptions o;
+  o.ik = false;
+  PoseEngine engine(std::make_unique<RestModel>(), o);
+  const TrackerFrame f = RestTrackers(0.0);
+  engine.Push(f);
+  // The model bends the elbows, so the wrists miss the (straight-arm) trackers.
+  EXPECT_GT((engine.pose().position[20] - f.trackers[1].position).norm(), 0.05);
+}
+
+TEST(PoseEngine, ResamplesAnyInputRateToTheModelRate) {
+  for (double rate : {72.0, 90.0, 120.0, 30.0}) {
+    PoseEngine engine(std::make_unique<RestModel>());
+    std::vector<double> times;
+    for (int i = 0; i <= static_cast<int>(rate); ++i) {  // one second
+      engine.Push(RestTrackers(i / rate, Vec3(i / rate, 0, 0)));
+      for (const auto& b : engine.produced()) times.push_back(b.time);
+    }
+    ASSERT_EQ(times.size(), 61u) << rate;
+    for (std::size_t k = 0; k < times.size(); ++k)
+      EXPECT_NEAR(times[k], static_cast<double>(k) / 60.0, 1e-9);
+    // Interpolated positions: the head moves 1 m/s, so x at a model frame equals its time.
+    EXPECT_NEAR(engine.pose().position[15].x() - Smpl22().RestPositions()[15].x(), 1.0, 1e-9);
+  }
+}
+
+TEST(PoseEngine, FeaturesSeeModelRateVelocities) {
+  auto model = std::make_unique<RestModel>();
+  RestModel* m = model.get();
+  PoseEngine engine(std::move(model));
+  engine.Push(RestTrackers(0.0));
+  EXPECT_FLOAT_EQ(m->last_features[45], 0.0f);  // first frame: zero velocity
+  engine.Push(RestTrackers(1.0 / 60, Vec3(0.06, 0, 0)));
+  EXPECT_NEAR(m->last_features[45], 0.06, 1e-6);  // head x velocity per model frame
+}
+
+TEST(PoseEngine, BadQuaternionsAndPositionsAreHeldNotCrashedOn) {
+  PoseEngine engine(std::make_unique<RestModel>());
+  engine.Push(RestTrackers(0.0));
+  const Vec3 head0 = engine.pose().position[15];
+  TrackerFrame f = RestTrackers(1.0 / 60, Vec3(0.1, 0, 0));
+  f.trackers[0].rotation.coeffs() << std::numeric_limits<double>::quiet_NaN(), 0, 0, 1;
+  f.trackers[1].position.x() = std::numeric_limits<double>::infinity();
+  f.trackers[2].rotation.coeffs() << 0, 0, 0, 0;
+  ASSERT_EQ(engine.Push(f), 1);
+  for (const auto& p : engine.pose().position) EXPECT_TRUE(p.allFinite());
+  EXPECT_LT((engine.pose().position[15] - head0).norm(), 1e-9);  // head held where it was
+  EXPECT_FALSE(engine.pose().tracking);
+  EXPECT_EQ(engine.stats().invalid_samples, 3);
+  TrackerFrame g = RestTrackers(2.0 / 60);
+  g.trackers[1].rotation.coeffs() *= 3.0;  // not unit length
+  engine.Push(g);
+  EXPECT_EQ(engine.stats().renormalised, 1);
+}
+
+TEST(PoseEngine, TimestampsGoingBackwardsAreDropped) {
+  PoseEngine engine(std::make_unique<RestModel>());
+  engine.Push(RestTrackers(1.0));
+  EXPECT_EQ(engine.Push(RestTrackers(0.5)), 0);
+  EXPECT_EQ(engine.Push(RestTrackers(1.0)), 0);
+  TrackerFrame nan_time = RestTrackers(std::numeric_limits<double>::quiet_NaN());
+  EXPECT_EQ(engine.Push(nan_time), 0);
+  EXPECT_EQ(engine.stats().dropped_backwards, 3);
+  EXPECT_EQ(engine.Push(RestTrackers(1.0 + 1.0 / 60)), 1);
+}
+
+TEST(PoseEngine, LostTrackingHoldsThenEasesBack) {
+  EngineOptions o;
+  o.ease_s = 0.25;
+  PoseEngine engine(std::make_unique<RestModel>(), o);
+  int k = 0;
+  auto push = [&](const TrackerFrame& f) { engine.Push(f); };
+  for (; k < 10; ++k) push(RestTrackers(k / 60.0));
+  const Vec3 held = engine.pose().position[15];
+  for (; k < 30; ++k) {  // head lost for a third of a second while the user walks away
+    TrackerFrame f = RestTrackers(k / 60.0, Vec3(0.5, 0, 0));
+    f.trackers[0].valid = false;
+    push(f);
+    EXPECT_LT((engine.pose().position[15] - held).norm(), 1e-9);
+  }
+  // Tracking returns 0.5 m away: the head eases over 0.25 s (15 frames), no jump.
+  double last = held.x();
+  for (int i = 0; i < 20; ++i, ++k) {
+    push(RestTrackers(k / 60.0, Vec3(0.5, 0, 0)));
+    const double x = engine.pose().position[15].x();
+    EXPECT_LE(x - last, 0.5 / 14);  // at most one 15th of the jump per frame
+    EXPECT_GE(x, last - 1e-12);
+    last = x;
+  }
+  EXPECT_NEAR(last, held.x() + 0.5, 1e-9);
+  EXPECT_TRUE(engine.pose().tracking);
+}
+
+TEST(PoseEngine, LongGapsRestartTheStream) {
+  auto model = std::make_unique<RestModel>();
+  RestModel* m = model.get();
+  PoseEngine engine(std::move(model));
+  engine.Push(RestTrackers(0.0));
+  engine.Push(RestTrackers(10.0));  // 10 s later
+  EXPECT_EQ(engine.stats().resets, 1);
+  EXPECT_EQ(m->resets, 1);
+  EXPECT_EQ(m->pushes, 2);  // no 600 filler frames
+}
+
+TEST(PoseEngine, RejectsABadSetup) {
+  EXPECT_THROW(PoseEngine(nullptr), Error);
+  EngineOptions o;
+  o.model_fps = 0;
+  EXPECT_THROW(PoseEngine(std::make_unique<RestModel>(), o), Error);
+}
+
+}  // namespace
+}  // namespace ap

@@ -11,3 +11,5 @@ foreach(lib ap_runtime ap_offline ap_train)
   endif()
 endforeach()
 target_link_libraries(avatarposer PRIVATE ${AP_TOOL_LIBS})
+target_compile_definitions(avatarposer PRIVATE
+  AP_DEFAULT_MODEL="${PROJECT_SOURCE_DIR}/models/avatarposer.safetensors")

@@ -8,6 +8,7 @@
 
 #include "core/error.h"
 #include "offline/train/synthetic_source.h"
+#include "offline/dataset.h"
 #include "offline/train/trainer.h"
 
 namespace ap {
@@ -140,8 +141,13 @@ void SetKey(json& base, const std::string& path, const json& value, const std::s
   *node = value;
 }
 
+// Prepared datasets (offline/dataset.h) by default: "PATH", or "PATH#train" / "PATH#val" for
+// a split of its sequences (5% to validation, chosen by data.split_seed).
 WindowSourceFactory& Loader() {
-  static WindowSourceFactory f;
+  static WindowSourceFactory f = [](const std::string& path, int split_seed, bool augment) {
+    const auto seed = static_cast<std::uint64_t>(split_seed);
+    return MakeWindowSource(path, 0.05, seed, augment, seed * 7919 + 1);
+  };
   return f;
 }
 

@@ -1,0 +1,119 @@
+// Evaluation metrics; see metrics.h and PROTOCOLS.md for the definitions.
+#include "offline/metrics.h"
+
+#include <cmath>
+
+#include "core/error.h"
+
+namespace ap {
+
+namespace {
+constexpr int kJ = 22;
+const std::vector<int> kHands = {20, 21};
+const std::vector<int> kUpper = {3, 6, 9, 12, 13, 14, 15, 16, 17, 18, 19, 20, 21};
+const std::vector<int> kLower = {0, 1, 2, 4, 5, 7, 8, 10, 11};
+
+double Wrap(double a) { return std::remainder(a, 2 * kPi); }  // into [-pi, pi]
+
+// Mean over frames of the mean error over `joints` (all joints when empty), x100.
+double PositionError(const std::vector<Vec3>& a, const std::vector<Vec3>& b, std::size_t F,
+                     const std::vector<int>& joints) {
+  double sum = 0;
+  std::size_t n = 0;
+  for (std::size_t f = 0; f < F; ++f) {
+    if (joints.empty()) {
+      for (int j = 0; j < kJ; ++j, ++n) sum += (a[f * kJ + j] - b[f * kJ + j]).norm();
+    } else {
+      for (int j : joints) {
+        sum += (a[f * kJ + j] - b[f * kJ + j]).norm();
+        ++n;
+      }
+    }
+  }
+  return n ? 100.0 * sum / static_cast<double>(n) : 0.0;
+}
+
+double Jitter(const std::vector<Vec3>& p, std::size_t F, double fps) {
+  if (F < 4) return 0;
+  double sum = 0;
+  for (std::size_t t = 0; t + 3 < F; ++t)
+    for (int j = 0; j < kJ; ++j)
+      sum +=
+          (p[(t + 3) * kJ + j] - 3 * p[(t + 2) * kJ + j] + 3 * p[(t + 1) * kJ + j] - p[t * kJ + j])
+              .norm();
+  return sum / static_cast<double>((F - 3) * kJ) * fps * fps * fps / 100.0;
+}
+}  // namespace
+
+SequenceMetrics ComputeMetrics(const std::string& name, const std::vector<Vec3>& pred_pos,
+                               const std::vector<Vec3>& gt_pos, const std::vector<Vec3>& pred_aa,
+                               const std::vector<Vec3>& gt_aa, double fps) {
+  const std::size_t F = gt_pos.size() / kJ;
+  if (gt_pos.size() != F * kJ || pred_pos.size() != gt_pos.size() ||
+      pred_aa.size() != gt_pos.size() || gt_aa.size() != gt_pos.size())
+    throw Error("metrics: " + name + ": prediction and ground truth must both be frames x 22");
+  if (!(fps > 0)) throw Error("metrics: fps must be positive");
+  SequenceMetrics m;
+  m.name = name;
+  m.frames = F;
+  if (F == 0) return m;
+  m.mpjpe_cm = PositionError(pred_pos, gt_pos, F, {});
+  m.hpe_cm = PositionError(pred_pos, gt_pos, F, kHands);
+  m.upe_cm = PositionError(pred_pos, gt_pos, F, kUpper);
+  m.lpe_cm = PositionError(pred_pos, gt_pos, F, kLower);
+  m.rootpe_cm = PositionError(pred_pos, gt_pos, F, {0});
+  double rot = 0, geo = 0;
+  for (std::size_t f = 0; f < F; ++f)
+    for (int j = 1; j < kJ; ++j) {
+      const Vec3& a = pred_aa[f * kJ + j];
+      const Vec3& b = gt_aa[f * kJ + j];
+      for (int c = 0; c < 3; ++c) rot += std::abs(Wrap(b[c] - a[c]));
+      const Mat3 d = AxisAngleToMatrix(a).transpose() * AxisAngleToMatrix(b);
+      geo += MatrixToAxisAngle(d).norm();
+    }
+  m.mpjre_deg = Rad2Deg(rot / static_cast<double>(F * 63));
+  m.mpjre_geodesic_deg = Rad2Deg(geo / static_cast<double>(F * 21));
+  if (F >= 2) {
+    double v = 0, skate = 0;
+    std::size_t n_skate = 0;
+    for (std::size_t t = 0; t + 1 < F; ++t) {
+      for (int j = 0; j < kJ; ++j) {
+        const Vec3 dp = pred_pos[(t + 1) * kJ + j] - pred_pos[t * kJ + j];
+        const Vec3 dg = gt_pos[(t + 1) * kJ + j] - gt_pos[t * kJ + j];
+        v += (dp - dg).norm();
+      }
+      for (int j : {10, 11}) {
+        if ((gt_pos[(t + 1) * kJ + j] - gt_pos[t * kJ + j]).norm() >= 0.01) continue;
+        Vec3 dp = pred_pos[(t + 1) * kJ + j] - pred_pos[t * kJ + j];
+        dp.y() = 0;
+        skate += dp.norm();
+        ++n_skate;
+      }
+    }
+    m.mpjve_cms = 100.0 * v / static_cast<double>((F - 1) * kJ) * fps;
+    m.foot_skate_cms = n_skate ? 100.0 * skate / static_cast<double>(n_skate) * fps : 0.0;
+  }
+  m.jitter = Jitter(pred_pos, F, fps);
+  m.jitter_gt = Jitter(gt_pos, F, fps);
+  return m;
+}
+
+SequenceMetrics AverageMetrics(const std::vector<SequenceMetrics>& all) {
+  SequenceMetrics m;
+  m.name = "mean";
+  if (all.empty()) return m;
+  double* fields[] = {&m.mpjre_deg, &m.mpjre_geodesic_deg, &m.mpjpe_cm,      &m.mpjve_cms,
+                      &m.jitter,    &m.jitter_gt,          &m.hpe_cm,        &m.upe_cm,
+                      &m.lpe_cm,    &m.rootpe_cm,          &m.foot_skate_cms};
+  for (const auto& s : all) {
+    const double* src[] = {&s.mpjre_deg, &s.mpjre_geodesic_deg, &s.mpjpe_cm,      &s.mpjve_cms,
+                           &s.jitter,    &s.jitter_gt,          &s.hpe_cm,        &s.upe_cm,
+                           &s.lpe_cm,    &s.rootpe_cm,          &s.foot_skate_cms};
+    for (std::size_t i = 0; i < std::size(fields); ++i) *fields[i] += *src[i];
+    m.frames += s.frames;
+  }
+  for (double* f : fields) *f /= static_cast<double>(all.size());
+  return m;
+}
+
+}  // namespace ap

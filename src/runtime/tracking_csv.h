@@ -1,0 +1,26 @@
+// The tracking CSV format of `avatarposer run` and `serve`: one line per frame,
+//   time, then per tracker (head, left wrist, right wrist[, pelvis]) px py pz qw qx qy qz
+// in seconds, metres and unit quaternions (w first), +Y up, right-handed. A first line that does
+// not start with a number is a header; '#' starts a comment line; an empty field or "nan" marks
+// a lost tracker. 22 columns for three trackers, 29 for four. docs/formats.md has an example.
+#pragma once
+
+#include <string>
+#include <string_view>
+#include <vector>
+
+#include "runtime/pose_engine.h"
+
+namespace ap {
+
+struct TrackingData {
+  int num_trackers = 3;
+  std::vector<TrackerFrame> frames;
+};
+
+// Throws ap::Error "name:line: what is wrong" on malformed input.
+TrackingData ParseTrackingCsv(std::string_view text, const std::string& name = "<memory>");
+TrackingData ReadTrackingCsv(const std::string& path);
+std::string FormatTrackingCsv(const TrackingData& data);
+
+}  // namespace ap

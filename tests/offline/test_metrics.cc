@@ -1,0 +1,90 @@
+// Each metric on hand-made sequences with answers computed by hand.
+#include <gtest/gtest.h>
+
+#include "core/error.h"
+#include "offline/metrics.h"
+
+namespace ap {
+namespace {
+
+std::vector<Vec3> Still(std::size_t F) { return std::vector<Vec3>(F * 22, Vec3::Zero()); }
+
+TEST(Metrics, ConstantOffsetGivesItsLengthForPositionErrors) {
+  const std::size_t F = 10;
+  auto gt = Still(F), pred = Still(F), aa = Still(F);
+  for (auto& p : pred) p = Vec3(0.03, 0.04, 0);  // 5 cm everywhere
+  const SequenceMetrics m = ComputeMetrics("s", pred, gt, aa, aa, 60);
+  EXPECT_NEAR(m.mpjpe_cm, 5.0, 1e-9);
+  EXPECT_NEAR(m.hpe_cm, 5.0, 1e-9);
+  EXPECT_NEAR(m.upe_cm, 5.0, 1e-9);
+  EXPECT_NEAR(m.lpe_cm, 5.0, 1e-9);
+  EXPECT_NEAR(m.rootpe_cm, 5.0, 1e-9);
+  EXPECT_NEAR(m.mpjve_cms, 0.0, 1e-9);  // same velocities
+  EXPECT_NEAR(m.jitter, 0.0, 1e-9);
+  EXPECT_NEAR(m.mpjre_deg, 0.0, 1e-12);
+}
+
+TEST(Metrics, JointGroupsUseTheirJoints) {
+  const std::size_t F = 2;
+  auto gt = Still(F), pred = Still(F), aa = Still(F);
+  for (std::size_t f = 0; f < F; ++f) pred[f * 22 + 20] = Vec3(0.22, 0, 0);  // left wrist 22 cm
+  const SequenceMetrics m = ComputeMetrics("s", pred, gt, aa, aa, 60);
+  EXPECT_NEAR(m.hpe_cm, 11.0, 1e-9);       // (22 + 0) / 2
+  EXPECT_NEAR(m.upe_cm, 22.0 / 13, 1e-9);  // one of 13 upper joints
+  EXPECT_NEAR(m.lpe_cm, 0.0, 1e-12);
+  EXPECT_NEAR(m.mpjpe_cm, 22.0 / 22, 1e-9);  // one of 22 joints
+  EXPECT_NEAR(m.rootpe_cm, 0.0, 1e-12);
+}
+
+TEST(Metrics, RotationErrorIsPerComponentWrappedAndGeodesic) {
+  const std::size_t F = 1;
+  auto p = Still(F), gt_aa = Still(F), pred_aa = Still(F);
+  pred_aa[3] = Vec3(0.1, 0, 0);  // joint 3: 0.1 rad about x
+  pred_aa[0] = Vec3(1, 1, 1);    // the root is excluded
+  gt_aa[5] = Vec3(0, 3.1, 0);    // joint 5: 3.1 vs -3.1: wraps to 0.0832
+  pred_aa[5] = Vec3(0, -3.1, 0);
+  const SequenceMetrics m = ComputeMetrics("s", p, p, pred_aa, gt_aa, 60);
+  const double wrapped = 2 * kPi - 6.2;
+  EXPECT_NEAR(m.mpjre_deg, Rad2Deg((0.1 + wrapped) / 63), 1e-9);
+  EXPECT_NEAR(m.mpjre_geodesic_deg, Rad2Deg((0.1 + wrapped) / 21), 1e-6);
+}
+
+TEST(Metrics, VelocityJitterAndFootSkating) {
+  const std::size_t F = 5;
+  auto gt = Still(F), pred = Still(F), aa = Still(F);
+  // Prediction: every joint moves 1 cm per frame along x (GT still): 0.6 m/s at 60 Hz.
+  for (std::size_t f = 0; f < F; ++f)
+    for (int j = 0; j < 22; ++j) pred[f * 22 + j] = Vec3(0.01 * static_cast<double>(f), 0, 0);
+  SequenceMetrics m = ComputeMetrics("s", pred, gt, aa, aa, 60);
+  EXPECT_NEAR(m.mpjve_cms, 60.0, 1e-9);
+  EXPECT_NEAR(m.foot_skate_cms, 60.0, 1e-9);  // GT feet still: every frame counts
+  EXPECT_NEAR(m.jitter, 0.0, 1e-9);           // constant velocity: no jerk
+  // A single 1 cm step at frame 2 of joint 0: third differences of 1, -2, 1 (x 0.01 m).
+  pred = Still(F);
+  pred[2 * 22] = Vec3(0.01, 0, 0);
+  m = ComputeMetrics("s", pred, gt, aa, aa, 10);
+  // |d3| at t=0: p3-3p2+3p1-p0 = -0.03; t=1: p4-3p3+3p2-p1 = 0.03 -> mean over 2*22 terms.
+  EXPECT_NEAR(m.jitter, (0.03 + 0.03) / (2 * 22) * 1000 / 100, 1e-9);
+  EXPECT_NEAR(m.jitter_gt, 0.0, 1e-12);
+  // Feet moving vertically only do not skate; GT feet moving fast are not counted.
+  pred = Still(F);
+  for (std::size_t f = 0; f < F; ++f) pred[f * 22 + 10] = Vec3(0, 0.05 * static_cast<double>(f), 0);
+  EXPECT_NEAR(ComputeMetrics("s", pred, gt, aa, aa, 60).foot_skate_cms, 0.0, 1e-12);
+}
+
+TEST(Metrics, AverageIsOverSequencesAndShapesAreChecked) {
+  SequenceMetrics a, b;
+  a.frames = 10;
+  a.mpjpe_cm = 2;
+  b.frames = 30;
+  b.mpjpe_cm = 4;
+  const SequenceMetrics m = AverageMetrics({a, b});
+  EXPECT_DOUBLE_EQ(m.mpjpe_cm, 3.0);  // not frame-weighted
+  EXPECT_EQ(m.frames, 40u);
+  auto p = Still(2);
+  auto q = Still(3);
+  EXPECT_THROW(ComputeMetrics("s", p, q, p, p, 60), Error);
+}
+
+}  // namespace
+}  // namespace ap

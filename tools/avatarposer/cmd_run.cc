@@ -1,0 +1,120 @@
+// avatarposer run: a tracking file (CSV, or a BVH take whose head and hands become the
+// trackers) through the runtime pipeline to a full-body SMPL-22 BVH.
+#include <chrono>
+#include <cstdio>
+#include <filesystem>
+
+#include "command.h"
+#include "core/bvh.h"
+#include "core/error.h"
+#include "offline/metrics.h"
+#include "offline/take_trackers.h"
+#include "runtime/network_model.h"
+
+namespace {
+
+std::string DefaultModel() {
+  if (std::filesystem::exists("models/avatarposer.safetensors"))
+    return "models/avatarposer.safetensors";
+  return AP_DEFAULT_MODEL;
+}
+
+ap::tool::Registration reg(
+    "run", "Turn tracker poses (CSV, or a BVH take) into a full-body BVH", [](CLI::App& app) {
+      struct Args {
+        std::string model = DefaultModel(), input, out, ik = "on", map = "auto";
+        double fps = 0, fps_override = 0;
+      };
+      auto a = std::make_shared<Args>();
+      app.add_option("--model", a->model, "weights file")->capture_default_str();
+      app.add_option("--input", a->input, "tracking CSV (docs/formats.md) or a BVH take")
+          ->required()
+          ->check(CLI::ExistingFile);
+      app.add_option("--out", a->out, "full-body BVH to write (SMPL-22, metres)")->required();
+      app.add_option("--fps", a->fps, "frame rate of the written BVH (default: the model's 60)");
+      app.add_option("--ik", a->ik, "on (analytic), off, adam or lm")->capture_default_str();
+      app.add_option("--map", a->map,
+                     "joint map of a BVH input (auto, bandai, cmu-daz, cmu-31, FILE)")
+          ->capture_default_str();
+      app.add_option("--fps-override", a->fps_override,
+                     "frame rate of a BVH input whose header is wrong");
+      app.footer(
+          "Examples:\n"
+          "  avatarposer run --input /usr/share/assimp/models/BVH/01_01.bvh --out body.bvh\n"
+          "  avatarposer run --input session.csv --out body.bvh --fps 30");
+      return [a] {
+        ap::EngineOptions o;
+        if (a->ik == "off") {
+          o.ik = false;
+        } else if (a->ik == "adam") {
+          o.ik_method = ap::IkMethod::kAdam;
+        } else if (a->ik == "lm") {
+          o.ik_method = ap::IkMethod::kLevenbergMarquardt;
+        } else if (a->ik != "on" && a->ik != "analytic") {
+          throw ap::Error("--ik must be on, off, adam or lm");
+        }
+        const bool bvh_in = std::filesystem::path(a->input).extension() == ".bvh";
+        ap::TakeTrackers take;
+        if (bvh_in) {
+          take = ap::TrackersFromBvh(a->input, a->map, a->fps_override);
+        } else {
+          take.tracking = ap::ReadTrackingCsv(a->input);
+        }
+        auto engine = ap::MakeNetworkEngine(a->model, o);
+        if (engine->num_trackers() != take.tracking.num_trackers)
+          throw ap::Error(a->model + " takes " + std::to_string(engine->num_trackers()) +
+                          " trackers; " + a->input + " has " +
+                          std::to_string(take.tracking.num_trackers));
+        ap::Motion out;
+        out.skeleton = ap::Smpl22();
+        out.fps = o.model_fps;
+        double seconds = 0;
+        for (const ap::TrackerFrame& f : take.tracking.frames) {
+          const auto t0 = std::chrono::steady_clock::now();
+          engine->Push(f);
+          seconds += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+          for (const ap::BodyPose& b : engine->produced()) {
+            for (int j = 0; j < 22; ++j) {
+              out.rotations.push_back(b.local[j]);
+              out.translations.push_back(j == 0 ? b.position[0] : out.skeleton.offsets[j]);
+            }
+            ++out.num_frames;
+          }
+        }
+        if (out.num_frames == 0) throw ap::Error(a->input + ": no frames came out");
+        const ap::Motion written = a->fps > 0 ? ap::Resample(out, a->fps) : out;
+        ap::WriteBvh(a->out, written);
+        std::printf(
+            "%s: %zu frames at %g Hz from %zu input frames; %.1f us per model frame "
+            "(network, FK, IK) on one core\n",
+            a->out.c_str(), written.num_frames, written.fps, take.tracking.frames.size(),
+            1e6 * seconds / static_cast<double>(out.num_frames));
+        const ap::EngineStats& st = engine->stats();
+        if (st.dropped_backwards || st.invalid_samples || st.resets)
+          std::printf(
+              "input problems handled: %ld frames out of order, %ld lost tracker "
+              "samples, %ld stream restarts\n",
+              st.dropped_backwards, st.invalid_samples, st.resets);
+        if (bvh_in) {  // the take's own body is the ground truth
+          const ap::Motion gt = ap::Resample(take.body, o.model_fps);
+          const std::size_t F = std::min(gt.num_frames, out.num_frames);
+          std::vector<ap::Vec3> gp, pp, ga(F * 22), pa(F * 22);
+          gt.GlobalPose(nullptr, &gp);
+          out.GlobalPose(nullptr, &pp);
+          gp.resize(F * 22);
+          pp.resize(F * 22);
+          for (std::size_t k = 0; k < F * 22; ++k) {
+            ga[k] = ap::MatrixToAxisAngle(gt.rotations[k]);
+            pa[k] = ap::MatrixToAxisAngle(out.rotations[k]);
+          }
+          const ap::SequenceMetrics m = ap::ComputeMetrics(a->input, pp, gp, pa, ga, o.model_fps);
+          std::printf(
+              "accuracy against the take's own body (%zu frames): MPJPE %.2f cm, MPJRE "
+              "%.2f deg, MPJVE %.2f cm/s, hands %.2f cm, lower body %.2f cm, jitter %.2f "
+              "(take %.2f)\n",
+              F, m.mpjpe_cm, m.mpjre_deg, m.mpjve_cms, m.hpe_cm, m.lpe_cm, m.jitter, m.jitter_gt);
+        }
+        return 0;
+      };
+    });
+}  // namespace

@@ -7,6 +7,7 @@
 #include "command.h"
 #include "core/bvh.h"
 #include "core/error.h"
+#include "core/render.h"
 #include "offline/metrics.h"
 #include "offline/take_trackers.h"
 #include "runtime/network_model.h"
@@ -22,7 +23,7 @@ std::string DefaultModel() {
 ap::tool::Registration reg(
     "run", "Turn tracker poses (CSV, or a BVH take) into a full-body BVH", [](CLI::App& app) {
       struct Args {
-        std::string model = DefaultModel(), input, out, ik = "on", map = "auto";
+        std::string model = DefaultModel(), input, out, ik = "on", map = "auto", png;
         double fps = 0, fps_override = 0;
       };
       auto a = std::make_shared<Args>();

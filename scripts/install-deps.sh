@@ -1,18 +1,19 @@
 #!/usr/bin/env bash
 # Installs the Debian 12 packages the build, tests and demo need, skipping those present.
-# Usage: scripts/install-deps.sh [--torch]   (--torch adds libtorch-dev for the trainer)
+# Usage: scripts/install-deps.sh [--no-torch]   (--no-torch skips libtorch-dev, the trainer's)
 set -euo pipefail
 pkgs=(cmake ninja-build g++ clang libclang-rt-14-dev libfuzzer-14-dev libeigen3-dev libzip-dev
   libpng-dev zlib1g-dev libcli11-dev nlohmann-json3-dev libgtest-dev libgmock-dev
-  libbenchmark-dev assimp-testmodels xz-utils)
+  libbenchmark-dev assimp-testmodels xz-utils liblo-dev liblo-tools)
 for a in "$@"; do
   case "$a" in
-    --torch) pkgs+=(libtorch-dev) ;;
-    *) echo "install-deps.sh: unknown option '$a' (known: --torch)" >&2; exit 2 ;;
+    --no-torch) pkgs=("${pkgs[@]/libtorch-dev}") ;;
+    *) echo "install-deps.sh: unknown option '$a' (known: --no-torch)" >&2; exit 2 ;;
   esac
 done
 missing=()
 for p in "${pkgs[@]}"; do
+  [ -n "$p" ] || continue
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
 done
 if [ ${#missing[@]} -eq 0 ]; then exit 0; fi

@@ -7,8 +7,8 @@
 #include <sstream>
 
 #include "core/error.h"
-#include "offline/train/synthetic_source.h"
 #include "offline/dataset.h"
+#include "offline/train/synthetic_source.h"
 #include "offline/train/trainer.h"
 
 namespace ap {

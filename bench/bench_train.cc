@@ -81,6 +81,15 @@ void TrainStep(benchmark::State& state, const std::string& variant) {
   ap::TorchFk fk(torch::kCPU);
   ap::SyntheticWindowSource src(32, 400, 7);
   torch::Tensor f = torch::empty({B, T, 54}), t = torch::empty({B, T, 132});
+  {  // one untimed warm-up step: oneDNN kernel generation and first-touch allocations
+    src.Sample(B, T, f.data_ptr<float>(), t.data_ptr<float>());
+    torch::Tensor pred = net->forward(f);
+    torch::Tensor target = m.streaming() ? t.reshape({-1, 132}) : t.select(1, T - 1);
+    if (m.streaming()) pred = pred.reshape({-1, 132});
+    opt.zero_grad();
+    ap::AvatarPoserLoss(pred, target, w, fk).total.backward();
+    opt.step();
+  }
   using Clock = std::chrono::steady_clock;
   double phase[5] = {0, 0, 0, 0, 0};  // sample, forward, loss, backward, optimizer
   for (auto _ : state) {

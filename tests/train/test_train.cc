@@ -118,6 +118,21 @@ TEST(TrainModel, FastGemmMatchesTorchOpsWithGradients) {
     EXPECT_TRUE(torch::allclose(fast[i], ref[i], 1e-4, 1e-4)) << "output " << i;
 }
 
+TEST(TrainModel, DropoutMaskIsFairAndSeeded) {
+  torch::Tensor x = torch::ones({1000, 100});
+  torch::manual_seed(4);
+  torch::Tensor a = DropoutOp(x, 0.1, true);
+  torch::manual_seed(4);
+  torch::Tensor b = DropoutOp(x, 0.1, true);
+  EXPECT_TRUE(torch::equal(a, b));
+  const double zeros = (a == 0).sum().item<double>() / 1e5;
+  EXPECT_NEAR(zeros, 0.1, 0.005);
+  EXPECT_NEAR(a.max().item<float>(), 1.0 / 0.9, 1e-6);
+  EXPECT_TRUE(torch::equal(DropoutOp(x, 0.1, false), x));
+  torch::Tensor r = torch::randn({50});
+  EXPECT_TRUE(torch::equal(ReluOp(r), torch::relu(r)));
+}
+
 TEST(TrainModel, TorchFkMatchesCoreFk) {
   std::mt19937 gen(5);
   std::normal_distribution<double> nd(0.0, 0.8);

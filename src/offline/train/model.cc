@@ -4,6 +4,7 @@
 #include <dlfcn.h>
 
 #include <cmath>
+#include <limits>
 
 #include "core/error.h"
 #include "core/safetensors.h"
@@ -163,6 +164,35 @@ torch::Tensor BmmOp(const torch::Tensor& a, const torch::Tensor& b, bool trans_b
   return c;
 }
 
+// Dropout with a float mask from a counter-based hash (splitmix64) seeded by one draw from
+// torch's default generator: deterministic for a seed whatever the thread count, saved and
+// restored with the generator's state, and ~10x faster here than torch::dropout, whose
+// bernoulli_ and bool-mask multiply dominate a CPU training step.
+torch::Tensor DropoutOp(const torch::Tensor& x, double p, bool train) {
+  if (!train || p <= 0) return x;
+  if (!x.device().is_cpu() || x.scalar_type() != torch::kFloat) return torch::dropout(x, p, true);
+  const auto seed = static_cast<uint64_t>(
+      torch::randint(std::numeric_limits<int64_t>::max(), {1}, torch::kLong).item<int64_t>());
+  torch::Tensor m = torch::empty(x.sizes(), x.options().requires_grad(false));
+  float* mp = m.data_ptr<float>();
+  const uint64_t thr = static_cast<uint64_t>(std::min(p, 1.0) * 4294967296.0);
+  const float scale = static_cast<float>(1.0 / (1.0 - p));
+  at::parallel_for(0, m.numel(), 1 << 16, [&](int64_t b, int64_t e) {
+    for (int64_t i = b; i < e; ++i) {
+      uint64_t z = seed + static_cast<uint64_t>(i) * 0x9E3779B97F4A7C15ull;
+      z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ull;
+      z = (z ^ (z >> 27)) * 0x94D049BB133111EBull;
+      z ^= z >> 31;
+      mp[i] = (z >> 32) >= thr ? scale : 0.f;
+    }
+  });
+  return x * m;
+}
+
+// ReLU as threshold(x, 0, 0): the same values and gradient; the out-of-place relu op takes
+// ~40x longer in this libtorch build.
+torch::Tensor ReluOp(const torch::Tensor& x) { return torch::threshold(x, 0.0, 0.0); }
+
 // ---- modules ----
 
 LinearImpl::LinearImpl(int64_t in, int64_t out) {
@@ -176,7 +206,7 @@ MlpImpl::MlpImpl(int64_t in, int64_t hidden, int64_t out) {
   l2 = register_module("2", Linear(hidden, out));
 }
 
-torch::Tensor MlpImpl::forward(const torch::Tensor& x) { return l2(torch::relu(l0(x))); }
+torch::Tensor MlpImpl::forward(const torch::Tensor& x) { return l2(ReluOp(l0(x))); }
 
 SelfAttentionImpl::SelfAttentionImpl(int64_t d, int64_t heads, double dropout)
     : heads_(heads), dropout_(dropout) {
@@ -220,7 +250,7 @@ torch::Tensor SelfAttentionImpl::forward(const torch::Tensor& x, int64_t queries
     scores = scores + mask;
   }
   torch::Tensor attn = torch::softmax(scores, -1);
-  if (dropout_ > 0 && is_training()) attn = torch::dropout(attn, dropout_, true);
+  attn = DropoutOp(attn, dropout_, is_training());
   torch::Tensor o = BmmOp(attn, v, false);  // [BH, queries, hd]
   o = o.view({B, H, queries, hd}).permute({0, 2, 1, 3}).reshape({B, queries, D});
   return out_proj(o);
@@ -238,13 +268,10 @@ EncoderLayerImpl::EncoderLayerImpl(int64_t d, int64_t heads, int64_t ff, double 
 }
 
 torch::Tensor EncoderLayerImpl::forward(const torch::Tensor& x, int64_t queries, bool causal) {
-  const bool drop = dropout_ > 0 && is_training();
-  auto dropout = [&](const torch::Tensor& t) {
-    return drop ? torch::dropout(t, dropout_, true) : t;
-  };
+  auto dropout = [&](const torch::Tensor& t) { return DropoutOp(t, dropout_, is_training()); };
   torch::Tensor xq = queries == x.size(1) ? x : x.narrow(1, x.size(1) - queries, queries);
   torch::Tensor h = norm1(xq + dropout(self_attn(x, queries, causal)));
-  torch::Tensor f = linear2(dropout(torch::relu(linear1(h))));
+  torch::Tensor f = linear2(dropout(ReluOp(linear1(h))));
   return norm2(h + dropout(f));
 }
 

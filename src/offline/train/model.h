@@ -30,6 +30,10 @@ torch::Tensor LinearOp(const torch::Tensor& x, const torch::Tensor& w, const tor
 // Batched a @ b (trans_b: a @ b^T) of 3-D tensors [N, M, K] x [N, K, P] (or [N, P, K]).
 torch::Tensor BmmOp(const torch::Tensor& a, const torch::Tensor& b, bool trans_b);
 
+// Inverted dropout (training only) and ReLU, with fast CPU paths; see model.cc.
+torch::Tensor DropoutOp(const torch::Tensor& x, double p, bool train);
+torch::Tensor ReluOp(const torch::Tensor& x);
+
 // A Linear layer with PyTorch's parameter names and initialisation.
 class LinearImpl : public torch::nn::Module {
  public:

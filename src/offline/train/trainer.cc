@@ -223,9 +223,10 @@ class Progress {
     if (!force && Seconds(last_, now) < (tty_ ? 0.5 : 30.0)) return;
     last_ = now;
     const double eta = its > 0 ? double(total_ - it) / its : -1;
-    char buf[256];
-    std::snprintf(buf, sizeof buf, "it %lld/%lld  loss %.5f  %.2f it/s  %.0f windows/s  ETA %s", it,
-                  total_, loss, its, wps, FormatDuration(eta).c_str());
+    char buf[256], loss_text[32] = "-";
+    if (std::isfinite(loss)) std::snprintf(loss_text, sizeof loss_text, "%.5f", loss);
+    std::snprintf(buf, sizeof buf, "it %lld/%lld  loss %s  %.2f it/s  %.0f windows/s  ETA %s", it,
+                  total_, loss_text, its, wps, FormatDuration(eta).c_str());
     if (tty_)
       std::cerr << "\r\033[K" << buf << std::flush;
     else

@@ -1,0 +1,90 @@
+// Arm IK of the runtime: after the network, re-solve the shoulder and elbow local rotations of
+// both arms (optionally the collars) so the FK wrists meet the tracked wrists, staying close to
+// the network's pose. Three solvers: an exact analytic two-bone solve (default), the paper's Adam
+// on axis-angle parameters (for the ablation) and Levenberg-Marquardt. docs/ik.md explains them.
+#pragma once
+
+#include <string>
+
+#include "core/rotation.h"
+#include "core/skeleton.h"
+
+namespace ap {
+
+enum class IkMethod {
+  kAnalytic,           // closed-form two-bone solve, exact when reachable
+  kAdam,               // the paper: Adam on axis-angle, fixed iterations
+  kLevenbergMarquardt  // damped Gauss-Newton with a small pull towards the network's pose
+};
+// "analytic", "adam", "lm".
+const char* IkMethodName(IkMethod method);
+// Accepts the names above (and "levenberg-marquardt"); false for anything else.
+bool ParseIkMethod(const std::string& name, IkMethod* out);
+
+struct IkResult {
+  double error_before[2] = {0, 0};  // wrist distance to its target, metres (left, right)
+  double error_after[2] = {0, 0};
+  int iterations = 0;  // analytic: 1; Adam: the iterations run; LM: the most either arm used
+};
+
+// One IK job over one frame (ozz-animation style: fill in, Validate, Run). Only the arm joints of
+// local_rotations change: shoulders 16/17, elbows 18/19, collars 13/14 with use_collars, and the
+// wrists 20/21 when a target wrist rotation is given.
+struct ArmIkJob {
+  const Skeleton* skeleton = nullptr;    // SMPL-22, or one with the same topology
+  Mat3* local_rotations = nullptr;       // in/out, 22 entries (local[0] = pelvis global rotation)
+  Vec3 root_translation = Vec3::Zero();  // as ForwardKinematics takes it
+  Vec3 target_wrist[2] = {Vec3::Zero(), Vec3::Zero()};  // world positions (left, right)
+  // Optional world wrist orientations: after the arm moves, the wrist's local rotation is
+  // re-solved so that its global orientation equals the tracked one.
+  const Mat3* target_wrist_rotation[2] = {nullptr, nullptr};
+  IkMethod method = IkMethod::kAnalytic;
+  // Also move the collars: analytic, only when a target is out of reach of the arm (the collar
+  // swings the shoulder towards it by at most max_collar_angle); Adam / LM, as parameters.
+  bool use_collars = false;
+  double max_collar_angle = 0.35;  // radians (analytic)
+  // Analytic: the largest shoulder-wrist distance used, as a fraction of upper arm + forearm,
+  // so that an out-of-reach target leaves the elbow slightly bent instead of singular.
+  double max_extension = 0.9999;
+  // Adam (the paper: 5 iterations, learning rate 1e-3; the official code uses 0.1).
+  int iterations = 5;
+  double learning_rate = 1e-3;
+  // Levenberg-Marquardt: at most lm_iterations steps per arm, stopping once the wrist is within
+  // lm_tolerance metres or the cost stops falling; lm_regularization (m^2 / rad^2) pulls the
+  // axis-angle parameters towards the network's (it leaves a bias of ~1e-6 m at 1e-6).
+  int lm_iterations = 10;
+  double lm_regularization = 1e-6;
+  double lm_tolerance = 1e-6;
+
+  // True when the job can run; otherwise false and, when why is not null, the reason.
+  bool Validate(std::string* why) const;
+  // Solves both arms in place. False (nothing changed) when Validate fails. result may be null.
+  bool Run(IkResult* result) const;
+};
+
+// SMPL-22 arm joints; side 0 = left, 1 = right.
+struct ArmJoints {
+  int collar, shoulder, elbow, wrist;
+};
+ArmJoints SmplArm(int side);
+
+// The numerical solvers' model of one arm: the wrist position as a function of the axis-angle
+// vectors of the chain joints ([collar,] shoulder, elbow), everything else fixed. Exposed so the
+// tests can check the analytic Jacobian against finite differences.
+struct ArmModel {
+  int num_joints = 2;  // 2 (shoulder, elbow) or 3 (collar, shoulder, elbow)
+  int joints[3] = {0, 0, 0};
+  Mat3 base_rotation = Mat3::Identity();  // global rotation of the first chain joint's parent
+  Vec3 base_position = Vec3::Zero();      // world position of the first chain joint
+  Vec3 offsets[3];  // rest offsets of the chain joints after the first, then of the wrist
+
+  // Model of arm `side` of the pose (skeleton validated by the caller).
+  static ArmModel Make(const Skeleton& skeleton, const Mat3* local_rotations,
+                       const Vec3& root_translation, int side, bool with_collar);
+  // Wrist position for theta (3 * num_joints values). jacobian, when not null, receives the
+  // 3 x (3 * num_joints) derivative d wrist / d theta, column-major (column k at 3 * k).
+  // last_rotation, when not null, receives the elbow's global rotation.
+  Vec3 Wrist(const double* theta, double* jacobian, Mat3* last_rotation = nullptr) const;
+};
+
+}  // namespace ap

@@ -1,0 +1,478 @@
+// AvatarPoser runtime network: weight loading and validation, window forward, streams; see
+// network.h.
+#include "runtime/network.h"
+
+#include <algorithm>
+#include <cmath>
+#include <cstring>
+#include <map>
+#include <nlohmann/json.hpp>
+#include <set>
+#include <sstream>
+#include <vector>
+
+#include "core/error.h"
+#include "core/safetensors.h"
+
+namespace ap {
+
+using kernels::Isa;
+using kernels::PackedLinear;
+
+namespace {
+
+constexpr float kLnEps = 1e-5f;  // nn.LayerNorm / nn.TransformerEncoderLayer default
+constexpr int kMaxWindow = 4096;
+
+std::string ShapeStr(const std::vector<std::int64_t>& s) {
+  std::ostringstream o;
+  o << "[";
+  for (std::size_t i = 0; i < s.size(); ++i) o << (i ? ", " : "") << s[i];
+  o << "]";
+  return o.str();
+}
+
+std::string ConfigStr(const NetworkConfig& c) {
+  std::ostringstream o;
+  o << "variant " << c.variant << ", input_dim " << c.input_dim << ", d_model " << c.d_model
+    << ", layers " << c.layers << ", heads " << c.heads << ", ff " << c.ff << ", stabilizer_hidden "
+    << c.stabilizer_hidden << ", decoder_hidden " << c.decoder_hidden << ", window " << c.window;
+  return o.str();
+}
+
+std::string LayerName(int l, const std::string& rest) {
+  return "transformer_encoder.layers." + std::to_string(l) + "." + rest;
+}
+
+int ParseIntMeta(const std::string& origin, const std::string& key, const std::string& v) {
+  std::size_t pos = 0;
+  int x = 0;
+  try {
+    x = std::stoi(v, &pos);
+  } catch (const std::exception&) {
+    pos = 0;
+  }
+  if (pos == 0 || pos != v.size())
+    throw Error(origin + ": metadata '" + key + "' = '" + v + "' is not an integer");
+  return x;
+}
+
+// The configuration: from the trainer's config JSON when present, else from the tensor shapes
+// (heads from metadata "heads", default 8). Top-level metadata must agree with the JSON.
+NetworkConfig ReadConfig(const SafeTensors& st, const std::string& origin) {
+  NetworkConfig c;
+  const auto& meta = st.metadata();
+  auto it = meta.find("config");
+  if (it != meta.end()) {
+    nlohmann::json j = nlohmann::json::parse(it->second, nullptr, false);
+    if (j.is_discarded() || !j.is_object())
+      throw Error(origin + ": metadata 'config' is not a JSON object");
+    if (!j.contains("model") || !j["model"].is_object())
+      throw Error(origin + ": metadata 'config' has no \"model\" object");
+    const nlohmann::json& m = j["model"];
+    auto get_int = [&](const char* key, int* out) {
+      if (!m.contains(key)) throw Error(origin + ": config model." + key + " is missing");
+      if (!m[key].is_number_integer())
+        throw Error(origin + ": config model." + key + " must be an integer");
+      *out = m[key].get<int>();
+    };
+    if (!m.contains("variant") || !m["variant"].is_string())
+      throw Error(origin + ": config model.variant is missing or not a string");
+    c.variant = m["variant"].get<std::string>();
+    get_int("input_dim", &c.input_dim);
+    get_int("d_model", &c.d_model);
+    get_int("layers", &c.layers);
+    get_int("heads", &c.heads);
+    get_int("ff", &c.ff);
+    get_int("stabilizer_hidden", &c.stabilizer_hidden);
+    get_int("decoder_hidden", &c.decoder_hidden);
+    get_int("window", &c.window);
+    auto v = meta.find("variant");
+    if (v != meta.end() && v->second != c.variant)
+      throw Error(origin + ": metadata variant '" + v->second + "' does not match config '" +
+                  c.variant + "'");
+    for (const char* key : {"input_dim", "window"}) {
+      auto e = meta.find(key);
+      const int want = std::string(key) == "window" ? c.window : c.input_dim;
+      if (e != meta.end() && ParseIntMeta(origin, key, e->second) != want)
+        throw Error(origin + ": metadata " + key + " " + e->second + " does not match config " +
+                    std::to_string(want));
+    }
+  } else {
+    auto dim = [&](const std::string& name, std::size_t i) -> int {
+      if (!st.Has(name))
+        throw Error(origin + ": tensor '" + name + "' is missing (and no config in __metadata__)");
+      const auto& shape = st.Info(name).shape;
+      if (shape.size() <= i || shape[i] <= 0 || shape[i] > (1 << 20))
+        throw Error(origin + ": tensor '" + name + "' has shape " + ShapeStr(shape));
+      return static_cast<int>(shape[i]);
+    };
+    c.d_model = dim("linear_embedding.weight", 0);
+    c.input_dim = dim("linear_embedding.weight", 1);
+    c.layers = 0;
+    while (st.Has(LayerName(c.layers, "self_attn.in_proj_weight"))) ++c.layers;
+    c.ff = dim(LayerName(0, "linear1.weight"), 0);
+    c.stabilizer_hidden = dim("stabilizer.0.weight", 0);
+    c.decoder_hidden = dim("joint_rotation_decoder.0.weight", 0);
+    auto h = meta.find("heads");
+    c.heads = h != meta.end() ? ParseIntMeta(origin, "heads", h->second) : 8;
+    auto v = meta.find("variant");
+    if (v != meta.end()) c.variant = v->second;
+    auto w = meta.find("window");
+    if (w != meta.end()) c.window = ParseIntMeta(origin, "window", w->second);
+  }
+  const std::string where = origin + ": network config (" + ConfigStr(c) + "): ";
+  if (c.variant != "paper" && c.variant != "streaming")
+    throw Error(where + "variant must be \"paper\" or \"streaming\"");
+  if (c.input_dim <= 0 || c.d_model <= 0 || c.layers <= 0 || c.heads <= 0 || c.ff <= 0 ||
+      c.stabilizer_hidden <= 0 || c.decoder_hidden <= 0)
+    throw Error(where + "sizes must be positive");
+  if (c.d_model % c.heads != 0) throw Error(where + "d_model must be a multiple of heads");
+  if (c.window < 1 || c.window > kMaxWindow)
+    throw Error(where + "window must be in 1.." + std::to_string(kMaxWindow));
+  for (int x : {c.input_dim, c.d_model, c.ff, c.stabilizer_hidden, c.decoder_hidden})
+    if (x > (1 << 16)) throw Error(where + "a size is implausibly large");
+  if (c.layers > 64) throw Error(where + "more than 64 layers");
+  return c;
+}
+
+}  // namespace
+
+struct LayerWeights {
+  PackedLinear q, kv, out, ff1, ff2;
+  std::vector<float> n1g, n1b, n2g, n2b;
+};
+
+struct PoseNetwork::Weights {
+  NetworkConfig cfg;
+  Isa isa = Isa::kPortable;
+  long long params = 0;
+  PackedLinear emb;
+  std::vector<LayerWeights> layers;
+  PackedLinear head0;        // stabilizer.0 and joint_rotation_decoder.0 stacked: [Hs + Hd, D]
+  PackedLinear stab2, dec2;  // [6, Hs], [126, Hd]
+};
+
+namespace {
+
+using Weights = PoseNetwork::Weights;
+
+// Buffers for one window computation (Forward, exact streams) with up to `window` frames.
+struct WindowBuffers {
+  kernels::AlignedFloats xa, xb, qkv, att, h1, ffh, attn_scratch, hid;
+  void Init(const NetworkConfig& c) {
+    const std::size_t W = static_cast<std::size_t>(c.window),
+                      D = static_cast<std::size_t>(c.d_model);
+    xa.Resize(W * D);
+    xb.Resize(W * D);
+    qkv.Resize(W * 3 * D);
+    att.Resize(W * D);
+    h1.Resize(W * D);
+    ffh.Resize(W * static_cast<std::size_t>(c.ff));
+    attn_scratch.Resize(kernels::AttentionScratchFloats(c.window, c.d_model / c.heads));
+    hid.Resize(static_cast<std::size_t>(c.stabilizer_hidden + c.decoder_hidden));
+  }
+};
+
+// Runs the encoder over T frames of embeddings x0 [T, D] (oldest first) and returns the last
+// frame's final hidden state [D]. qkv0, when not null, holds layer 0's Q/K/V of the T frames
+// ([T, 3D]). The last layer computes its query, attention and feed-forward for the last frame
+// only (the other frames' outputs of that layer are never read); the other layers run on all
+// T frames because their outputs are the next layer's keys and values.
+const float* EncodeWindow(const Weights& w, WindowBuffers& b, const float* x0, const float* qkv0,
+                          int T) {
+  const NetworkConfig& c = w.cfg;
+  const int D = c.d_model, D3 = 3 * D, hd = D / c.heads;
+  const float* x = x0;
+  float* ys[2] = {b.xa.data(), b.xb.data()};
+  float* qkv = b.qkv.data();
+  for (int l = 0; l < c.layers; ++l) {
+    const LayerWeights& L = w.layers[static_cast<std::size_t>(l)];
+    const bool last = l + 1 == c.layers;
+    const int nq = last ? 1 : T, q0 = T - nq;
+    const float* src = qkv;
+    if (l == 0 && qkv0) {
+      src = qkv0;
+    } else {
+      kernels::Linear(x + q0 * D, D, nq, L.q, qkv + q0 * D3, D3, nullptr, 0, false);
+      kernels::Linear(x, D, T, L.kv, qkv + D, D3, nullptr, 0, false);
+    }
+    kernels::Attention(w.isa, src + q0 * D3, D3, nq, src + D, D3, src + 2 * D, D3, T, c.heads, hd,
+                       c.causal() ? q0 : -1, b.att.data(), D, b.attn_scratch.data());
+    float* h1 = b.h1.data();
+    kernels::Linear(b.att.data(), D, nq, L.out, h1, D, x + q0 * D, D, false);
+    kernels::LayerNorm(w.isa, h1, D, nq, D, L.n1g.data(), L.n1b.data(), kLnEps);
+    kernels::Linear(h1, D, nq, L.ff1, b.ffh.data(), c.ff, nullptr, 0, true);
+    float* y = ys[l % 2];
+    kernels::Linear(b.ffh.data(), c.ff, nq, L.ff2, y, D, h1, D, false);
+    kernels::LayerNorm(w.isa, y, D, nq, D, L.n2g.data(), L.n2b.data(), kLnEps);
+    x = y;
+  }
+  return x;  // the last layer produced one row
+}
+
+void Heads(const Weights& w, float* hid, const float* h, float* out) {
+  const NetworkConfig& c = w.cfg;
+  kernels::Linear(h, c.d_model, 1, w.head0, hid, c.stabilizer_hidden + c.decoder_hidden, nullptr, 0,
+                  true);
+  kernels::Linear(hid, c.stabilizer_hidden, 1, w.stab2, out, 6, nullptr, 0, false);
+  kernels::Linear(hid + c.stabilizer_hidden, c.decoder_hidden, 1, w.dec2, out + 6, 126, nullptr, 0,
+                  false);
+}
+
+std::shared_ptr<const Weights> BuildWeights(const SafeTensors& st, const std::string& origin) {
+  auto w = std::make_shared<Weights>();
+  w->cfg = ReadConfig(st, origin);
+  w->isa = kernels::DefaultIsa();
+  const NetworkConfig& c = w->cfg;
+  const std::int64_t D = c.d_model, F = c.input_dim, FF = c.ff, Hs = c.stabilizer_hidden,
+                     Hd = c.decoder_hidden;
+
+  std::set<std::string> expected;
+  auto get = [&](const std::string& name, std::vector<std::int64_t> shape) {
+    expected.insert(name);
+    if (!st.Has(name))
+      throw Error(origin + ": tensor '" + name + "' is missing (expected shape " + ShapeStr(shape) +
+                  " for " + ConfigStr(c) + ")");
+    const auto& have = st.Info(name).shape;
+    if (have != shape)
+      throw Error(origin + ": tensor '" + name + "' has shape " + ShapeStr(have) +
+                  ", but the network config (" + ConfigStr(c) + ") needs " + ShapeStr(shape));
+    std::vector<float> v = st.Floats(name);
+    for (std::size_t i = 0; i < v.size(); ++i)
+      if (!std::isfinite(v[i]))
+        throw Error(origin + ": tensor '" + name + "' holds a non-finite value at index " +
+                    std::to_string(i));
+    w->params += static_cast<long long>(v.size());
+    return v;
+  };
+  auto linear = [&](PackedLinear& p, const std::string& prefix, std::int64_t n, std::int64_t k) {
+    std::vector<float> wt = get(prefix + ".weight", {n, k});
+    std::vector<float> b = get(prefix + ".bias", {n});
+    p.Pack(wt.data(), b.data(), static_cast<int>(n), static_cast<int>(k), w->isa);
+  };
+
+  linear(w->emb, "linear_embedding", D, F);
+  w->layers.resize(static_cast<std::size_t>(c.layers));
+  for (int l = 0; l < c.layers; ++l) {
+    LayerWeights& L = w->layers[static_cast<std::size_t>(l)];
+    std::vector<float> in_w = get(LayerName(l, "self_attn.in_proj_weight"), {3 * D, D});
+    std::vector<float> in_b = get(LayerName(l, "self_attn.in_proj_bias"), {3 * D});
+    const std::size_t DD = static_cast<std::size_t>(D * D), Du = static_cast<std::size_t>(D);
+    L.q.Pack(in_w.data(), in_b.data(), c.d_model, c.d_model, w->isa);
+    L.kv.Pack(in_w.data() + DD, in_b.data() + Du, 2 * c.d_model, c.d_model, w->isa);
+    linear(L.out, LayerName(l, "self_attn.out_proj"), D, D);
+    linear(L.ff1, LayerName(l, "linear1"), FF, D);
+    linear(L.ff2, LayerName(l, "linear2"), D, FF);
+    L.n1g = get(LayerName(l, "norm1.weight"), {D});
+    L.n1b = get(LayerName(l, "norm1.bias"), {D});
+    L.n2g = get(LayerName(l, "norm2.weight"), {D});
+    L.n2b = get(LayerName(l, "norm2.bias"), {D});
+  }
+  {
+    std::vector<float> s0 = get("stabilizer.0.weight", {Hs, D});
+    std::vector<float> s0b = get("stabilizer.0.bias", {Hs});
+    std::vector<float> d0 = get("joint_rotation_decoder.0.weight", {Hd, D});
+    std::vector<float> d0b = get("joint_rotation_decoder.0.bias", {Hd});
+    s0.insert(s0.end(), d0.begin(), d0.end());
+    s0b.insert(s0b.end(), d0b.begin(), d0b.end());
+    w->head0.Pack(s0.data(), s0b.data(), static_cast<int>(Hs + Hd), c.d_model, w->isa);
+  }
+  linear(w->stab2, "stabilizer.2", 6, Hs);
+  linear(w->dec2, "joint_rotation_decoder.2", 126, Hd);
+
+  for (const std::string& name : st.Names())
+    if (!expected.count(name))
+      throw Error(origin + ": unexpected tensor '" + name + "': not part of a network with " +
+                  ConfigStr(c) + " (does the config in __metadata__ match the weights?)");
+  return w;
+}
+
+}  // namespace
+
+// ---- PoseNetwork ----
+
+struct PoseNetwork::Scratch {
+  WindowBuffers b;
+  kernels::AlignedFloats x0;
+};
+
+PoseNetwork::PoseNetwork() = default;
+PoseNetwork::~PoseNetwork() = default;
+PoseNetwork::PoseNetwork(PoseNetwork&&) noexcept = default;
+PoseNetwork& PoseNetwork::operator=(PoseNetwork&&) noexcept = default;
+
+PoseNetwork::PoseNetwork(const PoseNetwork& other) : w_(other.w_) {
+  if (w_) {
+    scratch_ = std::make_unique<Scratch>();
+    scratch_->b.Init(w_->cfg);
+    scratch_->x0.Resize(static_cast<std::size_t>(w_->cfg.window * w_->cfg.d_model));
+  }
+}
+
+PoseNetwork& PoseNetwork::operator=(const PoseNetwork& other) {
+  if (this != &other) *this = PoseNetwork(other);
+  return *this;
+}
+
+PoseNetwork PoseNetwork::FromSafeTensors(const SafeTensors& st, const std::string& origin) {
+  PoseNetwork net;
+  net.w_ = BuildWeights(st, origin);
+  net.scratch_ = std::make_unique<Scratch>();
+  net.scratch_->b.Init(net.w_->cfg);
+  net.scratch_->x0.Resize(static_cast<std::size_t>(net.w_->cfg.window * net.w_->cfg.d_model));
+  return net;
+}
+
+PoseNetwork PoseNetwork::Load(const std::string& path) {
+  SafeTensors st = SafeTensors::Load(path);  // names the path in its errors
+  return FromSafeTensors(st, path);
+}
+
+const NetworkConfig& PoseNetwork::config() const { return w_->cfg; }
+long long PoseNetwork::ParameterCount() const { return w_->params; }
+kernels::Isa PoseNetwork::isa() const { return w_->isa; }
+
+void PoseNetwork::Forward(const float* window, int frames, float* out) {
+  const NetworkConfig& c = w_->cfg;
+  if (frames < 1 || frames > c.window)
+    throw Error("PoseNetwork::Forward: " + std::to_string(frames) + " frames, expected 1.." +
+                std::to_string(c.window));
+  if (!window || !out) throw Error("PoseNetwork::Forward: null input or output");
+  kernels::Linear(window, c.input_dim, frames, w_->emb, scratch_->x0.data(), c.d_model, nullptr, 0,
+                  false);
+  const float* h = EncodeWindow(*w_, scratch_->b, scratch_->x0.data(), nullptr, frames);
+  Heads(*w_, scratch_->b.hid.data(), h, out);
+}
+
+double PoseNetwork::ForwardFlops(int frames) const {
+  const NetworkConfig& c = w_->cfg;
+  const double T = frames, D = c.d_model, F = c.input_dim, FF = c.ff;
+  const double pairs = c.causal() ? T * (T + 1) / 2 : T * T;
+  const double full = T * 2 * (3 * D * D + D * D + 2 * D * FF) + 4 * pairs * D;
+  const double last = T * 2 * (2 * D * D) + 2 * (2 * D * D + 2 * D * FF) + 4 * T * D;
+  const double heads = 2 * D * (c.stabilizer_hidden + c.decoder_hidden) +
+                       2.0 * (6 * c.stabilizer_hidden + 126 * c.decoder_hidden);
+  return 2 * T * F * D + (c.layers - 1) * full + last + heads;
+}
+
+double PoseNetwork::StreamStepFlops(StreamMode mode) const {
+  const NetworkConfig& c = w_->cfg;
+  const double W = c.window, D = c.d_model, F = c.input_dim, FF = c.ff;
+  if (mode == StreamMode::kAuto)
+    mode = c.causal() ? StreamMode::kLayerCache : StreamMode::kExactWindow;
+  if (mode == StreamMode::kLayerCache) {
+    const double heads = 2 * D * (c.stabilizer_hidden + c.decoder_hidden) +
+                         2.0 * (6 * c.stabilizer_hidden + 126 * c.decoder_hidden);
+    return 2 * F * D + c.layers * (2 * (3 * D * D + D * D + 2 * D * FF) + 4 * W * D) + heads;
+  }
+  // Forward on a full window less the embeddings and layer-0 projections of W - 1 old frames.
+  const double saved_proj = c.layers > 1 ? 3 * D * D : 2 * D * D;
+  return ForwardFlops(c.window) - (W - 1) * 2 * (F * D + saved_proj);
+}
+
+// ---- Stream ----
+
+struct PoseNetwork::Stream::State {
+  std::shared_ptr<const Weights> w;
+  StreamMode mode = StreamMode::kExactWindow;
+  long long count = 0;
+  // kExactWindow: the window's embeddings [n, D] and layer-0 Q/K/V [n, 3D], oldest first.
+  int n = 0;
+  kernels::AlignedFloats x0, qkv0;
+  WindowBuffers b;
+  // kLayerCache: per layer, a ring of `window` rows of [K | V] (2D); the visible keys are the
+  // filled rows, in any order (attention without positions does not depend on key order).
+  std::vector<kernels::AlignedFloats> ring;
+  int slot = 0;
+  kernels::AlignedFloats xa, xb, q, att, h1, ffh, attn_scratch, hid;
+};
+
+PoseNetwork::Stream::Stream(const PoseNetwork& net, StreamMode mode)
+    : s_(std::make_unique<State>()) {
+  if (!net.w_) throw Error("PoseNetwork::Stream: network not loaded");
+  const NetworkConfig& c = net.w_->cfg;
+  if (mode == StreamMode::kAuto)
+    mode = c.causal() ? StreamMode::kLayerCache : StreamMode::kExactWindow;
+  if (mode == StreamMode::kLayerCache && !c.causal())
+    throw Error(
+        "PoseNetwork::Stream: the per-layer key/value cache needs the causal (\"streaming\") "
+        "variant; the paper model's layers 2..L depend on the whole sliding window");
+  s_->w = net.w_;
+  s_->mode = mode;
+  const std::size_t W = static_cast<std::size_t>(c.window), D = static_cast<std::size_t>(c.d_model);
+  if (mode == StreamMode::kExactWindow) {
+    s_->x0.Resize(W * D);
+    s_->qkv0.Resize(W * 3 * D);
+    s_->b.Init(c);
+  } else {
+    s_->ring.resize(static_cast<std::size_t>(c.layers));
+    for (auto& r : s_->ring) r.Resize(W * 2 * D);
+    for (auto* a : {&s_->xa, &s_->xb, &s_->q, &s_->att, &s_->h1}) a->Resize(D);
+    s_->ffh.Resize(static_cast<std::size_t>(c.ff));
+    s_->attn_scratch.Resize(kernels::AttentionScratchFloats(c.window, c.d_model / c.heads));
+    s_->hid.Resize(static_cast<std::size_t>(c.stabilizer_hidden + c.decoder_hidden));
+  }
+}
+
+PoseNetwork::Stream::Stream(Stream&&) noexcept = default;
+PoseNetwork::Stream& PoseNetwork::Stream::operator=(Stream&&) noexcept = default;
+PoseNetwork::Stream::~Stream() = default;
+
+void PoseNetwork::Stream::Reset() {
+  s_->count = 0;
+  s_->n = 0;
+  s_->slot = 0;
+}
+
+long long PoseNetwork::Stream::frames() const { return s_->count; }
+StreamMode PoseNetwork::Stream::mode() const { return s_->mode; }
+
+void PoseNetwork::Stream::Push(const float* features, float* out) {
+  if (!features || !out) throw Error("PoseNetwork::Stream::Push: null input or output");
+  State& s = *s_;
+  const Weights& w = *s.w;
+  const NetworkConfig& c = w.cfg;
+  const int D = c.d_model, D3 = 3 * D, W = c.window, hd = D / c.heads;
+  if (s.mode == StreamMode::kExactWindow) {
+    if (s.n == W) {  // slide: drop the oldest frame (cheap next to the recomputation)
+      std::memmove(s.x0.data(), s.x0.data() + D,
+                   sizeof(float) * static_cast<std::size_t>((W - 1) * D));
+      std::memmove(s.qkv0.data(), s.qkv0.data() + D3,
+                   sizeof(float) * static_cast<std::size_t>((W - 1) * D3));
+      --s.n;
+    }
+    float* x = s.x0.data() + s.n * D;
+    float* qkv = s.qkv0.data() + s.n * D3;
+    kernels::Linear(features, c.input_dim, 1, w.emb, x, D, nullptr, 0, false);
+    kernels::Linear(x, D, 1, w.layers[0].q, qkv, D3, nullptr, 0, false);
+    kernels::Linear(x, D, 1, w.layers[0].kv, qkv + D, D3, nullptr, 0, false);
+    ++s.n;
+    const float* h = EncodeWindow(w, s.b, s.x0.data(), s.qkv0.data(), s.n);
+    Heads(w, s.b.hid.data(), h, out);
+  } else {
+    float* x = s.xa.data();
+    float* y = s.xb.data();
+    kernels::Linear(features, c.input_dim, 1, w.emb, x, D, nullptr, 0, false);
+    const int visible = static_cast<int>(std::min<long long>(s.count + 1, W));
+    for (int l = 0; l < c.layers; ++l) {
+      const LayerWeights& L = w.layers[static_cast<std::size_t>(l)];
+      float* ring = s.ring[static_cast<std::size_t>(l)].data();
+      kernels::Linear(x, D, 1, L.q, s.q.data(), D, nullptr, 0, false);
+      kernels::Linear(x, D, 1, L.kv, ring + s.slot * 2 * D, 2 * D, nullptr, 0, false);
+      kernels::Attention(w.isa, s.q.data(), D, 1, ring, 2 * D, ring + D, 2 * D, visible, c.heads,
+                         hd, -1, s.att.data(), D, s.attn_scratch.data());
+      kernels::Linear(s.att.data(), D, 1, L.out, s.h1.data(), D, x, D, false);
+      kernels::LayerNorm(w.isa, s.h1.data(), D, 1, D, L.n1g.data(), L.n1b.data(), kLnEps);
+      kernels::Linear(s.h1.data(), D, 1, L.ff1, s.ffh.data(), c.ff, nullptr, 0, true);
+      kernels::Linear(s.ffh.data(), c.ff, 1, L.ff2, y, D, s.h1.data(), D, false);
+      kernels::LayerNorm(w.isa, y, D, 1, D, L.n2g.data(), L.n2b.data(), kLnEps);
+      std::swap(x, y);
+    }
+    s.slot = (s.slot + 1) % W;
+    Heads(w, s.hid.data(), x, out);
+  }
+  ++s.count;
+}
+
+}  // namespace ap

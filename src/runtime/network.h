@@ -1,0 +1,107 @@
+// The AvatarPoser network at run time, in plain C++ (no libtorch): loads the safetensors weights
+// the trainer exports (offline/train/model.h names, "__metadata__" config) and runs float32
+// inference on one core, for a whole window (Forward) or frame by frame (Stream), reusing the
+// work that stays valid from one frame to the next. docs/runtime.md describes what is reused.
+//
+// Network: linear embedding -> L post-norm encoder layers (self-attention, ReLU feed-forward,
+// no positional encoding) -> at the last frame, Stabilizer (6) and pose decoder (126) MLPs.
+// "paper": full self-attention over the window; "streaming": causal self-attention.
+#pragma once
+
+#include <cstdint>
+#include <memory>
+#include <string>
+
+#include "runtime/kernels.h"
+
+namespace ap {
+
+class SafeTensors;
+
+struct NetworkConfig {
+  std::string variant = "paper";  // "paper" | "streaming" (causal)
+  int input_dim = 54;
+  int d_model = 256;
+  int layers = 3;
+  int heads = 8;
+  int ff = 2048;
+  int stabilizer_hidden = 256;
+  int decoder_hidden = 256;
+  int window = 40;
+  bool causal() const { return variant == "streaming"; }
+};
+
+// How a Stream computes frame t (docs/runtime.md):
+//   kExactWindow: exactly Forward() on the last `window` frames (growing windows at the start).
+//     Reuses the first layer's embeddings and Q/K/V of past frames (functions of one frame);
+//     layers 2..L run over the whole window, the last layer for the newest frame only.
+//   kLayerCache (streaming variant only): every layer's keys and values of past frames are
+//     kept, the newest frame attends to the last `window` frames of each layer (sliding-window
+//     causal attention). Identical to kExactWindow while fewer than `window` frames have been
+//     pushed; after that the receptive field grows to L (window - 1) + 1 frames.
+//   kAuto: kExactWindow for the paper model, kLayerCache for the streaming variant.
+enum class StreamMode { kAuto, kExactWindow, kLayerCache };
+
+class PoseNetwork {
+ public:
+  static constexpr int kOutputDim = 132;  // 6D pelvis orientation + 21 x 6D local rotations
+
+  // Reads and validates a safetensors file: throws ap::Error naming the file when it is missing
+  // or truncated, a tensor is missing, unexpected, of the wrong shape or not finite, or the
+  // configuration in "__metadata__" does not match the tensors.
+  static PoseNetwork Load(const std::string& path);
+  // The same from an already parsed file; `origin` names it in error messages.
+  static PoseNetwork FromSafeTensors(const SafeTensors& st, const std::string& origin);
+
+  // Copies share the (read-only) weights and get their own scratch buffers.
+  PoseNetwork(const PoseNetwork& other);
+  PoseNetwork& operator=(const PoseNetwork& other);
+  PoseNetwork(PoseNetwork&&) noexcept;
+  PoseNetwork& operator=(PoseNetwork&&) noexcept;
+  ~PoseNetwork();
+
+  const NetworkConfig& config() const;
+  int input_dim() const { return config().input_dim; }
+  int window() const { return config().window; }
+  long long ParameterCount() const;
+  kernels::Isa isa() const;
+
+  // `window` holds `frames` (1..window()) rows of input_dim() features, oldest first; writes
+  // the last frame's 132 outputs. Uses this object's scratch: one call at a time per object.
+  void Forward(const float* window, int frames, float* out);
+
+  // Matrix-product and attention FLOPs (multiply-add = 2) of Forward() on `frames` frames and
+  // of one Stream step in `mode` with a full window.
+  double ForwardFlops(int frames) const;
+  double StreamStepFlops(StreamMode mode) const;
+
+  // Per-frame inference with state; independent of the network object it came from (it holds
+  // the weights), so streams may run on different threads. No allocation after construction.
+  class Stream {
+   public:
+    explicit Stream(const PoseNetwork& net, StreamMode mode = StreamMode::kAuto);
+    Stream(Stream&&) noexcept;
+    Stream& operator=(Stream&&) noexcept;
+    ~Stream();
+    // Pushes one frame's input_dim() features; writes that frame's 132 outputs.
+    void Push(const float* features, float* out);
+    void Reset();
+    long long frames() const;  // pushed since the last Reset
+    StreamMode mode() const;   // kExactWindow or kLayerCache (kAuto resolved)
+
+   private:
+    struct State;
+    std::unique_ptr<State> s_;
+  };
+  Stream NewStream(StreamMode mode = StreamMode::kAuto) const { return Stream(*this, mode); }
+
+  struct Weights;
+  struct Scratch;
+
+ private:
+  PoseNetwork();
+  std::shared_ptr<const Weights> w_;
+  std::unique_ptr<Scratch> scratch_;
+};
+
+}  // namespace ap

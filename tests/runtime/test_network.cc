@@ -1,0 +1,609 @@
+// The runtime network without libtorch: weight-file errors (missing, truncated, missing tensor,
+// wrong shape, config mismatch), a hand-computed tiny model, Forward against a naive
+// double-precision reference (both variants, growing windows, odd sizes), streams against
+// Forward and against a sliding-window reference, and the AVX-512 kernels against the portable
+// ones.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <functional>
+#include <map>
+#include <random>
+#include <sstream>
+
+#include "core/error.h"
+#include "core/safetensors.h"
+#include "runtime/kernels.h"
+#include "runtime/network.h"
+
+namespace ap {
+namespace {
+
+namespace fs = std::filesystem;
+using Tensors = std::map<std::string, std::pair<std::vector<std::int64_t>, std::vector<float>>>;
+
+std::string TempPath(const std::string& name) {
+  return (fs::path(::testing::TempDir()) / ("ap_network_" + name)).string();
+}
+
+std::string ConfigJson(const NetworkConfig& c) {
+  std::ostringstream o;
+  o << "{\"model\": {\"variant\": \"" << c.variant << "\", \"input_dim\": " << c.input_dim
+    << ", \"d_model\": " << c.d_model << ", \"layers\": " << c.layers << ", \"heads\": " << c.heads
+    << ", \"ff\": " << c.ff << ", \"stabilizer_hidden\": " << c.stabilizer_hidden
+    << ", \"decoder_hidden\": " << c.decoder_hidden << ", \"window\": " << c.window
+    << ", \"dropout\": 0.1}, \"train\": {\"batch\": 256}}";
+  return o.str();
+}
+
+// Random tensors of a network with config c (names as the trainer exports them).
+Tensors RandomTensors(const NetworkConfig& c, std::uint32_t seed, float scale = 0.3f) {
+  std::mt19937 rng(seed);
+  std::normal_distribution<float> n(0.f, 1.f);
+  Tensors t;
+  auto add = [&](const std::string& name, std::vector<std::int64_t> shape, float s, float mean) {
+    std::int64_t numel = 1;
+    for (auto d : shape) numel *= d;
+    std::vector<float> v(static_cast<std::size_t>(numel));
+    for (float& x : v) x = mean + s * n(rng);
+    t[name] = {shape, v};
+  };
+  const std::int64_t D = c.d_model, F = c.input_dim, FF = c.ff;
+  auto lin = [&](const std::string& p, std::int64_t out, std::int64_t in) {
+    add(p + ".weight", {out, in}, scale / std::sqrt(static_cast<float>(in)) * 2.f, 0.f);
+    add(p + ".bias", {out}, 0.1f, 0.f);
+  };
+  lin("linear_embedding", D, F);
+  for (int l = 0; l < c.layers; ++l) {
+    const std::string p = "transformer_encoder.layers." + std::to_string(l) + ".";
+    add(p + "self_attn.in_proj_weight", {3 * D, D}, 2.f / std::sqrt(static_cast<float>(D)), 0.f);
+    add(p + "self_attn.in_proj_bias", {3 * D}, 0.1f, 0.f);
+    lin(p + "self_attn.out_proj", D, D);
+    lin(p + "linear1", FF, D);
+    lin(p + "linear2", D, FF);
+    add(p + "norm1.weight", {D}, 0.1f, 1.f);
+    add(p + "norm1.bias", {D}, 0.1f, 0.f);
+    add(p + "norm2.weight", {D}, 0.1f, 1.f);
+    add(p + "norm2.bias", {D}, 0.1f, 0.f);
+  }
+  lin("stabilizer.0", c.stabilizer_hidden, D);
+  lin("stabilizer.2", 6, c.stabilizer_hidden);
+  lin("joint_rotation_decoder.0", c.decoder_hidden, D);
+  lin("joint_rotation_decoder.2", 126, c.decoder_hidden);
+  return t;
+}
+
+void WriteTensors(const std::string& path, const Tensors& t, const std::string& config_json,
+                  const std::map<std::string, std::string>& extra_meta = {}) {
+  SafeTensorsWriter w;
+  for (const auto& [name, v] : t) w.Add(name, v.first, v.second.data());
+  if (!config_json.empty()) w.SetMetadata("config", config_json);
+  for (const auto& [k, v] : extra_meta) w.SetMetadata(k, v);
+  w.Write(path);
+}
+
+NetworkConfig OddConfig(const std::string& variant) {
+  NetworkConfig c;  // sizes that are not multiples of 16, to exercise every kernel tail
+  c.variant = variant;
+  c.input_dim = 7;
+  c.d_model = 24;
+  c.layers = 2;
+  c.heads = 3;
+  c.ff = 40;
+  c.stabilizer_hidden = 20;
+  c.decoder_hidden = 12;
+  c.window = 9;
+  return c;
+}
+
+std::string ErrorOf(const std::function<void()>& f) {
+  try {
+    f();
+  } catch (const Error& e) {
+    return e.what();
+  }
+  return "";
+}
+
+bool Contains(const std::string& s, const std::string& part) {
+  return s.find(part) != std::string::npos;
+}
+
+// ---- a naive double-precision reference of the network ----
+
+struct Reference {
+  NetworkConfig c;
+  std::map<std::string, std::vector<double>> p;
+  explicit Reference(const NetworkConfig& cfg, const Tensors& t) : c(cfg) {
+    for (const auto& [name, v] : t) p[name] = std::vector<double>(v.second.begin(), v.second.end());
+  }
+  using Rows = std::vector<std::vector<double>>;
+  Rows Lin(const Rows& x, const std::string& name) const {
+    const auto& w = p.at(name + ".weight");
+    const auto& b = p.at(name + ".bias");
+    const std::size_t n = b.size(), k = x[0].size();
+    Rows y(x.size(), std::vector<double>(n));
+    for (std::size_t i = 0; i < x.size(); ++i)
+      for (std::size_t j = 0; j < n; ++j) {
+        double s = b[j];
+        for (std::size_t l = 0; l < k; ++l) s += x[i][l] * w[j * k + l];
+        y[i][j] = s;
+      }
+    return y;
+  }
+  void Ln(Rows& x, const std::string& name) const {
+    const auto& g = p.at(name + ".weight");
+    const auto& b = p.at(name + ".bias");
+    for (auto& r : x) {
+      double m = 0, v = 0;
+      for (double e : r) m += e;
+      m /= static_cast<double>(r.size());
+      for (double e : r) v += (e - m) * (e - m);
+      v /= static_cast<double>(r.size());
+      for (std::size_t j = 0; j < r.size(); ++j)
+        r[j] = (r[j] - m) / std::sqrt(v + 1e-5) * g[j] + b[j];
+    }
+  }
+  // Outputs [N, 132] of every frame of x [N, input_dim]; frame i attends to frame j at every
+  // layer when visible(i, j).
+  Rows Run(const Rows& x, const std::function<bool(int, int)>& visible) const {
+    const int D = c.d_model, H = c.heads, hd = D / H;
+    const int N = static_cast<int>(x.size());
+    Rows h = Lin(x, "linear_embedding");
+    for (int l = 0; l < c.layers; ++l) {
+      const std::string pre = "transformer_encoder.layers." + std::to_string(l) + ".";
+      const auto& w = p.at(pre + "self_attn.in_proj_weight");
+      const auto& bi = p.at(pre + "self_attn.in_proj_bias");
+      Rows qkv(N, std::vector<double>(3 * D));
+      for (int i = 0; i < N; ++i)
+        for (int j = 0; j < 3 * D; ++j) {
+          double s = bi[j];
+          for (int k = 0; k < D; ++k) s += h[i][k] * w[j * D + k];
+          qkv[i][j] = s;
+        }
+      Rows att(N, std::vector<double>(D, 0.0));
+      for (int hh = 0; hh < H; ++hh)
+        for (int i = 0; i < N; ++i) {
+          std::vector<double> s(N, -1e300);
+          double mx = -1e300;
+          for (int j = 0; j < N; ++j) {
+            if (!visible(i, j)) continue;
+            double d = 0;
+            for (int k = 0; k < hd; ++k) d += qkv[i][hh * hd + k] * qkv[j][D + hh * hd + k];
+            s[j] = d / std::sqrt(static_cast<double>(hd));
+            mx = std::max(mx, s[j]);
+          }
+          double sum = 0;
+          for (int j = 0; j < N; ++j) {
+            s[j] = visible(i, j) ? std::exp(s[j] - mx) : 0.0;
+            sum += s[j];
+          }
+          for (int j = 0; j < N; ++j)
+            for (int k = 0; k < hd; ++k)
+              att[i][hh * hd + k] += s[j] / sum * qkv[j][2 * D + hh * hd + k];
+        }
+      Rows a = Lin(att, pre + "self_attn.out_proj");
+      for (int i = 0; i < N; ++i)
+        for (int k = 0; k < D; ++k) a[i][k] += h[i][k];
+      Ln(a, pre + "norm1");
+      Rows f = Lin(a, pre + "linear1");
+      for (auto& r : f)
+        for (double& e : r) e = std::max(e, 0.0);
+      Rows g = Lin(f, pre + "linear2");
+      for (int i = 0; i < N; ++i)
+        for (int k = 0; k < D; ++k) g[i][k] += a[i][k];
+      Ln(g, pre + "norm2");
+      h = g;
+    }
+    auto mlp = [&](const std::string& name) {
+      Rows t = Lin(h, name + ".0");
+      for (auto& r : t)
+        for (double& e : r) e = std::max(e, 0.0);
+      return Lin(t, name + ".2");
+    };
+    Rows s = mlp("stabilizer"), d = mlp("joint_rotation_decoder");
+    Rows out(N);
+    for (int i = 0; i < N; ++i) {
+      out[i] = s[i];
+      out[i].insert(out[i].end(), d[i].begin(), d[i].end());
+    }
+    return out;
+  }
+  // The last frame's outputs of Forward on a window.
+  std::vector<double> Forward(const Rows& window) const {
+    const bool causal = c.causal();
+    return Run(window, [causal](int i, int j) { return !causal || j <= i; }).back();
+  }
+};
+
+Reference::Rows RandomFrames(int n, int dim, std::uint32_t seed) {
+  std::mt19937 rng(seed);
+  std::normal_distribution<double> g(0, 1);
+  Reference::Rows x(n, std::vector<double>(dim));
+  for (auto& r : x)
+    for (double& e : r) e = g(rng);
+  return x;
+}
+
+std::vector<float> Flat(const Reference::Rows& x, std::size_t begin, std::size_t end) {
+  std::vector<float> f;
+  for (std::size_t i = begin; i < end; ++i)
+    for (double e : x[i]) f.push_back(static_cast<float>(e));
+  return f;
+}
+
+double MaxDiff(const float* a, const std::vector<double>& b) {
+  double m = 0;
+  for (std::size_t i = 0; i < b.size(); ++i) m = std::max(m, std::abs(a[i] - b[i]));
+  return m;
+}
+
+std::vector<kernels::Isa> Isas() {
+  std::vector<kernels::Isa> v = {kernels::Isa::kPortable};
+  if (kernels::BestIsa() == kernels::Isa::kAvx512) v.push_back(kernels::Isa::kAvx512);
+  return v;
+}
+
+// Loads with the given kernels, restoring the default afterwards.
+PoseNetwork LoadWith(const std::string& path, kernels::Isa isa) {
+  const kernels::Isa old = kernels::DefaultIsa();
+  kernels::SetDefaultIsa(isa);
+  PoseNetwork net = PoseNetwork::Load(path);
+  kernels::SetDefaultIsa(old);
+  return net;
+}
+
+// ---- weight-file errors ----
+
+TEST(NetworkLoad, MissingFileNamesThePath) {
+  const std::string path = TempPath("does_not_exist.safetensors");
+  const std::string e = ErrorOf([&] { PoseNetwork::Load(path); });
+  EXPECT_TRUE(Contains(e, path)) << e;
+  EXPECT_TRUE(Contains(e, "cannot open")) << e;
+}
+
+TEST(NetworkLoad, TruncatedFile) {
+  const NetworkConfig c = OddConfig("paper");
+  const std::string path = TempPath("truncated.safetensors");
+  WriteTensors(path, RandomTensors(c, 1), ConfigJson(c));
+  ASSERT_NO_THROW(PoseNetwork::Load(path));
+  const auto size = fs::file_size(path);
+  for (std::uintmax_t keep :
+       {std::uintmax_t(0), std::uintmax_t(5), std::uintmax_t(40), size / 2, size - 1}) {
+    fs::resize_file(path, keep);
+    const std::string e = ErrorOf([&] { PoseNetwork::Load(path); });
+    EXPECT_TRUE(Contains(e, path)) << keep << ": " << e;
+    EXPECT_TRUE(Contains(e, "truncated") || Contains(e, "JSON")) << keep << ": " << e;
+    WriteTensors(path, RandomTensors(c, 1), ConfigJson(c));
+  }
+}
+
+TEST(NetworkLoad, MissingTensor) {
+  const NetworkConfig c = OddConfig("paper");
+  for (const std::string name :
+       {"transformer_encoder.layers.1.linear2.bias", "linear_embedding.weight",
+        "joint_rotation_decoder.2.weight", "transformer_encoder.layers.0.norm1.weight"}) {
+    Tensors t = RandomTensors(c, 2);
+    t.erase(name);
+    const std::string path = TempPath("missing.safetensors");
+    WriteTensors(path, t, ConfigJson(c));
+    const std::string e = ErrorOf([&] { PoseNetwork::Load(path); });
+    EXPECT_TRUE(Contains(e, path)) << e;
+    EXPECT_TRUE(Contains(e, "'" + name + "' is missing")) << e;
+  }
+}
+
+TEST(NetworkLoad, WrongShape) {
+  const NetworkConfig c = OddConfig("paper");
+  Tensors t = RandomTensors(c, 3);
+  t["transformer_encoder.layers.0.linear1.weight"] = {{c.ff + 1, c.d_model},
+                                                      std::vector<float>((c.ff + 1) * c.d_model)};
+  const std::string path = TempPath("shape.safetensors");
+  WriteTensors(path, t, ConfigJson(c));
+  const std::string e = ErrorOf([&] { PoseNetwork::Load(path); });
+  EXPECT_TRUE(Contains(e, "'transformer_encoder.layers.0.linear1.weight' has shape [41, 24]")) << e;
+  EXPECT_TRUE(Contains(e, "needs [40, 24]")) << e;
+
+  Tensors u = RandomTensors(c, 3);
+  u["stabilizer.2.bias"] = {{7}, std::vector<float>(7)};
+  WriteTensors(path, u, ConfigJson(c));
+  EXPECT_TRUE(
+      Contains(ErrorOf([&] { PoseNetwork::Load(path); }), "'stabilizer.2.bias' has shape [7]"));
+}
+
+TEST(NetworkLoad, ConfigDoesNotMatchTensors) {
+  const NetworkConfig c = OddConfig("paper");
+  const std::string path = TempPath("config.safetensors");
+  const Tensors t = RandomTensors(c, 4);
+  {  // config says 3 layers, the file has 2
+    NetworkConfig bad = c;
+    bad.layers = 3;
+    WriteTensors(path, t, ConfigJson(bad));
+    const std::string e = ErrorOf([&] { PoseNetwork::Load(path); });
+    EXPECT_TRUE(Contains(e, "'transformer_encoder.layers.2.self_attn.in_proj_weight' is missing"))
+        << e;
+  }
+  {  // config says 1 layer, the file has 2
+    NetworkConfig bad = c;
+    bad.layers = 1;
+    WriteTensors(path, t, ConfigJson(bad));
+    const std::string e = ErrorOf([&] { PoseNetwork::Load(path); });
+    EXPECT_TRUE(Contains(e, "unexpected tensor 'transformer_encoder.layers.1.")) << e;
+  }
+  {  // another d_model
+    NetworkConfig bad = c;
+    bad.d_model = 30;
+    WriteTensors(path, t, ConfigJson(bad));
+    EXPECT_TRUE(Contains(ErrorOf([&] { PoseNetwork::Load(path); }), "d_model 30"));
+  }
+  {  // heads that do not divide d_model, an unknown variant, a broken JSON
+    NetworkConfig bad = c;
+    bad.heads = 5;
+    WriteTensors(path, t, ConfigJson(bad));
+    EXPECT_TRUE(Contains(ErrorOf([&] { PoseNetwork::Load(path); }), "multiple of heads"));
+    bad = c;
+    bad.variant = "bidirectional";
+    WriteTensors(path, t, ConfigJson(bad));
+    EXPECT_TRUE(Contains(ErrorOf([&] { PoseNetwork::Load(path); }), "variant"));
+    WriteTensors(path, t, "{\"model\": ");
+    EXPECT_TRUE(Contains(ErrorOf([&] { PoseNetwork::Load(path); }), "not a JSON object"));
+    WriteTensors(path, t, ConfigJson(c), {{"variant", "streaming"}});
+    EXPECT_TRUE(Contains(ErrorOf([&] { PoseNetwork::Load(path); }), "does not match"));
+  }
+  {  // a non-finite weight
+    Tensors u = t;
+    u["transformer_encoder.layers.1.linear1.bias"].second[3] = std::nanf("");
+    WriteTensors(path, u, ConfigJson(c));
+    EXPECT_TRUE(Contains(ErrorOf([&] { PoseNetwork::Load(path); }), "non-finite value at index 3"));
+  }
+}
+
+TEST(NetworkLoad, ConfigInferredWithoutMetadata) {
+  const NetworkConfig c = OddConfig("streaming");
+  const std::string path = TempPath("nometa.safetensors");
+  WriteTensors(path, RandomTensors(c, 5), "",
+               {{"heads", "3"}, {"variant", "streaming"}, {"window", "9"}});
+  PoseNetwork net = PoseNetwork::Load(path);
+  EXPECT_EQ(net.config().d_model, 24);
+  EXPECT_EQ(net.config().layers, 2);
+  EXPECT_EQ(net.config().heads, 3);
+  EXPECT_EQ(net.config().ff, 40);
+  EXPECT_EQ(net.config().input_dim, 7);
+  EXPECT_EQ(net.config().window, 9);
+  EXPECT_TRUE(net.config().causal());
+}
+
+// ---- numerics ----
+
+// One layer, d_model 2, one head, zero queries (uniform attention), V = identity, out_proj =
+// identity, zero feed-forward: h1 = LN(x_T + mean_t x_t), h2 = LN(h1); heads read h2.
+TEST(NetworkNumerics, HandComputedTinyModel) {
+  NetworkConfig c;
+  c.variant = "paper";
+  c.input_dim = 2;
+  c.d_model = 2;
+  c.layers = 1;
+  c.heads = 1;
+  c.ff = 2;
+  c.stabilizer_hidden = 2;
+  c.decoder_hidden = 2;
+  c.window = 4;
+  Tensors t;
+  auto set = [&](const std::string& n, std::vector<std::int64_t> s, std::vector<float> v) {
+    t[n] = {s, v};
+  };
+  set("linear_embedding.weight", {2, 2}, {1, 0, 0, 1});
+  set("linear_embedding.bias", {2}, {0, 0});
+  const std::string L = "transformer_encoder.layers.0.";
+  // rows 0-1: Wq = 0, rows 2-3: Wk = 1, rows 4-5: Wv = identity
+  set(L + "self_attn.in_proj_weight", {6, 2}, {0, 0, 0, 0, 1, 1, 1, 1, 1, 0, 0, 1});
+  set(L + "self_attn.in_proj_bias", {6}, {0, 0, 0, 0, 0, 0});
+  set(L + "self_attn.out_proj.weight", {2, 2}, {1, 0, 0, 1});
+  set(L + "self_attn.out_proj.bias", {2}, {0, 0});
+  set(L + "linear1.weight", {2, 2}, {0, 0, 0, 0});
+  set(L + "linear1.bias", {2}, {0, 0});
+  set(L + "linear2.weight", {2, 2}, {0, 0, 0, 0});
+  set(L + "linear2.bias", {2}, {0, 0});
+  for (const char* n : {"norm1", "norm2"}) {
+    set(L + n + ".weight", {2}, {1, 1});
+    set(L + n + ".bias", {2}, {0, 0});
+  }
+  set("stabilizer.0.weight", {2, 2}, {1, 0, 0, 1});
+  set("stabilizer.0.bias", {2}, {0, 0});
+  std::vector<float> s2(12, 0.f), s2b(6, 0.f);
+  for (int i = 0; i < 6; ++i) {
+    s2[2 * i] = static_cast<float>(i + 1);  // output i = (i + 1) relu(h2[0]) + 0.5 relu(h2[1]) + i
+    s2[2 * i + 1] = 0.5f;
+    s2b[i] = static_cast<float>(i);
+  }
+  set("stabilizer.2.weight", {6, 2}, s2);
+  set("stabilizer.2.bias", {6}, s2b);
+  set("joint_rotation_decoder.0.weight", {2, 2}, {-1, 0, 0, -1});
+  set("joint_rotation_decoder.0.bias", {2}, {0, 0});
+  std::vector<float> d2(252, 0.f), d2b(126, 0.f);
+  for (int i = 0; i < 126; ++i) d2[2 * i + (i % 2)] = 1.f;  // output 6+i = relu(-h2[i % 2])
+  set("joint_rotation_decoder.2.weight", {126, 2}, d2);
+  set("joint_rotation_decoder.2.bias", {126}, d2b);
+  const std::string path = TempPath("tiny.safetensors");
+  WriteTensors(path, t, ConfigJson(c));
+
+  // Frames (1, 0), (0, 0), (3, 1): mean (4/3, 1/3); x_T + mean = (13/3, 4/3), centred +-1.5.
+  const float window[] = {1, 0, 0, 0, 3, 1};
+  const double a = 1.5 / std::sqrt(2.25 + 1e-5);  // LN1: (a, -a)
+  const double b = a / std::sqrt(a * a + 1e-5);   // LN2 of (a, -a): (b, -b)
+  for (kernels::Isa isa : Isas()) {
+    PoseNetwork net = LoadWith(path, isa);
+    float out[132];
+    net.Forward(window, 3, out);
+    for (int i = 0; i < 6; ++i) EXPECT_NEAR(out[i], (i + 1) * b + i, 1e-5) << kernels::IsaName(isa);
+    for (int i = 0; i < 126; ++i) EXPECT_NEAR(out[6 + i], i % 2 ? b : 0.0, 1e-5) << i;
+    // One frame (3, 1): x + x = (6, 2), centred +-2.
+    const double a1 = 2 / std::sqrt(4 + 1e-5), b1 = a1 / std::sqrt(a1 * a1 + 1e-5);
+    net.Forward(window + 4, 1, out);
+    EXPECT_NEAR(out[0], b1, 1e-5);
+    EXPECT_NEAR(out[7], b1, 1e-5);
+    EXPECT_NEAR(out[6], 0.0, 1e-6);
+  }
+}
+
+TEST(NetworkNumerics, ForwardMatchesReference) {
+  for (const std::string variant : {"paper", "streaming"}) {
+    const NetworkConfig c = OddConfig(variant);
+    const Tensors t = RandomTensors(c, 11);
+    const std::string path = TempPath("ref_" + variant + ".safetensors");
+    WriteTensors(path, t, ConfigJson(c));
+    const Reference ref(c, t);
+    const Reference::Rows x = RandomFrames(c.window, c.input_dim, 12);
+    for (kernels::Isa isa : Isas()) {
+      PoseNetwork net = LoadWith(path, isa);
+      EXPECT_EQ(net.isa(), isa);
+      EXPECT_EQ(net.config().variant, variant);
+      for (int T = 1; T <= c.window; ++T) {
+        const Reference::Rows win(x.begin(), x.begin() + T);
+        const std::vector<float> in = Flat(win, 0, win.size());
+        float out[132];
+        net.Forward(in.data(), T, out);
+        EXPECT_LT(MaxDiff(out, ref.Forward(win)), 2e-5)
+            << variant << " " << kernels::IsaName(isa) << " T=" << T;
+      }
+    }
+  }
+}
+
+TEST(NetworkNumerics, ForwardChecksItsArguments) {
+  const NetworkConfig c = OddConfig("paper");
+  const std::string path = TempPath("args.safetensors");
+  WriteTensors(path, RandomTensors(c, 13), ConfigJson(c));
+  PoseNetwork net = PoseNetwork::Load(path);
+  std::vector<float> in(static_cast<std::size_t>((c.window + 1) * c.input_dim));
+  float out[132];
+  EXPECT_THROW(net.Forward(in.data(), 0, out), Error);
+  EXPECT_THROW(net.Forward(in.data(), c.window + 1, out), Error);
+  EXPECT_THROW(net.NewStream(StreamMode::kLayerCache), Error);  // paper model: not causal
+  EXPECT_EQ(net.ParameterCount(),
+            7 * 24 + 24 +
+                2 * (3 * 24 * 24 + 3 * 24 + 24 * 24 + 24 + 40 * 24 + 40 + 24 * 40 + 24 + 4 * 24) +
+                20 * 24 + 20 + 6 * 20 + 6 + 12 * 24 + 12 + 126 * 12 + 126);
+}
+
+TEST(NetworkStream, ExactWindowEqualsForward) {
+  for (const std::string variant : {"paper", "streaming"}) {
+    const NetworkConfig c = OddConfig(variant);
+    const std::string path = TempPath("stream_" + variant + ".safetensors");
+    WriteTensors(path, RandomTensors(c, 21), ConfigJson(c));
+    const Reference::Rows x = RandomFrames(3 * c.window + 2, c.input_dim, 22);
+    for (kernels::Isa isa : Isas()) {
+      PoseNetwork net = LoadWith(path, isa);
+      PoseNetwork copy = net;  // shares the weights
+      PoseNetwork::Stream s = net.NewStream(StreamMode::kExactWindow);
+      EXPECT_EQ(s.mode(), StreamMode::kExactWindow);
+      for (int pass = 0; pass < 2; ++pass) {
+        for (int t = 0; t < static_cast<int>(x.size()); ++t) {
+          const std::vector<float> f = Flat(x, t, t + 1);
+          float got[132], want[132];
+          s.Push(f.data(), got);
+          const int T = std::min(t + 1, c.window);
+          const std::vector<float> win = Flat(x, t + 1 - T, t + 1);
+          copy.Forward(win.data(), T, want);
+          double m = 0;
+          for (int i = 0; i < 132; ++i) m = std::max(m, double(std::abs(got[i] - want[i])));
+          EXPECT_LT(m, 1e-5) << variant << " t=" << t;
+        }
+        EXPECT_EQ(s.frames(), static_cast<long long>(x.size()));
+        s.Reset();
+      }
+    }
+  }
+}
+
+TEST(NetworkStream, LayerCacheIsSlidingWindowAttention) {
+  const NetworkConfig c = OddConfig("streaming");
+  const Tensors t = RandomTensors(c, 31);
+  const std::string path = TempPath("cache.safetensors");
+  WriteTensors(path, t, ConfigJson(c));
+  const Reference ref(c, t);
+  const Reference::Rows x = RandomFrames(4 * c.window, c.input_dim, 32);
+  const int W = c.window;
+  // Every layer: frame i sees frames i - W + 1 .. i.
+  const Reference::Rows want = ref.Run(x, [W](int i, int j) { return j <= i && j > i - W; });
+  for (kernels::Isa isa : Isas()) {
+    PoseNetwork net = LoadWith(path, isa);
+    PoseNetwork::Stream s = net.NewStream();
+    EXPECT_EQ(s.mode(), StreamMode::kLayerCache);
+    for (int f = 0; f < static_cast<int>(x.size()); ++f) {
+      const std::vector<float> in = Flat(x, f, f + 1);
+      float got[132];
+      s.Push(in.data(), got);
+      EXPECT_LT(MaxDiff(got, want[f]), 2e-5) << kernels::IsaName(isa) << " frame " << f;
+      if (f < W) {  // while the window grows: the same as Forward on frames 0..f
+        const std::vector<float> win = Flat(x, 0, f + 1);
+        float fw[132];
+        net.Forward(win.data(), f + 1, fw);
+        double m = 0;
+        for (int i = 0; i < 132; ++i) m = std::max(m, double(std::abs(got[i] - fw[i])));
+        EXPECT_LT(m, 1e-5) << f;
+      }
+    }
+  }
+}
+
+// ---- kernels ----
+
+TEST(NetworkKernels, Avx512MatchesPortable) {
+  if (kernels::BestIsa() != kernels::Isa::kAvx512) GTEST_SKIP() << "no AVX-512 on this CPU";
+  std::mt19937 rng(41);
+  std::normal_distribution<float> g(0.f, 1.f);
+  auto rnd = [&](std::size_t n) {
+    std::vector<float> v(n);
+    for (float& e : v) e = g(rng);
+    return v;
+  };
+  for (int m : {1, 2, 3, 8, 9, 17, 40})
+    for (int n : {1, 6, 16, 33, 64, 70, 126})
+      for (int k : {1, 5, 16, 37}) {
+        const auto w = rnd(static_cast<std::size_t>(n * k)), b = rnd(n);
+        const auto a = rnd(static_cast<std::size_t>(m * (k + 3)));
+        const auto r = rnd(static_cast<std::size_t>(m * (n + 2)));
+        kernels::PackedLinear p0, p1;
+        p0.Pack(w.data(), b.data(), n, k, kernels::Isa::kPortable);
+        p1.Pack(w.data(), b.data(), n, k, kernels::Isa::kAvx512);
+        for (int mode = 0; mode < 3; ++mode) {
+          const int ldc = n + 2;
+          std::vector<float> c0(static_cast<std::size_t>(m * ldc), -7.f), c1 = c0;
+          const float* rr = mode == 1 ? r.data() : nullptr;
+          kernels::Linear(a.data(), k + 3, m, p0, c0.data(), ldc, rr, n + 2, mode == 2);
+          kernels::Linear(a.data(), k + 3, m, p1, c1.data(), ldc, rr, n + 2, mode == 2);
+          for (std::size_t i = 0; i < c0.size(); ++i)
+            ASSERT_NEAR(c0[i], c1[i], 1e-4f * (1 + std::abs(c0[i])))
+                << m << "x" << n << "x" << k << " mode " << mode << " at " << i;
+        }
+      }
+  for (int tk : {1, 7, 16, 40, 65})
+    for (int hd : {1, 8, 32, 70})
+      for (int causal : {-1, 0, 3}) {
+        const int heads = 2, D = heads * hd, tq = std::min(tk, 5);
+        const auto q = rnd(static_cast<std::size_t>(tq * D)),
+                   kv = rnd(static_cast<std::size_t>(tk * 2 * D));
+        std::vector<float> o0(static_cast<std::size_t>(tq * D)), o1 = o0;
+        kernels::AlignedFloats scratch(kernels::AttentionScratchFloats(tk, hd));
+        kernels::Attention(kernels::Isa::kPortable, q.data(), D, tq, kv.data(), 2 * D,
+                           kv.data() + D, 2 * D, tk, heads, hd, causal, o0.data(), D,
+                           scratch.data());
+        kernels::Attention(kernels::Isa::kAvx512, q.data(), D, tq, kv.data(), 2 * D, kv.data() + D,
+                           2 * D, tk, heads, hd, causal, o1.data(), D, scratch.data());
+        for (std::size_t i = 0; i < o0.size(); ++i)
+          ASSERT_NEAR(o0[i], o1[i], 1e-5f) << tk << " " << hd << " " << causal << " at " << i;
+      }
+  for (int d : {1, 15, 24, 256}) {
+    auto x0 = rnd(static_cast<std::size_t>(3 * d)), x1 = x0;
+    const auto gm = rnd(d), bt = rnd(d);
+    kernels::LayerNorm(kernels::Isa::kPortable, x0.data(), d, 3, d, gm.data(), bt.data(), 1e-5f);
+    kernels::LayerNorm(kernels::Isa::kAvx512, x1.data(), d, 3, d, gm.data(), bt.data(), 1e-5f);
+    for (std::size_t i = 0; i < x0.size(); ++i) ASSERT_NEAR(x0[i], x1[i], 1e-5f) << d;
+  }
+}
+
+}  // namespace
+}  // namespace ap

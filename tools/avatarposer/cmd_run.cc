@@ -39,6 +39,9 @@ ap::tool::Registration reg(
           ->capture_default_str();
       app.add_option("--fps-override", a->fps_override,
                      "frame rate of a BVH input whose header is wrong");
+      app.add_option("--png", a->png,
+                     "BVH input: draw prediction (joints coloured by error, red = 10 cm) next "
+                     "to the take's body (orange) at four frames");
       app.footer(
           "Examples:\n"
           "  avatarposer run --input /usr/share/assimp/models/BVH/01_01.bvh --out body.bvh\n"
@@ -114,6 +117,29 @@ ap::tool::Registration reg(
               "%.2f deg, MPJVE %.2f cm/s, hands %.2f cm, lower body %.2f cm, jitter %.2f "
               "(take %.2f)\n",
               F, m.mpjpe_cm, m.mpjre_deg, m.mpjve_cms, m.hpe_cm, m.lpe_cm, m.jitter, m.jitter_gt);
+          if (!a->png.empty()) {
+            std::vector<std::vector<ap::RenderSkeleton>> rows;
+            std::vector<std::string> labels;
+            for (int i = 0; i < 4; ++i) {
+              const std::size_t f = F * (2 * i + 1) / 8;
+              ap::RenderSkeleton p = ap::RenderSkeletonFromMotion(out, f, {40, 100, 200});
+              const ap::RenderSkeleton g = ap::RenderSkeletonFromMotion(gt, f, {230, 120, 30});
+              double err = 0;
+              for (int j = 0; j < 22; ++j) {
+                const double e = (p.positions[j] - g.positions[j]).norm();
+                p.joint_colors.push_back(ap::ErrorColor(e, 0.10));
+                err += e / 22;
+              }
+              rows.push_back({g, p});
+              char label[96];
+              std::snprintf(label, sizeof label, "frame %zu  MPJPE %.1f cm", f, 100 * err);
+              labels.push_back(label);
+            }
+            ap::RenderOptions ro;
+            ro.caption = a->input + ": prediction (blue, joints by error) and take (orange)";
+            ap::WritePng(a->png, ap::RenderFilmstrip(rows, ro, labels));
+            std::printf("wrote %s\n", a->png.c_str());
+          }
         }
         return 0;
       };

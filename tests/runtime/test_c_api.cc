@@ -1,0 +1,118 @@
+// The C API end to end on a small random network: create, push, read the pose; and every way
+// to misuse it returns an error instead of crashing.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <cstdio>
+#include <fstream>
+#include <string>
+
+#include "avatarposer/avatarposer.h"
+#include "network_fixture.h"
+
+namespace ap {
+namespace {
+
+std::string SmallModel() {
+  NetworkConfig c;
+  c.d_model = 32;
+  c.heads = 4;
+  c.ff = 64;
+  c.layers = 2;
+  c.stabilizer_hidden = 16;
+  c.decoder_hidden = 16;
+  const std::string path = ::testing::TempDir() + "/ap_c_api_small.safetensors";
+  WriteTensors(path, RandomTensors(c, 5), ConfigJson(c));
+  return path;
+}
+
+void RestTrackers(ap_tracker t[3], float x) {
+  const float pos[3][3] = {{0.005f, 1.5f, 0.04f}, {0.68f, 1.37f, -0.04f}, {-0.68f, 1.37f, -0.05f}};
+  for (int i = 0; i < 3; ++i) {
+    for (int c = 0; c < 3; ++c) t[i].position[c] = pos[i][c];
+    t[i].position[0] += x;
+    t[i].rotation[0] = 1;
+    t[i].rotation[1] = t[i].rotation[2] = t[i].rotation[3] = 0;
+    t[i].valid = 1;
+  }
+}
+
+TEST(CApi, CreatePushAndReadThePose) {
+  char err[256] = "x";
+  ap_engine* e = ap_engine_create(SmallModel().c_str(), nullptr, err, sizeof err);
+  ASSERT_NE(e, nullptr) << err;
+  EXPECT_STREQ(err, "");
+  EXPECT_EQ(ap_engine_num_trackers(e), 3);
+  ap_pose pose;
+  EXPECT_EQ(ap_engine_get_pose(e, &pose), -1);  // nothing pushed yet
+  ap_tracker t[3];
+  int produced = 0;
+  for (int k = 0; k < 90; ++k) {  // 1 s at 90 Hz
+    RestTrackers(t, 0.01f * static_cast<float>(k));
+    const int n = ap_engine_push(e, k / 90.0, t, 3);
+    ASSERT_GE(n, 0) << ap_engine_last_error(e);
+    produced += n;
+  }
+  EXPECT_EQ(produced, 60);  // resampled to 60 Hz: frames at 0, 1/60, ..., 59/60
+  ASSERT_EQ(ap_engine_get_pose(e, &pose), 0);
+  EXPECT_NEAR(pose.time, 59.0 / 60, 1e-9);
+  // The head joint sits on the head tracker; the analytic IK puts the wrists on theirs when
+  // they are in reach (a random network's arms may not reach: only check finiteness then).
+  // At 59/60 s the head tracker, moving 0.9 m/s, is interpolated to x = 0.005 + 0.885.
+  EXPECT_NEAR(pose.position[15][0], 0.89f, 1e-5f);
+  EXPECT_NEAR(pose.position[15][1], t[0].position[1], 1e-5f);
+  EXPECT_NEAR(pose.position[15][2], t[0].position[2], 1e-5f);
+  for (int j = 0; j < AP_NUM_JOINTS; ++j) {
+    const float* q = pose.local_rotation[j];
+    EXPECT_NEAR(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3], 1.0f, 1e-4f);
+    for (int c = 0; c < 3; ++c) EXPECT_TRUE(std::isfinite(pose.position[j][c]));
+  }
+  EXPECT_STREQ(ap_joint_name(15), "head");
+  EXPECT_EQ(ap_joint_parent(21), 19);
+  EXPECT_EQ(ap_joint_name(22), nullptr);
+  EXPECT_EQ(ap_joint_parent(-1), -2);
+  ap_engine_reset(e);
+  ap_engine_destroy(e);
+}
+
+TEST(CApi, MisuseReturnsErrors) {
+  char err[256];
+  EXPECT_EQ(ap_engine_create("/nonexistent/model.safetensors", nullptr, err, sizeof err), nullptr);
+  EXPECT_NE(std::string(err).find("/nonexistent/model.safetensors"), std::string::npos) << err;
+  EXPECT_EQ(ap_engine_create(nullptr, nullptr, err, sizeof err), nullptr);
+  // A truncated weights file.
+  const std::string good = SmallModel(), bad = ::testing::TempDir() + "/ap_c_api_trunc.safetensors";
+  {
+    std::ifstream in(good, std::ios::binary);
+    std::string bytes((std::istreambuf_iterator<char>(in)), {});
+    std::ofstream(bad, std::ios::binary) << bytes.substr(0, bytes.size() / 2);
+  }
+  EXPECT_EQ(ap_engine_create(bad.c_str(), nullptr, err, sizeof err), nullptr);
+  EXPECT_GT(std::string(err).size(), 10u);
+  ap_engine* no_buffer = ap_engine_create(good.c_str(), nullptr, nullptr, 0);  // no error buffer
+  EXPECT_NE(no_buffer, nullptr);
+  ap_engine_destroy(no_buffer);
+  ap_options o;
+  ap_options_default(&o);
+  o.ease_s = -1;
+  EXPECT_EQ(ap_engine_create(good.c_str(), &o, err, sizeof err), nullptr);
+  ap_engine* e = ap_engine_create(good.c_str(), nullptr, err, sizeof err);
+  ASSERT_NE(e, nullptr);
+  ap_tracker t[3];
+  RestTrackers(t, 0);
+  EXPECT_EQ(ap_engine_push(e, 0.0, t, 4), -1);  // wrong tracker count
+  EXPECT_NE(std::string(ap_engine_last_error(e)).find("takes 3 trackers"), std::string::npos);
+  EXPECT_EQ(ap_engine_push(e, 0.0, nullptr, 3), -1);
+  EXPECT_EQ(ap_engine_push(nullptr, 0.0, t, 3), -1);
+  t[0].rotation[0] = NAN;  // a NaN quaternion: held, not crashed on
+  EXPECT_EQ(ap_engine_push(e, 0.0, t, 3), 1);
+  ap_pose pose;
+  ASSERT_EQ(ap_engine_get_pose(e, &pose), 0);
+  EXPECT_EQ(pose.tracking, 0);
+  EXPECT_EQ(ap_engine_get_pose(nullptr, &pose), -1);
+  ap_engine_destroy(e);
+  ap_engine_destroy(nullptr);
+}
+
+}  // namespace
+}  // namespace ap

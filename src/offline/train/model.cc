@@ -60,7 +60,9 @@ struct FastLinear : public torch::autograd::Function<FastLinear> {
   static torch::Tensor forward(torch::autograd::AutogradContext* ctx, const torch::Tensor& x,
                                const torch::Tensor& w, const torch::Tensor& b) {
     const int64_t M = x.size(0), K = x.size(1), N = w.size(0);
-    torch::Tensor y = b.unsqueeze(0).expand({M, N}).contiguous();
+    torch::Tensor y = b.unsqueeze(0)
+                          .expand({M, N})
+                          .clone();  // a copy even when M == 1: sgemm accumulates into it
     Gemm(false, true, M, N, K, x.data_ptr<float>(), w.data_ptr<float>(), 1.f, y.data_ptr<float>());
     ctx->save_for_backward({x, w});
     return y;
@@ -147,7 +149,8 @@ torch::Tensor LinearOp(const torch::Tensor& x, const torch::Tensor& w, const tor
   // Forward only (validation, inference): no autograd node.
   const torch::Tensor wc = w.contiguous();
   const int64_t M = x2.size(0), K = x2.size(1), N = wc.size(0);
-  torch::Tensor y = b.unsqueeze(0).expand({M, N}).contiguous();
+  torch::Tensor y =
+      b.unsqueeze(0).expand({M, N}).clone();  // a copy even when M == 1: sgemm accumulates into it
   Gemm(false, true, M, N, K, x2.data_ptr<float>(), wc.data_ptr<float>(), 1.f, y.data_ptr<float>());
   return y.view(sizes);
 }

@@ -175,6 +175,17 @@ TEST(TrainModel, LastFrameFastPathIsExact) {
   EXPECT_TRUE(torch::allclose(net->forward(x), net->ForwardFull(x), 1e-5, 1e-5));
 }
 
+TEST(TrainModel, OneWindowCallsLeaveTheWeightsAlone) {
+  // Regression: with one-row products the fast linear path accumulated into the bias.
+  torch::manual_seed(2);
+  AvatarPoserNet net(SmallModel("paper"));
+  net->eval();
+  torch::NoGradGuard ng;
+  torch::Tensor x = torch::randn({1, 12, 54});
+  const torch::Tensor first = net->ForwardLast(x).clone();
+  EXPECT_TRUE(torch::equal(net->ForwardLast(x), first));
+}
+
 TEST(TrainModel, StreamingIsCausalAndPerFrame) {
   torch::manual_seed(2);
   AvatarPoserNet net(SmallModel("streaming"));

@@ -1,0 +1,29 @@
+#!/usr/bin/env bash
+# make bench: the speed figures of the project, each measured side by side in one run.
+#  1. the runtime network on one core (paper model, streaming variant) against libtorch's
+#     forward of the same network, FLOPs per frame and the fraction of the core's peak;
+#  2. the IK solvers (time per frame, wrist error);
+#  3. training throughput of both variants with libtorch's and oneDNN's sgemm rates;
+#  4. the whole pipeline (features, network, FK, IK) per frame on a real take.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+BIN=${BIN:-build/bin}
+MODEL=${MODEL:-models/avatarposer.safetensors}
+echo "machine: $(nproc) cores, $(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2 | sed 's/^ //')"
+echo
+echo "== 1. runtime network (one core) vs libtorch"
+taskset -c 0 "$BIN/bench_runtime" --benchmark_min_time=0.3
+echo
+echo "== 2. IK"
+taskset -c 0 "$BIN/bench_ik"
+if [ -x "$BIN/bench_train" ]; then
+  echo
+  echo "== 3. training throughput (windows/s) and BLAS rates"
+  AP_BENCH_THREADS=${AP_BENCH_THREADS:-1} "$BIN/bench_train" --benchmark_filter='TrainStep.*/1/|Sgemm|Mm'
+fi
+if [ -f "$MODEL" ]; then
+  echo
+  echo "== 4. whole pipeline on a real take (assimp-testmodels 01_01.bvh)"
+  taskset -c 0 "$BIN/avatarposer" run --model "$MODEL" --input /usr/share/assimp/models/BVH/01_01.bvh \
+    --out "$(mktemp -d)/bench.bvh"
+fi

@@ -58,8 +58,10 @@ test-asan: build-asan data
 # Each libFuzzer target runs a bounded smoke pass over its seeds and random inputs.
 fuzz: build-fuzz
 	@for f in build-fuzz/bin/fuzz_*; do \
-	  echo "fuzz: $$f"; mkdir -p build-fuzz/corpus/$$(basename $$f); \
-	  $$f -max_total_time=15 -rss_limit_mb=2048 build-fuzz/corpus/$$(basename $$f) fuzz/seeds/$$(basename $$f | sed 's/fuzz_//') 2>&1 | tail -1 || exit 1; \
+	  name=$$(basename $$f); mkdir -p build-fuzz/corpus/$$name; \
+	  if $$f -max_total_time=15 -rss_limit_mb=2048 build-fuzz/corpus/$$name fuzz/seeds/$${name#fuzz_} \
+	      > build-fuzz/$$name.log 2>&1; then echo "fuzz: $$name: $$(tail -1 build-fuzz/$$name.log)"; \
+	  else echo "fuzz: $$name FAILED; see build-fuzz/$$name.log"; tail -40 build-fuzz/$$name.log; exit 1; fi; \
 	done
 
 format-check: deps

@@ -53,6 +53,7 @@ if(NOT AP_SANITIZE AND NOT AP_FUZZ)
   if(EXISTS ${PROJECT_SOURCE_DIR}/src/offline/CMakeLists.txt)
     add_subdirectory(src/offline)
   endif()
+  add_subdirectory(src/serve)
   add_subdirectory(tools)
 endif()
 

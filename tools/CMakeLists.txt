@@ -5,7 +5,7 @@ file(GLOB AP_TOOL_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/avatarpo
 add_executable(avatarposer ${AP_TOOL_SOURCES})
 ap_target_defaults(avatarposer)
 set(AP_TOOL_LIBS ap_core nlohmann_json::nlohmann_json CLI11::CLI11)
-foreach(lib ap_runtime ap_offline ap_train)
+foreach(lib ap_runtime ap_offline ap_train ap_serve)
   if(TARGET ${lib})
     list(APPEND AP_TOOL_LIBS ${lib})
   endif()

@@ -1,0 +1,245 @@
+// Calibration: device offsets, user size, T-pose capture, JSON config (see calibration.h).
+#include "runtime/calibration.h"
+
+#include <cmath>
+#include <fstream>
+#include <nlohmann/json.hpp>
+#include <sstream>
+
+#include "core/error.h"
+#include "core/skeleton.h"
+
+namespace ap {
+namespace {
+
+// SMPL rest: midpoint of the shoulders (16, 17) relative to the head joint (15), rounded.
+const Vec3 kShoulderCentreFromHead(0.0, -0.127, -0.054);
+
+Quat Rot(int axis, double degrees) { return Quat(AxisRotation(axis, Deg2Rad(degrees))); }
+
+// The head's rotation about +Y only (its forward direction projected on the floor).
+Mat3 HeadYaw(const Quat& head) {
+  const Vec3 f = head * Vec3::UnitZ();
+  if (f.x() * f.x() + f.z() * f.z() < 1e-8) return Mat3::Identity();
+  return AxisRotation(1, std::atan2(f.x(), f.z()));
+}
+
+}  // namespace
+
+BodySize Smpl22Size() {
+  const std::vector<Vec3> rest = Smpl22().RestPositions();
+  const double floor = std::min(rest[smpl::kLeftFoot].y(), rest[smpl::kRightFoot].y());
+  BodySize s;
+  s.head_height = rest[smpl::kHead].y() - floor;
+  s.wrist_span = (rest[smpl::kLeftWrist] - rest[smpl::kRightWrist]).norm();
+  return s;
+}
+
+BodySize UserSizeFromStature(double stature_m, double arm_span_m) {
+  if (!(stature_m > 0.5 && stature_m < 3.0))
+    throw Error("calibration: a stature of " + std::to_string(stature_m) +
+                " m is not plausible (0.5 .. 3 m)");
+  if (arm_span_m > 0 && !(arm_span_m > 0.5 && arm_span_m < 3.5))
+    throw Error("calibration: an arm span of " + std::to_string(arm_span_m) +
+                " m is not plausible (0.5 .. 3.5 m)");
+  const Calibration defaults;
+  BodySize s;
+  // Eye height minus the HMD-to-head-joint drop (the head offset's y, -0.07 m by default).
+  s.head_height = 0.936 * stature_m + defaults.devices[0].offset.y();
+  if (arm_span_m > 0) s.wrist_span = arm_span_m - 2.0 * 0.108 * stature_m;
+  return s;
+}
+
+std::array<DeviceToJoint, 4> Calibration::DefaultDevices() {
+  std::array<DeviceToJoint, 4> d;
+  d[0].offset = Vec3(0.0, -0.07, -0.09);
+  // Hold the controller with the forearm level and pointing forward, palm facing in, fist
+  // closed. The grip frame (OpenXR /input/grip/pose: +X out of the left palm / the right hand's
+  // back, i.e. to the user's right for both hands; -Z along the fingers' tube towards the thumb,
+  // here up) is Rx(90deg) in OpenXR and, converted to the project frame, Rx(-90deg). SMPL's
+  // wrist in that hold is the T-pose wrist turned forward (Ry(-+90deg)) and rolled thumb-up
+  // (Rz(-+90deg)). rotation = device^T * wrist.
+  d[1].rotation = Rot(0, 90) * Rot(2, -90) * Rot(1, -90);
+  d[2].rotation = Rot(0, 90) * Rot(2, 90) * Rot(1, 90);
+  // SMPL's forearm runs along +X (left) / -X (right) in the wrist frame: the wrist joint lies
+  // 0.10 m from the palm centre towards the elbow.
+  d[1].offset = Vec3(-0.10, 0.0, 0.0);
+  d[2].offset = Vec3(0.10, 0.0, 0.0);
+  return d;
+}
+
+double Calibration::BodyScale() const {
+  if (user.head_height <= 0) return 1.0;
+  return user.head_height / Smpl22Size().head_height;
+}
+
+double Calibration::ArmFactor() const {
+  if (user.wrist_span <= 0) return 1.0;
+  return Smpl22Size().wrist_span * BodyScale() / user.wrist_span;
+}
+
+TrackerFrame Calibration::DevicesToJoints(const TrackerFrame& in) const {
+  TrackerFrame out = in;
+  for (int i = 0; i < 4; ++i) {
+    TrackerSample& s = out.trackers[i];
+    if (!s.valid) continue;
+    s.rotation = (s.rotation.normalized() * devices[i].rotation).normalized();
+    s.position = s.position + s.rotation * devices[i].offset;
+  }
+  return out;
+}
+
+TrackerFrame Calibration::JointsToModel(const TrackerFrame& in) const {
+  TrackerFrame out = in;
+  const Vec3 floor(0.0, floor_height, 0.0);
+  const double inv = 1.0 / BodyScale();
+  for (TrackerSample& s : out.trackers) s.position = (s.position - floor) * inv;
+  const double k = ArmFactor();
+  if (k != 1.0 && out.trackers[0].valid) {
+    const TrackerSample& head = out.trackers[0];
+    const Vec3 centre = head.position + HeadYaw(head.rotation) * kShoulderCentreFromHead;
+    for (int i = 1; i <= 2; ++i) {
+      TrackerSample& w = out.trackers[i];
+      w.position = centre + (w.position - centre) * k;
+    }
+  }
+  return out;
+}
+
+BodyPose Calibration::ToUser(const BodyPose& model) const {
+  BodyPose b = model;
+  const double s = BodyScale();
+  const Vec3 floor(0.0, floor_height, 0.0);
+  for (Vec3& p : b.position) p = p * s + floor;
+  b.root_translation = b.root_translation * s + floor;
+  return b;
+}
+
+void CalibrateFromTPose(const std::vector<TrackerFrame>& device_frames, Calibration* cal) {
+  Calibration offsets_only = *cal;
+  offsets_only.user = BodySize{};
+  double head = 0, span = 0;
+  int n = 0;
+  for (const TrackerFrame& f : device_frames) {
+    if (!f.trackers[0].valid || !f.trackers[1].valid || !f.trackers[2].valid) continue;
+    const TrackerFrame j = offsets_only.DevicesToJoints(f);
+    const Vec3& h = j.trackers[0].position;
+    const Vec3& l = j.trackers[1].position;
+    const Vec3& r = j.trackers[2].position;
+    if (!h.allFinite() || !l.allFinite() || !r.allFinite()) continue;
+    head += h.y() - cal->floor_height;
+    span += (l - r).norm();
+    ++n;
+  }
+  if (n == 0) throw Error("T-pose calibration: no frame with the head and both hands tracked");
+  head /= n;
+  span /= n;
+  if (!(head > 0.4 && head < 2.8))
+    throw Error("T-pose calibration: the head joint is " + std::to_string(head) +
+                " m above the floor; not plausible (is floor_height_m right?)");
+  if (!(span > 0.3 * head && span < 2.0 * head))
+    throw Error("T-pose calibration: the wrists are " + std::to_string(span) +
+                " m apart with the head at " + std::to_string(head) +
+                " m; not a T-pose (arms straight out to the sides)");
+  cal->user.head_height = head;
+  cal->user.wrist_span = span;
+}
+
+namespace {
+
+using nlohmann::json;
+
+double Number(const json& j, const std::string& where, const std::string& key) {
+  if (!j.is_number()) throw Error(where + ": \"" + key + "\" must be a number");
+  const double v = j.get<double>();
+  if (!std::isfinite(v)) throw Error(where + ": \"" + key + "\" is not finite");
+  return v;
+}
+
+Vec3 Vector3(const json& j, const std::string& where, const std::string& key) {
+  if (!j.is_array() || j.size() != 3)
+    throw Error(where + ": \"" + key + "\" must be an array of 3 numbers");
+  return Vec3(Number(j[0], where, key), Number(j[1], where, key), Number(j[2], where, key));
+}
+
+Quat QuaternionWxyz(const json& j, const std::string& where, const std::string& key) {
+  if (!j.is_array() || j.size() != 4)
+    throw Error(where + ": \"" + key + "\" must be an array of 4 numbers (w, x, y, z)");
+  Quat q(Number(j[0], where, key), Number(j[1], where, key), Number(j[2], where, key),
+         Number(j[3], where, key));
+  if (q.norm() < 1e-6) throw Error(where + ": \"" + key + "\" is a zero quaternion");
+  return q.normalized();
+}
+
+void CheckKeys(const json& obj, const std::string& where,
+               std::initializer_list<const char*> known) {
+  for (auto it = obj.begin(); it != obj.end(); ++it) {
+    if (!it.key().empty() && it.key()[0] == '_') continue;
+    bool ok = false;
+    for (const char* k : known) ok = ok || it.key() == k;
+    if (!ok) throw Error(where + ": unknown key \"" + it.key() + "\"");
+  }
+}
+
+}  // namespace
+
+Calibration ParseCalibration(const std::string& text, const std::string& where) {
+  json j;
+  try {
+    j = json::parse(text);
+  } catch (const json::exception& e) {
+    throw Error(where + ": not valid JSON: " + e.what());
+  }
+  if (!j.is_object()) throw Error(where + ": the calibration must be a JSON object");
+  CheckKeys(j, where,
+            {"version", "stature_m", "arm_span_m", "head_height_m", "wrist_span_m",
+             "floor_height_m", "devices"});
+  if (!j.contains("version") || !j["version"].is_number_integer() || j["version"] != 1)
+    throw Error(where + ": \"version\" must be 1");
+  Calibration c;
+  auto opt = [&](const char* key) -> double {
+    if (!j.contains(key) || j[key].is_null()) return 0.0;
+    const double v = Number(j[key], where, key);
+    if (v <= 0) throw Error(where + ": \"" + key + "\" must be positive (or null)");
+    return v;
+  };
+  const double stature = opt("stature_m"), arm_span = opt("arm_span_m");
+  if (stature > 0) {
+    c.user = UserSizeFromStature(stature, arm_span);
+  } else if (arm_span > 0) {
+    throw Error(where + ": \"arm_span_m\" needs \"stature_m\" (or give \"wrist_span_m\")");
+  }
+  if (const double h = opt("head_height_m"); h > 0) c.user.head_height = h;
+  if (const double s = opt("wrist_span_m"); s > 0) c.user.wrist_span = s;
+  if (c.user.wrist_span > 0 && c.user.head_height <= 0)
+    throw Error(where + ": a wrist span needs a height (\"stature_m\" or \"head_height_m\")");
+  if (j.contains("floor_height_m"))
+    c.floor_height = Number(j["floor_height_m"], where, "floor_height_m");
+  if (j.contains("devices")) {
+    const json& d = j["devices"];
+    if (!d.is_object()) throw Error(where + ": \"devices\" must be an object");
+    CheckKeys(d, where + ": devices", {"head", "left", "right", "pelvis"});
+    const char* names[4] = {"head", "left", "right", "pelvis"};
+    for (int i = 0; i < 4; ++i) {
+      if (!d.contains(names[i])) continue;
+      const json& e = d[names[i]];
+      const std::string w = where + ": devices." + names[i];
+      if (!e.is_object()) throw Error(w + " must be an object");
+      CheckKeys(e, w, {"offset_m", "rotation_wxyz"});
+      if (e.contains("offset_m")) c.devices[i].offset = Vector3(e["offset_m"], w, "offset_m");
+      if (e.contains("rotation_wxyz"))
+        c.devices[i].rotation = QuaternionWxyz(e["rotation_wxyz"], w, "rotation_wxyz");
+    }
+  }
+  return c;
+}
+
+Calibration LoadCalibration(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) throw Error(path + ": cannot open the calibration file");
+  std::ostringstream ss;
+  ss << in.rdbuf();
+  return ParseCalibration(ss.str(), path);
+}
+
+}  // namespace ap

@@ -1,0 +1,14 @@
+# ap_serve: `avatarposer serve`'s live I/O: JSON-lines and OSC input, VRChat OSC and VMC output
+# (liblo). Kept out of ap_runtime so the runtime core never depends on liblo.
+pkg_check_modules(LIBLO IMPORTED_TARGET GLOBAL liblo)
+if(NOT LIBLO_FOUND)
+  message(STATUS "liblo not found (scripts/install-deps.sh installs liblo-dev): no avatarposer serve")
+  return()
+endif()
+file(GLOB AP_SERVE_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*.cc)
+add_library(ap_serve STATIC ${AP_SERVE_SOURCES})
+ap_target_defaults(ap_serve)
+target_link_libraries(ap_serve PUBLIC ap_runtime ap_core PRIVATE PkgConfig::LIBLO
+  nlohmann_json::nlohmann_json)
+# Tells tools/avatarposer/cmd_serve.cc that the serve library is there.
+target_compile_definitions(ap_serve PUBLIC AP_HAVE_SERVE=1)

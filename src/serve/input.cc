@@ -1,0 +1,114 @@
+// serve's input messages (see input.h).
+#include "serve/input.h"
+
+#include <cmath>
+#include <nlohmann/json.hpp>
+
+#include "core/error.h"
+
+namespace ap::serve {
+
+const char* const kTrackerNames[4] = {"head", "left", "right", "pelvis"};
+
+int TrackerIndex(const std::string& name) {
+  for (int i = 0; i < 4; ++i)
+    if (name == kTrackerNames[i]) return i;
+  return -1;
+}
+
+namespace {
+
+using nlohmann::json;
+
+double Finite(const json& j, const std::string& what) {
+  if (!j.is_number()) throw Error(what + " must be a number");
+  const double v = j.get<double>();
+  if (!std::isfinite(v)) throw Error(what + " is not finite");
+  return v;
+}
+
+TrackerSample Sample(const json& j, const std::string& name, Coords coords) {
+  TrackerSample s;
+  if (j.is_null()) {
+    s.valid = false;
+    return s;
+  }
+  if (!j.is_object()) throw Error("\"" + name + "\" must be an object {\"p\":..,\"q\":..} or null");
+  auto it_p = j.find("p"), it_q = j.find("q");
+  if (it_p == j.end() || !it_p->is_array() || it_p->size() != 3)
+    throw Error("\"" + name + ".p\" must be [x, y, z]");
+  if (it_q == j.end() || !it_q->is_array() || it_q->size() != 4)
+    throw Error("\"" + name + ".q\" must be [w, x, y, z]");
+  const json& p = *it_p;
+  const json& q = *it_q;
+  const std::string wp = "\"" + name + ".p\"", wq = "\"" + name + ".q\"";
+  const Vec3 pos(Finite(p[0], wp), Finite(p[1], wp), Finite(p[2], wp));
+  const Quat rot(Finite(q[0], wq), Finite(q[1], wq), Finite(q[2], wq), Finite(q[3], wq));
+  // A zero quaternion is kept: the engine counts it as a lost sample.
+  s.position = ConvertPosition(coords, pos);
+  s.rotation = ConvertRotation(coords, rot);
+  return s;
+}
+
+}  // namespace
+
+ParsedFrame ParseJsonFrame(const std::string& line, Coords coords) {
+  json j;
+  try {
+    j = json::parse(line);
+  } catch (const json::exception& e) {
+    throw Error(std::string("not JSON: ") + e.what());
+  }
+  if (!j.is_object()) throw Error("a frame must be a JSON object");
+  auto v = j.find("v");
+  if (v == j.end()) throw Error("no protocol version \"v\" (this server speaks \"v\":1)");
+  if (!v->is_number_integer() || v->get<long>() != 1)
+    throw Error("protocol version " + v->dump() + " unknown (this server speaks \"v\":1)");
+  ParsedFrame out;
+  if (auto t = j.find("t"); t != j.end() && !t->is_null()) {
+    out.frame.time = Finite(*t, "\"t\"");
+    out.has_time = true;
+  }
+  for (int i = 0; i < 4; ++i) {
+    auto it = j.find(kTrackerNames[i]);
+    if (it == j.end()) {
+      out.frame.trackers[i].valid = false;
+    } else {
+      out.frame.trackers[i] = Sample(*it, kTrackerNames[i], coords);
+    }
+  }
+  return out;
+}
+
+void OscFrameAssembler::Clear() {
+  for (TrackerSample& s : frame_.trackers) s = TrackerSample{Vec3::Zero(), Quat::Identity(), false};
+  pending_ = 0;
+}
+
+bool OscFrameAssembler::Tracker(const std::string& name, const Vec3& p, const Quat& q) {
+  const int i = TrackerIndex(name);
+  if (i < 0) return false;
+  TrackerSample& s = frame_.trackers[i];
+  s.position = ConvertPosition(coords_, p);
+  s.rotation = ConvertRotation(coords_, q);
+  s.valid = true;  // non-finite values are the engine's to reject
+  ++pending_;
+  return true;
+}
+
+bool OscFrameAssembler::Lost(const std::string& name) {
+  const int i = TrackerIndex(name);
+  if (i < 0) return false;
+  frame_.trackers[i].valid = false;
+  ++pending_;
+  return true;
+}
+
+TrackerFrame OscFrameAssembler::Close(double t) {
+  TrackerFrame f = frame_;
+  f.time = t;
+  Clear();
+  return f;
+}
+
+}  // namespace ap::serve

@@ -1,0 +1,54 @@
+// serve's input messages, independent of sockets (docs/serve.md, "Input"):
+//   JSON lines, protocol v1: one object per line (a datagram may hold several lines)
+//     {"v":1,"t":12.345,"head":{"p":[x,y,z],"q":[w,x,y,z]},"left":{...},"right":{...},
+//      "pelvis":{...}}
+//     "t" (seconds, increasing) is optional: without it the receive time is used; a tracker
+//     that is missing or null is lost for that frame; unknown keys are ignored.
+//   OSC: /avatarposer/tracker ,sfffffff name px py pz qw qx qy qz  (name head|left|right|pelvis)
+//        /avatarposer/lost ,s name
+//        /avatarposer/frame ,d t  (or ,f t, or no argument: the receive time) closes the frame;
+//        a tracker not sent since the previous frame is lost in it.
+// Poses are device poses in the input's coordinate convention; parsing converts them to the
+// project frame (coords.h). Calibration runs after this.
+#pragma once
+
+#include <array>
+#include <string>
+
+#include "runtime/pose_engine.h"
+#include "serve/coords.h"
+
+namespace ap::serve {
+
+// Tracker index in TrackerFrame order from its name: head 0, left 1, right 2, pelvis 3; -1
+// for anything else.
+int TrackerIndex(const std::string& name);
+extern const char* const kTrackerNames[4];
+
+struct ParsedFrame {
+  TrackerFrame frame;     // device poses in the project frame; lost trackers have valid false
+  bool has_time = false;  // false: frame.time is unset, the caller uses the receive time
+};
+
+// One JSON line -> a frame. Throws ap::Error saying what is wrong (never crashes on input).
+ParsedFrame ParseJsonFrame(const std::string& line, Coords coords);
+
+// Collects OSC tracker messages until a frame message closes the frame.
+class OscFrameAssembler {
+ public:
+  explicit OscFrameAssembler(Coords coords) : coords_(coords) { Clear(); }
+  // Returns false for an unknown tracker name.
+  bool Tracker(const std::string& name, const Vec3& p, const Quat& q_wxyz);
+  bool Lost(const std::string& name);
+  // Closes the frame at time t and starts the next (every tracker lost until sent again).
+  TrackerFrame Close(double t);
+  int pending() const { return pending_; }
+
+ private:
+  void Clear();
+  Coords coords_;
+  TrackerFrame frame_;
+  int pending_ = 0;
+};
+
+}  // namespace ap::serve

@@ -1,0 +1,372 @@
+// serve without the tool: coordinate conventions (against interfaces.md's Unity <-> OpenXR
+// formula and Unity's Euler semantics), JSON-lines and OSC input parsing, the VRChat and VMC
+// messages of a known body, and a liblo loopback round trip through Server.
+#include <arpa/inet.h>
+#include <gtest/gtest.h>
+#include <lo/lo.h>
+#include <sys/socket.h>
+#include <unistd.h>
+
+#include <cmath>
+#include <map>
+
+#include "core/error.h"
+#include "core/skeleton.h"
+#include "serve/coords.h"
+#include "serve/input.h"
+#include "serve/osc_out.h"
+#include "serve/server.h"
+#include "serve/stand_in_model.h"
+
+namespace ap::serve {
+namespace {
+
+Vec3 Forward(const Quat& q) { return q * Vec3(0, 0, 1); }
+
+TEST(Coords, OpenXrIsTheProjectFrameTurnedHalfAboutY) {
+  EXPECT_EQ(ConvertPosition(Coords::kOpenXr, Vec3(1, 2, 3)), Vec3(-1, 2, -3));
+  // An HMD with identity orientation looks along OpenXR's -Z: the project's +Z.
+  EXPECT_TRUE(ConvertRotation(Coords::kOpenXr, Quat::Identity()).isApprox(Quat::Identity()));
+  // Turned to look along OpenXR +X (the user's right when facing -Z): the project's -X.
+  const Quat right(AxisRotation(1, -kPi / 2));
+  ASSERT_LT((right * Vec3(0, 0, -1) - Vec3(1, 0, 0)).norm(), 1e-12);
+  EXPECT_LT((Forward(ConvertRotation(Coords::kOpenXr, right)) - Vec3(-1, 0, 0)).norm(), 1e-12);
+}
+
+TEST(Coords, UnityIsTheProjectFrameMirroredInX) {
+  EXPECT_EQ(ConvertPosition(Coords::kUnity, Vec3(1, 2, 3)), Vec3(-1, 2, 3));
+  // Unity Quaternion.Euler(0, 90, 0) = (x 0, y 0.7071, z 0, w 0.7071) looks along Unity +X,
+  // the user's right: the project's -X.
+  const Quat yaw90(std::sqrt(0.5), 0, std::sqrt(0.5), 0);
+  EXPECT_LT((Forward(ConvertRotation(Coords::kUnity, yaw90)) - Vec3(-1, 0, 0)).norm(), 1e-12);
+  // Unity -> project -> OpenXR equals interfaces.md's Unity to OpenXR: p (x, y, -z),
+  // q (-x, -y, z, w).
+  const Quat qu = Quat(0.3, -0.2, 0.5, 0.7).normalized();
+  const Quat qx = ConvertRotation(Coords::kOpenXr, ConvertRotation(Coords::kUnity, qu));
+  EXPECT_TRUE(qx.isApprox(Quat(qu.w(), -qu.x(), -qu.y(), qu.z())));
+  const Vec3 pu(0.4, 1.5, -0.8);
+  EXPECT_EQ(ConvertPosition(Coords::kOpenXr, ConvertPosition(Coords::kUnity, pu)),
+            Vec3(0.4, 1.5, 0.8));
+  // Matrices and quaternions agree.
+  EXPECT_TRUE(ConvertRotation(Coords::kUnity, qu.toRotationMatrix())
+                  .isApprox(ConvertRotation(Coords::kUnity, qu).toRotationMatrix()));
+  EXPECT_THROW(ParseCoords("steamvr"), Error);
+  EXPECT_EQ(ParseCoords("unity"), Coords::kUnity);
+}
+
+TEST(Coords, UnityEulerAnglesAreZThenXThenYAboutFixedAxes) {
+  auto deg = [](double d) { return Deg2Rad(d); };
+  // Pitch 90 makes Unity's forward (+Z) point down.
+  const Mat3 pitch = AxisRotation(0, deg(90));
+  ASSERT_LT((pitch * Vec3(0, 0, 1) - Vec3(0, -1, 0)).norm(), 1e-12);
+  EXPECT_LT((UnityEulerDegrees(pitch) - Vec3(90, 0, 0)).norm(), 1e-9);
+  EXPECT_LT((UnityEulerDegrees(AxisRotation(1, deg(90))) - Vec3(0, 90, 0)).norm(), 1e-9);
+  // R = Ry(30) Rx(20) Rz(10): z first, then x, then y.
+  const Mat3 R = AxisRotation(1, deg(30)) * AxisRotation(0, deg(20)) * AxisRotation(2, deg(10));
+  EXPECT_LT((UnityEulerDegrees(R) - Vec3(20, 30, 10)).norm(), 1e-9);
+  const Mat3 S = AxisRotation(1, deg(-150)) * AxisRotation(0, deg(-40)) * AxisRotation(2, deg(170));
+  EXPECT_LT((UnityEulerDegrees(S) - Vec3(-40, -150, 170)).norm(), 1e-9);
+  EXPECT_LT(UnityEulerDegrees(Mat3::Identity()).norm(), 1e-12);
+}
+
+TEST(Input, JsonLinesV1) {
+  const ParsedFrame f = ParseJsonFrame(
+      R"({"v":1,"t":1.25,"head":{"p":[0.1,1.7,-0.2],"q":[1,0,0,0]},
+          "left":{"p":[-0.3,1.2,-0.4],"q":[0.7071,0,0.7071,0]},"right":null,"extra":7})",
+      Coords::kOpenXr);
+  EXPECT_TRUE(f.has_time);
+  EXPECT_DOUBLE_EQ(f.frame.time, 1.25);
+  EXPECT_TRUE(f.frame.trackers[0].valid);
+  EXPECT_LT((f.frame.trackers[0].position - Vec3(-0.1, 1.7, 0.2)).norm(), 1e-12);
+  EXPECT_LT((f.frame.trackers[1].position - Vec3(0.3, 1.2, 0.4)).norm(), 1e-12);
+  EXPECT_TRUE(f.frame.trackers[1].rotation.isApprox(Quat(0.7071, 0, 0.7071, 0)));  // y kept
+  EXPECT_FALSE(f.frame.trackers[2].valid);                                         // null: lost
+  EXPECT_FALSE(f.frame.trackers[3].valid);                                         // missing: lost
+  const ParsedFrame g = ParseJsonFrame(R"({"v":1,"head":null})", Coords::kUnity);
+  EXPECT_FALSE(g.has_time);
+  const char* bad[] = {
+      "",
+      "not json",
+      R"([1,2,3])",
+      R"({"t":1})",
+      R"({"v":2,"t":1})",
+      R"({"v":"1"})",
+      R"({"v":1,"t":"soon"})",
+      R"({"v":1,"head":{"p":[0,1],"q":[1,0,0,0]}})",
+      R"({"v":1,"head":{"p":[0,1,2],"q":[1,0,0]}})",
+      R"({"v":1,"head":{"p":[0,1,"x"],"q":[1,0,0,0]}})",
+      R"({"v":1,"head":[0,1,2]})",
+      R"({"v":1,"head":{"q":[1,0,0,0]}})",
+  };
+  for (const char* b : bad) EXPECT_THROW(ParseJsonFrame(b, Coords::kOpenXr), Error) << b;
+}
+
+TEST(Input, OscFramesCollectTrackersUntilClosed) {
+  OscFrameAssembler a(Coords::kUnity);
+  EXPECT_TRUE(a.Tracker("head", Vec3(0.1, 1.6, 0.2), Quat::Identity()));
+  EXPECT_TRUE(a.Tracker("right", Vec3(0.3, 1.1, 0.2), Quat::Identity()));
+  EXPECT_TRUE(a.Lost("left"));
+  EXPECT_FALSE(a.Tracker("tail", Vec3::Zero(), Quat::Identity()));
+  const TrackerFrame f = a.Close(2.0);
+  EXPECT_DOUBLE_EQ(f.time, 2.0);
+  EXPECT_TRUE(f.trackers[0].valid);
+  EXPECT_LT((f.trackers[0].position - Vec3(-0.1, 1.6, 0.2)).norm(), 1e-12);
+  EXPECT_FALSE(f.trackers[1].valid);
+  EXPECT_TRUE(f.trackers[2].valid);
+  EXPECT_FALSE(f.trackers[3].valid);
+  const TrackerFrame g = a.Close(2.1);  // nothing sent since: all lost
+  for (const TrackerSample& s : g.trackers) EXPECT_FALSE(s.valid);
+}
+
+// SMPL's rest body standing at `shift`, at user size `scale`, turned by `yaw` about +Y.
+BodyPose RestBody(double yaw = 0) {
+  BodyPose b;
+  b.local.fill(Mat3::Identity());
+  b.local[0] = AxisRotation(1, yaw);
+  const Vec3 root(0.5, 1.0, -0.2);
+  ForwardKinematics(Smpl22(), b.local.data(), &root, 1, b.global.data(), b.position.data());
+  b.root_translation = root;
+  return b;
+}
+
+TEST(Output, VrchatTrackersOfARestBody) {
+  const BodyPose b = RestBody();
+  const std::vector<OscMessage> m = VrchatMessages(b, Coords::kUnity);
+  ASSERT_EQ(m.size(), 18u);
+  std::map<std::string, Vec3> v;
+  for (const OscMessage& x : m) {
+    EXPECT_EQ(x.Types(), "fff");
+    v[x.address] = Vec3(x.floats[0], x.floats[1], x.floats[2]);
+  }
+  const Vec3 hips = v["/tracking/trackers/1/position"];
+  EXPECT_NEAR(hips.x(), -b.position[0].x(), 1e-6);  // Unity's x is mirrored
+  EXPECT_NEAR(hips.y(), b.position[0].y(), 1e-6);
+  EXPECT_NEAR(hips.z(), b.position[0].z(), 1e-6);
+  EXPECT_LT(hips.y(), v["/tracking/trackers/head/position"].y());
+  // The left foot (tracker 3) is on the body's left: Unity -X relative to the hips.
+  EXPECT_LT(v["/tracking/trackers/3/position"].x(), hips.x());
+  EXPECT_GT(v["/tracking/trackers/4/position"].x(), hips.x());
+  EXPECT_LT(v["/tracking/trackers/3/position"].y(), v["/tracking/trackers/5/position"].y());
+  for (int n = 1; n <= 8; ++n)
+    EXPECT_LT(v["/tracking/trackers/" + std::to_string(n) + "/rotation"].norm(), 1e-4) << n;
+  // A body turned 90 degrees to its left (towards project +X, Unity -X): yaw -90 in Unity.
+  const std::vector<OscMessage> t = VrchatMessages(RestBody(kPi / 2), Coords::kUnity, false);
+  ASSERT_EQ(t.size(), 16u);
+  EXPECT_EQ(t[1].address, "/tracking/trackers/1/rotation");
+  EXPECT_NEAR(t[1].floats[0], 0, 1e-4);
+  EXPECT_NEAR(t[1].floats[1], -90, 1e-4);
+  EXPECT_NEAR(t[1].floats[2], 0, 1e-4);
+}
+
+TEST(Output, VmcBonesOfARestBody) {
+  const BodyPose b = RestBody();
+  const std::vector<OscMessage> m = VmcMessages(b, Coords::kUnity, 1.5);
+  ASSERT_EQ(m.size(), 25u);
+  EXPECT_EQ(m[0].address, "/VMC/Ext/OK");
+  EXPECT_EQ(m[0].Types(), "i");
+  EXPECT_EQ(m[1].address, "/VMC/Ext/T");
+  EXPECT_FLOAT_EQ(m[1].floats[0], 1.5f);
+  EXPECT_EQ(m[2].address, "/VMC/Ext/Root/Pos");
+  EXPECT_EQ(m[2].str, "root");
+  std::map<std::string, OscMessage> bones;
+  for (std::size_t k = 3; k < m.size(); ++k) {
+    EXPECT_EQ(m[k].address, "/VMC/Ext/Bone/Pos");
+    EXPECT_EQ(m[k].Types(), "sfffffff");
+    bones[m[k].str] = m[k];
+  }
+  ASSERT_EQ(bones.size(), 22u);
+  for (const char* name :
+       {"Hips", "Spine", "Chest", "UpperChest", "Neck", "Head", "LeftUpperLeg", "RightLowerLeg",
+        "LeftFoot", "RightToes", "LeftShoulder", "RightUpperArm", "LeftLowerArm", "RightHand"})
+    EXPECT_EQ(bones.count(name), 1u) << name;
+  const OscMessage& hips = bones["Hips"];
+  EXPECT_NEAR(hips.floats[0], -b.position[0].x(), 1e-6);
+  EXPECT_NEAR(hips.floats[1], b.position[0].y(), 1e-6);
+  // LeftUpperLeg: SMPL's left hip offset (0.069520, -0.091406, -0.006815), x mirrored.
+  const OscMessage& lul = bones["LeftUpperLeg"];
+  EXPECT_NEAR(lul.floats[0], -0.069520, 1e-5);
+  EXPECT_NEAR(lul.floats[1], -0.091406, 1e-5);
+  EXPECT_NEAR(lul.floats[2], -0.006815, 1e-5);
+  EXPECT_NEAR(lul.floats[6], 1.0, 1e-6);  // identity rotation: qw = 1
+  // A bent left elbow (about SMPL's +Y) is a rotation about Unity's -Y... mirrored: qy negated.
+  BodyPose bent = RestBody();
+  bent.local[18] = AxisRotation(1, 0.5);
+  ForwardKinematics(Smpl22(), bent.local.data(), &bent.root_translation, 1, bent.global.data(),
+                    bent.position.data());
+  for (const OscMessage& x : VmcMessages(bent, Coords::kUnity, 0))
+    if (x.str == "LeftLowerArm") {
+      EXPECT_NEAR(x.floats[4], -std::sin(0.25), 1e-6);  // qy
+      EXPECT_NEAR(x.floats[6], std::cos(0.25), 1e-6);   // qw
+    }
+}
+
+TEST(Output, HostPort) {
+  std::string h;
+  int p = 0;
+  ParseHostPort("127.0.0.1:9000", &h, &p);
+  EXPECT_EQ(h, "127.0.0.1");
+  EXPECT_EQ(p, 9000);
+  for (const char* bad : {"9000", ":9000", "host:", "host:70000", "host:9x"})
+    EXPECT_THROW(ParseHostPort(bad, &h, &p), Error) << bad;
+}
+
+// A liblo receiver on an ephemeral loopback port that records every message.
+struct Receiver {
+  struct Msg {
+    std::string path, types, str;
+    std::vector<float> f;
+  };
+  Receiver() {
+    server = lo_server_new_with_proto(nullptr, LO_UDP, nullptr);
+    lo_server_add_method(server, nullptr, nullptr, &Receiver::Handle, this);
+  }
+  ~Receiver() { lo_server_free(server); }
+  static int Handle(const char* path, const char* types, lo_arg** argv, int argc, lo_message,
+                    void* user) {
+    auto* r = static_cast<Receiver*>(user);
+    Msg m{path, types, "", {}};
+    for (int i = 0; i < argc; ++i) {
+      if (types[i] == 's') m.str = &argv[i]->s;
+      if (types[i] == 'f') m.f.push_back(argv[i]->f);
+    }
+    r->got.push_back(m);
+    return 0;
+  }
+  void Drain() {
+    while (lo_server_recv_noblock(server, 200) > 0) {
+    }
+  }
+  std::string hostport() const { return "127.0.0.1:" + std::to_string(lo_server_get_port(server)); }
+  lo_server server;
+  std::vector<Msg> got;
+};
+
+TEST(Server, LoopbackRoundTripFromJsonAndOsc) {
+  Receiver vrchat, vmc;
+  ServeOptions o;
+  o.json_port = 0;
+  o.osc_port = 0;
+  o.vrchat = vrchat.hostport();
+  o.vmc = vmc.hostport();
+  o.max_frames = 8;
+  o.duration_s = 5;  // a bound if frames went missing
+  o.log_frames = true;
+  std::string log;
+  o.log = [&log](const std::string& line) { log += line + "\n"; };
+  Server server(MakeStandInEngine(), o);
+  ASSERT_GT(server.json_port(), 0);
+  ASSERT_GT(server.osc_port(), 0);
+  // Datagrams queue on the bound sockets until Run reads them.
+  const int fd = socket(AF_INET, SOCK_DGRAM, 0);
+  sockaddr_in to{};
+  to.sin_family = AF_INET;
+  to.sin_port = htons(static_cast<uint16_t>(server.json_port()));
+  to.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+  std::string two_lines;
+  for (int k = 0; k < 4; ++k) {
+    char line[512];
+    std::snprintf(line, sizeof line,
+                  "{\"v\":1,\"t\":%.17g,\"head\":{\"p\":[0,1.6,0],\"q\":[1,0,0,0]},"
+                  "\"left\":{\"p\":[-0.6,1.4,-0.1],\"q\":[1,0,0,0]},"
+                  "\"right\":{\"p\":[0.6,1.4,-0.1],\"q\":[1,0,0,0]}}\n",
+                  k / 60.0);
+    if (k < 2) {
+      two_lines += line;  // two frames in one datagram
+      if (k == 1)
+        sendto(fd, two_lines.data(), two_lines.size(), 0, reinterpret_cast<sockaddr*>(&to),
+               sizeof to);
+    } else {
+      sendto(fd, line, std::strlen(line), 0, reinterpret_cast<sockaddr*>(&to), sizeof to);
+    }
+  }
+  const char* junk = "{\"v\":9}";
+  sendto(fd, junk, std::strlen(junk), 0, reinterpret_cast<sockaddr*>(&to), sizeof to);
+  close(fd);
+  lo_address osc = lo_address_new("127.0.0.1", std::to_string(server.osc_port()).c_str());
+  for (int k = 4; k < 8; ++k) {
+    lo_send(osc, "/avatarposer/tracker", "sfffffff", "head", 0.0f, 1.6f, 0.0f, 1.0f, 0.0f, 0.0f,
+            0.0f);
+    lo_send(osc, "/avatarposer/tracker", "sfffffff", "left", -0.6f, 1.4f, -0.1f, 1.0f, 0.0f, 0.0f,
+            0.0f);
+    lo_send(osc, "/avatarposer/tracker", "sfffffff", "right", 0.6f, 1.4f, -0.1f, 1.0f, 0.0f, 0.0f,
+            0.0f);
+    lo_send(osc, "/avatarposer/frame", "d", k / 60.0);
+  }
+  lo_send(osc, "/avatarposer/nonsense", "i", 3);
+  lo_address_free(osc);
+  const ServeStats& st = server.Run();
+  SCOPED_TRACE(log);
+  EXPECT_EQ(st.engine_dropped, 0);
+  EXPECT_EQ(st.json_frames, 4);
+  EXPECT_EQ(st.osc_frames, 4);
+  EXPECT_GE(st.bad_messages, 1);  // the v:9 line (the OSC nonsense may come after the 8th frame)
+  EXPECT_EQ(st.poses_sent, 8);
+  EXPECT_EQ(st.latency_us.size(), 8u);
+  EXPECT_GT(st.LatencyMean(), 0.0);
+  vrchat.Drain();
+  vmc.Drain();
+  EXPECT_EQ(vrchat.got.size(), 8u * 18u);
+  EXPECT_EQ(vmc.got.size(), 8u * 25u);
+  double hips_y = 0, head_y = 0;
+  for (const Receiver::Msg& m : vrchat.got) {
+    EXPECT_EQ(m.types, "fff");
+    for (float x : m.f) EXPECT_TRUE(std::isfinite(x));
+    if (m.path == "/tracking/trackers/1/position") hips_y = m.f[1];
+    if (m.path == "/tracking/trackers/head/position") head_y = m.f[1];
+  }
+  // The head joint sits 0.07 m below the HMD; the hips well below that.
+  EXPECT_NEAR(head_y, 1.53, 1e-4);
+  EXPECT_LT(hips_y, head_y - 0.4);
+  int bones = 0;
+  for (const Receiver::Msg& m : vmc.got)
+    if (m.path == "/VMC/Ext/Bone/Pos") ++bones;
+  EXPECT_EQ(bones, 8 * 22);
+}
+
+TEST(Server, TPoseCaptureSetsTheUsersSize) {
+  ServeOptions o;
+  o.json_port = 0;
+  o.osc_port = -1;
+  o.vrchat = o.vmc = "";
+  o.tpose_s = 0.09;
+  std::string log;
+  o.log = [&log](const std::string& line) { log += line + "\n"; };
+  Server server(MakeStandInEngine(), o);
+  // SMPL T-pose scaled by 1.1, feet on the floor, as device poses (default offsets undone).
+  const std::vector<Vec3> rest = Smpl22().RestPositions();
+  const double feet = std::min(rest[10].y(), rest[11].y());
+  const Calibration defaults;
+  const int joints[3] = {15, 20, 21};
+  int sent = 0;
+  for (int k = 0; k < 12; ++k) {
+    TrackerFrame f;
+    f.time = k / 60.0;
+    for (int i = 0; i < 3; ++i) {
+      const Vec3 j = (rest[joints[i]] - Vec3(0, feet, 0)) * 1.1;
+      f.trackers[i].rotation = defaults.devices[i].rotation.conjugate();
+      f.trackers[i].position = j - defaults.devices[i].offset;
+    }
+    sent += server.HandleFrame(f, true, Server::Clock::now(), "json");
+  }
+  SCOPED_TRACE(log);
+  EXPECT_NEAR(server.calibration().BodyScale(), 1.1, 1e-9);
+  EXPECT_NEAR(server.calibration().ArmFactor(), 1.0, 1e-9);
+  EXPECT_NE(log.find("T-pose calibration from 6 frames"), std::string::npos);
+  EXPECT_EQ(sent, 6);  // the frames after the capture (t = 6/60 .. 11/60) make poses
+}
+
+TEST(Server, APortInUseIsAnError) {
+  ServeOptions o;
+  o.json_port = 0;
+  o.osc_port = -1;
+  o.log = [](const std::string&) {};
+  Server a(MakeStandInEngine(), o);
+  o.json_port = a.json_port();
+  EXPECT_THROW(Server(MakeStandInEngine(), o), Error);
+  o.json_port = 0;
+  o.vrchat = "nohostport";
+  EXPECT_THROW(Server(MakeStandInEngine(), o), Error);
+}
+
+}  // namespace
+}  // namespace ap::serve

@@ -1,0 +1,132 @@
+// avatarposer serve: live tracker poses in over UDP (JSON lines, OSC), full-body pose out as
+// VRChat OSC trackers and VMC bones (docs/serve.md). Built when liblo is (src/serve).
+#ifdef AP_HAVE_SERVE
+#include <atomic>
+#include <csignal>
+#include <cstdio>
+#include <filesystem>
+
+#include "command.h"
+#include "core/error.h"
+#include "runtime/calibration.h"
+#include "runtime/network_model.h"
+#include "serve/server.h"
+#include "serve/stand_in_model.h"
+
+namespace {
+
+std::atomic<bool> g_stop{false};
+extern "C" void OnSignal(int) { g_stop.store(true); }
+
+std::string DefaultModel() {
+  if (std::filesystem::exists("models/avatarposer.safetensors"))
+    return "models/avatarposer.safetensors";
+  return AP_DEFAULT_MODEL;
+}
+
+ap::tool::Registration reg(
+    "serve", "Stream tracker poses in (UDP JSON lines / OSC), body out (VRChat OSC, VMC)",
+    [](CLI::App& app) {
+      struct Args {
+        std::string model = DefaultModel(), listen = "127.0.0.1", vrchat = "127.0.0.1:9000",
+                    vmc = "127.0.0.1:39539", coords = "openxr", out_coords = "unity", calibration,
+                    ik = "on";
+        int port = 9100, osc_port = 9101;
+        double duration = 0, log_every = 5, tpose = 0;
+        long max_frames = 0;
+        bool stand_in = false, log_frames = false, no_vrchat = false, no_vmc = false,
+             no_head = false;
+        double stature = 0, arm_span = 0;
+      };
+      auto a = std::make_shared<Args>();
+      app.add_option("--model", a->model, "weights file (safetensors)")->capture_default_str();
+      app.add_option("--port", a->port, "UDP port for JSON-lines frames")->capture_default_str();
+      app.add_option("--osc-port", a->osc_port, "UDP port for OSC frames (-1: none)")
+          ->capture_default_str();
+      app.add_option("--listen", a->listen, "address the JSON port binds (0.0.0.0: every one)")
+          ->capture_default_str();
+      app.add_option("--vrchat", a->vrchat, "VRChat OSC receiver HOST:PORT")->capture_default_str();
+      app.add_option("--vmc", a->vmc, "VMC protocol receiver HOST:PORT")->capture_default_str();
+      app.add_flag("--no-vrchat", a->no_vrchat, "send no VRChat OSC");
+      app.add_flag("--no-vmc", a->no_vmc, "send no VMC");
+      app.add_flag("--no-vrchat-head", a->no_head, "leave out /tracking/trackers/head/*");
+      app.add_option("--coords", a->coords, "input convention: openxr, unity or smpl")
+          ->capture_default_str();
+      app.add_option("--out-coords", a->out_coords,
+                     "output convention (VRChat and VMC expect unity)")
+          ->capture_default_str();
+      app.add_option("--calibration", a->calibration, "calibration JSON (configs/calibration.json)")
+          ->check(CLI::ExistingFile);
+      app.add_option("--height", a->stature, "user's standing height in m (overrides the file)");
+      app.add_option("--arm-span", a->arm_span, "user's fingertip arm span in m");
+      app.add_option("--tpose", a->tpose,
+                     "treat the first S seconds of input as a T-pose capture (sets the size)");
+      app.add_option("--ik", a->ik, "on (analytic), off, adam or lm")->capture_default_str();
+      app.add_option("--duration", a->duration, "stop after S seconds (0: run until Ctrl-C)");
+      app.add_option("--max-frames", a->max_frames, "stop after N input frames");
+      app.add_option("--log-every", a->log_every, "a status line every S seconds (0: none)")
+          ->capture_default_str();
+      app.add_flag("--log-frames", a->log_frames, "one line per pose sent, with its latency");
+      // Hidden: a rest-pose stand-in model for tests while no trained weights exist.
+      app.add_flag("--stand-in-model", a->stand_in)->group("");
+      app.footer(
+          "Input: JSON lines {\"v\":1,\"t\":s,\"head\":{\"p\":[x,y,z],\"q\":[w,x,y,z]},"
+          "\"left\":..,\"right\":..}\n"
+          "  or OSC /avatarposer/tracker ,sfffffff + /avatarposer/frame ,d (docs/serve.md).\n"
+          "Examples:\n"
+          "  avatarposer serve --calibration configs/calibration.json --height 1.80\n"
+          "  avatarposer serve --coords unity --vrchat 192.168.1.20:9000 --no-vmc");
+      return [a] {
+        ap::serve::ServeOptions o;
+        o.listen_host = a->listen;
+        o.json_port = a->port;
+        o.osc_port = a->osc_port;
+        o.vrchat = a->no_vrchat ? "" : a->vrchat;
+        o.vmc = a->no_vmc ? "" : a->vmc;
+        o.vrchat_head = !a->no_head;
+        o.in = ap::serve::ParseCoords(a->coords);
+        o.out = ap::serve::ParseCoords(a->out_coords);
+        if (!a->calibration.empty()) o.calibration = ap::LoadCalibration(a->calibration);
+        if (a->stature > 0) {
+          o.calibration.user = ap::UserSizeFromStature(a->stature, a->arm_span);
+        } else if (a->arm_span > 0) {
+          throw ap::Error("--arm-span needs --height");
+        }
+        o.tpose_s = a->tpose;
+        o.duration_s = a->duration;
+        o.max_frames = a->max_frames;
+        o.log_every_s = a->log_every;
+        o.log_frames = a->log_frames;
+        ap::EngineOptions eo;
+        if (a->ik == "off") {
+          eo.ik = false;
+        } else if (a->ik == "adam") {
+          eo.ik_method = ap::IkMethod::kAdam;
+        } else if (a->ik == "lm") {
+          eo.ik_method = ap::IkMethod::kLevenbergMarquardt;
+        } else if (a->ik != "on" && a->ik != "analytic") {
+          throw ap::Error("--ik must be on, off, adam or lm");
+        }
+        std::unique_ptr<ap::PoseEngine> engine;
+        if (a->stand_in) {
+          std::fprintf(stderr, "serve: using the rest-pose stand-in model (--stand-in-model)\n");
+          engine = ap::serve::MakeStandInEngine(eo);
+        } else {
+          if (!std::filesystem::exists(a->model))
+            throw ap::Error(a->model + ": no such weights file (train one: avatarposer train)");
+          engine = ap::MakeNetworkEngine(a->model, eo);
+          std::fprintf(stderr, "serve: model %s\n", a->model.c_str());
+        }
+        ap::serve::Server server(std::move(engine), o);
+        g_stop.store(false);
+        std::signal(SIGINT, OnSignal);
+        std::signal(SIGTERM, OnSignal);
+        server.Run(&g_stop);
+        std::signal(SIGINT, SIG_DFL);
+        std::signal(SIGTERM, SIG_DFL);
+        return 0;
+      };
+    });
+
+}  // namespace
+#endif  // AP_HAVE_SERVE

@@ -1,0 +1,127 @@
+// `avatarposer view`: writes the self-contained motion viewer page (core/viewer_page.h), which
+// opens from disk in any browser: the prediction, optionally the ground truth (side by side or
+// overlaid, joints coloured by error, per-frame MPJPE), the head and wrist trackers.
+//   avatarposer view PRED.bvh [--gt GT.bvh] --out page.html [--title T] [--overlay]
+//   avatarposer view MOTION.glb --out page.html       (a .glb from `avatarposer convert`)
+#include <cmath>
+#include <cstdio>
+#include <fstream>
+#include <memory>
+#include <sstream>
+#include <string>
+
+#include "command.h"
+#include "core/error.h"
+#include "core/export.h"
+#include "core/motion.h"
+#include "core/viewer_page.h"
+
+namespace ap::tool {
+namespace {
+
+struct Args {
+  double scale = 1.0;
+  std::string in, gt, out, title;
+  bool overlay = false;
+  bool no_trackers = false;
+  double fps = 0.0;
+  double full_red_cm = 10.0;
+};
+
+std::string BaseName(const std::string& path) {
+  const std::size_t slash = path.find_last_of('/');
+  return slash == std::string::npos ? path : path.substr(slash + 1);
+}
+
+std::string ReadBytes(const std::string& path) {
+  std::ifstream f(path, std::ios::binary);
+  if (!f) throw Error(path + ": cannot open");
+  std::ostringstream s;
+  s << f.rdbuf();
+  if (f.bad()) throw Error(path + ": cannot read");
+  return s.str();
+}
+
+// Mean per-joint position error over the frames both motions have (same fps assumed), metres.
+double MeanMpjpe(const Motion& pred, const Motion& gt) {
+  std::vector<Mat3> r;
+  std::vector<Vec3> p, g;
+  pred.GlobalPose(&r, &p);
+  gt.GlobalPose(&r, &g);
+  const std::size_t n = std::min(p.size(), g.size());
+  double sum = 0;
+  for (std::size_t i = 0; i < n; ++i) sum += (p[i] - g[i]).norm();
+  return n ? sum / static_cast<double>(n) : 0.0;
+}
+
+int Run(const Args& a) {
+  ViewerPageOptions o;
+  o.side_by_side = !a.overlay;
+  o.error_full_red_m = a.full_red_cm / 100.0;
+  const std::string ext = FileExtension(a.in);
+  if (ext == ".glb") {
+    if (!a.gt.empty()) {
+      std::fprintf(stderr,
+                   "avatarposer view: --gt does not go with a .glb (put the ground truth "
+                   "in it: avatarposer convert PRED GT.glb --gt GT)\n");
+      return 2;
+    }
+    o.title = a.title.empty() ? BaseName(a.in) : a.title;
+    WriteGlbViewerPage(a.out, ReadBytes(a.in), o);
+    std::printf("wrote %s: %s through GLTFLoader\n", a.out.c_str(), a.in.c_str());
+    return 0;
+  }
+  const Motion pred = ReadMotionFile(a.in, a.fps, a.scale);
+  Motion gt;
+  if (!a.gt.empty()) {
+    gt = ReadMotionFile(a.gt, a.fps, a.scale);
+    if (gt.num_frames > 0 && std::abs(gt.fps - pred.fps) > 1e-6 * pred.fps)
+      gt = Resample(gt, pred.fps);
+  }
+  const Motion* gtp = a.gt.empty() ? nullptr : &gt;
+  // The trackers are the inputs: the ground truth's head and wrists (the prediction's without).
+  std::vector<ViewerTracker> trackers;
+  const Motion& source = gtp ? gt : pred;
+  if (!a.no_trackers && IsSmpl22Skeleton(source.skeleton)) trackers = TrackersOfMotion(source);
+  o.title = !a.title.empty() ? a.title
+            : gtp            ? BaseName(a.in) + " vs " + BaseName(a.gt)
+                             : BaseName(a.in);
+  WriteViewerPage(a.out, pred, gtp, trackers, o);
+  std::printf("wrote %s: %zu frames at %g Hz, %d joints", a.out.c_str(), pred.num_frames, pred.fps,
+              pred.num_joints());
+  if (gtp) std::printf(", mean MPJPE %.2f cm", 100.0 * MeanMpjpe(pred, gt));
+  std::printf("\n");
+  return 0;
+}
+
+Registration reg(
+    "view", "Write a self-contained HTML page that plays a motion (and its ground truth)",
+    [](CLI::App& app) {
+      auto a = std::make_shared<Args>();
+      app.add_option("input", a->in, "prediction: .bvh (SMPL-22 for trackers), AMASS .npz or .glb")
+          ->required()
+          ->check(CLI::ExistingFile);
+      app.add_option("--scale", a->scale,
+                     "metres per BVH unit (0.01 for centimetres; CMU-ASF takes: 0.0564)")
+          ->check(CLI::PositiveNumber);
+      app.add_option("--gt", a->gt, "ground truth (.bvh or .npz, same skeleton)")
+          ->check(CLI::ExistingFile);
+      app.add_option("--out,-o", a->out, "HTML page to write")->required();
+      app.add_option("--title", a->title, "page title (default: the file names)");
+      app.add_flag("--overlay", a->overlay, "start with the skeletons overlaid, not side by side");
+      app.add_flag("--no-trackers", a->no_trackers, "do not draw the head and wrist trackers");
+      app.add_option("--fps-override", a->fps, "frame rate of the input files")
+          ->check(CLI::PositiveNumber);
+      app.add_option("--error-scale", a->full_red_cm, "joint error drawn fully red, cm")
+          ->check(CLI::PositiveNumber)
+          ->capture_default_str();
+      app.footer(
+          "Example:\n"
+          "  avatarposer retarget take.bvh take-smpl.bvh\n"
+          "  avatarposer run --input take.bvh --out pred.bvh\n"
+          "  avatarposer view pred.bvh --gt take-smpl.bvh --out view.html");
+      return [a] { return Run(*a); };
+    });
+
+}  // namespace
+}  // namespace ap::tool

@@ -1,6 +1,8 @@
 // Tracker features and pose targets; see features.h.
 #include "runtime/features.h"
 
+#include <cmath>
+
 namespace ap {
 
 namespace {
@@ -62,6 +64,13 @@ void TransformTargets(float* targets, std::size_t frames, const Mat3& rot) {
     RotateVec(rot, targets + f * kTargetDim);
     RotateVec(rot, targets + f * kTargetDim + 3);
   }
+}
+
+double HeadingAngle(const Mat3& rotation) {
+  Vec3 forward = rotation.col(2);
+  if (forward.x() * forward.x() + forward.z() * forward.z() < 1e-6)
+    forward = forward.y() < 0 ? Vec3(rotation.col(1)) : Vec3(-rotation.col(1));
+  return std::atan2(forward.x(), forward.z());
 }
 
 void PoseTargets(const Mat3* local_rot, float* out) {

@@ -44,6 +44,11 @@ void TransformFeatures(float* features, std::size_t frames, int num_trackers, co
 // orientation (the first 6 values) changes.
 void TransformTargets(float* targets, std::size_t frames, const Mat3& rot);
 
+// The heading of a world orientation (a tracker's, a joint's): its angle about +Y, from its
+// forward axis (+Z; SMPL faces +Z) projected on the floor, or, where that axis is vertical
+// (looking straight down or up), from its up axis, which then points forward or backward.
+double HeadingAngle(const Mat3& rotation);
+
 // Targets of one frame from the 22 local rotations (local[0] is the pelvis global orientation).
 void PoseTargets(const Mat3* local_rot, float* out);
 // Back from targets to 22 local rotation matrices (Gram-Schmidt).

@@ -249,9 +249,8 @@ void WindowSampler::LoadState(const std::string& state) {
   if (!s) throw Error("WindowSampler: bad saved state");
 }
 
-std::unique_ptr<WindowSource> MakeWindowSource(const std::string& spec, double val_fraction,
-                                               std::uint64_t split_seed, bool augment,
-                                               std::uint64_t sampler_seed) {
+DatasetPart LoadDatasetPart(const std::string& spec, double val_fraction,
+                            std::uint64_t split_seed) {
   std::string path = spec, part;
   const auto hash = spec.rfind('#');
   if (hash != std::string::npos) {
@@ -260,18 +259,27 @@ std::unique_ptr<WindowSource> MakeWindowSource(const std::string& spec, double v
     if (part != "train" && part != "val")
       throw Error("dataset '" + spec + "': the part after # must be 'train' or 'val'");
   }
-  auto data = Dataset::Load(path);
+  DatasetPart r;
+  r.data = Dataset::Load(path);
   std::vector<std::size_t> train, val;
   if (part.empty()) {
-    train.resize(data->size());
+    train.resize(r.data->size());
     std::iota(train.begin(), train.end(), 0);
   } else {
-    SplitSequences(data->size(), val_fraction, split_seed, &train, &val);
+    SplitSequences(r.data->size(), val_fraction, split_seed, &train, &val);
   }
+  r.sequences = part == "val" ? val : train;
+  return r;
+}
+
+std::unique_ptr<WindowSource> MakeWindowSource(const std::string& spec, double val_fraction,
+                                               std::uint64_t split_seed, bool augment,
+                                               std::uint64_t sampler_seed) {
+  DatasetPart part = LoadDatasetPart(spec, val_fraction, split_seed);
   SamplerOptions o;
   o.augment = augment;
   o.seed = sampler_seed;
-  return std::make_unique<WindowSampler>(data, part == "val" ? val : train, o);
+  return std::make_unique<WindowSampler>(part.data, std::move(part.sequences), o);
 }
 
 }  // namespace ap

@@ -100,7 +100,15 @@ class WindowSampler : public WindowSource {
   std::mt19937_64 rng_;
 };
 
-// "PATH" or "PATH#train" / "PATH#val" (the split of SplitSequences with val_fraction and seed).
+// The sequences a dataset spec names: "PATH" (all of them) or "PATH#train" / "PATH#val" (the
+// split of SplitSequences with val_fraction and seed).
+struct DatasetPart {
+  std::shared_ptr<const Dataset> data;
+  std::vector<std::size_t> sequences;
+};
+DatasetPart LoadDatasetPart(const std::string& spec, double val_fraction, std::uint64_t split_seed);
+
+// A window sampler over the sequences of LoadDatasetPart(spec, val_fraction, split_seed).
 std::unique_ptr<WindowSource> MakeWindowSource(const std::string& spec, double val_fraction,
                                                std::uint64_t split_seed, bool augment,
                                                std::uint64_t sampler_seed);

@@ -14,6 +14,7 @@
 #include <cstring>
 #include <limits>
 
+#include "core/atomic_file.h"
 #include "core/error.h"
 
 namespace ap {
@@ -570,43 +571,6 @@ std::string ReadWholeFile(const std::string& path) {
   ::close(fd);
   data.resize(used);
   return data;
-}
-
-void WriteFileAtomic(const std::string& path, const std::string& data) {
-  std::string tmpl = path + ".tmp-XXXXXX";
-  std::vector<char> name(tmpl.begin(), tmpl.end());
-  name.push_back('\0');
-  const int fd = ::mkstemp(name.data());
-  if (fd < 0)
-    throw Error(path + ": cannot write (creating a temporary file failed: " + std::strerror(errno) +
-                ")");
-  const std::string tmp(name.data());
-  auto fail = [&](const char* what, int err) {
-    ::close(fd);
-    ::unlink(tmp.c_str());
-    throw Error(path + ": cannot write (" + what + ": " + std::strerror(err) + ")");
-  };
-  std::size_t done = 0;
-  while (done < data.size()) {
-    const ssize_t w = ::write(fd, data.data() + done, data.size() - done);
-    if (w < 0) {
-      if (errno == EINTR) continue;
-      fail("write", errno);
-    }
-    done += static_cast<std::size_t>(w);
-  }
-  if (::fchmod(fd, 0644) != 0) fail("chmod", errno);
-  if (::fsync(fd) != 0) fail("fsync", errno);
-  if (::close(fd) != 0) {
-    const int err = errno;
-    ::unlink(tmp.c_str());
-    throw Error(path + ": cannot write (close: " + std::strerror(err) + ")");
-  }
-  if (std::rename(tmp.c_str(), path.c_str()) != 0) {
-    const int err = errno;
-    ::unlink(tmp.c_str());
-    throw Error(path + ": cannot write (rename: " + std::strerror(err) + ")");
-  }
 }
 
 // ---- writer ----

@@ -1,12 +1,7 @@
 // Motion export helpers; see export.h.
 #include "core/export.h"
 
-#include <fcntl.h>
-#include <sys/stat.h>
-#include <unistd.h>
-
 #include <cctype>
-#include <cerrno>
 #include <cmath>
 #include <cstdio>
 #include <cstring>
@@ -152,43 +147,6 @@ Motion ReadMotionFile(const std::string& path, double fps_override, double bvh_s
     return LoadAmass(path, o).motion;
   }
   throw Error(path + ": unknown motion file type '" + ext + "' (want .bvh or an AMASS .npz)");
-}
-
-void WriteFileAtomically(const std::string& path, const std::string& bytes) {
-  if (path.empty()) throw Error("cannot write: empty path");
-  std::string tmpl = path + ".tmp-XXXXXX";
-  std::vector<char> name(tmpl.begin(), tmpl.end());
-  name.push_back('\0');
-  const int fd = ::mkstemp(name.data());
-  if (fd < 0)
-    throw Error(path + ": cannot write (creating a temporary file failed: " + std::strerror(errno) +
-                ")");
-  const std::string tmp(name.data());
-  auto fail = [&](const char* what, int err) {
-    ::close(fd);
-    ::unlink(tmp.c_str());
-    throw Error(path + ": cannot write (" + what + ": " + std::strerror(err) + ")");
-  };
-  std::size_t done = 0;
-  while (done < bytes.size()) {
-    const ssize_t w = ::write(fd, bytes.data() + done, bytes.size() - done);
-    if (w < 0) {
-      if (errno == EINTR) continue;
-      fail("write", errno);
-    }
-    done += static_cast<std::size_t>(w);
-  }
-  if (::fchmod(fd, 0644) != 0) fail("chmod", errno);
-  if (::close(fd) != 0) {
-    const int err = errno;
-    ::unlink(tmp.c_str());
-    throw Error(path + ": cannot write (close: " + std::strerror(err) + ")");
-  }
-  if (std::rename(tmp.c_str(), path.c_str()) != 0) {
-    const int err = errno;
-    ::unlink(tmp.c_str());
-    throw Error(path + ": cannot write (rename: " + std::strerror(err) + ")");
-  }
 }
 
 }  // namespace ap

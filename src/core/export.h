@@ -51,8 +51,4 @@ Motion ReadMotionFile(const std::string& path, double fps_override = 0.0, double
 // Lower-case extension of a path with its dot (".bvh"), or "" when there is none.
 std::string FileExtension(const std::string& path);
 
-// Writes `bytes` to a temporary file next to `path`, then renames it into place: a failed
-// write leaves an existing file untouched. Throws ap::Error naming the path.
-void WriteFileAtomically(const std::string& path, const std::string& bytes);
-
 }  // namespace ap

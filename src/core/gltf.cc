@@ -9,6 +9,7 @@
 #include <set>
 #include <vector>
 
+#include "core/atomic_file.h"
 #include "core/error.h"
 #include "core/export.h"
 #include "core/rotation.h"
@@ -190,7 +191,7 @@ void WriteGlb(const std::string& path, const Motion& motion, const GlbOptions& o
   } catch (const Error& e) {
     throw Error(path + ": " + e.what());
   }
-  WriteFileAtomically(path, bytes);
+  WriteFileAtomic(path, bytes);
 }
 
 }  // namespace ap

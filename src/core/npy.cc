@@ -13,6 +13,7 @@
 #include <memory>
 #include <sstream>
 
+#include "core/atomic_file.h"
 #include "core/error.h"
 
 namespace ap {
@@ -372,23 +373,6 @@ std::string TempPathFor(const std::string& path) {
   static std::atomic<unsigned> counter{0};
   return path + ".tmp" + std::to_string(static_cast<long>(getpid())) + "_" +
          std::to_string(counter++);
-}
-
-void WriteFileAtomic(const std::string& path, const std::string& bytes) {
-  const std::string tmp = TempPathFor(path);
-  std::FILE* f = std::fopen(tmp.c_str(), "wb");
-  if (!f) Fail(path, std::string("cannot create temp file: ") + std::strerror(errno));
-  const bool wrote = std::fwrite(bytes.data(), 1, bytes.size(), f) == bytes.size();
-  const bool closed = std::fclose(f) == 0;
-  if (!wrote || !closed) {
-    std::remove(tmp.c_str());
-    Fail(path, "write failed (disk full?)");
-  }
-  if (std::rename(tmp.c_str(), path.c_str()) != 0) {
-    const std::string err = std::strerror(errno);
-    std::remove(tmp.c_str());
-    Fail(path, "cannot rename temp file into place: " + err);
-  }
 }
 
 // ---- zip helpers ----

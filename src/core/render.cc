@@ -1,18 +1,15 @@
 // Software pose renderer and PNG I/O; see render.h.
 #include "core/render.h"
 
-#include <fcntl.h>
 #include <png.h>
-#include <sys/stat.h>
-#include <unistd.h>
 
 #include <algorithm>
-#include <cerrno>
 #include <cmath>
 #include <cstdio>
 #include <cstring>
 #include <limits>
 
+#include "core/atomic_file.h"
 #include "core/error.h"
 #include "core/motion.h"
 #include "core/skeleton.h"
@@ -218,6 +215,16 @@ int DrawText(Image* img, int x, int y, const std::string& text, Rgb color, int s
     cx += kGlyphAdvance * scale;
   }
   return TextWidth(text, scale);
+}
+
+void DrawLine(Image* img, double ax, double ay, double bx, double by, double width, Rgb color) {
+  // A capsule of radius r covers about 2r + 1 pixels across.
+  DrawCapsule(img, Clip{0, 0, img->width, img->height}, ax, ay, bx, by,
+              std::max(0.0, (width - 1) / 2), color);
+}
+
+void FillRect(Image* img, int x0, int y0, int x1, int y1, Rgb color) {
+  FillRect(img, Clip{0, 0, img->width, img->height}, x0, y0, x1, y1, color);
 }
 
 // ---------------------------------------------------------------- colours, sides
@@ -743,31 +750,7 @@ void WritePng(const std::string& path, const Image& img) {
   if (!png_image_write_to_memory(&pi, buf.data(), &size, 0, img.pixels.data(), 0, nullptr))
     throw Error(path + ": cannot encode PNG: " + pi.message);
 
-  std::string tmpl = path + ".tmp.XXXXXX";
-  const int fd = mkstemp(tmpl.data());
-  if (fd < 0) throw Error(path + ": cannot create a temporary file: " + std::strerror(errno));
-  auto fail = [&](const std::string& what) {
-    const int err = errno;
-    ::unlink(tmpl.c_str());
-    throw Error(path + ": " + what + ": " + std::strerror(err));
-  };
-  std::size_t done = 0;
-  while (done < size) {
-    const ssize_t n = ::write(fd, buf.data() + done, size - done);
-    if (n < 0 && errno == EINTR) continue;
-    if (n <= 0) {
-      ::close(fd);
-      fail("cannot write");
-    }
-    done += static_cast<std::size_t>(n);
-  }
-  ::fchmod(fd, 0644);
-  if (::fsync(fd) != 0) {
-    ::close(fd);
-    fail("cannot write");
-  }
-  if (::close(fd) != 0) fail("cannot write");
-  if (std::rename(tmpl.c_str(), path.c_str()) != 0) fail("cannot replace");
+  WriteFileAtomic(path, std::string_view(reinterpret_cast<const char*>(buf.data()), size));
 }
 
 Image ReadPng(const std::string& path) {

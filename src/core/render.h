@@ -128,6 +128,11 @@ Rgb PaletteColor(int i);
 int DrawText(Image* img, int x, int y, const std::string& text, Rgb color, int scale = 1);
 int TextWidth(const std::string& text, int scale = 1);
 
+// Drawing primitives, clipped to the image: an anti-aliased line `width` pixels thick with round
+// ends, and a filled rectangle [x0, x1) x [y0, y1).
+void DrawLine(Image* img, double ax, double ay, double bx, double by, double width, Rgb color);
+void FillRect(Image* img, int x0, int y0, int x1, int y1, Rgb color);
+
 // PNG output: written to a temporary file next to `path` and renamed over it, so a failed
 // write leaves an existing file intact. Throws ap::Error("path: ...") on failure.
 void WritePng(const std::string& path, const Image& img);

@@ -8,6 +8,7 @@
 #include <cstddef>
 #include <nlohmann/json.hpp>
 
+#include "core/atomic_file.h"
 #include "core/error.h"
 #include "core/export.h"
 
@@ -222,7 +223,7 @@ void WriteViewerPage(const std::string& path, const Motion& pred, const Motion* 
   } catch (const Error& e) {
     throw Error(path + ": " + e.what());
   }
-  WriteFileAtomically(path, page);
+  WriteFileAtomic(path, page);
 }
 
 void WriteViewerPage(const std::string& path, const Motion& pred, const Motion* gt,
@@ -248,7 +249,7 @@ void WriteGlbViewerPage(const std::string& path, const std::string& glb_bytes,
   } catch (const Error& e) {
     throw Error(path + ": " + e.what());
   }
-  WriteFileAtomically(path, page);
+  WriteFileAtomic(path, page);
 }
 
 }  // namespace ap

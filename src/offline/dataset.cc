@@ -2,6 +2,7 @@
 #include "offline/dataset.h"
 
 #include <algorithm>
+#include <array>
 #include <cstdio>
 #include <cstring>
 #include <fstream>
@@ -9,6 +10,7 @@
 #include <numeric>
 #include <sstream>
 
+#include "core/atomic_file.h"
 #include "core/error.h"
 #include "runtime/features.h"
 
@@ -91,32 +93,27 @@ void WriteDataset(const std::string& path, const DatasetInfo& info,
   h["total_floats"] = offset;
   std::string header = h.dump();
   header.resize((header.size() + 16 + 63) / 64 * 64 - 16, ' ');  // data starts 64-aligned
-  const std::string tmp = path + ".tmp";
-  FILE* f = std::fopen(tmp.c_str(), "wb");
-  if (!f) throw Error(path + ": cannot write (" + std::strerror(errno) + ")");
-  const std::uint64_t len = header.size();
-  bool ok = std::fwrite(kMagic, 1, 8, f) == 8 && std::fwrite(&len, 8, 1, f) == 1 &&
-            std::fwrite(header.data(), 1, header.size(), f) == header.size();
+  const auto widths = ArrayWidths(D);
+  auto arrays_of = [](const SequenceArrays& s) {
+    return std::array<const std::vector<float>*, 6>{&s.features, &s.targets,   &s.local_aa,
+                                                    &s.root,     &s.positions, &s.head};
+  };
   for (const auto& s : sequences) {
-    const std::vector<const std::vector<float>*> arrays = {&s.features, &s.targets,   &s.local_aa,
-                                                           &s.root,     &s.positions, &s.head};
-    const auto widths = ArrayWidths(D);
-    for (std::size_t a = 0; a < arrays.size() && ok; ++a) {
-      if (arrays[a]->size() != s.frames * widths[a].second) {
-        std::fclose(f);
-        std::remove(tmp.c_str());
+    const auto arrays = arrays_of(s);
+    for (std::size_t a = 0; a < arrays.size(); ++a)
+      if (arrays[a]->size() != s.frames * widths[a].second)
         throw Error(path + ": sequence '" + s.name + "' has " + std::to_string(arrays[a]->size()) +
                     " values in '" + widths[a].first + "', expected " +
                     std::to_string(s.frames * widths[a].second));
-      }
-      ok = std::fwrite(arrays[a]->data(), sizeof(float), arrays[a]->size(), f) == arrays[a]->size();
-    }
   }
-  ok = (std::fclose(f) == 0) && ok;
-  if (!ok || std::rename(tmp.c_str(), path.c_str()) != 0) {
-    std::remove(tmp.c_str());
-    throw Error(path + ": write failed (" + std::strerror(errno) + "); the old file is unchanged");
-  }
+  AtomicFile f(path);  // a failed write leaves the old file unchanged
+  const std::uint64_t len = header.size();
+  f.Write(kMagic, 8);
+  f.Write(&len, 8);
+  f.Write(header);
+  for (const auto& s : sequences)
+    for (const std::vector<float>* a : arrays_of(s)) f.Write(a->data(), a->size() * sizeof(float));
+  f.Commit();
 }
 
 std::shared_ptr<const Dataset> Dataset::Load(const std::string& path) {

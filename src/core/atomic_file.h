@@ -1,0 +1,38 @@
+// Atomic file writes, the one implementation every writer of the project uses: the bytes go to a
+// temporary file in the target's folder (so the final rename is atomic), are flushed to disk,
+// and replace the target only when everything was written. A failed write leaves an existing
+// file untouched and removes the temporary. Errors are ap::Error naming the target path.
+#pragma once
+
+#include <cstddef>
+#include <string>
+#include <string_view>
+
+namespace ap {
+
+// A file written in pieces (large outputs that should not be assembled in memory first):
+//   AtomicFile f(path); f.Write(a, na); f.Write(b, nb); f.Commit();
+// Destroying it without Commit (an exception on the way) discards the temporary.
+class AtomicFile {
+ public:
+  explicit AtomicFile(std::string path);  // creates the temporary; throws when it cannot
+  ~AtomicFile();
+  AtomicFile(const AtomicFile&) = delete;
+  AtomicFile& operator=(const AtomicFile&) = delete;
+
+  void Write(const void* data, std::size_t size);
+  void Write(std::string_view bytes) { Write(bytes.data(), bytes.size()); }
+  // Flushes, closes and renames the temporary over the target (mode 0644).
+  void Commit();
+  const std::string& path() const { return path_; }
+
+ private:
+  [[noreturn]] void Fail(const char* what, int err);
+  std::string path_, tmp_;
+  int fd_ = -1;
+};
+
+// The whole file at once.
+void WriteFileAtomic(const std::string& path, std::string_view bytes);
+
+}  // namespace ap

@@ -2,6 +2,7 @@
 #include "offline/metrics.h"
 
 #include <cmath>
+#include <initializer_list>
 
 #include "core/error.h"
 
@@ -9,28 +10,36 @@ namespace ap {
 
 namespace {
 constexpr int kJ = 22;
+const std::vector<int> kAll = {0,  1,  2,  3,  4,  5,  6,  7,  8,  9,  10,
+                               11, 12, 13, 14, 15, 16, 17, 18, 19, 20, 21};
 const std::vector<int> kHands = {20, 21};
 const std::vector<int> kUpper = {3, 6, 9, 12, 13, 14, 15, 16, 17, 18, 19, 20, 21};
 const std::vector<int> kLower = {0, 1, 2, 4, 5, 7, 8, 10, 11};
 
 double Wrap(double a) { return std::remainder(a, 2 * kPi); }  // into [-pi, pi]
 
-// Mean over frames of the mean error over `joints` (all joints when empty), x100.
-double PositionError(const std::vector<Vec3>& a, const std::vector<Vec3>& b, std::size_t F,
-                     const std::vector<int>& joints) {
+// The mean of `values` over `joints`.
+double GroupMean(const std::array<double, kJ>& values, const std::vector<int>& joints) {
   double sum = 0;
-  std::size_t n = 0;
-  for (std::size_t f = 0; f < F; ++f) {
-    if (joints.empty()) {
-      for (int j = 0; j < kJ; ++j, ++n) sum += (a[f * kJ + j] - b[f * kJ + j]).norm();
-    } else {
-      for (int j : joints) {
-        sum += (a[f * kJ + j] - b[f * kJ + j]).norm();
-        ++n;
-      }
-    }
-  }
-  return n ? 100.0 * sum / static_cast<double>(n) : 0.0;
+  for (int j : joints) sum += values[j];
+  return sum / static_cast<double>(joints.size());
+}
+
+// Position error of each joint in frame f, cm.
+std::array<double, kJ> FrameErrors(const std::vector<Vec3>& a, const std::vector<Vec3>& b,
+                                   std::size_t f) {
+  std::array<double, kJ> e;
+  for (int j = 0; j < kJ; ++j) e[j] = 100.0 * (a[f * kJ + j] - b[f * kJ + j]).norm();
+  return e;
+}
+
+void CheckShapes(const std::string& name, std::size_t n, std::initializer_list<std::size_t> sizes,
+                 double fps) {
+  bool ok = n % kJ == 0;
+  for (std::size_t s : sizes) ok = ok && s == n;
+  if (!ok)
+    throw Error("metrics: " + name + ": prediction and ground truth must both be frames x 22");
+  if (!(fps > 0)) throw Error("metrics: fps must be positive");
 }
 
 double Jitter(const std::vector<Vec3>& p, std::size_t F, double fps) {
@@ -49,19 +58,21 @@ SequenceMetrics ComputeMetrics(const std::string& name, const std::vector<Vec3>&
                                const std::vector<Vec3>& gt_pos, const std::vector<Vec3>& pred_aa,
                                const std::vector<Vec3>& gt_aa, double fps) {
   const std::size_t F = gt_pos.size() / kJ;
-  if (gt_pos.size() != F * kJ || pred_pos.size() != gt_pos.size() ||
-      pred_aa.size() != gt_pos.size() || gt_aa.size() != gt_pos.size())
-    throw Error("metrics: " + name + ": prediction and ground truth must both be frames x 22");
-  if (!(fps > 0)) throw Error("metrics: fps must be positive");
+  CheckShapes(name, gt_pos.size(), {pred_pos.size(), pred_aa.size(), gt_aa.size()}, fps);
   SequenceMetrics m;
   m.name = name;
   m.frames = F;
   if (F == 0) return m;
-  m.mpjpe_cm = PositionError(pred_pos, gt_pos, F, {});
-  m.hpe_cm = PositionError(pred_pos, gt_pos, F, kHands);
-  m.upe_cm = PositionError(pred_pos, gt_pos, F, kUpper);
-  m.lpe_cm = PositionError(pred_pos, gt_pos, F, kLower);
-  m.rootpe_cm = PositionError(pred_pos, gt_pos, F, {0});
+  for (std::size_t f = 0; f < F; ++f) {
+    const auto e = FrameErrors(pred_pos, gt_pos, f);
+    for (int j = 0; j < kJ; ++j) m.joint_pe_cm[j] += e[j];
+  }
+  for (double& e : m.joint_pe_cm) e /= static_cast<double>(F);
+  m.mpjpe_cm = GroupMean(m.joint_pe_cm, kAll);
+  m.hpe_cm = GroupMean(m.joint_pe_cm, kHands);
+  m.upe_cm = GroupMean(m.joint_pe_cm, kUpper);
+  m.lpe_cm = GroupMean(m.joint_pe_cm, kLower);
+  m.rootpe_cm = m.joint_pe_cm[0];
   double rot = 0, geo = 0;
   for (std::size_t f = 0; f < F; ++f)
     for (int j = 1; j < kJ; ++j) {
@@ -110,10 +121,27 @@ SequenceMetrics AverageMetrics(const std::vector<SequenceMetrics>& all) {
                            &s.jitter,    &s.jitter_gt,          &s.hpe_cm,        &s.upe_cm,
                            &s.lpe_cm,    &s.rootpe_cm,          &s.foot_skate_cms};
     for (std::size_t i = 0; i < std::size(fields); ++i) *fields[i] += *src[i];
+    for (int j = 0; j < kJ; ++j) m.joint_pe_cm[j] += s.joint_pe_cm[j];
     m.frames += s.frames;
   }
   for (double* f : fields) *f /= static_cast<double>(all.size());
+  for (double& e : m.joint_pe_cm) e /= static_cast<double>(all.size());
   return m;
+}
+
+ErrorTrace ComputeErrorTrace(const std::string& name, const std::vector<Vec3>& pred_pos,
+                             const std::vector<Vec3>& gt_pos, double fps) {
+  CheckShapes(name, gt_pos.size(), {pred_pos.size()}, fps);
+  ErrorTrace t;
+  t.name = name;
+  t.fps = fps;
+  const std::size_t F = gt_pos.size() / kJ;
+  for (std::size_t f = 0; f < F; ++f) {
+    const auto e = FrameErrors(pred_pos, gt_pos, f);
+    t.mpjpe_cm.push_back(GroupMean(e, kAll));
+    t.hpe_cm.push_back(GroupMean(e, kHands));
+  }
+  return t;
 }
 
 }  // namespace ap

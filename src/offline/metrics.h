@@ -1,8 +1,10 @@
 // The evaluation metrics of ../shared/data/PROTOCOLS.md (AGRoL's and AvatarPoser's code):
 // MPJPE, MPJRE (per-component and geodesic), MPJVE, Jitter, H-PE, U-PE, L-PE, Root-PE and foot
-// skating, per sequence, and their average over sequences.
+// skating, per sequence, and their average over sequences; also each joint's position error
+// and, for plots of error over time, one sequence's per-frame MPJPE and H-PE.
 #pragma once
 
+#include <array>
 #include <cstddef>
 #include <string>
 #include <vector>
@@ -18,6 +20,9 @@ struct SequenceMetrics {
   double jitter = 0, jitter_gt = 0;  // 10^2 m/s^3
   double hpe_cm = 0, upe_cm = 0, lpe_cm = 0, rootpe_cm = 0;
   double foot_skate_cms = 0;
+  // Per joint (SMPL-22 order): the mean over frames of that joint's position error, cm. MPJPE
+  // is their mean, H-PE, U-PE, L-PE and Root-PE the means over their joint groups.
+  std::array<double, 22> joint_pe_cm{};
 };
 
 // One sequence of F frames: positions [F * 22] (metres), local rotations as axis-angle
@@ -28,5 +33,15 @@ SequenceMetrics ComputeMetrics(const std::string& name, const std::vector<Vec3>&
 
 // Mean over sequences (each sequence counts once); `frames` is the total.
 SequenceMetrics AverageMetrics(const std::vector<SequenceMetrics>& per_sequence);
+
+// Per-frame errors of one sequence (cm): MPJPE (mean over the 22 joints) and H-PE (mean over
+// the two wrists) of each frame, for error-over-time plots.
+struct ErrorTrace {
+  std::string name;
+  double fps = 0;
+  std::vector<double> mpjpe_cm, hpe_cm;
+};
+ErrorTrace ComputeErrorTrace(const std::string& name, const std::vector<Vec3>& pred_pos,
+                             const std::vector<Vec3>& gt_pos, double fps);
 
 }  // namespace ap

@@ -86,5 +86,48 @@ TEST(Metrics, AverageIsOverSequencesAndShapesAreChecked) {
   EXPECT_THROW(ComputeMetrics("s", p, q, p, p, 60), Error);
 }
 
+TEST(Metrics, PerJointErrorsAreMeansOverFramesAndGroupsAreTheirMeans) {
+  const std::size_t F = 2;
+  auto gt = Still(F), pred = Still(F), aa = Still(F);
+  pred[0 * 22 + 20] = Vec3(0.22, 0, 0);  // left wrist: 22 cm in frame 0, 11 cm in frame 1
+  pred[1 * 22 + 20] = Vec3(0, 0.11, 0);
+  pred[1 * 22 + 4] = Vec3(0, 0, 0.04);  // left knee: 4 cm in frame 1
+  const SequenceMetrics m = ComputeMetrics("s", pred, gt, aa, aa, 60);
+  for (int j = 0; j < 22; ++j) {
+    const double want = j == 20 ? 16.5 : j == 4 ? 2.0 : 0.0;
+    EXPECT_NEAR(m.joint_pe_cm[j], want, 1e-9) << "joint " << j;
+  }
+  EXPECT_NEAR(m.mpjpe_cm, (16.5 + 2.0) / 22, 1e-9);
+  EXPECT_NEAR(m.hpe_cm, 16.5 / 2, 1e-9);
+  EXPECT_NEAR(m.lpe_cm, 2.0 / 9, 1e-9);
+  // Averaged over sequences like the others.
+  SequenceMetrics other;
+  other.joint_pe_cm[20] = 3.5;
+  EXPECT_NEAR(AverageMetrics({m, other}).joint_pe_cm[20], 10.0, 1e-9);
+  EXPECT_NEAR(AverageMetrics({m, other}).joint_pe_cm[4], 1.0, 1e-9);
+}
+
+TEST(Metrics, ErrorTraceHasEachFramesMpjpeAndHandError) {
+  const std::size_t F = 3;
+  auto gt = Still(F), pred = Still(F);
+  pred[0 * 22 + 21] = Vec3(0.10, 0, 0);                              // frame 0: right wrist
+  for (int j = 0; j < 22; ++j) pred[1 * 22 + j] = Vec3(0, 0.02, 0);  // frame 1: all 2 cm
+  const ErrorTrace t = ComputeErrorTrace("take", pred, gt, 30);
+  EXPECT_EQ(t.name, "take");
+  EXPECT_EQ(t.fps, 30);
+  ASSERT_EQ(t.mpjpe_cm.size(), F);
+  ASSERT_EQ(t.hpe_cm.size(), F);
+  EXPECT_NEAR(t.mpjpe_cm[0], 10.0 / 22, 1e-9);
+  EXPECT_NEAR(t.hpe_cm[0], 5.0, 1e-9);
+  EXPECT_NEAR(t.mpjpe_cm[1], 2.0, 1e-9);
+  EXPECT_NEAR(t.hpe_cm[1], 2.0, 1e-9);
+  EXPECT_NEAR(t.mpjpe_cm[2], 0.0, 1e-12);
+  // The trace's mean is the sequence's MPJPE.
+  const SequenceMetrics m = ComputeMetrics("take", pred, gt, Still(F), Still(F), 30);
+  EXPECT_NEAR((t.mpjpe_cm[0] + t.mpjpe_cm[1] + t.mpjpe_cm[2]) / 3, m.mpjpe_cm, 1e-12);
+  EXPECT_THROW(ComputeErrorTrace("take", Still(2), gt, 30), Error);
+  EXPECT_THROW(ComputeErrorTrace("take", pred, gt, 0), Error);
+}
+
 }  // namespace
 }  // namespace ap

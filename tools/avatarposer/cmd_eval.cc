@@ -1,86 +1,128 @@
-// avatarposer eval: the paper's metrics of a model on a prepared test set, replayed as a live
-// stream through the runtime pipeline, with and without IK.
+// avatarposer eval: the paper's metrics of a pose method on a prepared test set, replayed as a
+// live stream through the runtime pipeline, with and without IK (one run of the method: the
+// IK pass replays the outputs of the pass without IK).
 #include <cstdio>
-#include <fstream>
 #include <iostream>
 
 #include "command.h"
+#include "core/atomic_file.h"
 #include "core/error.h"
 #include "offline/evaluate.h"
+#include "offline/knn_pose.h"
 #include "runtime/network_model.h"
+#include "runtime/procedural_pose.h"
 
 namespace {
+
+struct Args {
+  std::string method = "network", model, knn_data, data, json, ik = "both", trace;
+  bool per_sequence = false;
+  std::size_t max = 0;
+  int threads = 2, knn_k = ap::KnnOptions{}.k, knn_stride = ap::kKnnDefaultStride;
+};
+
+// The method's per-sequence model maker: one entry per method eval can score.
+ap::FrameModelFactory MakeMethod(const Args& a) {
+  if (a.method == "network") {
+    if (a.model.empty()) throw ap::Error("--method network needs --model");
+    auto net = std::make_shared<const ap::PoseNetwork>(ap::PoseNetwork::Load(a.model));
+    return [net] { return std::make_unique<ap::NetworkFrameModel>(*net); };
+  }
+  if (a.method == "ik-only") return [] { return std::make_unique<ap::ProceduralPoseModel>(); };
+  if (a.method == "knn") {
+    if (a.knn_data.empty())
+      throw ap::Error("--method knn needs --knn-data (e.g. TRAIN.apds#train)");
+    ap::KnnOptions o;
+    o.k = a.knn_k;
+    auto db = ap::KnnDatabase::Load(a.knn_data, a.knn_stride);
+    ap::KnnPoseModel check(db, o);  // bad options fail here, not in the workers
+    std::printf("KNN database: %zu entries from %s (every %d-th frame), k = %d\n", db->size(),
+                a.knn_data.c_str(), a.knn_stride, o.k);
+    return [db, o] { return std::make_unique<ap::KnnPoseModel>(db, o); };
+  }
+  throw ap::Error("--method must be network, ik-only or knn, not '" + a.method + "'");
+}
+
+// The passes of --ik, named as in the JSON ("no_ik", "ik").
+std::vector<std::pair<std::string, ap::EngineOptions>> Passes(const std::string& ik) {
+  ap::EngineOptions with_ik, no_ik;
+  no_ik.ik = false;
+  if (ik == "both") return {{"no_ik", no_ik}, {"ik", with_ik}};
+  if (ik == "off") return {{"no_ik", no_ik}};
+  if (ik == "on" || ik == "analytic") return {{"ik", with_ik}};
+  if (ik == "adam" || ik == "lm") {
+    with_ik.ik_method = ik == "adam" ? ap::IkMethod::kAdam : ap::IkMethod::kLevenbergMarquardt;
+    return {{"ik", with_ik}};
+  }
+  throw ap::Error("--ik must be both, on, off, adam or lm, not '" + ik + "'");
+}
+
 ap::tool::Registration reg(
     "eval", "Evaluate a model on a prepared test set (MPJRE, MPJPE, MPJVE, Jitter, ...)",
     [](CLI::App& app) {
-      struct Args {
-        std::string model, data, json, ik = "both";
-        bool per_sequence = false;
-        std::size_t max = 0;
-        int threads = 2;
-      };
       auto a = std::make_shared<Args>();
-      app.add_option("--model", a->model, "weights file (.safetensors)")->required();
+      app.add_option("--method", a->method,
+                     "network, ik-only (procedural IK baseline) or knn (nearest training "
+                     "frames); docs/baselines.md")
+          ->capture_default_str();
+      app.add_option("--model", a->model, "weights file (.safetensors), for --method network");
+      app.add_option("--knn-data", a->knn_data,
+                     "--method knn: the training set, e.g. data/prepared/p1-train.apds#train");
+      app.add_option("--knn-k", a->knn_k, "--method knn: neighbours blended")
+          ->capture_default_str();
+      app.add_option("--knn-stride", a->knn_stride, "--method knn: keep every N-th training frame")
+          ->capture_default_str();
       app.add_option("--data", a->data, "prepared test set (.apds, from avatarposer prepare)")
           ->required();
       app.add_option("--json", a->json, "also write the results as JSON here");
       app.add_option("--ik", a->ik, "both, on, off, adam or lm (on = the analytic solve)")
           ->capture_default_str();
+      app.add_option("--trace", a->trace,
+                     "keep this sequence's per-frame MPJPE and H-PE (JSON \"trace\")");
       app.add_flag("--per-sequence", a->per_sequence, "print every sequence's row");
       app.add_option("--max-sequences", a->max, "evaluate only the first N sequences");
       app.add_option("-j,--threads", a->threads, "worker threads")->capture_default_str();
       app.footer(
           "Example (protocol P1):\n"
           "  avatarposer eval --model models/avatarposer.safetensors "
-          "--data data/prepared/p1-test.apds --json p1.json");
+          "--data data/prepared/p1-test.apds --json p1.json\n"
+          "  avatarposer eval --method knn --knn-data data/prepared/p1-train.apds#train "
+          "--data data/prepared/p1-test.apds");
       return [a] {
-        const ap::PoseNetwork net = ap::PoseNetwork::Load(a->model);
+        const auto passes = Passes(a->ik);
+        const ap::FrameModelFactory method = MakeMethod(*a);
         const auto data = ap::Dataset::Load(a->data);
-        std::vector<std::pair<std::string, ap::EngineOptions>> runs;
-        ap::EngineOptions with_ik, no_ik;
-        no_ik.ik = false;
-        if (a->ik == "both") {
-          runs = {{"no_ik", no_ik}, {"ik", with_ik}};
-        } else if (a->ik == "off") {
-          runs = {{"no_ik", no_ik}};
-        } else if (a->ik == "on" || a->ik == "analytic" || a->ik == "adam" || a->ik == "lm") {
-          if (a->ik == "adam") with_ik.ik_method = ap::IkMethod::kAdam;
-          if (a->ik == "lm") with_ik.ik_method = ap::IkMethod::kLevenbergMarquardt;
-          runs = {{"ik", with_ik}};
-        } else {
-          throw ap::Error("--ik must be both, on, off, adam or lm, not '" + a->ik + "'");
-        }
-        std::string json = "{\n\"model\": \"" + a->model + "\",\n\"data\": \"" + a->data + "\"";
-        for (const auto& [name, opts] : runs) {
-          const ap::EngineOptions o = opts;
-          const ap::EvalResult r = ap::Evaluate(
-              [&net, o] {
-                return std::make_unique<ap::PoseEngine>(
-                    std::make_unique<ap::NetworkFrameModel>(net), o);
-              },
-              *data, a->threads, a->max, true);
-          std::printf("%s on %s, %s (%zu sequences, %zu frames, %.1f us/frame, %.1f s)\n",
-                      a->model.c_str(), a->data.c_str(),
-                      name == "ik"
-                          ? ("with IK (" + std::string(ap::IkMethodName(o.ik_method)) + ")").c_str()
-                          : "without IK",
-                      r.sequences.size(), r.mean.frames, r.us_per_frame, r.seconds);
+        std::vector<ap::EngineOptions> options;
+        for (const auto& p : passes) options.push_back(p.second);
+        ap::EvalOptions eo;
+        eo.threads = a->threads;
+        eo.max_sequences = a->max;
+        eo.progress = true;
+        eo.trace = a->trace;
+        const std::vector<ap::EvalResult> results = ap::Evaluate(method, options, *data, eo);
+        nlohmann::json json = {{"method", a->method}, {"model", a->model}, {"data", a->data}};
+        if (a->method == "knn")
+          json.update(
+              {{"knn_data", a->knn_data}, {"knn_k", a->knn_k}, {"knn_stride", a->knn_stride}});
+        const std::string who = a->method == "network" ? a->model : a->method;
+        for (std::size_t p = 0; p < passes.size(); ++p) {
+          const ap::EvalResult& r = results[p];
+          const std::string how =
+              r.engine.ik ? "with IK (" + std::string(ap::IkMethodName(r.engine.ik_method)) + ")"
+                          : "without IK";
+          std::printf("%s on %s, %s (%zu sequences, %zu frames, %.1f us/frame%s)\n", who.c_str(),
+                      a->data.c_str(), how.c_str(), r.sequences.size(), r.mean.frames,
+                      r.us_per_frame, p ? ", replayed model outputs" : "");
           std::cout << ap::EvalTable(r, a->per_sequence) << "\n";
-          json += ",\n\"" + name + "\": " + ap::EvalJson(r, true);
+          json[passes[p].first] = ap::EvalToJson(r, true);
         }
-        json += "\n}\n";
+        std::printf("%.1f s in all\n", results.front().seconds);
         if (!a->json.empty()) {
-          const std::string tmp = a->json + ".tmp";
-          {
-            std::ofstream out(tmp);
-            out << json;
-            if (!out) throw ap::Error(a->json + ": cannot write");
-          }
-          if (std::rename(tmp.c_str(), a->json.c_str()) != 0)
-            throw ap::Error(a->json + ": cannot write");
+          ap::WriteFileAtomic(a->json, json.dump(2) + "\n");
           std::printf("wrote %s\n", a->json.c_str());
         }
         return 0;
       };
     });
+
 }  // namespace

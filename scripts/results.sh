@@ -1,0 +1,132 @@
+#!/usr/bin/env bash
+# The paper's comparison tables in one command (docs/results.md). For each method: train it
+# when its model file is missing (every learned method with the same budget, below), export
+# it, evaluate it on P1 and P2 (with and without IK) into results/<protocol>/<method>.json,
+# then write docs/results.md and docs/images/results-*.png with `avatarposer report`.
+# Whatever exists is kept (checkpoints resume, models and results are not redone), so an
+# interrupted run goes on where it stopped; delete a file to redo it.
+#
+#   scripts/results.sh                              # every method
+#   METHODS="avatarposer knn" scripts/results.sh    # some of them (the page lists every method
+#                                                   # that has results on every protocol)
+# Environment: AP (the tool, default build/bin/avatarposer, built with the trainer), THREADS
+# (eval worker threads, default 2), RESULTS (default results), OUT and IMAGES (the page and its
+# plots, default docs/results.md and docs/images); for smoke runs on other data, P1_DATA,
+# P2_DATA, P1_TRACE and P2_TRACE replace the test sets and the plotted takes.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+AP=${AP:-build/bin/avatarposer}
+THREADS=${THREADS:-2}
+RESULTS=${RESULTS:-results}
+OUT=${OUT:-docs/results.md}
+IMAGES=${IMAGES:-docs/images}
+ALL="avatarposer shipped ik-only knn gru vae-hmd no-stabilizer pelvis-regression no-fk-loss streaming"
+METHODS=${METHODS:-$ALL}
+
+# The training budget of every learned method (400 iterations is minutes per method here; the
+# shipped model had 1,300, see models/README.md).
+BUDGET="400 iterations, batch 128, Adam lr 3e-4 constant, yaw/shift augmentation, 1 CPU thread"
+TRAIN_SETS="--set train.iterations=400 --set train.batch=128 --set train.lr=3e-4"
+TRAIN_SETS+=" --set train.lr_step=1000000 --set data.augment=true --set run.threads=1"
+TRAIN_SETS+=" --set data.train=data/prepared/p1-train.apds#train"
+TRAIN_SETS+=" --set data.val=data/prepared/p1-train.apds#val"
+
+# The protocols: test set and the take whose per-frame errors the report plots (chosen by
+# name before any result was seen: a walk in P1, a martial-arts take in P2).
+PROTOCOLS="p1 p2"
+P1_DATA=${P1_DATA:-data/prepared/p1-test.apds}
+P2_DATA=${P2_DATA:-data/prepared/p2-cmu.apds}
+P1_TRACE=${P1_TRACE:-dataset-1/dataset-1_walk_proud_002.bvh}
+P2_TRACE=${P2_TRACE:-martial/04.bvh}
+data_of() { case $1 in p1) echo "$P1_DATA" ;; p2) echo "$P2_DATA" ;; esac; }
+trace_of() { case $1 in p1) echo "$P1_TRACE" ;; p2) echo "$P2_TRACE" ;; esac; }
+
+# Per method: label | kind | training (config and overrides; "" = not trained) | eval options
+# | ablated method | the paper's claim it tests.
+method() {
+  local P=configs/avatarposer-paper.json
+  case $1 in
+    avatarposer) echo "AvatarPoser|ours|$P||||" ;;
+    shipped) echo "AvatarPoser, shipped (longer budget)|ours||--model models/avatarposer.safetensors|||" ;;
+    ik-only) echo "IK only (Final IK's role)|baseline||--method ik-only|||" ;;
+    knn) echo "KNN (CoolMoves)|baseline||--method knn --knn-data data/prepared/p1-train.apds#train|||" ;;
+    gru) echo "GRU (LoBSTR)|baseline|configs/lobstr-gru.json||||" ;;
+    vae-hmd) echo "VAE-HMD|baseline|configs/vae-hmd.json||||" ;;
+    no-stabilizer) echo "No Stabilizer (orientation from the head)|ablation|$P --set model.stabilizer=false||avatarposer|the Stabilizer helps|" ;;
+    pelvis-regression) echo "Pelvis position regressed|ablation|$P --set model.predict_translation=true||avatarposer|placing the body under the head beats regressing the pelvis position|" ;;
+    no-fk-loss) echo "No FK loss|ablation|$P --set loss.w_fk=0||avatarposer|the FK loss helps|" ;;
+    streaming) echo "Streaming variant (causal)|ablation|configs/avatarposer-streaming.json||avatarposer||" ;;
+    *) echo "results.sh: unknown method '$1' (known: $ALL)" >&2; return 1 ;;
+  esac
+}
+field() { method "$1" | cut -d'|' -f"$2"; }
+
+[ -x "$AP" ] || { echo "results.sh: no $AP (make, or set AP=)" >&2; exit 1; }
+for p in $PROTOCOLS; do
+  [ -f "$(data_of "$p")" ] || { echo "results.sh: no $(data_of "$p") (make prepared)" >&2; exit 1; }
+done
+for m in $METHODS; do method "$m" >/dev/null; done
+mkdir -p models/table runs/table
+for p in $PROTOCOLS; do mkdir -p "$RESULTS/$p"; done
+
+for m in $METHODS; do
+  train=$(field "$m" 3)
+  eval_opts=$(field "$m" 4)
+  if [ -n "$train" ]; then
+    model=models/table/$m.safetensors
+    if [ ! -f "$model" ]; then
+      echo "== $m: training ($BUDGET)"
+      # shellcheck disable=SC2086  # the config and --set options are words on purpose
+      "$AP" train --config $train $TRAIN_SETS --set run.out_dir=runs/table/$m
+      "$AP" export --checkpoint "runs/table/$m/checkpoint" --out "$model" --fp16
+    fi
+    eval_opts="--model $model"
+  fi
+  for p in $PROTOCOLS; do
+    out=$RESULTS/$p/$m.json
+    [ -f "$out" ] && { echo "== $m on $p: $out exists"; continue; }
+    echo "== $m on $p"
+    # shellcheck disable=SC2086
+    "$AP" eval $eval_opts --data "$(data_of "$p")" --ik both --trace "$(trace_of "$p")" \
+      -j "$THREADS" --json "$out"
+  done
+done
+
+# methods.json: every method (in table order) that has results on every protocol.
+entries=()
+for m in $ALL; do
+  have=1
+  for p in $PROTOCOLS; do [ -f "$RESULTS/$p/$m.json" ] || have=0; done
+  [ $have = 1 ] || continue
+  train=$(field "$m" 3)
+  eval_opts=$(field "$m" 4)
+  budget="none (not trained)"
+  train_cmd=""
+  model_file=""
+  case $m in
+    shipped)
+      budget="1,300 iterations, batch 128, Adam lr 3e-4 constant, augmentation, 1 CPU thread"
+      train_cmd="# the command of models/README.md"
+      model_file=models/avatarposer.safetensors ;;
+    knn) budget="none: an index of the P1 training windows (p1-train.apds#train)" ;;
+  esac
+  if [ -n "$train" ]; then
+    budget=$BUDGET
+    model_file=models/table/$m.safetensors
+    train_cmd="avatarposer train --config $train $TRAIN_SETS --set run.out_dir=runs/table/$m
+avatarposer export --checkpoint runs/table/$m/checkpoint --out $model_file --fp16"
+    eval_opts="--model $model_file"
+  fi
+  eval_cmd="avatarposer eval $eval_opts --data $(data_of p1) --ik both --json $RESULTS/p1/$m.json  # P2: --data $(data_of p2)"
+  entries+=("$(jq -n --arg name "$m" --arg lbl "$(field "$m" 1)" --arg kind "$(field "$m" 2)" \
+    --arg budget "$budget" --arg train "$train_cmd" --arg model "$model_file" \
+    --arg eval "$eval_cmd" --arg of "$(field "$m" 5)" --arg claim "$(field "$m" 6)" \
+    '{"name": $name, "label": $lbl, "kind": $kind, "budget": $budget, "train": $train,
+      "model": $model, "eval": $eval} + (if $of == "" then {} else {"of": $of} end)
+      + (if $claim == "" then {} else {"claim": $claim} end)')")
+done
+[ ${#entries[@]} -gt 0 ] || { echo "results.sh: no method has results on every protocol" >&2; exit 1; }
+printf '%s\n' "${entries[@]}" | jq -s '{methods: .}' >"$RESULTS/methods.json.tmp"
+mv "$RESULTS/methods.json.tmp" "$RESULTS/methods.json"
+
+"$AP" report --results "$RESULTS" --out "$OUT" --images "$IMAGES" --command "scripts/results.sh"

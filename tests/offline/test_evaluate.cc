@@ -1,0 +1,215 @@
+// Evaluation by streaming replay: passes that replay the first pass's model outputs give the
+// numbers of separate runs while running the model once; traces, JSON and errors.
+#include <gtest/gtest.h>
+
+#include <atomic>
+#include <cmath>
+
+#include "core/error.h"
+#include "core/skeleton.h"
+#include "offline/evaluate.h"
+#include "runtime/features.h"
+
+namespace ap {
+namespace {
+
+// A walk-like take: the body moves forward, turns, and swings its arms and legs.
+Motion Moving(std::size_t frames, double phase) {
+  Motion m;
+  m.skeleton = Smpl22();
+  m.fps = 60;
+  m.num_frames = frames;
+  m.rotations.assign(frames * 22, Mat3::Identity());
+  m.translations.resize(frames * 22);
+  for (std::size_t f = 0; f < frames; ++f) {
+    const double t = static_cast<double>(f) / 60 + phase;
+    for (int j = 0; j < 22; ++j) m.translations[f * 22 + j] = m.skeleton.offsets[j];
+    m.translations[f * 22] = Vec3(0.3 * t, 0.9, 0.1 * std::sin(t));
+    m.rotations[f * 22] = AxisRotation(1, 0.4 * std::sin(t));
+    m.rotations[f * 22 + smpl::kLeftShoulder] = AxisRotation(2, 0.8 * std::sin(3 * t));
+    m.rotations[f * 22 + smpl::kRightShoulder] = AxisRotation(0, 0.6 * std::cos(2 * t));
+    m.rotations[f * 22 + smpl::kLeftElbow] = AxisRotation(1, 0.5 + 0.4 * std::sin(4 * t));
+    m.rotations[f * 22 + smpl::kLeftHip] = AxisRotation(0, 0.5 * std::sin(2 * t));
+  }
+  return m;
+}
+
+std::shared_ptr<const Dataset> SmallData(const std::string& file) {
+  const std::string path = ::testing::TempDir() + "/" + file;
+  DatasetInfo info;
+  WriteDataset(
+      path, info,
+      {MakeSequence(Moving(70, 0), "take_a", 3), MakeSequence(Moving(55, 1.3), "take_b", 3),
+       MakeSequence(Moving(90, 2.1), "take_c", 3)});
+  return Dataset::Load(path);
+}
+
+// A stateful stand-in for a network: its pose depends on the features and on how many frames
+// it has seen since its last reset, so a wrong replay (order, reset, another stream) shows.
+// With 135 outputs it also regresses the pelvis position relative to the head.
+class StubModel : public FrameModel {
+ public:
+  StubModel(std::atomic<int>* pushes, int trackers, int outputs)
+      : pushes_(pushes), trackers_(trackers), outputs_(outputs) {}
+  int num_trackers() const override { return trackers_; }
+  int output_dim() const override { return outputs_; }
+  void Reset() override { seen_ = 0; }
+  void Push(const float* features, float* out) override {
+    ++*pushes_;
+    const double a = 0.01 * static_cast<double>(seen_++) + static_cast<double>(features[0]);
+    std::array<Mat3, 22> local;
+    local.fill(Mat3::Identity());
+    local[0] = AxisRotation(1, 0.3 * std::sin(a));
+    local[smpl::kLeftShoulder] = AxisRotation(2, 0.7 * std::sin(2 * a));
+    local[smpl::kRightElbow] = AxisRotation(1, 0.9 * std::cos(a));
+    local[smpl::kLeftKnee] = AxisRotation(0, 0.4 * std::sin(a));
+    PoseTargets(local.data(), out);
+    if (outputs_ > kTargetDim) {
+      out[132] = static_cast<float>(0.05 * std::sin(a));
+      out[133] = -0.6f;
+      out[134] = static_cast<float>(0.1 * std::cos(a));
+    }
+  }
+
+ private:
+  std::atomic<int>* pushes_;
+  int trackers_, outputs_;
+  long seen_ = 0;
+};
+
+struct Counting {
+  std::atomic<int> models{0}, pushes{0};
+  FrameModelFactory Factory(int trackers = 3, int outputs = kTargetDim) {
+    return [this, trackers, outputs] {
+      ++models;
+      return std::make_unique<StubModel>(&pushes, trackers, outputs);
+    };
+  }
+};
+
+void ExpectSame(const SequenceMetrics& a, const SequenceMetrics& b) {
+  EXPECT_EQ(a.name, b.name);
+  EXPECT_EQ(a.frames, b.frames);
+  EXPECT_EQ(a.mpjre_deg, b.mpjre_deg);
+  EXPECT_EQ(a.mpjre_geodesic_deg, b.mpjre_geodesic_deg);
+  EXPECT_EQ(a.mpjpe_cm, b.mpjpe_cm);
+  EXPECT_EQ(a.mpjve_cms, b.mpjve_cms);
+  EXPECT_EQ(a.jitter, b.jitter);
+  EXPECT_EQ(a.jitter_gt, b.jitter_gt);
+  EXPECT_EQ(a.hpe_cm, b.hpe_cm);
+  EXPECT_EQ(a.upe_cm, b.upe_cm);
+  EXPECT_EQ(a.lpe_cm, b.lpe_cm);
+  EXPECT_EQ(a.rootpe_cm, b.rootpe_cm);
+  EXPECT_EQ(a.foot_skate_cms, b.foot_skate_cms);
+  EXPECT_EQ(a.joint_pe_cm, b.joint_pe_cm);
+}
+
+TEST(Evaluate, ReplayedIkPassEqualsSeparateRunsAndRunsTheModelOnce) {
+  const auto data = SmallData("eval-replay.apds");
+  EngineOptions no_ik, ik;
+  no_ik.ik = false;
+  EvalOptions eo;
+  eo.trace = "take_b";
+  Counting both;
+  const auto r = Evaluate(both.Factory(), {no_ik, ik}, *data, eo);
+  ASSERT_EQ(r.size(), 2u);
+  EXPECT_EQ(both.models, 3);  // one model per sequence, not per pass
+  EXPECT_EQ(both.pushes, 70 + 55 + 90);
+  Counting one, two;
+  const auto a = Evaluate(one.Factory(), {no_ik}, *data, eo);
+  const auto b = Evaluate(two.Factory(), {ik}, *data, eo);
+  EXPECT_EQ(one.pushes + two.pushes, 2 * (70 + 55 + 90));
+  for (std::size_t i = 0; i < 3; ++i) {
+    ExpectSame(r[0].sequences[i], a[0].sequences[i]);
+    ExpectSame(r[1].sequences[i], b[0].sequences[i]);
+  }
+  ExpectSame(r[0].mean, a[0].mean);
+  ExpectSame(r[1].mean, b[0].mean);
+  ASSERT_TRUE(r[1].trace && b[0].trace);
+  EXPECT_EQ(r[1].trace->mpjpe_cm, b[0].trace->mpjpe_cm);
+  EXPECT_EQ(r[1].trace->hpe_cm, b[0].trace->hpe_cm);
+  // The passes differ where IK acts: the hands. (The stub's arms are off the trackers.)
+  EXPECT_GT(r[0].mean.hpe_cm, 1.0);
+  EXPECT_LT(r[1].mean.hpe_cm, 0.5 * r[0].mean.hpe_cm);
+  EXPECT_FALSE(r[0].engine.ik);
+  EXPECT_TRUE(r[1].engine.ik);
+}
+
+TEST(Evaluate, ReplayKeepsARegressedPelvisPosition) {
+  const auto data = SmallData("eval-replay-135.apds");
+  EngineOptions no_ik, ik;
+  no_ik.ik = false;
+  Counting both, one;
+  const auto r = Evaluate(both.Factory(3, 135), {no_ik, ik}, *data);
+  const auto b = Evaluate(one.Factory(3, 135), {ik}, *data);
+  ExpectSame(r[1].mean, b[0].mean);
+  Counting head;  // the same poses placed under the head: another root error
+  EXPECT_NE(Evaluate(head.Factory(), {ik}, *data)[0].mean.rootpe_cm, b[0].mean.rootpe_cm);
+}
+
+TEST(Evaluate, ReplayChecksThatThePassesFeedTheSameInput) {
+  const auto data = SmallData("eval-mismatch.apds");
+  EngineOptions a, b;
+  b.model_fps = 30;  // another frame rate: other model frames, so the recording does not fit
+  Counting c;
+  EXPECT_THROW(Evaluate(c.Factory(), {a, b}, *data), Error);
+}
+
+TEST(Evaluate, TraceKeepsThatTakesFramesAndUnknownNamesAreErrors) {
+  const auto data = SmallData("eval-trace.apds");
+  EvalOptions eo;
+  eo.trace = "take_c";
+  Counting c;
+  const auto r = Evaluate(c.Factory(), {EngineOptions{}}, *data, eo);
+  ASSERT_TRUE(r[0].trace);
+  EXPECT_EQ(r[0].trace->name, "take_c");
+  ASSERT_EQ(r[0].trace->mpjpe_cm.size(), 90u);
+  double sum = 0;
+  for (double v : r[0].trace->mpjpe_cm) sum += v;
+  EXPECT_NEAR(sum / 90, r[0].sequences[2].mpjpe_cm, 1e-9);
+  eo.trace = "no_such_take";
+  try {
+    Evaluate(c.Factory(), {EngineOptions{}}, *data, eo);
+    FAIL() << "no error";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("no_such_take"), std::string::npos) << e.what();
+  }
+  EXPECT_THROW(Evaluate(c.Factory(4), {EngineOptions{}}, *data), Error);  // 4 trackers vs 3
+  EXPECT_THROW(Evaluate(c.Factory(), {}, *data), Error);                  // no passes
+}
+
+TEST(Evaluate, JsonHoldsPerJointErrorsAndTraceAndReadsBack) {
+  const auto data = SmallData("eval-json.apds");
+  EvalOptions eo;
+  eo.trace = "take_a";
+  Counting c;
+  const auto r = Evaluate(c.Factory(), {EngineOptions{}}, *data, eo);
+  const nlohmann::json j = EvalToJson(r[0], false);
+  ASSERT_EQ(j["per_joint_mpjpe_cm"].size(), 22u);
+  EXPECT_EQ(j["per_joint_mpjpe_cm"][20].get<double>(), r[0].mean.joint_pe_cm[20]);
+  EXPECT_EQ(j["joints"][20], "left_wrist");
+  EXPECT_EQ(j["ik"], "analytic");
+  EXPECT_EQ(j["n_sequences"], 3);
+  EXPECT_EQ(j["trace"]["name"], "take_a");
+  EXPECT_EQ(j["trace"]["mpjpe_cm"].size(), 70u);
+  EXPECT_FALSE(j.contains("per_sequence"));
+  ExpectSame(MetricsFromJson(j, "x"), [&] {
+    SequenceMetrics m = r[0].mean;
+    m.name = "";
+    return m;
+  }());
+  nlohmann::json broken = j;
+  broken.erase("hpe_cm");
+  try {
+    MetricsFromJson(broken, "p1/x.json: ik");
+    FAIL() << "no error";
+  } catch (const Error& e) {
+    EXPECT_EQ(std::string(e.what()), "p1/x.json: ik: no 'hpe_cm'");
+  }
+  broken = j;
+  broken["per_joint_mpjpe_cm"] = {1, 2};
+  EXPECT_THROW(MetricsFromJson(broken, "x"), Error);
+}
+
+}  // namespace
+}  // namespace ap

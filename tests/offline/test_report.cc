@@ -1,0 +1,252 @@
+// The results report on small hand-made eval files: tables with the right numbers and best
+// values, the orderings, budgets and commands, the PNG plots, and a clear error for each kind
+// of bad input.
+#include <gtest/gtest.h>
+
+#include <filesystem>
+#include <fstream>
+#include <nlohmann/json.hpp>
+#include <sstream>
+
+#include "core/error.h"
+#include "core/render.h"
+#include "offline/report.h"
+
+namespace ap {
+namespace {
+
+namespace fs = std::filesystem;
+using nlohmann::json;
+
+void Write(const fs::path& path, const std::string& text) {
+  fs::create_directories(path.parent_path());
+  std::ofstream(path) << text;
+}
+
+std::string Slurp(const fs::path& path) {
+  std::ifstream in(path);
+  std::stringstream s;
+  s << in.rdbuf();
+  return s.str();
+}
+
+// One pass of an eval JSON with MPJPE `mpjpe` and H-PE `hpe`; MPJRE, MPJVE and Jitter follow
+// MPJPE, the other metrics are the same for every method.
+json Pass(double mpjpe, double hpe, const std::string& ik, bool trace) {
+  json j = {{"mpjre_deg", mpjpe + 1},
+            {"mpjre_geodesic_deg", 6.0},
+            {"mpjpe_cm", mpjpe},
+            {"mpjve_cms", 2 * mpjpe},
+            {"jitter", 2.5 + mpjpe / 10},
+            {"jitter_gt", 2.5},
+            {"hpe_cm", hpe},
+            {"upe_cm", 4.0},
+            {"lpe_cm", 7.0},
+            {"rootpe_cm", 8.0},
+            {"foot_skate_cms", 9.0},
+            {"n_sequences", 2},
+            {"n_frames", 100},
+            {"ik", ik}};
+  std::vector<double> joints(22, mpjpe);
+  joints[20] = joints[21] = hpe;
+  j["per_joint_mpjpe_cm"] = joints;
+  if (trace) {
+    std::vector<double> e(50), h(50);
+    for (int f = 0; f < 50; ++f) {
+      e[f] = mpjpe + 0.05 * f;
+      h[f] = hpe + 0.1 * f;
+    }
+    j["trace"] = {{"name", "take1"}, {"fps", 60.0}, {"mpjpe_cm", e}, {"hpe_cm", h}};
+  }
+  return j;
+}
+
+json Methods() {
+  return {{"methods",
+           {{{"name", "ours"},
+             {"label", "AvatarPoser"},
+             {"kind", "ours"},
+             {"budget", "400 iterations"},
+             {"train", "avatarposer train --config a.json"},
+             {"model", "models/table/ours.safetensors"},
+             {"eval", "avatarposer eval --model models/table/ours.safetensors"}},
+            {{"name", "gru"},
+             {"label", "GRU"},
+             {"kind", "baseline"},
+             {"budget", "400 iterations"},
+             {"train", "avatarposer train --config g.json"},
+             {"model", "models/table/gru.safetensors"}},
+            {{"name", "nostab"},
+             {"label", "No Stabilizer"},
+             {"kind", "ablation"},
+             {"budget", "400 iterations"},
+             {"train", ""},
+             {"model", ""},
+             {"of", "ours"},
+             {"claim", "the Stabilizer helps"}}}}};
+}
+
+// A results folder: P1 and P2, ours with both passes (IK halves the hand error), a GRU
+// baseline that is worse on P1 and better on P2, an ablation that is worse.
+fs::path MakeResults(const std::string& name) {
+  const fs::path dir = fs::path(::testing::TempDir()) / name;
+  fs::remove_all(dir);
+  Write(dir / "methods.json", Methods().dump());
+  for (const std::string p : {"p1", "p2"}) {
+    const double gru = p == "p1" ? 6.0 : 3.0;
+    Write(dir / p / "ours.json", json{{"model", "m"},
+                                      {"data", "data/prepared/" + p + ".apds"},
+                                      {"no_ik", Pass(4.0, 10.0, "off", true)},
+                                      {"ik", Pass(3.5, 1.25, "analytic", true)}}
+                                     .dump());
+    Write(dir / p / "gru.json", json{{"ik", Pass(gru, 2.0, "analytic", true)}}.dump());
+    Write(dir / p / "nostab.json", json{{"ik", Pass(5.0, 2.0, "analytic", false)}}.dump());
+  }
+  return dir;
+}
+
+TEST(Report, TablesOrderingsBudgetsAndPlots) {
+  const fs::path dir = MakeResults("report-ok");
+  const fs::path out = dir / "page" / "results.md";
+  ReportOptions o;
+  o.results_dir = dir.string();
+  o.out = out.string();
+  o.command = "scripts/results.sh";
+  const auto written = WriteReport(o);
+  ASSERT_EQ(written.size(), 5u);  // 2 protocols x (joints, trace) + the page
+  const std::string md = Slurp(out);
+  EXPECT_NE(md.find("Made by one command: `scripts/results.sh`"), std::string::npos);
+  EXPECT_NE(md.find("## P1: "), std::string::npos);
+  EXPECT_NE(md.find("## P2: "), std::string::npos);
+  EXPECT_EQ(md.find("## AMASS-P1"), std::string::npos);
+  EXPECT_NE(md.find("2 test takes, 100 frames, `data/prepared/p1.apds`"), std::string::npos);
+  // Rows: ours with IK then without, GRU, the ablation; best MPJPE (3.50 on P1) and H-PE bold.
+  const std::string row_ik =
+      "| AvatarPoser | ours | analytic | **4.50** | **3.50** | **7.00** | **2.85** | **1.25** |";
+  const std::string row_off = "| AvatarPoser | ours | off | 5.00 | 4.00 | 8.00 | 2.90 | 10.00 |";
+  ASSERT_NE(md.find(row_ik), std::string::npos) << md;
+  ASSERT_NE(md.find(row_off), std::string::npos) << md;
+  EXPECT_LT(md.find(row_ik), md.find(row_off));
+  EXPECT_NE(md.find("| GRU | baseline | analytic | 7.00 | 6.00 |"), std::string::npos);
+  // On P2 the GRU is best: its MPJPE is bold there.
+  const std::string p2 = md.substr(md.find("## P2: "));
+  EXPECT_NE(p2.find("| GRU | baseline | analytic | **4.00** | **3.00** |"), std::string::npos);
+  EXPECT_NE(md.find("Ground truth's jitter: 2.50."), std::string::npos);
+  // The orderings: they hold on P1, the MPJPE one does not on P2.
+  const std::string p1 = md.substr(0, md.find("## P2: "));
+  EXPECT_NE(p1.find("AvatarPoser has a lower MPJPE than every baseline: **holds** (3.50 cm; "
+                    "best baseline: GRU, 6.00 cm)"),
+            std::string::npos);
+  EXPECT_NE(p2.find("AvatarPoser has a lower MPJPE than every baseline: **does not hold**"),
+            std::string::npos);
+  EXPECT_NE(p1.find("IK cuts the hand error of AvatarPoser: **holds** (H-PE 10.00 cm without "
+                    "IK, 1.25 cm with"),
+            std::string::npos);
+  EXPECT_NE(p1.find("The Stabilizer helps: **holds** (MPJPE 3.50 cm for AvatarPoser, 5.00 cm "
+                    "for No Stabilizer"),
+            std::string::npos);
+  // Plots embedded relative to the page, and budgets and commands.
+  EXPECT_NE(md.find("](images/results-p1-joints.png)"), std::string::npos);
+  EXPECT_NE(md.find("](images/results-p2-trace.png)"), std::string::npos);
+  EXPECT_NE(md.find("| AvatarPoser | ours | 400 iterations | `models/table/ours.safetensors` |"),
+            std::string::npos);
+  EXPECT_NE(md.find("| No Stabilizer | ablation | 400 iterations | none |"), std::string::npos);
+  EXPECT_NE(md.find("# GRU\navatarposer train --config g.json\n"), std::string::npos);
+  EXPECT_NE(md.find("avatarposer eval --model models/table/ours.safetensors"), std::string::npos);
+  // The PNGs: bars of the two main methods, the trace of both, stacked MPJPE and H-PE charts.
+  const Image bars = ReadPng((out.parent_path() / "images" / "results-p1-joints.png").string());
+  EXPECT_EQ(bars.width, 1400);
+  EXPECT_EQ(bars.height, 520);
+  const Image trace = ReadPng((out.parent_path() / "images" / "results-p1-trace.png").string());
+  EXPECT_EQ(trace.height, 840);
+  int first_colour = 0, second_colour = 0;
+  for (int y = 0; y < bars.height; ++y)
+    for (int x = 0; x < bars.width; ++x) {
+      first_colour += bars.At(x, y) == PaletteColor(0);
+      second_colour += bars.At(x, y) == PaletteColor(1);
+    }
+  // GRU's bars (6 cm, 2 cm hands) cover more than ours (3.5 cm, 1.25 cm hands).
+  EXPECT_GT(first_colour, 1000);
+  EXPECT_GT(second_colour, first_colour);
+}
+
+std::string ErrorOf(const fs::path& dir) {
+  try {
+    LoadReportData(dir.string());
+  } catch (const Error& e) {
+    return e.what();
+  }
+  return "no error";
+}
+
+bool Has(const std::string& s, const std::string& part) {
+  return s.find(part) != std::string::npos;
+}
+
+TEST(Report, BadInputGivesClearErrors) {
+  const fs::path base = fs::path(::testing::TempDir());
+  EXPECT_TRUE(Has(ErrorOf(base / "report-none"), "no such results folder"));
+
+  fs::path dir = MakeResults("report-no-methods");
+  fs::remove(dir / "methods.json");
+  EXPECT_TRUE(Has(ErrorOf(dir), "methods.json: missing")) << ErrorOf(dir);
+
+  dir = MakeResults("report-missing-file");
+  fs::remove(dir / "p2" / "gru.json");
+  std::string e = ErrorOf(dir);
+  EXPECT_TRUE(Has(e, "p2/gru.json: missing (no p2 results of method 'gru'")) << e;
+
+  dir = MakeResults("report-no-key");
+  json j = json::parse(Slurp(dir / "p1" / "ours.json"));
+  j["ik"].erase("mpjve_cms");
+  Write(dir / "p1" / "ours.json", j.dump());
+  e = ErrorOf(dir);
+  EXPECT_TRUE(Has(e, "p1/ours.json: ik: no 'mpjve_cms'")) << e;
+
+  dir = MakeResults("report-no-pass");
+  Write(dir / "p1" / "gru.json", "{\"model\": \"x\"}");
+  EXPECT_TRUE(Has(ErrorOf(dir), "neither 'ik' nor 'no_ik'")) << ErrorOf(dir);
+
+  dir = MakeResults("report-bad-json");
+  Write(dir / "p1" / "gru.json", "{\"ik\": ");
+  EXPECT_TRUE(Has(ErrorOf(dir), "p1/gru.json: bad JSON")) << ErrorOf(dir);
+
+  dir = MakeResults("report-unknown-protocol");
+  fs::create_directories(dir / "p3");
+  e = ErrorOf(dir);
+  EXPECT_TRUE(Has(e, "unknown protocol 'p3' (known: p1, p2, amass-p1)")) << e;
+
+  dir = MakeResults("report-no-protocol");
+  fs::remove_all(dir / "p1");
+  fs::remove_all(dir / "p2");
+  EXPECT_TRUE(Has(ErrorOf(dir), "no protocol folder")) << ErrorOf(dir);
+
+  dir = MakeResults("report-other-test-set");
+  j = json::parse(Slurp(dir / "p1" / "gru.json"));
+  j["ik"]["n_sequences"] = 3;
+  Write(dir / "p1" / "gru.json", j.dump());
+  e = ErrorOf(dir);
+  EXPECT_TRUE(Has(e, "p1/gru.json: 3 sequences, 100 frames, but")) << e;
+  EXPECT_TRUE(Has(e, "not the same test set")) << e;
+
+  dir = MakeResults("report-bad-kind");
+  j = Methods();
+  j["methods"][1]["kind"] = "rival";
+  Write(dir / "methods.json", j.dump());
+  EXPECT_TRUE(Has(ErrorOf(dir), "kind 'rival' is not ours, baseline or ablation"));
+  j = Methods();
+  j["methods"][2].erase("budget");
+  Write(dir / "methods.json", j.dump());
+  EXPECT_TRUE(Has(ErrorOf(dir), "methods.json: methods[2]: no 'budget'")) << ErrorOf(dir);
+  j = Methods();
+  j["methods"][2]["of"] = "nobody";
+  Write(dir / "methods.json", j.dump());
+  EXPECT_TRUE(Has(ErrorOf(dir), "'nostab' is of 'nobody', which is not listed"));
+
+  ReportOptions o;
+  o.results_dir = MakeResults("report-no-out").string();
+  EXPECT_THROW(WriteReport(o), Error);
+}
+
+}  // namespace
+}  // namespace ap

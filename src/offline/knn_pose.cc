@@ -62,17 +62,14 @@ KnnDatabase::KnnDatabase(const std::vector<float>& queries, std::vector<float> t
                kernels::DefaultIsa());
 }
 
-std::shared_ptr<const KnnDatabase> KnnDatabase::Build(const Dataset& data,
-                                                      const std::vector<std::size_t>& sequences,
-                                                      int stride) {
+void KnnDatabase::Entries(const Dataset& data, const std::vector<std::size_t>& sequences,
+                          int stride, std::vector<float>* queries, std::vector<float>* targets) {
   if (stride < 1) throw Error("KNN database: the stride must be at least 1");
   if (data.info().num_trackers != kTrackers)
     throw Error("KNN database: the dataset has " + std::to_string(data.info().num_trackers) +
                 " trackers (feature dim " + std::to_string(data.feature_dim()) +
-                "), the KNN "
-                "takes " +
-                std::to_string(kTrackers) + " (feature dim " + std::to_string(kFeatureDim) + ")");
-  std::vector<float> queries, targets;
+                "), the KNN takes " + std::to_string(kTrackers) + " (feature dim " +
+                std::to_string(kFeatureDim) + ")");
   for (std::size_t s : sequences) {
     if (s >= data.size())
       throw Error("KNN database: sequence " + std::to_string(s) + " of " +
@@ -84,12 +81,21 @@ std::shared_ptr<const KnnDatabase> KnnDatabase::Build(const Dataset& data,
         const std::size_t lag = static_cast<std::size_t>(kKnnLags[i]);
         frames[i] = v.features + (t > lag ? t - lag : 0) * kFeatureDim;
       }
-      queries.resize(queries.size() + kKnnQueryDim);
-      const double heading = KnnQueryVector(frames, queries.data() + queries.size() - kKnnQueryDim);
-      targets.insert(targets.end(), v.targets + t * kTargetDim, v.targets + (t + 1) * kTargetDim);
-      TransformTargets(targets.data() + targets.size() - kTargetDim, 1, AxisRotation(1, -heading));
+      queries->resize(queries->size() + kKnnQueryDim);
+      const double heading =
+          KnnQueryVector(frames, queries->data() + queries->size() - kKnnQueryDim);
+      targets->insert(targets->end(), v.targets + t * kTargetDim, v.targets + (t + 1) * kTargetDim);
+      TransformTargets(targets->data() + targets->size() - kTargetDim, 1,
+                       AxisRotation(1, -heading));
     }
   }
+}
+
+std::shared_ptr<const KnnDatabase> KnnDatabase::Build(const Dataset& data,
+                                                      const std::vector<std::size_t>& sequences,
+                                                      int stride) {
+  std::vector<float> queries, targets;
+  Entries(data, sequences, stride, &queries, &targets);
   return std::make_shared<const KnnDatabase>(queries, std::move(targets));
 }
 
@@ -113,20 +119,25 @@ void KnnDatabase::Nearest(const float* q, int k, float* scratch,
   auto nearer = [](const KnnNeighbour& a, const KnnNeighbour& b) {
     return a.distance2 < b.distance2 || (a.distance2 == b.distance2 && a.index < b.index);
   };
-  // A max-heap of the kk nearest so far.
-  out->clear();
-  for (std::size_t i = 0; i < size(); ++i) {
-    const KnnNeighbour c{scratch[i], i};
-    if (out->size() < kk) {
-      out->push_back(c);
-      std::push_heap(out->begin(), out->end(), nearer);
-    } else if (nearer(c, out->front())) {
-      std::pop_heap(out->begin(), out->end(), nearer);
-      out->back() = c;
-      std::push_heap(out->begin(), out->end(), nearer);
-    }
+  // A max-heap of the kk nearest so far; most entries only meet the bound of its farthest.
+  std::vector<KnnNeighbour>& heap = *out;
+  heap.clear();
+  const std::size_t n = size();
+  for (std::size_t i = 0; i < kk; ++i) {
+    heap.push_back({scratch[i], i});
+    std::push_heap(heap.begin(), heap.end(), nearer);
   }
-  std::sort_heap(out->begin(), out->end(), nearer);
+  float bound = heap.front().distance2;
+  for (std::size_t i = kk; i < n; ++i) {
+    if (scratch[i] > bound) continue;
+    const KnnNeighbour c{scratch[i], i};
+    if (!nearer(c, heap.front())) continue;
+    std::pop_heap(heap.begin(), heap.end(), nearer);
+    heap.back() = c;
+    std::push_heap(heap.begin(), heap.end(), nearer);
+    bound = heap.front().distance2;
+  }
+  std::sort_heap(heap.begin(), heap.end(), nearer);
 }
 
 KnnPoseModel::KnnPoseModel(std::shared_ptr<const KnnDatabase> db, const KnnOptions& options)

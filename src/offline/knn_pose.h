@@ -44,8 +44,12 @@ class KnnDatabase {
   // queries: n x kKnnQueryDim; targets: n x 132 with the pelvis orientation in the heading
   // frame of the entry's head. Throws ap::Error when empty or the sizes disagree.
   KnnDatabase(const std::vector<float>& queries, std::vector<float> targets);
-  // Every stride-th frame of the chosen sequences of a prepared set with three trackers; the
-  // stacked frames come from every frame (the stride thins the entries only).
+  // The entries of every stride-th frame of the chosen sequences of a prepared set with three
+  // trackers (the stacked frames come from every frame: the stride thins the entries only),
+  // appended to queries and targets in the constructor's layout.
+  static void Entries(const Dataset& data, const std::vector<std::size_t>& sequences, int stride,
+                      std::vector<float>* queries, std::vector<float>* targets);
+  // A database of those entries.
   static std::shared_ptr<const KnnDatabase> Build(const Dataset& data,
                                                   const std::vector<std::size_t>& sequences,
                                                   int stride);
@@ -65,6 +69,10 @@ class KnnDatabase {
   kernels::PackedLinear packed_;  // the query vectors, with bias -||d||^2 / 2
   std::vector<float> targets_;
 };
+
+// The database stride of `avatarposer eval --method knn`: on P1's training set (710k frames,
+// 23k entries) one query costs about 0.3 ms on one core (bench/bench_knn.cc).
+constexpr int kKnnDefaultStride = 32;
 
 struct KnnOptions {
   int k = 8;

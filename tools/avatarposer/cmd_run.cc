@@ -11,6 +11,7 @@
 #include "offline/metrics.h"
 #include "offline/take_trackers.h"
 #include "runtime/network_model.h"
+#include "runtime/procedural_pose.h"
 
 namespace {
 
@@ -23,11 +24,16 @@ std::string DefaultModel() {
 ap::tool::Registration reg(
     "run", "Turn tracker poses (CSV, or a BVH take) into a full-body BVH", [](CLI::App& app) {
       struct Args {
-        std::string model = DefaultModel(), input, out, ik = "on", map = "auto", png;
+        std::string model = DefaultModel(), method = "network", input, out, ik = "on", map = "auto",
+                    png;
         double fps = 0, fps_override = 0;
       };
       auto a = std::make_shared<Args>();
-      app.add_option("--model", a->model, "weights file")->capture_default_str();
+      app.add_option("--method", a->method,
+                     "network, or ik-only (the procedural IK baseline: no model, "
+                     "docs/baselines.md)")
+          ->capture_default_str();
+      app.add_option("--model", a->model, "weights file (--method network)")->capture_default_str();
       app.add_option("--input", a->input, "tracking CSV (docs/formats.md) or a BVH take")
           ->required()
           ->check(CLI::ExistingFile);
@@ -45,6 +51,7 @@ ap::tool::Registration reg(
       app.footer(
           "Examples:\n"
           "  avatarposer run --input /usr/share/assimp/models/BVH/01_01.bvh --out body.bvh\n"
+          "  avatarposer run --method ik-only --input 01_01.bvh --out ik.bvh --png ik.png\n"
           "  avatarposer run --input session.csv --out body.bvh --fps 30");
       return [a] {
         ap::EngineOptions o;
@@ -64,11 +71,18 @@ ap::tool::Registration reg(
         } else {
           take.tracking = ap::ReadTrackingCsv(a->input);
         }
-        auto engine = ap::MakeNetworkEngine(a->model, o);
+        std::unique_ptr<ap::PoseEngine> engine;
+        if (a->method == "network") {
+          engine = ap::MakeNetworkEngine(a->model, o);
+        } else if (a->method == "ik-only") {
+          engine = ap::MakeProceduralEngine(o);
+        } else {
+          throw ap::Error("--method must be network or ik-only, not '" + a->method + "'");
+        }
+        const std::string who = a->method == "network" ? a->model : a->method;
         if (engine->num_trackers() != take.tracking.num_trackers)
-          throw ap::Error(a->model + " takes " + std::to_string(engine->num_trackers()) +
-                          " trackers; " + a->input + " has " +
-                          std::to_string(take.tracking.num_trackers));
+          throw ap::Error(who + " takes " + std::to_string(engine->num_trackers()) + " trackers; " +
+                          a->input + " has " + std::to_string(take.tracking.num_trackers));
         ap::Motion out;
         out.skeleton = ap::Smpl22();
         out.fps = o.model_fps;
@@ -90,9 +104,9 @@ ap::tool::Registration reg(
         ap::WriteBvh(a->out, written);
         std::printf(
             "%s: %zu frames at %g Hz from %zu input frames; %.1f us per model frame "
-            "(network, FK, IK) on one core\n",
+            "(%s, FK, IK) on one core\n",
             a->out.c_str(), written.num_frames, written.fps, take.tracking.frames.size(),
-            1e6 * seconds / static_cast<double>(out.num_frames));
+            1e6 * seconds / static_cast<double>(out.num_frames), a->method.c_str());
         const ap::EngineStats& st = engine->stats();
         if (st.dropped_backwards || st.invalid_samples || st.resets)
           std::printf(

@@ -8,6 +8,7 @@
 
 #include "core/error.h"
 #include "core/skeleton.h"
+#include "runtime/features.h"
 
 namespace ap {
 namespace {
@@ -17,12 +18,8 @@ const Vec3 kShoulderCentreFromHead(0.0, -0.127, -0.054);
 
 Quat Rot(int axis, double degrees) { return Quat(AxisRotation(axis, Deg2Rad(degrees))); }
 
-// The head's rotation about +Y only (its forward direction projected on the floor).
-Mat3 HeadYaw(const Quat& head) {
-  const Vec3 f = head * Vec3::UnitZ();
-  if (f.x() * f.x() + f.z() * f.z() < 1e-8) return Mat3::Identity();
-  return AxisRotation(1, std::atan2(f.x(), f.z()));
-}
+// The head's rotation about +Y only (its heading).
+Mat3 HeadYaw(const Quat& head) { return AxisRotation(1, HeadingAngle(head.toRotationMatrix())); }
 
 }  // namespace
 

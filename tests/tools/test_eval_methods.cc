@@ -1,0 +1,96 @@
+// avatarposer eval --method ik-only | knn end to end on a prepared Debian CMU take: the JSON
+// names the method, KNN with the take itself as database (stride 1, k = 1) scores zero, and
+// missing or bad method options exit with status 1 and a message.
+#include <gtest/gtest.h>
+#include <sys/wait.h>
+
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <nlohmann/json.hpp>
+#include <sstream>
+
+namespace {
+
+const char* kTake = "/usr/share/assimp/models/BVH/01_03.bvh";
+
+std::string Slurp(const std::string& path) {
+  std::ifstream in(path);
+  std::stringstream s;
+  s << in.rdbuf();
+  return s.str();
+}
+
+struct Result {
+  int status = -1;
+  std::string out, err;
+};
+
+Result Tool(const std::string& args) {
+  const std::string dir = ::testing::TempDir();
+  const std::string out = dir + "/eval_methods_out.txt", err = dir + "/eval_methods_err.txt";
+  const std::string cmd =
+      std::string("'") + AP_BIN_DIR + "/avatarposer' " + args + " >'" + out + "' 2>'" + err + "'";
+  const int st = std::system(cmd.c_str());
+  return {WIFEXITED(st) ? WEXITSTATUS(st) : -1, Slurp(out), Slurp(err)};
+}
+
+class EvalMethods : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    if (!std::filesystem::exists(kTake)) return;
+    data_ = ::testing::TempDir() + "/eval_methods.apds";
+    const Result r = Tool(std::string("prepare ") + kTake + " --out '" + data_ + "'");
+    ASSERT_EQ(r.status, 0) << r.err;
+  }
+  void SetUp() override {
+    if (data_.empty()) GTEST_SKIP() << kTake << " is missing (apt-get install assimp-testmodels)";
+  }
+  static std::string data_;
+};
+std::string EvalMethods::data_;
+
+TEST_F(EvalMethods, IkOnlyScoresTheTakeWithoutAModel) {
+  const std::string json = ::testing::TempDir() + "/eval_ik_only.json";
+  const Result r = Tool("eval --method ik-only --data '" + data_ + "' --json '" + json + "'");
+  ASSERT_EQ(r.status, 0) << r.err;
+  const auto j = nlohmann::json::parse(Slurp(json));
+  EXPECT_EQ(j["method"], "ik-only");
+  // The arm IK puts the hands on the trackers; the rest of the body is a guess.
+  EXPECT_LT(j["ik"]["hpe_cm"].get<double>(), 2.0);
+  EXPECT_GT(j["no_ik"]["mpjpe_cm"].get<double>(), 2.0);
+}
+
+TEST_F(EvalMethods, KnnWithTheTakeAsItsDatabaseFindsEveryFrame) {
+  const std::string json = ::testing::TempDir() + "/eval_knn.json";
+  const Result r =
+      Tool("eval --method knn --knn-data '" + data_ +
+           "' --knn-stride 1 --knn-k 1 --ik off --data '" + data_ + "' --json '" + json + "'");
+  ASSERT_EQ(r.status, 0) << r.err;
+  const auto j = nlohmann::json::parse(Slurp(json));
+  EXPECT_EQ(j["method"], "knn");
+  EXPECT_EQ(j["knn_k"], 1);
+  EXPECT_LT(j["no_ik"]["mpjpe_cm"].get<double>(), 1e-3);
+  EXPECT_LT(j["no_ik"]["mpjre_deg"].get<double>(), 1e-2);
+}
+
+TEST_F(EvalMethods, MissingOrBadOptionsAreErrors) {
+  const std::string d = " --data '" + data_ + "'";
+  Result r = Tool("eval --method knn" + d);
+  EXPECT_EQ(r.status, 1);
+  EXPECT_NE(r.err.find("--knn-data"), std::string::npos) << r.err;
+  r = Tool("eval --method network" + d);
+  EXPECT_EQ(r.status, 1);
+  EXPECT_NE(r.err.find("--model"), std::string::npos) << r.err;
+  r = Tool("eval --method gru" + d);
+  EXPECT_EQ(r.status, 1);
+  EXPECT_NE(r.err.find("--method must be"), std::string::npos) << r.err;
+  r = Tool("eval --method knn --knn-k 0 --knn-data '" + data_ + "'" + d);
+  EXPECT_EQ(r.status, 1);
+  EXPECT_NE(r.err.find("k must be at least 1"), std::string::npos) << r.err;
+  r = Tool("eval --method knn --knn-data '" + data_ + "#test'" + d);
+  EXPECT_EQ(r.status, 1);
+  EXPECT_NE(r.err.find("'train' or 'val'"), std::string::npos) << r.err;
+}
+
+}  // namespace

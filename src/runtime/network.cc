@@ -12,7 +12,9 @@
 #include <vector>
 
 #include "core/error.h"
+#include "core/rotation.h"
 #include "core/safetensors.h"
+#include "core/skeleton.h"
 
 namespace ap {
 
@@ -37,6 +39,9 @@ std::string ConfigStr(const NetworkConfig& c) {
   o << "variant " << c.variant << ", input_dim " << c.input_dim << ", d_model " << c.d_model
     << ", layers " << c.layers << ", heads " << c.heads << ", ff " << c.ff << ", stabilizer_hidden "
     << c.stabilizer_hidden << ", decoder_hidden " << c.decoder_hidden << ", window " << c.window;
+  if (!c.stabilizer) o << ", no stabilizer";
+  if (c.predict_translation) o << ", predicts translation";
+  if (c.variant == "vae") o << ", latent_dim " << c.latent_dim;
   return o.str();
 }
 
@@ -87,6 +92,16 @@ NetworkConfig ReadConfig(const SafeTensors& st, const std::string& origin) {
     get_int("stabilizer_hidden", &c.stabilizer_hidden);
     get_int("decoder_hidden", &c.decoder_hidden);
     get_int("window", &c.window);
+    // Keys added with the ablations and baselines; absent from older files (the defaults).
+    auto get_bool = [&](const char* key, bool* out) {
+      if (!m.contains(key)) return;
+      if (!m[key].is_boolean())
+        throw Error(origin + ": config model." + key + " must be a boolean");
+      *out = m[key].get<bool>();
+    };
+    get_bool("stabilizer", &c.stabilizer);
+    get_bool("predict_translation", &c.predict_translation);
+    if (m.contains("latent_dim")) get_int("latent_dim", &c.latent_dim);
     auto v = meta.find("variant");
     if (v != meta.end() && v->second != c.variant)
       throw Error(origin + ": metadata variant '" + v->second + "' does not match config '" +
@@ -122,15 +137,15 @@ NetworkConfig ReadConfig(const SafeTensors& st, const std::string& origin) {
     if (w != meta.end()) c.window = ParseIntMeta(origin, "window", w->second);
   }
   const std::string where = origin + ": network config (" + ConfigStr(c) + "): ";
-  if (c.variant != "paper" && c.variant != "streaming")
-    throw Error(where + "variant must be \"paper\" or \"streaming\"");
+  if (c.variant != "paper" && c.variant != "streaming" && c.variant != "gru" && c.variant != "vae")
+    throw Error(where + "variant must be \"paper\", \"streaming\", \"gru\" or \"vae\"");
   if (c.input_dim <= 0 || c.d_model <= 0 || c.layers <= 0 || c.heads <= 0 || c.ff <= 0 ||
-      c.stabilizer_hidden <= 0 || c.decoder_hidden <= 0)
+      c.stabilizer_hidden <= 0 || c.decoder_hidden <= 0 || c.latent_dim <= 0)
     throw Error(where + "sizes must be positive");
   if (c.d_model % c.heads != 0) throw Error(where + "d_model must be a multiple of heads");
   if (c.window < 1 || c.window > kMaxWindow)
     throw Error(where + "window must be in 1.." + std::to_string(kMaxWindow));
-  for (int x : {c.input_dim, c.d_model, c.ff, c.stabilizer_hidden, c.decoder_hidden})
+  for (int x : {c.input_dim, c.d_model, c.ff, c.stabilizer_hidden, c.decoder_hidden, c.latent_dim})
     if (x > (1 << 16)) throw Error(where + "a size is implausibly large");
   if (c.layers > 64) throw Error(where + "more than 64 layers");
   return c;
@@ -143,23 +158,38 @@ struct LayerWeights {
   std::vector<float> n1g, n1b, n2g, n2b;
 };
 
+struct GruLayerWeights {
+  PackedLinear ih, hh;  // [3H, in], [3H, H]; gate rows r, z, n (nn.GRU)
+};
+
 struct PoseNetwork::Weights {
   NetworkConfig cfg;
   Isa isa = Isa::kPortable;
   long long params = 0;
-  PackedLinear emb;
-  std::vector<LayerWeights> layers;
-  PackedLinear head0;        // stabilizer.0 and joint_rotation_decoder.0 stacked: [Hs + Hd, D]
-  PackedLinear stab2, dec2;  // [6, Hs], [126, Hd]
+  PackedLinear emb;                  // transformer, gru
+  std::vector<LayerWeights> layers;  // transformer
+  std::vector<GruLayerWeights> gru;  // gru
+  PackedLinear cond0, cond2;         // vae: condition_encoder.{0,2}
+  // stabilizer.0, joint_rotation_decoder.0 and translation_decoder.0 (those present) stacked:
+  // [Hs + Hd + Ht, heads_input]
+  PackedLinear head0;
+  PackedLinear stab2, dec2, trans2;  // [6, Hs], [126, Hd], [3, Ht]
+  int hs = 0, ht = 0;                // rows of the stabilizer / translation hidden layers (0: none)
 };
 
 namespace {
 
 using Weights = PoseNetwork::Weights;
 
+// Rows of the heads' stacked hidden layer, or of the VAE's condition hidden layer if wider.
+std::size_t HiddenFloats(const NetworkConfig& c) {
+  return static_cast<std::size_t>(2 * c.stabilizer_hidden + c.decoder_hidden);
+}
+
 // Buffers for one window computation (Forward, exact streams) with up to `window` frames.
 struct WindowBuffers {
   kernels::AlignedFloats xa, xb, qkv, att, h1, ffh, attn_scratch, hid;
+  kernels::AlignedFloats hin, gi, gh, flat;  // heads' input; GRU gates; VAE's flattened window
   void Init(const NetworkConfig& c) {
     const std::size_t W = static_cast<std::size_t>(c.window),
                       D = static_cast<std::size_t>(c.d_model);
@@ -170,7 +200,13 @@ struct WindowBuffers {
     h1.Resize(W * D);
     ffh.Resize(W * static_cast<std::size_t>(c.ff));
     attn_scratch.Resize(kernels::AttentionScratchFloats(c.window, c.d_model / c.heads));
-    hid.Resize(static_cast<std::size_t>(c.stabilizer_hidden + c.decoder_hidden));
+    hid.Resize(HiddenFloats(c));
+    hin.Resize(static_cast<std::size_t>(c.heads_input()));
+    if (c.variant == "gru") {
+      gi.Resize(W * 3 * D);
+      gh.Resize(3 * D);
+    }
+    if (c.variant == "vae") flat.Resize(W * static_cast<std::size_t>(c.input_dim));
   }
 };
 
@@ -211,13 +247,87 @@ const float* EncodeWindow(const Weights& w, WindowBuffers& b, const float* x0, c
   return x;  // the last layer produced one row
 }
 
-void Heads(const Weights& w, float* hid, const float* h, float* out) {
+// The "no Stabilizer" ablation's pelvis orientation (twin of PelvisFromHeadTorch in the
+// trainer): the tracked head's rotation (the frame's first 6 features) times the inverse of the
+// predicted chain spine1 * spine2 * spine3 * neck * head.
+void PelvisFromHeadChain(const float* head6d, const float* local126, float* out6) {
+  Mat3 chain = Mat3::Identity();
+  for (int j : {smpl::kSpine1, smpl::kSpine2, smpl::kSpine3, smpl::kNeck, smpl::kHead})
+    chain =
+        chain *
+        SixDToMatrix(Vec6(
+            Eigen::Map<const Eigen::Matrix<float, 6, 1>>(local126 + 6 * (j - 1)).cast<double>()));
+  const Mat3 head =
+      SixDToMatrix(Vec6(Eigen::Map<const Eigen::Matrix<float, 6, 1>>(head6d).cast<double>()));
+  const Vec6 p = MatrixToSixD(Mat3(head * chain.transpose()));
+  for (int i = 0; i < 6; ++i) out6[i] = static_cast<float>(p[i]);
+}
+
+// The output heads on the hidden state h [heads_input] of the frame whose features these are.
+void Heads(const Weights& w, float* hid, const float* h, const float* features, float* out) {
   const NetworkConfig& c = w.cfg;
-  kernels::Linear(h, c.d_model, 1, w.head0, hid, c.stabilizer_hidden + c.decoder_hidden, nullptr, 0,
-                  true);
-  kernels::Linear(hid, c.stabilizer_hidden, 1, w.stab2, out, 6, nullptr, 0, false);
-  kernels::Linear(hid + c.stabilizer_hidden, c.decoder_hidden, 1, w.dec2, out + 6, 126, nullptr, 0,
-                  false);
+  const int hd = c.decoder_hidden;
+  kernels::Linear(h, c.heads_input(), 1, w.head0, hid, w.hs + hd + w.ht, nullptr, 0, true);
+  kernels::Linear(hid + w.hs, hd, 1, w.dec2, out + 6, 126, nullptr, 0, false);
+  if (c.stabilizer)
+    kernels::Linear(hid, w.hs, 1, w.stab2, out, 6, nullptr, 0, false);
+  else
+    PelvisFromHeadChain(features, out + 6, out);
+  if (c.predict_translation)
+    kernels::Linear(hid + w.hs + hd, w.ht, 1, w.trans2, out + 132, 3, nullptr, 0, false);
+}
+
+float Sigmoid(float x) { return 1.f / (1.f + std::exp(-x)); }
+
+// GRU layers over n frames from a zero state; gi0 [n, 3H] holds layer 0's input projections
+// (W_ih x + b_ih). Buffers: gi [n, 3H], hs two of [n, H], gh [3H]. Returns the last frame's
+// top-layer state [H].
+const float* GruWindow(const Weights& w, const float* gi0, int n, float* gi, float* hs0, float* hs1,
+                       float* gh) {
+  const int H = w.cfg.d_model, H3 = 3 * H;
+  float* hs[2] = {hs0, hs1};
+  const float* below = nullptr;
+  for (std::size_t l = 0; l < w.gru.size(); ++l) {
+    const float* g = gi0;
+    if (l > 0) {
+      kernels::Linear(below, H, n, w.gru[l].ih, gi, H3, nullptr, 0, false);
+      g = gi;
+    }
+    float* out = hs[l % 2];
+    for (int t = 0; t < n; ++t) {
+      const float* gt = g + t * H3;
+      float* h = out + t * H;
+      if (t == 0) {  // W_hh 0 + b_hh
+        std::memcpy(gh, w.gru[l].hh.bias(), sizeof(float) * static_cast<std::size_t>(H3));
+      } else {
+        kernels::Linear(h - H, H, 1, w.gru[l].hh, gh, H3, nullptr, 0, false);
+      }
+      for (int i = 0; i < H; ++i) {
+        const float r = Sigmoid(gt[i] + gh[i]);
+        const float z = Sigmoid(gt[H + i] + gh[H + i]);
+        const float c = std::tanh(gt[2 * H + i] + r * gh[2 * H + i]);
+        const float prev = t == 0 ? 0.f : h[i - H];
+        h[i] = (1 - z) * c + z * prev;
+      }
+    }
+    below = out;
+  }
+  return below + (n - 1) * H;
+}
+
+// VAE-HMD's condition: the last `window` of `frames` feature rows (a growing window repeats its
+// oldest frame in front), flattened, through condition_encoder; z = 0 after it. flat [W F],
+// hid [Hd], h [D + latent].
+void VaeCondition(const Weights& w, const float* rows, int frames, float* flat, float* hid,
+                  float* h) {
+  const NetworkConfig& c = w.cfg;
+  const int W = c.window, F = c.input_dim, pad = W - frames;
+  for (int t = 0; t < W; ++t)
+    std::memcpy(flat + t * F, rows + std::max(0, t - pad) * F,
+                sizeof(float) * static_cast<std::size_t>(F));
+  kernels::Linear(flat, W * F, 1, w.cond0, hid, c.decoder_hidden, nullptr, 0, true);
+  kernels::Linear(hid, c.decoder_hidden, 1, w.cond2, h, c.d_model, nullptr, 0, false);
+  std::fill(h + c.d_model, h + c.d_model + c.latent_dim, 0.f);
 }
 
 std::shared_ptr<const Weights> BuildWeights(const SafeTensors& st, const std::string& origin) {
@@ -252,9 +362,27 @@ std::shared_ptr<const Weights> BuildWeights(const SafeTensors& st, const std::st
     p.Pack(wt.data(), b.data(), static_cast<int>(n), static_cast<int>(k), w->isa);
   };
 
-  linear(w->emb, "linear_embedding", D, F);
-  w->layers.resize(static_cast<std::size_t>(c.layers));
-  for (int l = 0; l < c.layers; ++l) {
+  if (c.variant == "vae") {
+    linear(w->cond0, "condition_encoder.0", Hd, c.window * F);
+    linear(w->cond2, "condition_encoder.2", D, Hd);
+  } else {
+    linear(w->emb, "linear_embedding", D, F);
+  }
+  if (c.variant == "gru") {
+    w->gru.resize(static_cast<std::size_t>(c.layers));
+    for (int l = 0; l < c.layers; ++l) {
+      GruLayerWeights& G = w->gru[static_cast<std::size_t>(l)];
+      const std::string n = "_l" + std::to_string(l);
+      std::vector<float> wi = get("gru.weight_ih" + n, {3 * D, D}),
+                         bi = get("gru.bias_ih" + n, {3 * D});
+      std::vector<float> wh = get("gru.weight_hh" + n, {3 * D, D}),
+                         bh = get("gru.bias_hh" + n, {3 * D});
+      G.ih.Pack(wi.data(), bi.data(), 3 * c.d_model, c.d_model, w->isa);
+      G.hh.Pack(wh.data(), bh.data(), 3 * c.d_model, c.d_model, w->isa);
+    }
+  }
+  w->layers.resize(c.transformer() ? static_cast<std::size_t>(c.layers) : 0);
+  for (int l = 0; l < static_cast<int>(w->layers.size()); ++l) {
     LayerWeights& L = w->layers[static_cast<std::size_t>(l)];
     std::vector<float> in_w = get(LayerName(l, "self_attn.in_proj_weight"), {3 * D, D});
     std::vector<float> in_b = get(LayerName(l, "self_attn.in_proj_bias"), {3 * D});
@@ -270,16 +398,24 @@ std::shared_ptr<const Weights> BuildWeights(const SafeTensors& st, const std::st
     L.n2b = get(LayerName(l, "norm2.bias"), {D});
   }
   {
-    std::vector<float> s0 = get("stabilizer.0.weight", {Hs, D});
-    std::vector<float> s0b = get("stabilizer.0.bias", {Hs});
-    std::vector<float> d0 = get("joint_rotation_decoder.0.weight", {Hd, D});
-    std::vector<float> d0b = get("joint_rotation_decoder.0.bias", {Hd});
-    s0.insert(s0.end(), d0.begin(), d0.end());
-    s0b.insert(s0b.end(), d0b.begin(), d0b.end());
-    w->head0.Pack(s0.data(), s0b.data(), static_cast<int>(Hs + Hd), c.d_model, w->isa);
+    const std::int64_t Hin = c.heads_input();
+    std::vector<float> h0, h0b;
+    auto stack = [&](const std::string& prefix, std::int64_t rows) {
+      std::vector<float> wt = get(prefix + ".0.weight", {rows, Hin}),
+                         b = get(prefix + ".0.bias", {rows});
+      h0.insert(h0.end(), wt.begin(), wt.end());
+      h0b.insert(h0b.end(), b.begin(), b.end());
+    };
+    if (c.stabilizer) stack("stabilizer", Hs);
+    stack("joint_rotation_decoder", Hd);
+    if (c.predict_translation) stack("translation_decoder", Hs);
+    w->hs = c.stabilizer ? c.stabilizer_hidden : 0;
+    w->ht = c.predict_translation ? c.stabilizer_hidden : 0;
+    w->head0.Pack(h0.data(), h0b.data(), static_cast<int>(h0b.size()), c.heads_input(), w->isa);
   }
-  linear(w->stab2, "stabilizer.2", 6, Hs);
+  if (c.stabilizer) linear(w->stab2, "stabilizer.2", 6, Hs);
   linear(w->dec2, "joint_rotation_decoder.2", 126, Hd);
+  if (c.predict_translation) linear(w->trans2, "translation_decoder.2", 3, Hs);
 
   for (const std::string& name : st.Names())
     if (!expected.count(name))
@@ -339,15 +475,34 @@ void PoseNetwork::Forward(const float* window, int frames, float* out) {
     throw Error("PoseNetwork::Forward: " + std::to_string(frames) + " frames, expected 1.." +
                 std::to_string(c.window));
   if (!window || !out) throw Error("PoseNetwork::Forward: null input or output");
+  WindowBuffers& b = scratch_->b;
+  const float* last = window + (frames - 1) * c.input_dim;
+  if (c.variant == "vae") {
+    VaeCondition(*w_, window, frames, b.flat.data(), b.hid.data(), b.hin.data());
+    Heads(*w_, b.hid.data(), b.hin.data(), last, out);
+    return;
+  }
   kernels::Linear(window, c.input_dim, frames, w_->emb, scratch_->x0.data(), c.d_model, nullptr, 0,
                   false);
-  const float* h = EncodeWindow(*w_, scratch_->b, scratch_->x0.data(), nullptr, frames);
-  Heads(*w_, scratch_->b.hid.data(), h, out);
+  const float* h = nullptr;
+  if (c.variant == "gru") {
+    kernels::Linear(scratch_->x0.data(), c.d_model, frames, w_->gru[0].ih, b.qkv.data(),
+                    3 * c.d_model, nullptr, 0, false);
+    h = GruWindow(*w_, b.qkv.data(), frames, b.gi.data(), b.xa.data(), b.xb.data(), b.gh.data());
+  } else {
+    h = EncodeWindow(*w_, b, scratch_->x0.data(), nullptr, frames);
+  }
+  Heads(*w_, b.hid.data(), h, last, out);
 }
 
 double PoseNetwork::ForwardFlops(int frames) const {
   const NetworkConfig& c = w_->cfg;
   const double T = frames, D = c.d_model, F = c.input_dim, FF = c.ff;
+  const double heads_flops = 2.0 * c.heads_input() * (w_->hs + c.decoder_hidden + w_->ht) +
+                             2.0 * (6 * w_->hs + 126 * c.decoder_hidden + 3 * w_->ht);
+  if (c.variant == "vae")
+    return 2.0 * c.window * F * c.decoder_hidden + 2.0 * c.decoder_hidden * D + heads_flops;
+  if (c.variant == "gru") return 2 * T * F * D + c.layers * T * 2 * (2 * 3 * D * D) + heads_flops;
   const double pairs = c.causal() ? T * (T + 1) / 2 : T * T;
   const double full = T * 2 * (3 * D * D + D * D + 2 * D * FF) + 4 * pairs * D;
   const double last = T * 2 * (2 * D * D) + 2 * (2 * D * D + 2 * D * FF) + 4 * T * D;
@@ -359,6 +514,8 @@ double PoseNetwork::ForwardFlops(int frames) const {
 double PoseNetwork::StreamStepFlops(StreamMode mode) const {
   const NetworkConfig& c = w_->cfg;
   const double W = c.window, D = c.d_model, F = c.input_dim, FF = c.ff;
+  if (c.variant == "vae") return ForwardFlops(c.window);
+  if (c.variant == "gru") return ForwardFlops(c.window) - (W - 1) * 2 * (F * D + 3 * D * D);
   if (mode == StreamMode::kAuto)
     mode = c.causal() ? StreamMode::kLayerCache : StreamMode::kExactWindow;
   if (mode == StreamMode::kLayerCache) {
@@ -386,6 +543,7 @@ struct PoseNetwork::Stream::State {
   std::vector<kernels::AlignedFloats> ring;
   int slot = 0;
   kernels::AlignedFloats xa, xb, q, att, h1, ffh, attn_scratch, hid;
+  kernels::AlignedFloats rows;  // vae: the window's feature rows [n, F], oldest first
 };
 
 PoseNetwork::Stream::Stream(const PoseNetwork& net, StreamMode mode)
@@ -403,15 +561,16 @@ PoseNetwork::Stream::Stream(const PoseNetwork& net, StreamMode mode)
   const std::size_t W = static_cast<std::size_t>(c.window), D = static_cast<std::size_t>(c.d_model);
   if (mode == StreamMode::kExactWindow) {
     s_->x0.Resize(W * D);
-    s_->qkv0.Resize(W * 3 * D);
+    s_->qkv0.Resize(W * 3 * D);  // gru: layer 0's input projections
     s_->b.Init(c);
+    if (c.variant == "vae") s_->rows.Resize(W * static_cast<std::size_t>(c.input_dim));
   } else {
     s_->ring.resize(static_cast<std::size_t>(c.layers));
     for (auto& r : s_->ring) r.Resize(W * 2 * D);
     for (auto* a : {&s_->xa, &s_->xb, &s_->q, &s_->att, &s_->h1}) a->Resize(D);
     s_->ffh.Resize(static_cast<std::size_t>(c.ff));
     s_->attn_scratch.Resize(kernels::AttentionScratchFloats(c.window, c.d_model / c.heads));
-    s_->hid.Resize(static_cast<std::size_t>(c.stabilizer_hidden + c.decoder_hidden));
+    s_->hid.Resize(HiddenFloats(c));
   }
 }
 
@@ -433,8 +592,26 @@ void PoseNetwork::Stream::Push(const float* features, float* out) {
   State& s = *s_;
   const Weights& w = *s.w;
   const NetworkConfig& c = w.cfg;
-  const int D = c.d_model, D3 = 3 * D, W = c.window, hd = D / c.heads;
-  if (s.mode == StreamMode::kExactWindow) {
+  const int D = c.d_model, D3 = 3 * D, W = c.window, hd = D / c.heads, F = c.input_dim;
+  auto slide = [&](float* rows, int width) {  // drop the oldest row of a full window
+    std::memmove(rows, rows + width, sizeof(float) * static_cast<std::size_t>((W - 1) * width));
+  };
+  if (c.variant == "vae") {
+    if (s.n == W) slide(s.rows.data(), F), --s.n;
+    std::memcpy(s.rows.data() + s.n * F, features, sizeof(float) * static_cast<std::size_t>(F));
+    ++s.n;
+    VaeCondition(w, s.rows.data(), s.n, s.b.flat.data(), s.b.hid.data(), s.b.hin.data());
+    Heads(w, s.b.hid.data(), s.b.hin.data(), features, out);
+  } else if (c.variant == "gru") {
+    if (s.n == W) slide(s.qkv0.data(), D3), --s.n;
+    kernels::Linear(features, F, 1, w.emb, s.x0.data(), D, nullptr, 0, false);
+    kernels::Linear(s.x0.data(), D, 1, w.gru[0].ih, s.qkv0.data() + s.n * D3, D3, nullptr, 0,
+                    false);
+    ++s.n;
+    const float* h = GruWindow(w, s.qkv0.data(), s.n, s.b.gi.data(), s.b.xa.data(), s.b.xb.data(),
+                               s.b.gh.data());
+    Heads(w, s.b.hid.data(), h, features, out);
+  } else if (s.mode == StreamMode::kExactWindow) {
     if (s.n == W) {  // slide: drop the oldest frame (cheap next to the recomputation)
       std::memmove(s.x0.data(), s.x0.data() + D,
                    sizeof(float) * static_cast<std::size_t>((W - 1) * D));
@@ -449,7 +626,7 @@ void PoseNetwork::Stream::Push(const float* features, float* out) {
     kernels::Linear(x, D, 1, w.layers[0].kv, qkv + D, D3, nullptr, 0, false);
     ++s.n;
     const float* h = EncodeWindow(w, s.b, s.x0.data(), s.qkv0.data(), s.n);
-    Heads(w, s.b.hid.data(), h, out);
+    Heads(w, s.b.hid.data(), h, features, out);
   } else {
     float* x = s.xa.data();
     float* y = s.xb.data();
@@ -470,7 +647,7 @@ void PoseNetwork::Stream::Push(const float* features, float* out) {
       std::swap(x, y);
     }
     s.slot = (s.slot + 1) % W;
-    Heads(w, s.hid.data(), x, out);
+    Heads(w, s.hid.data(), x, features, out);
   }
   ++s.count;
 }

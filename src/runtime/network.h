@@ -6,6 +6,11 @@
 // Network: linear embedding -> L post-norm encoder layers (self-attention, ReLU feed-forward,
 // no positional encoding) -> at the last frame, Stabilizer (6) and pose decoder (126) MLPs.
 // "paper": full self-attention over the window; "streaming": causal self-attention.
+// The baselines of the evaluation share the heads: "gru" (LoBSTR-GRU: embedding -> L GRU
+// layers run over the window from a zero state) and "vae" (VAE-HMD's decoder: the flattened
+// window -> condition MLP -> heads on [condition, z = 0]). The ablations: no Stabilizer (the
+// pelvis orientation from the tracked head through the predicted spine chain) and a regressed
+// pelvis position relative to the head (3 more outputs).
 #pragma once
 
 #include <cstdint>
@@ -19,7 +24,7 @@ namespace ap {
 class SafeTensors;
 
 struct NetworkConfig {
-  std::string variant = "paper";  // "paper" | "streaming" (causal)
+  std::string variant = "paper";  // "paper" | "streaming" (causal) | "gru" | "vae"
   int input_dim = 54;
   int d_model = 256;
   int layers = 3;
@@ -28,10 +33,18 @@ struct NetworkConfig {
   int stabilizer_hidden = 256;
   int decoder_hidden = 256;
   int window = 40;
+  bool stabilizer = true;            // false: pelvis orientation from the head (ablation)
+  bool predict_translation = false;  // outputs 132..134: pelvis position - head position
+  int latent_dim = 32;               // vae
   bool causal() const { return variant == "streaming"; }
+  bool transformer() const { return variant == "paper" || variant == "streaming"; }
+  int output_dim() const { return predict_translation ? 135 : 132; }
+  // Width of the hidden state the heads read.
+  int heads_input() const { return variant == "vae" ? d_model + latent_dim : d_model; }
 };
 
-// How a Stream computes frame t (docs/runtime.md):
+// How a Stream computes frame t (docs/runtime.md); the GRU and VAE always compute exactly
+// Forward() on the last `window` frames (the GRU reuses its first layer's input projections):
 //   kExactWindow: exactly Forward() on the last `window` frames (growing windows at the start).
 //     Reuses the first layer's embeddings and Q/K/V of past frames (functions of one frame);
 //     layers 2..L run over the whole window, the last layer for the newest frame only.
@@ -44,7 +57,10 @@ enum class StreamMode { kAuto, kExactWindow, kLayerCache };
 
 class PoseNetwork {
  public:
-  static constexpr int kOutputDim = 132;  // 6D pelvis orientation + 21 x 6D local rotations
+  // Outputs: 6D pelvis orientation + 21 x 6D local rotations (132), then, when the config
+  // predicts the translation, the pelvis position minus the head position (world, metres).
+  static constexpr int kMaxOutputDim = 135;
+  int output_dim() const { return config().output_dim(); }
 
   // Reads and validates a safetensors file: throws ap::Error naming the file when it is missing
   // or truncated, a tensor is missing, unexpected, of the wrong shape or not finite, or the
@@ -67,7 +83,8 @@ class PoseNetwork {
   kernels::Isa isa() const;
 
   // `window` holds `frames` (1..window()) rows of input_dim() features, oldest first; writes
-  // the last frame's 132 outputs. Uses this object's scratch: one call at a time per object.
+  // the last frame's output_dim() outputs. Uses this object's scratch: one call at a time per
+  // object.
   void Forward(const float* window, int frames, float* out);
 
   // Matrix-product and attention FLOPs (multiply-add = 2) of Forward() on `frames` frames and
@@ -83,7 +100,7 @@ class PoseNetwork {
     Stream(Stream&&) noexcept;
     Stream& operator=(Stream&&) noexcept;
     ~Stream();
-    // Pushes one frame's input_dim() features; writes that frame's 132 outputs.
+    // Pushes one frame's input_dim() features; writes that frame's output_dim() outputs.
     void Push(const float* features, float* out);
     void Reset();
     long long frames() const;  // pushed since the last Reset

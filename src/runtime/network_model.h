@@ -14,12 +14,13 @@ class NetworkFrameModel : public FrameModel {
  public:
   explicit NetworkFrameModel(const PoseNetwork& net, StreamMode mode = StreamMode::kAuto);
   int num_trackers() const override { return num_trackers_; }
+  int output_dim() const override { return output_dim_; }
   void Reset() override { stream_.Reset(); }
   void Push(const float* features, float* out132) override { stream_.Push(features, out132); }
 
  private:
   PoseNetwork::Stream stream_;
-  int num_trackers_;
+  int num_trackers_, output_dim_;
 };
 
 // Loads a weights file (safetensors, docs/weights-format.md) and builds the engine on it.

@@ -129,7 +129,7 @@ void PoseEngine::Tick(double t, const std::array<TrackerSample, 4>& trackers) {
   have_prev_tick_ = true;
 
   float features[18 * 4];
-  float out[kTargetDim];
+  float out[FrameModel::kMaxOutputDim];
   TrackerFeatures(cur.data(), prev.data(), n, features);
   model_->Push(features, out);
 
@@ -142,6 +142,9 @@ void PoseEngine::Tick(double t, const std::array<TrackerSample, 4>& trackers) {
   const Vec3 zero = Vec3::Zero();
   ForwardKinematics(skel, b.local.data(), &zero, 1, b.global.data(), b.position.data());
   b.root_translation = cur[0].position - b.position[smpl::kHead];
+  if (model_->output_dim() > kTargetDim)  // the model's own pelvis position relative to the head
+    b.root_translation +=
+        Vec3(out[132], out[133], out[134]) - (b.position[smpl::kPelvis] - b.position[smpl::kHead]);
   if (options_.ik) {
     ArmIkJob job;
     job.skeleton = &skel;

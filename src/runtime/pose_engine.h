@@ -17,12 +17,16 @@
 namespace ap {
 
 // A per-frame pose model: features of one model frame in, 132 targets (6D pelvis global
-// orientation, 21 x 6D local rotations) out. It keeps whatever history it needs (the network's
-// window of 40 frames, a GRU's state); Reset starts a new stream (growing windows).
+// orientation, 21 x 6D local rotations) out, then, for a model with output_dim() 135, the
+// pelvis position minus the head position (world, metres), which then places the body instead
+// of the head. It keeps whatever history it needs (the network's window of 40 frames, a GRU's
+// state); Reset starts a new stream (growing windows).
 class FrameModel {
  public:
+  static constexpr int kMaxOutputDim = 135;
   virtual ~FrameModel() = default;
   virtual int num_trackers() const = 0;
+  virtual int output_dim() const { return 132; }
   virtual void Reset() = 0;
   virtual void Push(const float* features, float* out132) = 0;
 };

@@ -54,6 +54,28 @@ TEST(PoseEngine, PutsTheHeadOnTheTrackerAndTheWristsOnTheirs) {
   for (const auto& p : b.position) EXPECT_TRUE(p.allFinite());
 }
 
+// A model that also regresses the pelvis position relative to the head (135 outputs).
+class TranslationModel : public RestModel {
+ public:
+  int output_dim() const override { return 135; }
+  void Push(const float* features, float* out) override {
+    RestModel::Push(features, out);
+    out[132] = 0.1f, out[133] = -0.6f, out[134] = 0.05f;
+  }
+};
+
+TEST(PoseEngine, AModelsOwnPelvisPositionPlacesTheBody) {
+  EngineOptions o;
+  o.ik = false;
+  PoseEngine engine(std::make_unique<TranslationModel>(), o);
+  const TrackerFrame f = RestTrackers(0.0, Vec3(0.3, 1.2, -0.4));
+  ASSERT_EQ(engine.Push(f), 1);
+  const Vec3 want = f.trackers[0].position + Vec3(0.1f, -0.6f, 0.05f);
+  EXPECT_LT((engine.pose().position[0] - want).norm(), 1e-6);
+  // The head is then where the pose puts it, not on the tracker (the rest head is 0.6+ m up).
+  EXPECT_GT((engine.pose().position[15] - f.trackers[0].position).norm(), 0.01);
+}
+
 TEST(PoseEngine, WithoutIkTheArmsAreTheModels) {
   EngineOptions o;
   o.ik = false;

@@ -1,7 +1,8 @@
 // The plain C++ runtime network (runtime/network.h) against the libtorch model it was exported
-// from: small and default-size models with random weights, both variants, full 40-frame and
-// growing windows, streams (exact-window and per-layer cache) and the F16 export. Inputs are real
-// feature windows from data/prepared/p1-test.apds when present, else synthetic.
+// from: small and default-size models with random weights, every variant (paper, streaming, the
+// GRU and VAE-HMD baselines, the no-Stabilizer and pelvis-regression ablations), full 40-frame
+// and growing windows, streams (exact-window and per-layer cache) and the F16 export. Inputs are
+// real feature windows from data/prepared/p1-test.apds when present, else synthetic.
 #include <gtest/gtest.h>
 
 #include <filesystem>
@@ -146,11 +147,15 @@ void CheckParity(const ModelConfig& m, const std::string& name) {
   PoseNetwork rt16 = PoseNetwork::Load(e.f16);
   ASSERT_EQ(rt.config().window, m.window);
   ASSERT_EQ(rt.config().causal(), m.streaming());
-  EXPECT_EQ(rt.ParameterCount(), e.net->ParameterCount());
+  long long exported = 0;  // the VAE's posterior encoder is for training only
+  for (const auto& p : e.net->named_parameters())
+    if (p.key().rfind("posterior_encoder.", 0) != 0) exported += p.value().numel();
+  EXPECT_EQ(rt.ParameterCount(), exported);
+  ASSERT_EQ(rt.output_dim(), m.output_dim());
   const int W = m.window, N = 2 * W + 20;
   torch::Tensor x = Features(N);  // [N, 54]
   const float* xp = x.data_ptr<float>();
-  float out[132];
+  float out[PoseNetwork::kMaxOutputDim];
 
   // Full windows ending at frames W-1 .. N-1, one torch batch.
   std::vector<torch::Tensor> wins;
@@ -186,12 +191,12 @@ void CheckParity(const ModelConfig& m, const std::string& name) {
   {
     PoseNetwork::Stream s = rt.NewStream(StreamMode::kExactWindow);
     double vs_forward = 0, vs_torch = 0;
-    float fw[132];
+    float fw[PoseNetwork::kMaxOutputDim];
     for (int t = 0; t < N; ++t) {
       s.Push(xp + t * 54, out);
       const int T = std::min(t + 1, W);
       rt.Forward(xp + (t + 1 - T) * 54, T, fw);
-      for (int i = 0; i < 132; ++i)
+      for (int i = 0; i < m.output_dim(); ++i)
         vs_forward = std::max(vs_forward, double(std::abs(out[i] - fw[i])));
       if (t >= W - 1) vs_torch = std::max(vs_torch, MaxAbs(out, want_full[t - W + 1]));
     }
@@ -223,6 +228,35 @@ TEST(RuntimeParity, SmallPaper) { CheckParity(Small("paper"), "small_paper"); }
 TEST(RuntimeParity, SmallStreaming) { CheckParity(Small("streaming"), "small_streaming"); }
 TEST(RuntimeParity, DefaultPaper) { CheckParity(Default("paper"), "default_paper"); }
 TEST(RuntimeParity, DefaultStreaming) { CheckParity(Default("streaming"), "default_streaming"); }
+TEST(RuntimeParity, SmallGru) { CheckParity(Small("gru"), "small_gru"); }
+TEST(RuntimeParity, SmallVae) {
+  ModelConfig m = Small("vae");
+  m.latent_dim = 8;
+  CheckParity(m, "small_vae");
+}
+TEST(RuntimeParity, NoStabilizer) {
+  ModelConfig m = Small("paper");
+  m.stabilizer = false;
+  CheckParity(m, "small_no_stabilizer");
+}
+TEST(RuntimeParity, PredictTranslation) {
+  ModelConfig m = Small("streaming");
+  m.predict_translation = true;
+  CheckParity(m, "small_predict_translation");
+}
+// The derived pelvis orientation of the no-Stabilizer ablation: with the predicted chain equal
+// to the true one, it is the true pelvis orientation.
+TEST(RuntimeParity, PelvisFromHeadRecoversThePelvis) {
+  torch::manual_seed(3);
+  torch::Tensor local = torch::randn({4, 22, 6});
+  torch::Tensor R = SixDToMatrixTorch(local);  // [4, 22, 3, 3]
+  torch::Tensor head = R.select(1, 0);
+  for (int j : {3, 6, 9, 12, 15}) head = torch::matmul(head, R.select(1, j));
+  torch::Tensor head6d = torch::cat({head.select(-1, 0), head.select(-1, 1)}, -1);
+  torch::Tensor want = torch::cat({R.select(1, 0).select(-1, 0), R.select(1, 0).select(-1, 1)}, -1);
+  torch::Tensor got = PelvisFromHeadTorch(head6d, local.narrow(1, 1, 21).reshape({4, 126}));
+  EXPECT_LT((got - want).abs().max().item<double>(), 1e-5);
+}
 
 }  // namespace
 }  // namespace ap

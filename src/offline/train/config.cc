@@ -29,8 +29,15 @@ json ToJsonObject(const TrainConfig& c) {
                 {"stabilizer_hidden", c.model.stabilizer_hidden},
                 {"decoder_hidden", c.model.decoder_hidden},
                 {"window", c.model.window},
+                {"stabilizer", c.model.stabilizer},
+                {"predict_translation", c.model.predict_translation},
+                {"latent_dim", c.model.latent_dim},
                 {"last_frame_fast_path", c.model.last_frame_fast_path}};
-  j["loss"] = {{"w_ori", c.loss.w_ori}, {"w_rot", c.loss.w_rot}, {"w_fk", c.loss.w_fk}};
+  j["loss"] = {{"w_ori", c.loss.w_ori},
+               {"w_rot", c.loss.w_rot},
+               {"w_fk", c.loss.w_fk},
+               {"w_trans", c.loss.w_trans},
+               {"w_kl", c.loss.w_kl}};
   j["train"] = {{"batch", c.train.batch},
                 {"iterations", c.train.iterations},
                 {"lr", c.train.lr},
@@ -80,10 +87,15 @@ TrainConfig FromJsonObject(const json& j) {
   Get(j, "model", "stabilizer_hidden", &c.model.stabilizer_hidden);
   Get(j, "model", "decoder_hidden", &c.model.decoder_hidden);
   Get(j, "model", "window", &c.model.window);
+  Get(j, "model", "stabilizer", &c.model.stabilizer);
+  Get(j, "model", "predict_translation", &c.model.predict_translation);
+  Get(j, "model", "latent_dim", &c.model.latent_dim);
   Get(j, "model", "last_frame_fast_path", &c.model.last_frame_fast_path);
   Get(j, "loss", "w_ori", &c.loss.w_ori);
   Get(j, "loss", "w_rot", &c.loss.w_rot);
   Get(j, "loss", "w_fk", &c.loss.w_fk);
+  Get(j, "loss", "w_trans", &c.loss.w_trans);
+  Get(j, "loss", "w_kl", &c.loss.w_kl);
   Get(j, "train", "batch", &c.train.batch);
   Get(j, "train", "iterations", &c.train.iterations);
   Get(j, "train", "lr", &c.train.lr);
@@ -193,8 +205,12 @@ void TrainConfig::Validate() const {
   auto need = [](bool ok, const std::string& what) {
     if (!ok) throw Error("config: " + what);
   };
-  need(model.variant == "paper" || model.variant == "streaming",
-       "model.variant must be \"paper\" or \"streaming\", not \"" + model.variant + "\"");
+  need(model.variant == "paper" || model.variant == "streaming" || model.variant == "gru" ||
+           model.variant == "vae",
+       "model.variant must be \"paper\", \"streaming\", \"gru\" or \"vae\", not \"" +
+           model.variant + "\"");
+  need(model.latent_dim >= 1, "model.latent_dim must be >= 1");
+  need(loss.w_trans >= 0 && loss.w_kl >= 0, "loss.w_trans and loss.w_kl must be >= 0");
   need(model.input_dim > 0 && model.d_model > 0 && model.layers > 0 && model.ff > 0 &&
            model.stabilizer_hidden > 0 && model.decoder_hidden > 0,
        "model sizes must be positive");

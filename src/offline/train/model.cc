@@ -278,6 +278,41 @@ torch::Tensor EncoderLayerImpl::forward(const torch::Tensor& x, int64_t queries,
   return norm2(h + dropout(f));
 }
 
+GruImpl::GruImpl(int64_t input, int64_t hidden, int64_t layers) {
+  const double bound = 1.0 / std::sqrt(static_cast<double>(hidden));  // nn.GRU's default
+  auto param = [&](const std::string& name, std::vector<int64_t> shape) {
+    return register_parameter(name, torch::empty(shape).uniform_(-bound, bound));
+  };
+  for (int64_t l = 0; l < layers; ++l) {
+    const std::string n = "_l" + std::to_string(l);
+    w_ih.push_back(param("weight_ih" + n, {3 * hidden, l == 0 ? input : hidden}));
+    w_hh.push_back(param("weight_hh" + n, {3 * hidden, hidden}));
+    b_ih.push_back(param("bias_ih" + n, {3 * hidden}));
+    b_hh.push_back(param("bias_hh" + n, {3 * hidden}));
+  }
+}
+
+torch::Tensor GruImpl::forward(const torch::Tensor& x) {
+  const int64_t B = x.size(0), T = x.size(1), H = w_hh[0].size(1);
+  torch::Tensor seq = x;
+  for (size_t l = 0; l < w_ih.size(); ++l) {
+    torch::Tensor gi = LinearOp(seq, w_ih[l], b_ih[l]);  // [B, T, 3H], all frames at once
+    torch::Tensor h = torch::zeros({B, H}, x.options());
+    std::vector<torch::Tensor> states;
+    for (int64_t t = 0; t < T; ++t) {
+      torch::Tensor g = gi.select(1, t);
+      torch::Tensor gh = LinearOp(h, w_hh[l], b_hh[l]);
+      torch::Tensor r = torch::sigmoid(g.narrow(1, 0, H) + gh.narrow(1, 0, H));
+      torch::Tensor z = torch::sigmoid(g.narrow(1, H, H) + gh.narrow(1, H, H));
+      torch::Tensor n = torch::tanh(g.narrow(1, 2 * H, H) + r * gh.narrow(1, 2 * H, H));
+      h = (1 - z) * n + z * h;
+      states.push_back(h);
+    }
+    seq = torch::stack(states, 1);
+  }
+  return seq;
+}
+
 EncoderImpl::EncoderImpl(const ModelConfig& cfg) {
   layers = register_module("layers", torch::nn::ModuleList());
   for (int i = 0; i < cfg.layers; ++i)
@@ -285,40 +320,100 @@ EncoderImpl::EncoderImpl(const ModelConfig& cfg) {
 }
 
 AvatarPoserNetImpl::AvatarPoserNetImpl(const ModelConfig& cfg) : cfg_(cfg) {
-  linear_embedding = register_module("linear_embedding", Linear(cfg.input_dim, cfg.d_model));
-  transformer_encoder = register_module("transformer_encoder", Encoder(cfg));
-  stabilizer = register_module("stabilizer", Mlp(cfg.d_model, cfg.stabilizer_hidden, 6));
+  const int64_t D = cfg.d_model;
+  int64_t heads_in = D;
+  if (cfg.variant == "vae") {
+    condition_encoder = register_module(
+        "condition_encoder", Mlp(int64_t{cfg.window} * cfg.input_dim, cfg.decoder_hidden, D));
+    posterior_encoder = register_module(
+        "posterior_encoder", Mlp(132 + D, cfg.decoder_hidden, 2 * int64_t{cfg.latent_dim}));
+    heads_in = D + cfg.latent_dim;
+  } else {
+    linear_embedding = register_module("linear_embedding", Linear(cfg.input_dim, D));
+    if (cfg.variant == "gru")
+      gru = register_module("gru", Gru(D, D, cfg.layers));
+    else
+      transformer_encoder = register_module("transformer_encoder", Encoder(cfg));
+  }
+  if (cfg.stabilizer)
+    stabilizer = register_module("stabilizer", Mlp(heads_in, cfg.stabilizer_hidden, 6));
   joint_rotation_decoder =
-      register_module("joint_rotation_decoder", Mlp(cfg.d_model, cfg.decoder_hidden, 126));
+      register_module("joint_rotation_decoder", Mlp(heads_in, cfg.decoder_hidden, 126));
+  if (cfg.predict_translation)
+    translation_decoder =
+        register_module("translation_decoder", Mlp(heads_in, cfg.stabilizer_hidden, 3));
 }
 
-torch::Tensor AvatarPoserNetImpl::Run(const torch::Tensor& x, bool all_frames, bool fast_last) {
+torch::Tensor AvatarPoserNetImpl::Hidden(const torch::Tensor& x, bool all_frames, bool fast_last,
+                                         const torch::Tensor& targets, torch::Tensor* kl) {
   if (x.dim() != 3 || x.size(2) != cfg_.input_dim)
     throw Error("AvatarPoserNet: input must be [batch, frames, " + std::to_string(cfg_.input_dim) +
                 "]");
-  const bool causal = cfg_.streaming();
+  const int64_t B = x.size(0), T = x.size(1), F = x.size(2), W = cfg_.window;
+  if (cfg_.variant == "vae") {
+    // The last `window` frames, flattened; a growing window repeats its oldest frame in front.
+    torch::Tensor w = x;
+    if (T > W) w = x.narrow(1, T - W, W);
+    if (T < W) w = torch::cat({x.narrow(1, 0, 1).expand({B, W - T, F}), x}, 1);
+    torch::Tensor c = condition_encoder(w.reshape({B, W * F}));
+    torch::Tensor z;
+    if (targets.defined()) {
+      torch::Tensor ml = posterior_encoder(torch::cat({targets.select(1, T - 1), c}, -1));
+      torch::Tensor mu = ml.narrow(1, 0, cfg_.latent_dim);
+      torch::Tensor logvar = ml.narrow(1, cfg_.latent_dim, cfg_.latent_dim).clamp(-10, 10);
+      z = mu + torch::randn_like(mu) * torch::exp(0.5 * logvar);
+      *kl = (-0.5 * (1 + logvar - mu * mu - torch::exp(logvar))).sum(-1).mean();
+    } else {
+      z = torch::zeros({B, cfg_.latent_dim}, c.options());
+    }
+    return torch::cat({c, z}, -1);
+  }
   torch::Tensor h = linear_embedding(x);
-  const int64_t T = h.size(1);
-  const auto& layers = transformer_encoder->layers;
-  for (size_t i = 0; i < layers->size(); ++i) {
-    const bool last = i + 1 == layers->size();
-    // Causal attention: the last frame's result needs only the last frame in the last layer too.
-    const int64_t queries = (last && !all_frames && fast_last) ? 1 : T;
-    h = transformer_encoder->layers->ptr<EncoderLayerImpl>(i)->forward(h, queries, causal);
+  if (cfg_.variant == "gru") {
+    h = gru(h);
+  } else {
+    const bool causal = cfg_.streaming();
+    const auto& layers = transformer_encoder->layers;
+    for (size_t i = 0; i < layers->size(); ++i) {
+      const bool last = i + 1 == layers->size();
+      // Causal attention: the last frame's result needs only the last frame in the last layer.
+      const int64_t queries = (last && !all_frames && fast_last) ? 1 : T;
+      h = transformer_encoder->layers->ptr<EncoderLayerImpl>(i)->forward(h, queries, causal);
+    }
   }
   if (!all_frames) h = h.select(1, h.size(1) - 1);  // [B, D]
-  return torch::cat({stabilizer(h), joint_rotation_decoder(h)}, -1);
+  return h;
+}
+
+torch::Tensor AvatarPoserNetImpl::Heads(const torch::Tensor& h, const torch::Tensor& x_frames) {
+  torch::Tensor local = joint_rotation_decoder(h);
+  torch::Tensor ori =
+      cfg_.stabilizer ? stabilizer(h) : PelvisFromHeadTorch(x_frames.narrow(-1, 0, 6), local);
+  if (!cfg_.predict_translation) return torch::cat({ori, local}, -1);
+  return torch::cat({ori, local, translation_decoder(h)}, -1);
 }
 
 torch::Tensor AvatarPoserNetImpl::forward(const torch::Tensor& x) {
-  return Run(x, cfg_.streaming(), cfg_.last_frame_fast_path);
+  const bool all = cfg_.all_frames();
+  torch::Tensor h = Hidden(x, all, cfg_.last_frame_fast_path, {}, nullptr);
+  return Heads(h, all ? x : x.select(1, x.size(1) - 1));
 }
 torch::Tensor AvatarPoserNetImpl::ForwardLast(const torch::Tensor& x) {
-  return Run(x, false, cfg_.last_frame_fast_path);
+  torch::Tensor h = Hidden(x, false, cfg_.last_frame_fast_path, {}, nullptr);
+  return Heads(h, x.select(1, x.size(1) - 1));
 }
 torch::Tensor AvatarPoserNetImpl::ForwardFull(const torch::Tensor& x) {
-  torch::Tensor y = Run(x, true, false);
-  return cfg_.streaming() ? y : y.select(1, y.size(1) - 1);
+  if (cfg_.variant == "vae") return ForwardLast(x);
+  torch::Tensor y = Heads(Hidden(x, true, false, {}, nullptr), x);
+  return cfg_.all_frames() ? y : y.select(1, y.size(1) - 1);
+}
+AvatarPoserNetImpl::TrainOutput AvatarPoserNetImpl::ForwardTrain(const torch::Tensor& x,
+                                                                 const torch::Tensor& targets) {
+  if (cfg_.variant != "vae") return {forward(x), {}};
+  TrainOutput o;
+  torch::Tensor h = Hidden(x, false, cfg_.last_frame_fast_path, targets, &o.kl);
+  o.pred = Heads(h, x.select(1, x.size(1) - 1));
+  return o;
 }
 
 long long AvatarPoserNetImpl::ParameterCount() const {
@@ -342,6 +437,16 @@ torch::Tensor SixDToMatrixTorch(const torch::Tensor& d) {
   y = F::normalize(y, F::NormalizeFuncOptions().dim(-1).eps(1e-8));
   torch::Tensor z = torch::cross(x, y, -1);
   return torch::stack({x, y, z}, -1);  // columns
+}
+
+torch::Tensor PelvisFromHeadTorch(const torch::Tensor& head6d, const torch::Tensor& local126) {
+  torch::Tensor chain;
+  for (int j : {smpl::kSpine1, smpl::kSpine2, smpl::kSpine3, smpl::kNeck, smpl::kHead}) {
+    torch::Tensor r = SixDToMatrixTorch(local126.narrow(-1, 6 * (j - 1), 6));
+    chain = chain.defined() ? torch::matmul(chain, r) : r;
+  }
+  torch::Tensor p = torch::matmul(SixDToMatrixTorch(head6d), chain.transpose(-1, -2));
+  return torch::cat({p.select(-1, 0), p.select(-1, 1)}, -1);
 }
 
 TorchFk::TorchFk(torch::Device device) {
@@ -378,7 +483,8 @@ LossParts AvatarPoserLoss(const torch::Tensor& pred, const torch::Tensor& target
   LossParts l;
   l.ori = (pred.narrow(1, 0, 6) - target.narrow(1, 0, 6)).abs().mean();
   l.rot = (pred.narrow(1, 6, 126) - target.narrow(1, 6, 126)).abs().mean();
-  torch::Tensor p_pred = fk.Positions(SixDToMatrixTorch(pred.view({N, 22, 6})));
+  torch::Tensor p_pred =
+      fk.Positions(SixDToMatrixTorch(pred.narrow(1, 0, 132).reshape({N, 22, 6})));
   torch::Tensor p_gt;
   {
     torch::NoGradGuard ng;
@@ -386,6 +492,10 @@ LossParts AvatarPoserLoss(const torch::Tensor& pred, const torch::Tensor& target
   }
   l.fk = (p_pred - p_gt).abs().mean();
   l.total = w.w_ori * l.ori + w.w_rot * l.rot + w.w_fk * l.fk;
+  if (pred.size(1) == 135) {  // regressed pelvis position relative to the head
+    torch::Tensor rel = p_gt.select(1, 0) - p_gt.select(1, smpl::kHead);
+    l.total = l.total + w.w_trans * (pred.narrow(1, 132, 3) - rel).abs().mean();
+  }
   return l;
 }
 
@@ -395,6 +505,7 @@ void ExportSafetensors(AvatarPoserNet& model, const TrainConfig& cfg, long long 
                        const std::string& path, bool fp16) {
   SafeTensorsWriter w;
   for (const auto& item : model->named_parameters()) {
+    if (item.key().rfind("posterior_encoder.", 0) == 0) continue;  // training only
     torch::Tensor t = item.value().detach().to(torch::kCPU, torch::kFloat).contiguous();
     w.Add(item.key(), t.sizes().vec(), t.data_ptr<float>(),
           fp16 ? TensorDType::kF16 : TensorDType::kF32);
@@ -413,6 +524,7 @@ void LoadSafetensors(AvatarPoserNet& model, const std::string& path) {
   SafeTensors st = SafeTensors::Load(path);
   torch::NoGradGuard ng;
   for (auto& item : model->named_parameters()) {
+    if (item.key().rfind("posterior_encoder.", 0) == 0) continue;  // not exported
     std::vector<float> v = st.Floats(item.key(), item.value().sizes().vec());
     item.value().copy_(torch::from_blob(v.data(), item.value().sizes(), torch::kFloat));
   }

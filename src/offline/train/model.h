@@ -1,4 +1,5 @@
-// The AvatarPoser network, differentiable SMPL-22 FK and the training loss in libtorch.
+// The AvatarPoser network (and the GRU and VAE-HMD baselines, which share its embedding and
+// output heads), differentiable SMPL-22 FK and the training loss in libtorch.
 // Internal to the trainer, its tests and benchmarks: this header includes <torch/torch.h>, so
 // only the few libtorch translation units may include it (trainer.h is the torch-free API).
 //
@@ -9,6 +10,11 @@
 //   transformer_encoder.layers.N.self_attn.out_proj.{weight,bias}
 //   transformer_encoder.layers.N.{linear1,linear2,norm1,norm2}.{weight,bias}
 //   stabilizer.{0,2}.{weight,bias}, joint_rotation_decoder.{0,2}.{weight,bias}
+// Ablations and baselines add (docs/weights-format.md):
+//   translation_decoder.{0,2}.*                  predict_translation: pelvis position - head
+//   gru.{weight_ih,weight_hh,bias_ih,bias_hh}_lN  "gru": nn.GRU (batch_first), d_model wide
+//   condition_encoder.{0,2}.*                    "vae": flattened window -> d_model
+//   posterior_encoder.{0,2}.*                    "vae", training only (not exported)
 #pragma once
 
 #include <torch/torch.h>
@@ -77,6 +83,18 @@ class EncoderLayerImpl : public torch::nn::Module {
 };
 TORCH_MODULE(EncoderLayer);
 
+// nn.GRU (batch_first, zero initial state) written out from its gates with the trainer's fast
+// products: parameters weight_ih_lN [3H, in], weight_hh_lN [3H, H], bias_ih_lN, bias_hh_lN
+// [3H], gate rows r, z, n. (libtorch 1.13's CPU GRU took ~7 s per training step here.)
+class GruImpl : public torch::nn::Module {
+ public:
+  GruImpl(int64_t input, int64_t hidden, int64_t layers);
+  // x [B, T, input] -> the top layer's states [B, T, hidden].
+  torch::Tensor forward(const torch::Tensor& x);
+  std::vector<torch::Tensor> w_ih, w_hh, b_ih, b_hh;
+};
+TORCH_MODULE(Gru);
+
 class EncoderImpl : public torch::nn::Module {
  public:
   EncoderImpl(const ModelConfig& cfg);
@@ -84,30 +102,52 @@ class EncoderImpl : public torch::nn::Module {
 };
 TORCH_MODULE(Encoder);
 
+// The pose network of every variant. Outputs have cfg.output_dim() columns: 6D pelvis
+// orientation, 21 x 6D local rotations (132), then the pelvis position relative to the head
+// when predict_translation.
 class AvatarPoserNetImpl : public torch::nn::Module {
  public:
   explicit AvatarPoserNetImpl(const ModelConfig& cfg);
-  // x [B, T, input_dim] -> paper: [B, 132] (last frame); streaming: [B, T, 132].
+  // x [B, T, input_dim] -> [B, T, out] for the all-frames variants (streaming, gru), else
+  // [B, out] (last frame). A VAE draws no latent here (z = 0, the prior's mean).
   torch::Tensor forward(const torch::Tensor& x);
-  // The last frame's output [B, 132] for either variant.
+  // The last frame's output [B, out] for any variant.
   torch::Tensor ForwardLast(const torch::Tensor& x);
   // Paper variant without the last-frame fast path (for tests of the fast path).
   torch::Tensor ForwardFull(const torch::Tensor& x);
+  // forward() for training: the VAE samples z from its posterior given the targets
+  // [B, T, 132] and returns its KL divergence (undefined for the other variants).
+  struct TrainOutput {
+    torch::Tensor pred, kl;
+  };
+  TrainOutput ForwardTrain(const torch::Tensor& x, const torch::Tensor& targets);
   long long ParameterCount() const;
   const ModelConfig& config() const { return cfg_; }
 
   Linear linear_embedding{nullptr};
   Encoder transformer_encoder{nullptr};
-  Mlp stabilizer{nullptr}, joint_rotation_decoder{nullptr};
+  Gru gru{nullptr};
+  Mlp condition_encoder{nullptr}, posterior_encoder{nullptr};
+  Mlp stabilizer{nullptr}, joint_rotation_decoder{nullptr}, translation_decoder{nullptr};
 
  private:
-  torch::Tensor Run(const torch::Tensor& x, bool all_frames, bool fast_last);
+  // Hidden states [B, T, H] (all frames) or [B, H]; for the VAE [B, d_model + latent_dim].
+  torch::Tensor Hidden(const torch::Tensor& x, bool all_frames, bool fast_last,
+                       const torch::Tensor& targets, torch::Tensor* kl);
+  // The output heads on hidden states h, with the input frames x they belong to.
+  torch::Tensor Heads(const torch::Tensor& h, const torch::Tensor& x_frames);
   ModelConfig cfg_;
 };
 TORCH_MODULE(AvatarPoserNet);
 
 // 6D (first two columns) -> rotation matrix by Gram-Schmidt: [..., 6] -> [..., 3, 3].
 torch::Tensor SixDToMatrixTorch(const torch::Tensor& d);
+
+// The "no Stabilizer" ablation's pelvis orientation: the tracked head's global rotation (6D)
+// times the inverse of the predicted chain spine1 * spine2 * spine3 * neck * head (from the 126
+// local 6D values of joints 1..21): [..., 6], [..., 126] -> [..., 6]. Runtime twin:
+// PelvisFromHeadChain in runtime/network.cc.
+torch::Tensor PelvisFromHeadTorch(const torch::Tensor& head6d, const torch::Tensor& local126);
 
 // Differentiable FK on SMPL-22 with zero root translation (the root at its rest offset, as
 // core ForwardKinematics with zero translation): local rotations [N, 22, 3, 3] -> positions
@@ -125,7 +165,8 @@ class TorchFk {
 struct LossParts {
   torch::Tensor total, ori, rot, fk;
 };
-// pred, target [N, 132]: w_ori L1(6D pelvis) + w_rot L1(21 x 6D) + w_fk L1(FK positions).
+// pred [N, 132 or 135], target [N, 132]: w_ori L1(6D pelvis) + w_rot L1(21 x 6D) +
+// w_fk L1(FK positions) (+ w_trans L1(pelvis - head position) with 135 outputs).
 LossParts AvatarPoserLoss(const torch::Tensor& pred, const torch::Tensor& target,
                           const LossConfig& w, const TorchFk& fk);
 

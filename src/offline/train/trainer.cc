@@ -140,7 +140,7 @@ class Validator {
             model->ForwardLast(data_.features.narrow(0, s, std::min<int64_t>(256, V - s))));
     }
     model->train();
-    torch::Tensor pred = torch::cat(preds, 0).to(torch::kCPU);
+    torch::Tensor pred = torch::cat(preds, 0).narrow(1, 0, 132).to(torch::kCPU);
     torch::Tensor target = data_.targets.select(1, data_.targets.size(1) - 1).to(torch::kCPU);
     return Metrics(pred, target);
   }
@@ -315,15 +315,16 @@ int RunTraining(const TrainConfig& cfg, WindowSource& train, WindowSource* val,
     for (auto& group : opt.param_groups())
       static_cast<torch::optim::AdamOptions&>(group.options()).lr(lr);
     Batch batch = SampleBatch(train, B, T, device);
-    torch::Tensor pred = model->forward(batch.features);
-    torch::Tensor target = batch.targets;
-    if (cfg.model.streaming()) {
-      pred = pred.reshape({-1, 132});
+    AvatarPoserNetImpl::TrainOutput fwd = model->ForwardTrain(batch.features, batch.targets);
+    torch::Tensor pred = fwd.pred, target = batch.targets;
+    if (cfg.model.all_frames()) {
+      pred = pred.reshape({-1, cfg.model.output_dim()});
       target = target.reshape({-1, 132});
     } else {
       target = target.select(1, T - 1);
     }
     LossParts loss = AvatarPoserLoss(pred, target, cfg.loss, fk);
+    if (fwd.kl.defined()) loss.total = loss.total + cfg.loss.w_kl * fwd.kl;
     opt.zero_grad();
     loss.total.backward();
     opt.step();

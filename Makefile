@@ -7,7 +7,7 @@ DATA := data/mocap
 BIN := build/bin
 CMAKE_FLAGS ?=
 
-.PHONY: prepared all deps build build-asan build-fuzz data test test-fast test-asan fuzz format format-check demo bench clean
+.PHONY: prepared prepared-amass all deps build build-asan build-fuzz data test test-fast test-asan fuzz format format-check demo bench clean
 
 all: build
 
@@ -48,6 +48,19 @@ $(PREP)/p2-cmu.apds: | build data
 	$(BIN)/avatarposer prepare --root $(DATA)/cmu-subset --fps-override salsa/=60 --out $@
 $(PREP)/cmu-debian.apds: | build data
 	$(BIN)/avatarposer prepare /usr/share/assimp/models/BVH/01_01.bvh /usr/share/assimp/models/BVH/01_03.bvh --out $@
+
+# For users who own AMASS: AMASS-P1 and the 3-fold cross-dataset protocol (docs/protocols.md),
+# `make prepared-amass AMASS=/path/to/amass` (the folder holding CMU/, BioMotionLab_NTroje/ or
+# BMLrub/, MPI_HDM05/ or HDM05/); AMASS_FLAGS=--allow-missing skips missing files.
+AMASS ?=
+AMASS_FLAGS ?=
+ifneq ($(filter prepared-amass,$(MAKECMDGOALS)),)
+ifeq ($(AMASS),)
+$(error make prepared-amass: set AMASS=/path/to/amass (the folder holding CMU/, BioMotionLab_NTroje/, MPI_HDM05/))
+endif
+endif
+prepared-amass: | build
+	$(BIN)/avatarposer prepare --amass-root $(AMASS) --splits $(SPLITS)/amass-protocol1 --out-dir $(PREP) $(AMASS_FLAGS)
 
 test-fast: build data
 	@cd build && ctest --output-on-failure -j $(JOBS)

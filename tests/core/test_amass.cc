@@ -3,13 +3,13 @@
 // rotation; gender as str and bytes, frame steps, rejection of shape.npz and malformed files; a
 // small fake SMPL model.npz gives the joints J_regressor (v_template + shapedirs betas).
 #include <gtest/gtest.h>
-#include <unistd.h>
 
 #include <cmath>
 #include <filesystem>
 #include <functional>
 #include <random>
 
+#include "../motion_fixtures.h"
 #include "core/amass.h"
 #include "core/error.h"
 #include "core/npy.h"
@@ -20,22 +20,7 @@ namespace {
 
 namespace fs = std::filesystem;
 
-class TempDir {
- public:
-  TempDir() {
-    static int counter = 0;
-    path_ = (fs::temp_directory_path() /
-             ("ap_test_amass_" + std::to_string(getpid()) + "_" + std::to_string(counter++)))
-                .string();
-    fs::create_directories(path_);
-  }
-  ~TempDir() { fs::remove_all(path_); }
-  std::string operator/(const std::string& name) const { return path_ + "/" + name; }
-
- private:
-  std::string path_;
-};
-
+using test::TempDir;
 // Independent rotation of an axis-angle vector (Eigen's AngleAxis, not ap::AxisAngleToMatrix).
 Mat3 Rodrigues(double x, double y, double z) {
   const Vec3 v(x, y, z);
@@ -51,36 +36,12 @@ Mat3 ZUpToYUp() {
   return C;
 }
 
-struct Sequence {
-  std::size_t frames = 0, width = 156;
-  std::vector<double> poses, trans, betas;
-};
-
-Sequence RandomSequence(std::size_t frames, std::size_t width, unsigned seed) {
-  std::mt19937 rng(seed);
-  std::uniform_real_distribution<double> angle(-1.0, 1.0), pos(-2.0, 2.0);
-  Sequence s;
-  s.frames = frames;
-  s.width = width;
-  for (std::size_t i = 0; i < frames * width; ++i) s.poses.push_back(angle(rng));
-  for (std::size_t i = 0; i < frames * 3; ++i) s.trans.push_back(pos(rng));
-  for (int i = 0; i < 16; ++i) s.betas.push_back(angle(rng));
-  return s;
-}
-
-NpzArchive AmassArchive(const Sequence& s) {
-  NpzArchive npz;
-  npz["poses"] = NpyArray::FromDoubles({s.frames, s.width}, s.poses);
-  npz["trans"] = NpyArray::FromDoubles({s.frames, 3}, s.trans);
-  npz["betas"] = NpyArray::FromDoubles({16}, s.betas);
-  npz["gender"] = NpyArray::FromUnicode("male");
-  npz["mocap_framerate"] = NpyArray::FromDoubles({}, {120.0});
-  npz["dmpls"] = NpyArray::FromDoubles({s.frames, 8}, std::vector<double>(s.frames * 8, 0.0));
-  return npz;
-}
+using test::AmassArchive;
+using test::AmassArrays;
+using test::RandomAmassArrays;
 
 // SMPL FK in AMASS's Z-up world: x_j = A_j-chain applied to rest joints, root at J0 + trans.
-std::vector<Vec3> ZUpJoints(const Sequence& s, std::size_t frame, const Skeleton& skel) {
+std::vector<Vec3> ZUpJoints(const AmassArrays& s, std::size_t frame, const Skeleton& skel) {
   const std::vector<Vec3> J = skel.RestPositions();
   const double* p = s.poses.data() + frame * s.width;
   std::vector<Mat3> G(22);
@@ -101,7 +62,7 @@ std::vector<Vec3> ZUpJoints(const Sequence& s, std::size_t frame, const Skeleton
 
 double MaxDiff(const Mat3& a, const Mat3& b) { return (a - b).cwiseAbs().maxCoeff(); }
 
-void CheckAgainstFormula(const AmassSequence& seq, const Sequence& s, const Skeleton& skel,
+void CheckAgainstFormula(const AmassSequence& seq, const AmassArrays& s, const Skeleton& skel,
                          std::size_t step) {
   const Motion& m = seq.motion;
   ASSERT_EQ(m.num_frames, (s.frames + step - 1) / step);
@@ -130,7 +91,7 @@ void CheckAgainstFormula(const AmassSequence& seq, const Sequence& s, const Skel
 
 TEST(Amass, RootConversionAndFkMatchTheZUpFormula) {
   TempDir dir;
-  const Sequence s = RandomSequence(6, 156, 1);
+  const AmassArrays s = RandomAmassArrays(6, 156, 1);
   const std::string path = dir / "walk_poses.npz";
   WriteNpz(path, AmassArchive(s), true);
   const AmassSequence seq = LoadAmass(path);
@@ -147,7 +108,7 @@ TEST(Amass, RootConversionAndFkMatchTheZUpFormula) {
 
 TEST(Amass, GenderAsBytesAndIntegerFramerate) {
   TempDir dir;
-  const Sequence s = RandomSequence(3, 156, 2);
+  const AmassArrays s = RandomAmassArrays(3, 156, 2);
   NpzArchive npz = AmassArchive(s);
   npz["gender"] = NpyArray::FromBytes("female");
   npz["mocap_framerate"] = NpyArray::FromInt64({}, {60});
@@ -161,7 +122,7 @@ TEST(Amass, GenderAsBytesAndIntegerFramerate) {
 TEST(Amass, BodyOnlyPosesAndFrameSteps) {
   TempDir dir;
   for (std::size_t width : {66, 72}) {
-    const Sequence s = RandomSequence(5, width, 3);
+    const AmassArrays s = RandomAmassArrays(5, width, 3);
     WriteNpz(dir / "a.npz", AmassArchive(s));
     CheckAgainstFormula(LoadAmass(dir / "a.npz"), s, Smpl22(), 1);
     AmassOptions every_second;
@@ -177,7 +138,7 @@ TEST(Amass, BodyOnlyPosesAndFrameSteps) {
     EXPECT_EQ(LoadAmass(dir / "a.npz", target).motion.fps, 30.0);
   }
   // N x 52 x 3 as some converters write.
-  const Sequence s = RandomSequence(2, 156, 4);
+  const AmassArrays s = RandomAmassArrays(2, 156, 4);
   NpzArchive npz = AmassArchive(s);
   npz["poses"] = NpyArray::FromDoubles({2, 52, 3}, s.poses);
   WriteNpz(dir / "b.npz", npz);
@@ -203,7 +164,7 @@ TEST(Amass, ShapeFilesAndFilesWithoutPosesAreNotMotions) {
   shape["gender"] = NpyArray::FromUnicode("female");
   WriteNpz(dir / "shape.npz", shape);
   WriteNpz(dir / "other.npz", shape);
-  WriteNpz(dir / "walk.npz", AmassArchive(RandomSequence(2, 156, 5)));
+  WriteNpz(dir / "walk.npz", AmassArchive(RandomAmassArrays(2, 156, 5)));
   EXPECT_NE(ErrorOf(dir / "shape.npz").find("shape.npz: not a motion"), std::string::npos);
   const std::string msg = ErrorOf(dir / "other.npz");
   EXPECT_NE(msg.find("other.npz: not a motion: no 'poses'"), std::string::npos) << msg;
@@ -222,7 +183,7 @@ TEST(Amass, ShapeFilesAndFilesWithoutPosesAreNotMotions) {
 
 TEST(Amass, MalformedArraysNameTheMember) {
   TempDir dir;
-  const Sequence s = RandomSequence(3, 156, 6);
+  const AmassArrays s = RandomAmassArrays(3, 156, 6);
   const std::string path = dir / "m.npz";
   struct Case {
     std::function<void(NpzArchive&)> edit;
@@ -368,7 +329,7 @@ TEST(SmplModel, SkeletonFromTheModelDrivesAmass) {
   WriteNpz(dir / "model.npz", ModelArchive(fm));
   AmassOptions options;
   options.skeleton = LoadSmplSkeleton(dir / "model.npz", {0.3, -0.2});
-  const Sequence s = RandomSequence(4, 156, 10);
+  const AmassArrays s = RandomAmassArrays(4, 156, 10);
   WriteNpz(dir / "walk.npz", AmassArchive(s));
   const AmassSequence seq = LoadAmass(dir / "walk.npz", options);
   EXPECT_LT((seq.motion.skeleton.offsets[0] - DirectJoints(fm, {0.3, -0.2})[0]).norm(), 1e-12);

@@ -3,14 +3,12 @@
 // root is +90 degrees about X in AMASS, up is +Z, trans = pelvis - J0), member shapes and types,
 // 156-column poses, non-SMPL motions rejected, ReadMotionFile by extension, atomic writes.
 #include <gtest/gtest.h>
-#include <unistd.h>
 
 #include <cmath>
-#include <filesystem>
 #include <fstream>
-#include <random>
 #include <sstream>
 
+#include "../motion_fixtures.h"
 #include "core/amass.h"
 #include "core/bvh.h"
 #include "core/error.h"
@@ -20,39 +18,8 @@
 namespace ap {
 namespace {
 
-namespace fs = std::filesystem;
-
-class TempDir {
- public:
-  TempDir() {
-    static int counter = 0;
-    path_ = (fs::temp_directory_path() /
-             ("ap_test_export_" + std::to_string(getpid()) + "_" + std::to_string(counter++)))
-                .string();
-    fs::create_directories(path_);
-  }
-  ~TempDir() { fs::remove_all(path_); }
-  std::string operator/(const std::string& name) const { return path_ + "/" + name; }
-
- private:
-  std::string path_;
-};
-
-Motion RandomSmplMotion(std::size_t frames, double fps, unsigned seed) {
-  std::mt19937 rng(seed);
-  std::uniform_real_distribution<double> u(-1.5, 1.5);
-  Motion m;
-  m.skeleton = Smpl22();
-  m.fps = fps;
-  m.num_frames = frames;
-  for (std::size_t f = 0; f < frames; ++f)
-    for (int j = 0; j < m.num_joints(); ++j) {
-      m.rotations.push_back(AxisAngleToMatrix(Vec3(u(rng), u(rng), u(rng))));
-      m.translations.push_back(j == 0 ? Vec3(u(rng), 0.9 + 0.1 * u(rng), u(rng))
-                                      : m.skeleton.offsets[j]);
-    }
-  return m;
-}
+using test::RandomSmplMotion;
+using test::TempDir;
 
 std::vector<Vec3> Positions(const Motion& m) {
   std::vector<Mat3> r;

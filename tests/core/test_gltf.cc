@@ -4,7 +4,6 @@
 // rotations at given frames; a ground-truth skeleton with "gt_" names; quaternion hemisphere
 // continuity; malformed motions and unwritable paths throw ap::Error and leave an old file intact.
 #include <gtest/gtest.h>
-#include <unistd.h>
 
 #include <cmath>
 #include <cstdint>
@@ -12,9 +11,9 @@
 #include <filesystem>
 #include <fstream>
 #include <nlohmann/json.hpp>
-#include <random>
 #include <sstream>
 
+#include "../motion_fixtures.h"
 #include "core/error.h"
 #include "core/gltf.h"
 #include "core/motion.h"
@@ -26,21 +25,8 @@ namespace {
 namespace fs = std::filesystem;
 using nlohmann::json;
 
-class TempDir {
- public:
-  TempDir() {
-    static int counter = 0;
-    path_ = (fs::temp_directory_path() /
-             ("ap_test_gltf_" + std::to_string(getpid()) + "_" + std::to_string(counter++)))
-                .string();
-    fs::create_directories(path_);
-  }
-  ~TempDir() { fs::remove_all(path_); }
-  std::string operator/(const std::string& name) const { return path_ + "/" + name; }
-
- private:
-  std::string path_;
-};
+using test::RandomSmplMotion;
+using test::TempDir;
 
 std::string ReadFile(const std::string& path) {
   std::ifstream f(path, std::ios::binary);
@@ -52,25 +38,6 @@ std::string ReadFile(const std::string& path) {
 void WriteText(const std::string& path, const std::string& text) {
   std::ofstream f(path, std::ios::binary);
   f << text;
-}
-
-// An SMPL-22 motion with random joint rotations and a moving root, `frames` frames at `fps`.
-Motion RandomSmplMotion(std::size_t frames, double fps, unsigned seed) {
-  std::mt19937 rng(seed);
-  std::uniform_real_distribution<double> u(-1.0, 1.0);
-  Motion m;
-  m.skeleton = Smpl22();
-  m.fps = fps;
-  m.num_frames = frames;
-  const int J = m.num_joints();
-  for (std::size_t f = 0; f < frames; ++f)
-    for (int j = 0; j < J; ++j) {
-      m.rotations.push_back(AxisAngleToMatrix(Vec3(u(rng), u(rng), u(rng))));
-      m.translations.push_back(
-          j == 0 ? Vec3(0.3 * u(rng), 0.9 + 0.1 * u(rng), 0.01 * static_cast<double>(f))
-                 : m.skeleton.offsets[j]);
-    }
-  return m;
 }
 
 std::uint32_t U32(const std::string& b, std::size_t at) {

@@ -1,0 +1,94 @@
+// Test helpers shared by the core and tool tests: a temporary folder, random SMPL-22 motions and
+// AMASS .npz archives written member by member (poses, trans, betas, gender, mocap_framerate,
+// dmpls, as AMASS distributes them), independently of the project's AMASS export.
+#pragma once
+
+#include <unistd.h>
+
+#include <filesystem>
+#include <random>
+#include <string>
+#include <vector>
+
+#include "core/motion.h"
+#include "core/npy.h"
+#include "core/rotation.h"
+#include "core/skeleton.h"
+
+namespace ap::test {
+
+// A fresh folder under the system temp dir, removed with everything in it at destruction.
+class TempDir {
+ public:
+  explicit TempDir(const std::string& prefix = "ap_test") {
+    static int counter = 0;
+    path_ = (std::filesystem::temp_directory_path() /
+             (prefix + "_" + std::to_string(::getpid()) + "_" + std::to_string(counter++)))
+                .string();
+    std::filesystem::create_directories(path_);
+  }
+  ~TempDir() { std::filesystem::remove_all(path_); }
+  TempDir(const TempDir&) = delete;
+  TempDir& operator=(const TempDir&) = delete;
+  std::string operator/(const std::string& name) const { return path_ + "/" + name; }
+  const std::string& path() const { return path_; }
+
+ private:
+  std::string path_;
+};
+
+// An SMPL-22 motion with random joint rotations and a moving root, `frames` frames at `fps`.
+inline Motion RandomSmplMotion(std::size_t frames, double fps, unsigned seed) {
+  std::mt19937 rng(seed);
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  Motion m;
+  m.skeleton = Smpl22();
+  m.fps = fps;
+  m.num_frames = frames;
+  const int J = m.num_joints();
+  for (std::size_t f = 0; f < frames; ++f)
+    for (int j = 0; j < J; ++j) {
+      m.rotations.push_back(AxisAngleToMatrix(Vec3(u(rng), u(rng), u(rng))));
+      m.translations.push_back(
+          j == 0 ? Vec3(0.3 * u(rng), 0.9 + 0.1 * u(rng), 0.01 * static_cast<double>(f))
+                 : m.skeleton.offsets[j]);
+    }
+  return m;
+}
+
+// The arrays of one AMASS sequence: poses frames x width axis-angle values (156 for SMPL-H),
+// trans frames x 3 (Z-up metres), 16 betas, the frame rate.
+struct AmassArrays {
+  std::size_t frames = 0, width = 156;
+  std::vector<double> poses, trans, betas;
+  double fps = 120.0;
+};
+
+// Poses uniform in [-1, 1] rad per component, trans in [-2, 2] m, independent per frame.
+inline AmassArrays RandomAmassArrays(std::size_t frames, std::size_t width, unsigned seed,
+                                     double fps = 120.0) {
+  std::mt19937 rng(seed);
+  std::uniform_real_distribution<double> angle(-1.0, 1.0), pos(-2.0, 2.0);
+  AmassArrays s;
+  s.frames = frames;
+  s.width = width;
+  s.fps = fps;
+  for (std::size_t i = 0; i < frames * width; ++i) s.poses.push_back(angle(rng));
+  for (std::size_t i = 0; i < frames * 3; ++i) s.trans.push_back(pos(rng));
+  for (int i = 0; i < 16; ++i) s.betas.push_back(angle(rng));
+  return s;
+}
+
+// The members of an AMASS motion file (male, with the dmpls AMASS also ships).
+inline NpzArchive AmassArchive(const AmassArrays& s) {
+  NpzArchive npz;
+  npz["poses"] = NpyArray::FromDoubles({s.frames, s.width}, s.poses);
+  npz["trans"] = NpyArray::FromDoubles({s.frames, 3}, s.trans);
+  npz["betas"] = NpyArray::FromDoubles({16}, s.betas);
+  npz["gender"] = NpyArray::FromUnicode("male");
+  npz["mocap_framerate"] = NpyArray::FromDoubles({}, {s.fps});
+  npz["dmpls"] = NpyArray::FromDoubles({s.frames, 8}, std::vector<double>(s.frames * 8, 0.0));
+  return npz;
+}
+
+}  // namespace ap::test

@@ -7,7 +7,7 @@ DATA := data/mocap
 BIN := build/bin
 CMAKE_FLAGS ?=
 
-.PHONY: prepared prepared-amass all deps build build-asan build-fuzz data test test-fast test-asan fuzz format format-check demo bench clean
+.PHONY: model results prepared prepared-amass all deps build build-asan build-fuzz data test test-fast test-asan fuzz format format-check demo bench clean
 
 all: build
 
@@ -88,6 +88,22 @@ test: format-check test-fast test-asan fuzz
 
 demo: build data
 	@bash scripts/demo.sh
+
+# The shipped weights from ../shared/data (models/README.md): about an hour per 1,300 iterations
+# on one idle core here; resumes from runs/p1-paper/checkpoint when interrupted.
+MODEL_ITERATIONS ?= 1300
+model: build prepared
+	build/bin/avatarposer train --config configs/avatarposer-paper.json \
+	  --set data.train=data/prepared/p1-train.apds#train --set data.val=data/prepared/p1-train.apds#val \
+	  --set data.augment=true --set run.out_dir=runs/p1-paper --set run.threads=1 \
+	  --set train.batch=128 --set train.lr=3e-4 --set train.lr_step=1000000 \
+	  --set train.iterations=$(MODEL_ITERATIONS) --set run.val_every=100 --set run.val_windows=512 \
+	  --set run.checkpoint_every=100 --set run.log_every=20
+	build/bin/avatarposer export --checkpoint runs/p1-paper/checkpoint --out models/avatarposer.safetensors --fp16
+
+# docs/results.md: every method trained (same budget), evaluated on P1 and P2, reported.
+results: build prepared
+	bash scripts/results.sh
 
 bench: build data
 	@bash scripts/bench.sh

@@ -108,7 +108,7 @@ double MaxAbs(const float* a, const torch::Tensor& b) {
 }
 
 // Torch reference of sliding-window causal attention over a whole sequence x [1, N, F]: at
-// every layer frame i attends to frames i - W + 1 .. i. Outputs [N, 132].
+// every layer frame i attends to frames i - W + 1 .. i. Outputs [N, output_dim].
 torch::Tensor SlidingReference(AvatarPoserNet& net, const torch::Tensor& x, int W) {
   namespace F = torch::nn::functional;
   const ModelConfig& m = net->config();
@@ -137,7 +137,10 @@ torch::Tensor SlidingReference(AvatarPoserNet& net, const torch::Tensor& x, int 
     return F::linear(torch::relu(F::linear(h, p->l0->weight, p->l0->bias)), p->l2->weight,
                      p->l2->bias);
   };
-  return torch::cat({mlp(net->stabilizer), mlp(net->joint_rotation_decoder)}, -1);
+  if (!m.predict_translation)
+    return torch::cat({mlp(net->stabilizer), mlp(net->joint_rotation_decoder)}, -1);
+  return torch::cat(
+      {mlp(net->stabilizer), mlp(net->joint_rotation_decoder), mlp(net->translation_decoder)}, -1);
 }
 
 void CheckParity(const ModelConfig& m, const std::string& name) {
@@ -167,12 +170,14 @@ void CheckParity(const ModelConfig& m, const std::string& name) {
   for (int t = W - 1; t < N; ++t) {
     rt.Forward(xp + (t + 1 - W) * 54, W, out);
     worst = std::max(worst, MaxAbs(out, want_full[t - W + 1]));
-    if (!m.streaming()) worst = std::max(worst, MaxAbs(out, want_full_slow[t - W + 1]));
+    if (!m.all_frames()) worst = std::max(worst, MaxAbs(out, want_full_slow[t - W + 1]));
     rt16.Forward(xp + (t + 1 - W) * 54, W, out);
     worst16 = std::max(worst16, MaxAbs(out, want_full[t - W + 1]));
   }
   EXPECT_LT(worst, 1e-4) << name << ": full windows";
-  EXPECT_LT(worst16, 1e-3) << name << ": F16 weights, full windows";
+  // Without the Stabilizer the pelvis orientation is a product of five predicted rotations,
+  // which compounds the F16 rounding of each.
+  EXPECT_LT(worst16, m.stabilizer ? 1e-3 : 5e-3) << name << ": F16 weights, full windows";
   std::printf(
       "%s: full windows max |runtime - torch| = %.3g, F16 export %.3g (max |output| %.3g)\n",
       name.c_str(), worst, worst16, scale);

@@ -6,6 +6,7 @@
 #include <cmath>
 #include <filesystem>
 #include <fstream>
+#include <functional>
 #include <random>
 
 #include "core/error.h"
@@ -14,6 +15,7 @@
 #include "offline/train/model.h"
 #include "offline/train/synthetic_source.h"
 #include "offline/train/trainer.h"
+#include "runtime/network.h"
 
 namespace ap {
 namespace {
@@ -262,6 +264,38 @@ TEST(TrainLoop, StreamingVariantTrains) {
   SafeTensors st = SafeTensors::Load((dir / "model.safetensors").string());
   EXPECT_EQ(st.Meta("variant"), "streaming");
   fs::remove_all(dir);
+}
+
+// The baselines and ablations train (the loss falls) and export files the runtime loads.
+void TrainsAndLoads(const std::string& name, const std::string& variant,
+                    const std::function<void(TrainConfig*)>& change) {
+  const fs::path dir = TempDir(name);
+  TrainConfig c = SmallRun(dir.string(), variant, 150);
+  change(&c);
+  std::unique_ptr<WindowSource> train, val;
+  OpenWindowSources(c, &train, &val);
+  TrainSummary s;
+  RunTraining(c, *train, val.get(), &s);
+  std::cout << name << " loss " << s.first_loss << " -> " << s.last_loss << "\n";
+  EXPECT_LT(s.last_loss, 0.7 * s.first_loss) << name;
+  const PoseNetwork net = PoseNetwork::Load((dir / "model.safetensors").string());
+  EXPECT_EQ(net.config().variant, variant);
+  EXPECT_EQ(net.output_dim(), c.model.output_dim());
+  EXPECT_EQ(net.config().stabilizer, c.model.stabilizer);
+  fs::remove_all(dir);
+}
+
+TEST(TrainLoop, GruBaselineTrains) {
+  TrainsAndLoads("gru", "gru", [](TrainConfig*) {});
+}
+TEST(TrainLoop, VaeBaselineTrains) {
+  TrainsAndLoads("vae", "vae", [](TrainConfig* c) { c->model.latent_dim = 8; });
+}
+TEST(TrainLoop, NoStabilizerAblationTrains) {
+  TrainsAndLoads("nostab", "paper", [](TrainConfig* c) { c->model.stabilizer = false; });
+}
+TEST(TrainLoop, PelvisRegressionAblationTrains) {
+  TrainsAndLoads("pelvis", "paper", [](TrainConfig* c) { c->model.predict_translation = true; });
 }
 
 std::map<std::string, std::vector<float>> AllTensors(const fs::path& file) {

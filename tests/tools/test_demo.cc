@@ -1,0 +1,48 @@
+// `make demo`'s path (scripts/demo.sh) end to end with the built tool and the shipped model:
+// the real CMU take of assimp-testmodels in, the predicted BVH, the check PNG and the viewer page
+// written, the accuracy against the take's own body and the per-frame time printed.
+#include <gtest/gtest.h>
+#include <sys/wait.h>
+
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <regex>
+#include <sstream>
+
+namespace {
+
+namespace fs = std::filesystem;
+
+TEST(Demo, WritesTheBodyAndTheViewerAndPrintsTheAccuracy) {
+  const char* take = "/usr/share/assimp/models/BVH/01_01.bvh";
+  ASSERT_TRUE(fs::exists(take)) << take << " is missing: apt-get install assimp-testmodels "
+                                << "(scripts/install-deps.sh does)";
+  const fs::path out = fs::path(::testing::TempDir()) / "ap_demo";
+  fs::remove_all(out);
+  const fs::path log = out.string() + ".log";
+  const std::string cmd = "BIN='" + std::string(AP_BIN_DIR) + "' OUT='" + out.string() +
+                          "' bash '" + AP_SOURCE_DIR + "/scripts/demo.sh' >'" + log.string() +
+                          "' 2>&1";
+  const int st = std::system(cmd.c_str());
+  std::ifstream in(log);
+  std::stringstream text;
+  text << in.rdbuf();
+  const std::string s = text.str();
+  ASSERT_TRUE(WIFEXITED(st) && WEXITSTATUS(st) == 0) << s;
+  for (const char* f : {"01_01-avatarposer.bvh", "01_01-avatarposer.png", "viewer.html"}) {
+    EXPECT_TRUE(fs::exists(out / f)) << f << "\n" << s;
+    EXPECT_GT(fs::file_size(out / f), 1000u) << f;
+  }
+  // The accuracy against the take's own body and the time per frame, with numbers.
+  std::smatch m;
+  ASSERT_TRUE(std::regex_search(s, m, std::regex(R"(MPJPE ([0-9.]+) cm)"))) << s;
+  const double mpjpe = std::stod(m[1]);
+  EXPECT_GT(mpjpe, 0.5);  // another rig, another actor: not a copy of the take
+  EXPECT_LT(mpjpe, 30.0);
+  EXPECT_TRUE(std::regex_search(s, std::regex(R"([0-9.]+ us per model frame)"))) << s;
+  EXPECT_TRUE(std::regex_search(s, std::regex(R"(hands ([0-9.]+) cm)"))) << s;
+  fs::remove_all(out);
+}
+
+}  // namespace

@@ -132,4 +132,8 @@ done
 printf '%s\n' "${entries[@]}" | jq -s '{methods: .}' >"$RESULTS/methods.json.tmp"
 mv "$RESULTS/methods.json.tmp" "$RESULTS/methods.json"
 
-"$AP" report --results "$RESULTS" --out "$OUT" --images "$IMAGES" --command "scripts/results.sh"
+NOTES=${NOTES:-docs/results-discussion.md}
+notes_opt=()
+[ -f "$NOTES" ] && notes_opt=(--notes "$NOTES")
+"$AP" report --results "$RESULTS" --out "$OUT" --images "$IMAGES" --command "scripts/results.sh" \
+  "${notes_opt[@]}"

@@ -404,7 +404,8 @@ std::string Orderings(const ReportData& d, const ReportProtocol& p) {
 }  // namespace
 
 std::string ReportMarkdown(const ReportData& d, const std::vector<ReportPlot>& plots,
-                           const std::string& image_dir, const std::string& command) {
+                           const std::string& image_dir, const std::string& command,
+                           const std::string& notes) {
   std::ostringstream o;
   o << "# Results: AvatarPoser, its baselines and its ablations\n\n"
     << "<!-- Generated; do not edit by hand. -->\n"
@@ -432,6 +433,7 @@ std::string ReportMarkdown(const ReportData& d, const std::vector<ReportPlot>& p
       if (plot.protocol == p.name)
         o << "\n![" << plot.file << "](" << dir << plot.file << ")\n\n*" << plot.caption << ".*\n";
   }
+  if (!notes.empty()) o << "\n## Discussion\n\n" << notes << (notes.back() == '\n' ? "" : "\n");
   o << "\n## Budgets, commands and model files\n\n"
     << "| Method | Kind | Training budget | Model file |\n|---|---|---|---|\n";
   for (const ReportMethod& m : d.methods)
@@ -470,7 +472,15 @@ std::vector<std::string> WriteReport(const ReportOptions& options) {
           : options.command;
   const fs::path rel = fs::absolute(images).lexically_normal().lexically_relative(
       fs::absolute(page_dir).lexically_normal());
-  WriteFileAtomic(options.out, ReportMarkdown(data, plots, rel.generic_string(), command));
+  std::string notes;
+  if (!options.notes.empty()) {
+    std::ifstream in(options.notes, std::ios::binary);
+    if (!in) throw Error(options.notes + ": cannot open the notes file");
+    std::stringstream ss;
+    ss << in.rdbuf();
+    notes = ss.str();
+  }
+  WriteFileAtomic(options.out, ReportMarkdown(data, plots, rel.generic_string(), command, notes));
   written.push_back(options.out);
   return written;
 }

@@ -72,14 +72,17 @@ struct ReportPlot {
 // per-joint errors, and MPJPE and H-PE over time on the take their traces share (when any).
 std::vector<ReportPlot> MakeReportPlots(const ReportData& data);
 
-// The page. image_dir: the images' folder relative to the page; command: what made it.
+// The page. image_dir: the images' folder relative to the page; command: what made it; notes:
+// hand-written Markdown appended as the "Discussion" section ("" for none).
 std::string ReportMarkdown(const ReportData& data, const std::vector<ReportPlot>& plots,
-                           const std::string& image_dir, const std::string& command);
+                           const std::string& image_dir, const std::string& command,
+                           const std::string& notes = "");
 
 struct ReportOptions {
   std::string results_dir, out;
   std::string images_dir;  // "": the folder "images" next to `out`
   std::string command;     // quoted at the top of the page
+  std::string notes;       // a Markdown file appended as the discussion ("": none)
 };
 // Loads, plots and writes the page and its PNGs, each atomically; returns the paths written.
 std::vector<std::string> WriteReport(const ReportOptions& options);

@@ -248,5 +248,29 @@ TEST(Report, BadInputGivesClearErrors) {
   EXPECT_THROW(WriteReport(o), Error);
 }
 
+TEST(Report, NotesBecomeTheDiscussion) {
+  const fs::path dir = MakeResults("report-notes");
+  const fs::path out = fs::path(::testing::TempDir()) / "report-notes-page";
+  fs::create_directories(out);
+  const fs::path notes = out / "notes.md", page = out / "page.md";
+  Write(notes, "Why KNN wins P1: the split shares actors.\n");
+  ReportOptions o;
+  o.results_dir = dir.string();
+  o.out = page.string();
+  o.notes = notes.string();
+  WriteReport(o);
+  const std::string s = Slurp(page);
+  const auto d = s.find("## Discussion\n\nWhy KNN wins P1: the split shares actors.\n");
+  ASSERT_NE(d, std::string::npos) << s;
+  EXPECT_LT(d, s.find("## Budgets, commands and model files"));
+  o.notes = (out / "missing.md").string();
+  try {
+    WriteReport(o);
+    ADD_FAILURE() << "no error for a missing notes file";
+  } catch (const Error& e) {
+    EXPECT_TRUE(Has(e.what(), "missing.md: cannot open the notes file")) << e.what();
+  }
+}
+
 }  // namespace
 }  // namespace ap

@@ -17,6 +17,8 @@ ap::tool::Registration reg(
       app.add_option("--images", o->images_dir,
                      "folder for the PNG plots (default: images/ next to --out)");
       app.add_option("--command", o->command, "the command to name at the top of the page");
+      app.add_option("--notes", o->notes,
+                     "a hand-written Markdown file appended as the discussion section");
       app.footer(
           "Example:\n"
           "  avatarposer report --results results --out docs/results.md\n"

@@ -68,11 +68,17 @@ test-fast: build data
 test-asan: build-asan data
 	@cd build-asan && ASAN_OPTIONS=detect_leaks=1 UBSAN_OPTIONS=print_stacktrace=1 ctest --output-on-failure -j $(JOBS)
 
-# Each libFuzzer target runs a bounded smoke pass over its seeds and random inputs.
+# Each libFuzzer target runs a bounded smoke pass over its seeds and random inputs. Binary
+# seeds are kept as base64 text (fuzz/seeds/*/NAME.b64) and decoded into build-fuzz/seeds.
 fuzz: build-fuzz
+	@rm -rf build-fuzz/seeds && for d in fuzz/seeds/*/; do \
+	  out=build-fuzz/seeds/$$(basename $$d); mkdir -p $$out; \
+	  for s in $$d*; do case $$s in \
+	    *.b64) base64 -d $$s > $$out/$$(basename $${s%.b64}) ;; \
+	    *) cp $$s $$out/ ;; esac; done; done
 	@for f in build-fuzz/bin/fuzz_*; do \
 	  name=$$(basename $$f); mkdir -p build-fuzz/corpus/$$name; \
-	  if $$f -max_total_time=15 -rss_limit_mb=2048 build-fuzz/corpus/$$name fuzz/seeds/$${name#fuzz_} \
+	  if $$f -max_total_time=15 -rss_limit_mb=2048 build-fuzz/corpus/$$name build-fuzz/seeds/$${name#fuzz_} \
 	      > build-fuzz/$$name.log 2>&1; then echo "fuzz: $$name: $$(tail -1 build-fuzz/$$name.log)"; \
 	  else echo "fuzz: $$name FAILED; see build-fuzz/$$name.log"; tail -40 build-fuzz/$$name.log; exit 1; fi; \
 	done

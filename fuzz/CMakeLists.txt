@@ -1,5 +1,6 @@
 # libFuzzer targets, one per file parser: fuzz/fuzz_<name>.cc -> build-fuzz/bin/fuzz_<name>,
-# seeds in fuzz/seeds/<name>/. Built with clang (make build-fuzz), run by make fuzz.
+# seeds in fuzz/seeds/<name>/ (binary ones as NAME.b64, decoded by make fuzz). Built with
+# clang (make build-fuzz), run by make fuzz.
 file(GLOB AP_FUZZERS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/fuzz_*.cc)
 foreach(src ${AP_FUZZERS})
   get_filename_component(name ${src} NAME_WE)

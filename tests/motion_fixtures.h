@@ -6,7 +6,9 @@
 #include <unistd.h>
 
 #include <filesystem>
+#include <fstream>
 #include <random>
+#include <sstream>
 #include <string>
 #include <vector>
 
@@ -36,6 +38,35 @@ class TempDir {
  private:
   std::string path_;
 };
+
+// The bytes of a binary fuzz seed kept as base64 text (fuzz/seeds/npy/NAME.b64, decoded by
+// `make fuzz` too), written to `dir`/NAME; returns that path.
+inline std::string DecodedSeed(const std::string& name, const TempDir& dir) {
+  std::ifstream in(std::string(AP_SOURCE_DIR) + "/fuzz/seeds/npy/" + name + ".b64");
+  std::stringstream text;
+  text << in.rdbuf();
+  std::string bytes;
+  unsigned acc = 0;
+  int bits = 0;
+  for (char c : text.str()) {
+    int v = -1;
+    if (c >= 'A' && c <= 'Z') v = c - 'A';
+    if (c >= 'a' && c <= 'z') v = c - 'a' + 26;
+    if (c >= '0' && c <= '9') v = c - '0' + 52;
+    if (c == '+') v = 62;
+    if (c == '/') v = 63;
+    if (v < 0) continue;  // newlines, '=' padding
+    acc = (acc << 6) | static_cast<unsigned>(v);
+    bits += 6;
+    if (bits >= 8) {
+      bits -= 8;
+      bytes.push_back(static_cast<char>((acc >> bits) & 0xFF));
+    }
+  }
+  const std::string path = dir / name;
+  std::ofstream(path, std::ios::binary) << bytes;
+  return path;
+}
 
 // An SMPL-22 motion with random joint rotations and a moving root, `frames` frames at `fps`.
 inline Motion RandomSmplMotion(std::size_t frames, double fps, unsigned seed) {

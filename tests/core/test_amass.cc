@@ -228,8 +228,8 @@ TEST(Amass, MalformedArraysNameTheMember) {
 TEST(Amass, ReadsAPythonWrittenSequence) {
   // fuzz/seeds/npy/amass_like.npz: written by Python's zipfile as np.savez does; poses[f, i] =
   // 0.01 (156 f + i), trans = [[0.1, 0.2, 0.9], [0.11, 0.21, 0.91]], gender b"female", 120 Hz.
-  const AmassSequence seq =
-      LoadAmass(std::string(AP_SOURCE_DIR) + "/fuzz/seeds/npy/amass_like.npz");
+  const TempDir dir("ap_amass_seed");
+  const AmassSequence seq = LoadAmass(test::DecodedSeed("amass_like.npz", dir));
   EXPECT_EQ(seq.gender, "female");
   EXPECT_EQ(seq.motion.num_frames, 2u);
   EXPECT_EQ(seq.betas.size(), 16u);

@@ -9,6 +9,7 @@
 #include <filesystem>
 #include <fstream>
 
+#include "../motion_fixtures.h"
 #include "core/error.h"
 #include "core/npy.h"
 
@@ -375,7 +376,8 @@ TEST(Npz, ReadsArchivesWrittenByPythonZipfileLikeNumpy) {
   // np.savez_compressed do (zip64 extra fields, stored / deflated): a = [[1, 2, 3], [4, 5, 6]],
   // gender = "male" ('<U4').
   for (const char* name : {"savez.npz", "savez_compressed.npz"}) {
-    const std::string path = std::string(AP_SOURCE_DIR) + "/fuzz/seeds/npy/" + name;
+    const test::TempDir dir("ap_npz_seed");
+    const std::string path = test::DecodedSeed(name, dir);
     const NpzArchive npz = ReadNpz(path);
     ASSERT_EQ(npz.size(), 2u) << name;
     EXPECT_EQ(npz.at("a").shape, (std::vector<std::size_t>{2, 3}));

@@ -101,7 +101,9 @@ class WindowSampler : public WindowSource {
 };
 
 // The sequences a dataset spec names: "PATH" (all of them) or "PATH#train" / "PATH#val" (the
-// split of SplitSequences with val_fraction and seed).
+// split of SplitSequences with val_fraction and seed). The trainer, the KNN database and eval
+// split with kValidationFraction, so "#val" names the same takes for all three.
+inline constexpr double kValidationFraction = 0.05;
 struct DatasetPart {
   std::shared_ptr<const Dataset> data;
   std::vector<std::size_t> sequences;

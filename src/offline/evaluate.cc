@@ -5,6 +5,7 @@
 #include <chrono>
 #include <cstdio>
 #include <cstring>
+#include <numeric>
 #include <sstream>
 #include <thread>
 
@@ -113,18 +114,30 @@ std::vector<EvalResult> Evaluate(const FrameModelFactory& make_model,
                                  const EvalOptions& options) {
   const auto t0 = std::chrono::steady_clock::now();
   if (passes.empty()) throw Error("eval: no passes to run");
-  const std::size_t N =
-      options.max_sequences ? std::min(options.max_sequences, data.size()) : data.size();
+  std::vector<std::size_t> order = options.sequences;
+  if (order.empty()) {
+    order.resize(data.size());
+    std::iota(order.begin(), order.end(), std::size_t{0});
+  }
+  for (std::size_t i : order)
+    if (i >= data.size())
+      throw Error("eval: sequence index " + std::to_string(i) +
+                  " is out of range (the dataset has " + std::to_string(data.size()) + ")");
+  if (options.max_sequences && options.max_sequences < order.size())
+    order.resize(options.max_sequences);
+  const std::size_t N = order.size();
+  if (N == 0) throw Error("eval: no sequences to evaluate");
   const std::size_t P = passes.size();
   const double fps = data.info().fps;
   const int n_trackers = data.info().num_trackers;
   std::size_t trace_index = N;
   if (!options.trace.empty()) {
     for (std::size_t i = 0; i < N && trace_index == N; ++i)
-      if (data[i].name == options.trace) trace_index = i;
+      if (data[order[i]].name == options.trace) trace_index = i;
     if (trace_index == N)
       throw Error("eval: trace: no sequence named '" + options.trace + "' among the " +
-                  std::to_string(N) + " evaluated (first: '" + (N ? data[0].name : "") + "')");
+                  std::to_string(N) + " evaluated (first: '" + (N ? data[order[0]].name : "") +
+                  "')");
   }
   std::vector<EvalResult> results(P);
   for (std::size_t p = 0; p < P; ++p) {
@@ -137,7 +150,7 @@ std::vector<EvalResult> Evaluate(const FrameModelFactory& make_model,
   auto worker = [&] {
     for (std::size_t i; (i = next++) < N;) {
       try {
-        const SequenceView& s = data[i];
+        const SequenceView& s = data[order[i]];
         const auto frames = TrackersFromSequence(s, n_trackers, fps);
         std::vector<Vec3> gt_pos(s.frames * 22), gt_aa(s.frames * 22), pred_pos, pred_aa;
         for (std::size_t k = 0; k < s.frames * 22; ++k) {
@@ -179,7 +192,7 @@ std::vector<EvalResult> Evaluate(const FrameModelFactory& make_model,
   for (auto& t : pool) t.join();
   if (options.progress) std::fprintf(stderr, "\r%40s\r", "");
   for (std::size_t i = 0; i < N; ++i)
-    if (!errors[i].empty()) throw Error("eval: " + data[i].name + ": " + errors[i]);
+    if (!errors[i].empty()) throw Error("eval: " + data[order[i]].name + ": " + errors[i]);
   const double seconds =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   for (std::size_t p = 0; p < P; ++p) {

@@ -28,9 +28,10 @@ using FrameModelFactory = std::function<std::unique_ptr<FrameModel>()>;
 
 struct EvalOptions {
   int threads = 2;
-  std::size_t max_sequences = 0;  // 0: all
-  bool progress = false;          // a counter on stderr
-  std::string trace;              // a sequence whose per-frame errors to keep ("": none)
+  std::vector<std::size_t> sequences;  // the dataset's sequences to score, in order (empty: all)
+  std::size_t max_sequences = 0;       // 0: all (of `sequences`)
+  bool progress = false;               // a counter on stderr
+  std::string trace;                   // a sequence whose per-frame errors to keep ("": none)
 };
 
 struct EvalResult {
@@ -45,7 +46,8 @@ struct EvalResult {
 };
 
 // One result per pass, in the order given. Throws ap::Error when the method's tracker count
-// differs from the dataset's, when the trace sequence does not exist, or when a sequence fails.
+// differs from the dataset's, when the trace sequence does not exist, when there is no sequence
+// to score (or an index of `sequences` is out of range), or when a sequence fails.
 std::vector<EvalResult> Evaluate(const FrameModelFactory& make_model,
                                  const std::vector<EngineOptions>& passes, const Dataset& data,
                                  const EvalOptions& options = {});

@@ -100,7 +100,7 @@ std::shared_ptr<const KnnDatabase> KnnDatabase::Build(const Dataset& data,
 }
 
 std::shared_ptr<const KnnDatabase> KnnDatabase::Load(const std::string& spec, int stride) {
-  const DatasetPart part = LoadDatasetPart(spec, 0.05, 0);
+  const DatasetPart part = LoadDatasetPart(spec, kValidationFraction, 0);
   return Build(*part.data, part.sequences, stride);
 }
 

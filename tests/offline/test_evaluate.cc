@@ -211,5 +211,30 @@ TEST(Evaluate, JsonHoldsPerJointErrorsAndTraceAndReadsBack) {
   EXPECT_THROW(MetricsFromJson(broken, "x"), Error);
 }
 
+TEST(Evaluate, ScoresTheChosenSequencesInTheirOrder) {
+  const auto data = SmallData("eval-subset.apds");
+  Counting all, some;
+  const auto full = Evaluate(all.Factory(), {EngineOptions{}}, *data);
+  EvalOptions eo;
+  eo.sequences = {2, 0};
+  const auto r = Evaluate(some.Factory(), {EngineOptions{}}, *data, eo);
+  EXPECT_EQ(some.pushes, 90 + 70);
+  ASSERT_EQ(r[0].sequences.size(), 2u);
+  ExpectSame(r[0].sequences[0], full[0].sequences[2]);
+  ExpectSame(r[0].sequences[1], full[0].sequences[0]);
+  EXPECT_EQ(r[0].mean.frames, 160u);
+  eo.max_sequences = 1;  // the first of the chosen ones
+  const auto one = Evaluate(some.Factory(), {EngineOptions{}}, *data, eo);
+  ASSERT_EQ(one[0].sequences.size(), 1u);
+  EXPECT_EQ(one[0].sequences[0].name, "take_c");
+  eo.sequences = {3};
+  try {
+    Evaluate(some.Factory(), {EngineOptions{}}, *data, eo);
+    FAIL() << "no error";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("index 3 is out of range"), std::string::npos) << e.what();
+  }
+}
+
 }  // namespace
 }  // namespace ap

@@ -1,6 +1,7 @@
 // avatarposer eval --method ik-only | knn end to end on a prepared Debian CMU take: the JSON
 // names the method, KNN with the take itself as database (stride 1, k = 1) scores zero, and
-// missing or bad method options exit with status 1 and a message.
+// missing or bad method options exit with status 1 and a message; PATH#train / PATH#val pick
+// the trainer's split of the takes.
 #include <gtest/gtest.h>
 #include <sys/wait.h>
 
@@ -91,6 +92,20 @@ TEST_F(EvalMethods, MissingOrBadOptionsAreErrors) {
   r = Tool("eval --method knn --knn-data '" + data_ + "#test'" + d);
   EXPECT_EQ(r.status, 1);
   EXPECT_NE(r.err.find("'train' or 'val'"), std::string::npos) << r.err;
+  // One take: the 5% validation part is empty, which is said, not scored as zero.
+  r = Tool("eval --method ik-only --data '" + data_ + "#val'");
+  EXPECT_EQ(r.status, 1);
+  EXPECT_NE(r.err.find("no sequences to evaluate"), std::string::npos) << r.err;
+}
+
+TEST_F(EvalMethods, TrainPartOfADatasetIsItsNonValidationTakes) {
+  const std::string json = ::testing::TempDir() + "/eval_train_part.json";
+  const Result r =
+      Tool("eval --method ik-only --ik off --data '" + data_ + "#train' --json '" + json + "'");
+  ASSERT_EQ(r.status, 0) << r.err;
+  const auto j = nlohmann::json::parse(Slurp(json));
+  EXPECT_EQ(j["data"], data_ + "#train");
+  EXPECT_EQ(j["no_ik"]["n_sequences"], 1);
 }
 
 }  // namespace

@@ -1,6 +1,7 @@
 // avatarposer eval: the paper's metrics of a pose method on a prepared test set, replayed as a
 // live stream through the runtime pipeline, with and without IK (one run of the method: the
 // IK pass replays the outputs of the pass without IK).
+#include <cstdint>
 #include <cstdio>
 #include <iostream>
 
@@ -18,6 +19,7 @@ struct Args {
   std::string method = "network", model, knn_data, data, json, ik = "both", trace;
   bool per_sequence = false;
   std::size_t max = 0;
+  std::uint64_t split_seed = 0;
   int threads = 2, knn_k = ap::KnnOptions{}.k, knn_stride = ap::kKnnDefaultStride;
 };
 
@@ -72,8 +74,13 @@ ap::tool::Registration reg(
           ->capture_default_str();
       app.add_option("--knn-stride", a->knn_stride, "--method knn: keep every N-th training frame")
           ->capture_default_str();
-      app.add_option("--data", a->data, "prepared test set (.apds, from avatarposer prepare)")
+      app.add_option("--data", a->data,
+                     "prepared test set (.apds, from avatarposer prepare); PATH#val scores the "
+                     "trainer's validation takes of a training set (PATH#train its training takes)")
           ->required();
+      app.add_option("--split-seed", a->split_seed,
+                     "with PATH#val / PATH#train: the trainer's data.split_seed")
+          ->capture_default_str();
       app.add_option("--json", a->json, "also write the results as JSON here");
       app.add_option("--ik", a->ik, "both, on, off, adam or lm (on = the analytic solve)")
           ->capture_default_str();
@@ -87,11 +94,14 @@ ap::tool::Registration reg(
           "  avatarposer eval --model models/avatarposer.safetensors "
           "--data data/prepared/p1-test.apds --json p1.json\n"
           "  avatarposer eval --method knn --knn-data data/prepared/p1-train.apds#train "
-          "--data data/prepared/p1-test.apds");
+          "--data data/prepared/p1-test.apds\n"
+          "  avatarposer eval --model runs/p1-model/model.safetensors "
+          "--data data/prepared/p1-train.apds#val   # validation");
       return [a] {
         const auto passes = Passes(a->ik);
         const ap::FrameModelFactory method = MakeMethod(*a);
-        const auto data = ap::Dataset::Load(a->data);
+        const ap::DatasetPart data =
+            ap::LoadDatasetPart(a->data, ap::kValidationFraction, a->split_seed);
         std::vector<ap::EngineOptions> options;
         for (const auto& p : passes) options.push_back(p.second);
         ap::EvalOptions eo;
@@ -99,7 +109,11 @@ ap::tool::Registration reg(
         eo.max_sequences = a->max;
         eo.progress = true;
         eo.trace = a->trace;
-        const std::vector<ap::EvalResult> results = ap::Evaluate(method, options, *data, eo);
+        if (data.sequences.empty())
+          throw ap::Error(a->data +
+                          ": no sequences to evaluate (that part of the dataset is empty)");
+        eo.sequences = data.sequences;
+        const std::vector<ap::EvalResult> results = ap::Evaluate(method, options, *data.data, eo);
         nlohmann::json json = {{"method", a->method}, {"model", a->model}, {"data", a->data}};
         if (a->method == "knn")
           json.update(

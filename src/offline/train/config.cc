@@ -158,7 +158,7 @@ void SetKey(json& base, const std::string& path, const json& value, const std::s
 WindowSourceFactory& Loader() {
   static WindowSourceFactory f = [](const std::string& path, int split_seed, bool augment) {
     const auto seed = static_cast<std::uint64_t>(split_seed);
-    return MakeWindowSource(path, 0.05, seed, augment, seed * 7919 + 1);
+    return MakeWindowSource(path, kValidationFraction, seed, augment, seed * 7919 + 1);
   };
   return f;
 }

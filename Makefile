@@ -95,17 +95,19 @@ test: format-check test-fast test-asan fuzz
 demo: build data
 	@bash scripts/demo.sh
 
-# The shipped weights from ../shared/data (models/README.md): about an hour per 1,300 iterations
-# on one idle core here; resumes from runs/p1-paper/checkpoint when interrupted.
-MODEL_ITERATIONS ?= 1300
+# The shipped weights from ../shared/data (models/README.md): the streaming variant, 8,000
+# iterations on 2 threads, about 1.5 hours on this idle 2-core machine; resumes from
+# runs/p1-model/checkpoint when interrupted. The learning rate halves at MODEL_LR_MILESTONES.
+MODEL_ITERATIONS ?= 8000
+MODEL_LR_MILESTONES ?= [6000,7200]
 model: build prepared
-	build/bin/avatarposer train --config configs/avatarposer-paper.json \
+	build/bin/avatarposer train --config configs/avatarposer-streaming.json \
 	  --set data.train=data/prepared/p1-train.apds#train --set data.val=data/prepared/p1-train.apds#val \
-	  --set data.augment=true --set run.out_dir=runs/p1-paper --set run.threads=1 \
+	  --set data.augment=true --set run.out_dir=runs/p1-model --set run.threads=2 \
 	  --set train.batch=128 --set train.lr=3e-4 --set train.lr_step=1000000 \
-	  --set train.iterations=$(MODEL_ITERATIONS) --set run.val_every=100 --set run.val_windows=512 \
-	  --set run.checkpoint_every=100 --set run.log_every=20
-	build/bin/avatarposer export --checkpoint runs/p1-paper/checkpoint --out models/avatarposer.safetensors --fp16
+	  --set 'train.lr_milestones=$(MODEL_LR_MILESTONES)' --set train.iterations=$(MODEL_ITERATIONS) \
+	  --set run.val_every=200 --set run.val_windows=512 --set run.checkpoint_every=100 --set run.log_every=20
+	build/bin/avatarposer export --checkpoint runs/p1-model/checkpoint --out models/avatarposer.safetensors --fp16
 
 # docs/results.md: every method trained (same budget), evaluated on P1 and P2, reported.
 results: build prepared

@@ -20,17 +20,19 @@ THREADS=${THREADS:-2}
 RESULTS=${RESULTS:-results}
 OUT=${OUT:-docs/results.md}
 IMAGES=${IMAGES:-docs/images}
-ALL="avatarposer ik-only knn gru vae-hmd no-stabilizer pelvis-regression no-fk-loss streaming"
+ALL="shipped avatarposer ik-only knn gru vae-hmd no-stabilizer pelvis-regression no-fk-loss streaming"
 METHODS=${METHODS:-$ALL}
 
-# The training budget of every learned method: the shipped model's recipe (models/README.md),
-# whose weights are the AvatarPoser row (1,300 iterations, about an hour per Transformer on an
-# idle core of this machine; the GRU and the VAE are much cheaper per iteration).
+# The training budget of every learned method of the table (the paper model, the learned
+# baselines and the ablations: 1,300 iterations, about an hour per Transformer on an idle core of
+# this machine; the GRU and the VAE are much cheaper per iteration). The shipped model
+# (models/README.md, `make model`) is trained longer; its row is the file models/ holds.
 BUDGET="1,300 iterations of batch 128 (166,400 windows), Adam lr 3e-4 constant, yaw/shift augmentation, 1 CPU thread"
 TRAIN_SETS="--set train.iterations=1300 --set train.batch=128 --set train.lr=3e-4"
 TRAIN_SETS+=" --set train.lr_step=1000000 --set data.augment=true --set run.threads=1"
 TRAIN_SETS+=" --set run.val_every=200 --set run.val_windows=512 --set run.checkpoint_every=100"
 TRAIN_SETS+=" --set run.log_every=20"
+SHIPPED_BUDGET="8,000 iterations of batch 128 (1,024,000 windows), Adam lr 3e-4 halved at 6,000 and 7,200, yaw/shift augmentation, 2 CPU threads"
 TRAIN_SETS+=" --set data.train=data/prepared/p1-train.apds#train"
 TRAIN_SETS+=" --set data.val=data/prepared/p1-train.apds#val"
 
@@ -49,7 +51,8 @@ trace_of() { case $1 in p1) echo "$P1_TRACE" ;; p2) echo "$P2_TRACE" ;; esac; }
 method() {
   local P=configs/avatarposer-paper.json
   case $1 in
-    avatarposer) echo "AvatarPoser (the shipped model)|ours||--model models/avatarposer.safetensors|||" ;;
+    shipped) echo "AvatarPoser, shipped (streaming, 8,000 iterations)|ours||--model models/avatarposer.safetensors|||" ;;
+    avatarposer) echo "AvatarPoser (paper model)|ours|$P||||" ;;
     ik-only) echo "IK only (Final IK's role)|baseline||--method ik-only|||" ;;
     knn) echo "KNN (CoolMoves)|baseline||--method knn --knn-data data/prepared/p1-train.apds#train|||" ;;
     gru) echo "GRU (LoBSTR)|baseline|configs/lobstr-gru.json||||" ;;
@@ -106,10 +109,9 @@ for m in $ALL; do
   train_cmd=""
   model_file=""
   case $m in
-    avatarposer)
-      budget=$BUDGET
-      train_cmd="avatarposer train --config configs/avatarposer-paper.json $TRAIN_SETS --set run.out_dir=runs/p1-paper  # models/README.md
-avatarposer export --checkpoint runs/p1-paper/checkpoint --out models/avatarposer.safetensors --fp16"
+    shipped)
+      budget=$SHIPPED_BUDGET
+      train_cmd="make model  # models/README.md"
       model_file=models/avatarposer.safetensors ;;
     knn) budget="none: an index of the P1 training windows (p1-train.apds#train)" ;;
   esac

@@ -4,6 +4,7 @@
 // the trainer's split of the takes.
 #include <gtest/gtest.h>
 #include <sys/wait.h>
+#include <unistd.h>
 
 #include <cstdlib>
 #include <filesystem>
@@ -27,9 +28,13 @@ struct Result {
   std::string out, err;
 };
 
+// Files named by the process: CTest runs each test of this suite in its own process, in parallel.
+std::string Unique(const std::string& name) {
+  return ::testing::TempDir() + "/" + std::to_string(getpid()) + "_" + name;
+}
+
 Result Tool(const std::string& args) {
-  const std::string dir = ::testing::TempDir();
-  const std::string out = dir + "/eval_methods_out.txt", err = dir + "/eval_methods_err.txt";
+  const std::string out = Unique("eval_methods_out.txt"), err = Unique("eval_methods_err.txt");
   const std::string cmd =
       std::string("'") + AP_BIN_DIR + "/avatarposer' " + args + " >'" + out + "' 2>'" + err + "'";
   const int st = std::system(cmd.c_str());
@@ -40,7 +45,7 @@ class EvalMethods : public ::testing::Test {
  protected:
   static void SetUpTestSuite() {
     if (!std::filesystem::exists(kTake)) return;
-    data_ = ::testing::TempDir() + "/eval_methods.apds";
+    data_ = Unique("eval_methods.apds");
     const Result r = Tool(std::string("prepare ") + kTake + " --out '" + data_ + "'");
     ASSERT_EQ(r.status, 0) << r.err;
   }
@@ -52,7 +57,7 @@ class EvalMethods : public ::testing::Test {
 std::string EvalMethods::data_;
 
 TEST_F(EvalMethods, IkOnlyScoresTheTakeWithoutAModel) {
-  const std::string json = ::testing::TempDir() + "/eval_ik_only.json";
+  const std::string json = Unique("eval_ik_only.json");
   const Result r = Tool("eval --method ik-only --data '" + data_ + "' --json '" + json + "'");
   ASSERT_EQ(r.status, 0) << r.err;
   const auto j = nlohmann::json::parse(Slurp(json));
@@ -63,7 +68,7 @@ TEST_F(EvalMethods, IkOnlyScoresTheTakeWithoutAModel) {
 }
 
 TEST_F(EvalMethods, KnnWithTheTakeAsItsDatabaseFindsEveryFrame) {
-  const std::string json = ::testing::TempDir() + "/eval_knn.json";
+  const std::string json = Unique("eval_knn.json");
   const Result r =
       Tool("eval --method knn --knn-data '" + data_ +
            "' --knn-stride 1 --knn-k 1 --ik off --data '" + data_ + "' --json '" + json + "'");
@@ -99,7 +104,7 @@ TEST_F(EvalMethods, MissingOrBadOptionsAreErrors) {
 }
 
 TEST_F(EvalMethods, TrainPartOfADatasetIsItsNonValidationTakes) {
-  const std::string json = ::testing::TempDir() + "/eval_train_part.json";
+  const std::string json = Unique("eval_train_part.json");
   const Result r =
       Tool("eval --method ik-only --ik off --data '" + data_ + "#train' --json '" + json + "'");
   ASSERT_EQ(r.status, 0) << r.err;

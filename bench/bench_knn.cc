@@ -96,13 +96,11 @@ void Packed(benchmark::State& state, kernels::Isa isa, bool nearest) {
 void BM_KnnQuery_Packed(benchmark::State& state) { Packed(state, kernels::BestIsa(), true); }
 void BM_KnnQuery_Portable(benchmark::State& state) { Packed(state, kernels::Isa::kPortable, true); }
 void BM_KnnDistances_Packed(benchmark::State& state) { Packed(state, kernels::BestIsa(), false); }
-BENCHMARK(BM_KnnQuery_Packed)
-    ->Arg(1)
-    ->Arg(4)
-    ->Arg(8)
-    ->Arg(16)
-    ->Arg(32)
-    ->Unit(benchmark::kMicrosecond);
+// The database strides every full query runs at (the argument of TrainEntries).
+void AllStrides(benchmark::internal::Benchmark* b) {
+  for (int stride : {1, 4, 8, 16, 32}) b->Arg(stride);
+}
+BENCHMARK(BM_KnnQuery_Packed)->Apply(AllStrides)->Unit(benchmark::kMicrosecond);
 BENCHMARK(BM_KnnQuery_Portable)->Arg(8)->Arg(16)->Arg(32)->Unit(benchmark::kMicrosecond);
 BENCHMARK(BM_KnnDistances_Packed)->Arg(8)->Arg(16)->Unit(benchmark::kMicrosecond);
 
@@ -165,13 +163,7 @@ void BM_KnnQuery_Nanoflann(benchmark::State& state) {
   }
   Counters(state, cloud.e->size());
 }
-BENCHMARK(BM_KnnQuery_Nanoflann)
-    ->Arg(1)
-    ->Arg(4)
-    ->Arg(8)
-    ->Arg(16)
-    ->Arg(32)
-    ->Unit(benchmark::kMicrosecond);
+BENCHMARK(BM_KnnQuery_Nanoflann)->Apply(AllStrides)->Unit(benchmark::kMicrosecond);
 #endif
 
 }  // namespace

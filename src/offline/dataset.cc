@@ -12,6 +12,7 @@
 
 #include "core/atomic_file.h"
 #include "core/error.h"
+#include "core/skeleton.h"
 #include "runtime/features.h"
 
 namespace ap {
@@ -230,6 +231,15 @@ void WindowSampler::Sample(int batch, int window, float* features, float* target
       const Vec3 shift(m * (2 * unit(rng_) - 1), 0, m * (2 * unit(rng_) - 1));
       TransformFeatures(x, T, n, yaw, shift);
       TransformTargets(y, T, yaw);
+      if (options_.max_twist_deg > 0) {
+        const std::vector<int>& joints = TrackerJoints(n);
+        std::vector<double> angles(static_cast<std::size_t>(n), 0.0);
+        for (int i = 0; i < n; ++i)
+          if (joints[static_cast<std::size_t>(i)] != smpl::kPelvis)
+            angles[static_cast<std::size_t>(i)] =
+                options_.max_twist_deg * kPi / 180 * (2 * unit(rng_) - 1);
+        TwistLeafTrackers(x, y, T, n, angles.data());
+      }
     }
   }
 }
@@ -270,13 +280,10 @@ DatasetPart LoadDatasetPart(const std::string& spec, double val_fraction,
 }
 
 std::unique_ptr<WindowSource> MakeWindowSource(const std::string& spec, double val_fraction,
-                                               std::uint64_t split_seed, bool augment,
-                                               std::uint64_t sampler_seed) {
+                                               std::uint64_t split_seed,
+                                               const SamplerOptions& options) {
   DatasetPart part = LoadDatasetPart(spec, val_fraction, split_seed);
-  SamplerOptions o;
-  o.augment = augment;
-  o.seed = sampler_seed;
-  return std::make_unique<WindowSampler>(part.data, std::move(part.sequences), o);
+  return std::make_unique<WindowSampler>(part.data, std::move(part.sequences), options);
 }
 
 }  // namespace ap

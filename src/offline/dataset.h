@@ -2,7 +2,8 @@
 // targets, the ground-truth local rotations, root translation, joint positions and the head
 // transform, in one binary file that loads with a single read (docs/dataset-format.md).
 // Also the training-window sampler (random 40-frame windows with optional yaw / horizontal
-// shift augmentation) that the trainer reads through WindowSource, without copying the data.
+// shift augmentation and leaf-tracker twist) that the trainer reads through WindowSource,
+// without copying the data.
 #pragma once
 
 #include <cstdint>
@@ -78,6 +79,9 @@ void SplitSequences(std::size_t n, double val_fraction, std::uint64_t seed,
 struct SamplerOptions {
   bool augment = true;       // random yaw about +Y and horizontal shift of the whole window
   double max_shift_m = 1.0;  // shift uniform in [-max, max] metres along x and z
+  // With augment: each leaf tracker (head, wrists) twisted about its bone (TwistLeafTrackers)
+  // by an angle uniform in [-max, max] degrees, drawn per tracker and window; 0: no twist.
+  double max_twist_deg = 0.0;
   std::uint64_t seed = 1;
 };
 
@@ -112,7 +116,7 @@ DatasetPart LoadDatasetPart(const std::string& spec, double val_fraction, std::u
 
 // A window sampler over the sequences of LoadDatasetPart(spec, val_fraction, split_seed).
 std::unique_ptr<WindowSource> MakeWindowSource(const std::string& spec, double val_fraction,
-                                               std::uint64_t split_seed, bool augment,
-                                               std::uint64_t sampler_seed);
+                                               std::uint64_t split_seed,
+                                               const SamplerOptions& options);
 
 }  // namespace ap

@@ -3,6 +3,7 @@
 
 #include <atomic>
 #include <chrono>
+#include <cmath>
 #include <cstdio>
 #include <cstring>
 #include <numeric>
@@ -11,6 +12,7 @@
 
 #include "core/error.h"
 #include "core/skeleton.h"
+#include "runtime/features.h"
 
 namespace ap {
 
@@ -29,6 +31,24 @@ std::vector<TrackerFrame> TrackersFromSequence(const SequenceView& s, int n, dou
     }
   }
   return frames;
+}
+
+void TwistTrackerFrames(std::vector<TrackerFrame>* frames, std::vector<Vec3>* local_aa, int n,
+                        double twist_deg) {
+  if (twist_deg == 0) return;
+  const std::vector<int>& joints = TrackerJoints(n);
+  for (std::size_t f = 0; f < frames->size(); ++f) {
+    TrackerFrame& fr = (*frames)[f];
+    for (int i = 0; i < n; ++i) {
+      const int j = joints[static_cast<std::size_t>(i)];
+      if (j == smpl::kPelvis) continue;
+      const double angle = twist_deg * kPi / 180 * std::sin(2 * kPi * fr.time / (3 + i));
+      const Mat3 R = LeafTwist(j, angle);
+      fr.trackers[i].rotation = Quat(fr.trackers[i].rotation.toRotationMatrix() * R);
+      Vec3& aa = (*local_aa)[f * 22 + static_cast<std::size_t>(j)];
+      aa = MatrixToAxisAngle(Mat3(AxisAngleToMatrix(aa) * R));
+    }
+  }
 }
 
 namespace {
@@ -151,12 +171,13 @@ std::vector<EvalResult> Evaluate(const FrameModelFactory& make_model,
     for (std::size_t i; (i = next++) < N;) {
       try {
         const SequenceView& s = data[order[i]];
-        const auto frames = TrackersFromSequence(s, n_trackers, fps);
+        auto frames = TrackersFromSequence(s, n_trackers, fps);
         std::vector<Vec3> gt_pos(s.frames * 22), gt_aa(s.frames * 22), pred_pos, pred_aa;
         for (std::size_t k = 0; k < s.frames * 22; ++k) {
           gt_pos[k] = Vec3(s.positions[3 * k], s.positions[3 * k + 1], s.positions[3 * k + 2]);
           gt_aa[k] = Vec3(s.local_aa[3 * k], s.local_aa[3 * k + 1], s.local_aa[3 * k + 2]);
         }
+        TwistTrackerFrames(&frames, &gt_aa, n_trackers, options.twist_deg);
         Recording log;
         for (std::size_t p = 0; p < P; ++p) {
           std::unique_ptr<FrameModel> model;

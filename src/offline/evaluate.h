@@ -22,6 +22,11 @@ namespace ap {
 // from its features (6D rotations and positions), at times f / fps.
 std::vector<TrackerFrame> TrackersFromSequence(const SequenceView& s, int num_trackers, double fps);
 
+// The leaf-tracker twist of EvalOptions::twist_deg applied to tracker frames and to the ground
+// truth's local rotations (axis-angle, frames x 22), in place.
+void TwistTrackerFrames(std::vector<TrackerFrame>* frames, std::vector<Vec3>* local_aa,
+                        int num_trackers, double twist_deg);
+
 // Makes a fresh per-frame model of the method for one sequence (called from several threads
 // at once).
 using FrameModelFactory = std::function<std::unique_ptr<FrameModel>()>;
@@ -32,6 +37,10 @@ struct EvalOptions {
   std::size_t max_sequences = 0;       // 0: all (of `sequences`)
   bool progress = false;               // a counter on stderr
   std::string trace;                   // a sequence whose per-frame errors to keep ("": none)
+  // Robustness test: twists leaf tracker i (head, wrists) about its bone by
+  // twist_deg * sin(2 pi t / (3 + i) s), and the ground truth's joints with it (LeafTwist;
+  // positions do not change). 0: the recorded inputs.
+  double twist_deg = 0;
 };
 
 struct EvalResult {

@@ -3,12 +3,23 @@
 
 #include <cmath>
 
+#include "core/error.h"
+#include "core/skeleton.h"
+
 namespace ap {
 
 namespace {
 void Store6D(const Mat3& R, float* out) {
   for (int c = 0; c < 2; ++c)
     for (int r = 0; r < 3; ++r) out[3 * c + r] = static_cast<float>(R(r, c));
+}
+// A rotation from its first two columns (exact data: the third is their cross product).
+Mat3 Load6D(const float* in) {
+  Mat3 R;
+  for (int c = 0; c < 2; ++c)
+    for (int r = 0; r < 3; ++r) R(r, c) = in[3 * c + r];
+  R.col(2) = R.col(0).cross(R.col(1));
+  return R;
 }
 void Store3(const Vec3& v, float* out) {
   for (int r = 0; r < 3; ++r) out[r] = static_cast<float>(v[r]);
@@ -63,6 +74,33 @@ void TransformTargets(float* targets, std::size_t frames, const Mat3& rot) {
   for (std::size_t f = 0; f < frames; ++f) {
     RotateVec(rot, targets + f * kTargetDim);
     RotateVec(rot, targets + f * kTargetDim + 3);
+  }
+}
+
+Mat3 LeafTwist(int joint, double angle) {
+  if (joint != smpl::kHead && joint != smpl::kLeftWrist && joint != smpl::kRightWrist)
+    throw Error("LeafTwist: SMPL joint " + std::to_string(joint) +
+                " is not a leaf joint and cannot be twisted");
+  const Vec3 axis = Smpl22().offsets[static_cast<std::size_t>(joint)].normalized();
+  return AxisAngleToMatrix(Vec3(angle * axis));
+}
+
+void TwistLeafTrackers(float* features, float* targets, std::size_t frames, int n,
+                       const double* angles) {
+  const std::vector<int>& joints = TrackerJoints(n);
+  const int D = FeatureDim(n);
+  for (int i = 0; i < n; ++i) {
+    if (angles[i] == 0) continue;
+    const int j = joints[static_cast<std::size_t>(i)];
+    const Mat3 R = LeafTwist(j, angles[i]);
+    for (std::size_t f = 0; f < frames; ++f) {
+      float* x = features + f * D;
+      Store6D(Load6D(x + 6 * i) * R, x + 6 * i);
+      // Rotation velocity: (G_{t-1} R)^T (G_t R) = R^T V R.
+      Store6D(R.transpose() * Load6D(x + 6 * n + 6 * i) * R, x + 6 * n + 6 * i);
+      float* y = targets + f * kTargetDim + 6 * j;
+      Store6D(Load6D(y) * R, y);
+    }
   }
 }
 

@@ -44,6 +44,19 @@ void TransformFeatures(float* features, std::size_t frames, int num_trackers, co
 // orientation (the first 6 values) changes.
 void TransformTargets(float* targets, std::size_t frames, const Mat3& rot);
 
+// Twists the leaf tracked joints (head, wrists: no SMPL-22 joint hangs below them) about the
+// rest direction of the bone into them, tracker i by angles[i] radians, constant over the frames:
+// the joint's local rotation L becomes L * R and its tracker's world rotation G becomes G * R,
+// with R = AxisAngle(axis, angle); positions do not change. Applied in place to features
+// (frames x dim) and targets (frames x 132), exactly as if the motion had been twisted before
+// its features were made. The pelvis tracker of the four-input variant is not a leaf: its angle
+// must be 0. Used for the twist augmentation (a controller rolls about the forearm, a head
+// turns on its neck, more freely than in the training takes).
+void TwistLeafTrackers(float* features, float* targets, std::size_t frames, int num_trackers,
+                       const double* angles);
+// The R of TwistLeafTrackers for SMPL joint `joint` (head or a wrist; others throw ap::Error).
+Mat3 LeafTwist(int joint, double angle);
+
 // The heading of a world orientation (a tracker's, a joint's): its angle about +Y, from its
 // forward axis (+Z; SMPL faces +Z) projected on the floor, or, where that axis is vertical
 // (looking straight down or up), from its up axis, which then points forward or backward.

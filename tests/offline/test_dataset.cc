@@ -138,5 +138,41 @@ TEST(Sampler, AugmentationIsARigidYawAndShift) {
   EXPECT_NEAR(std::hypot(y[0], y[1], y[2]), 1.0, 1e-5);
 }
 
+TEST(Sampler, TwistAugmentationTurnsOnlyTheLeafTrackers) {
+  const auto ds = Dataset::Load(WriteSmall("twist.apds"));
+  SamplerOptions plain, twisted;
+  plain.seed = twisted.seed = 5;
+  twisted.max_twist_deg = 60;
+  WindowSampler a(ds, {0}, plain), b(ds, {0}, twisted);
+  const int T = 40;
+  std::vector<float> xa(T * 54), ya(T * 132), xb(T * 54), yb(T * 132);
+  // The first window draws the same start, yaw and shift; then the twist draws follow.
+  a.Sample(1, T, xa.data(), ya.data());
+  b.Sample(1, T, xb.data(), yb.data());
+  double turned = 0;
+  for (int t = 0; t < T; ++t) {
+    const float* p = &xa[t * 54];
+    const float* q = &xb[t * 54];
+    for (int k = 36; k < 54; ++k) EXPECT_NEAR(p[k], q[k], 1e-6) << "position feature " << k;
+    for (int k = 0; k < 18; ++k) turned += std::abs(p[k] - q[k]);
+    // The head turns by at most 60 deg.
+    const auto head = [](const float* x) {
+      Vec6 d;
+      for (int k = 0; k < 6; ++k) d[k] = x[k];
+      return SixDToMatrix(d);
+    };
+    const Mat3 r = head(p), s = head(q);
+    EXPECT_LE(Eigen::AngleAxisd(r.transpose() * s).angle(), kPi / 3 + 1e-5);
+    // Targets: only the head's and the wrists' local rotations change.
+    for (int k = 0; k < 132; ++k) {
+      const int joint = k / 6;
+      if (joint != 15 && joint != 20 && joint != 21) {
+        EXPECT_NEAR(ya[t * 132 + k], yb[t * 132 + k], 1e-6) << "target " << k;
+      }
+    }
+  }
+  EXPECT_GT(turned, 1e-2);
+}
+
 }  // namespace
 }  // namespace ap

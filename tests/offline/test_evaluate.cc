@@ -236,5 +236,41 @@ TEST(Evaluate, ScoresTheChosenSequencesInTheirOrder) {
   }
 }
 
+TEST(Evaluate, TwistedInputsStayAMotionOfTheSameJointPositions) {
+  const auto ds = SmallData("twist.apds");
+  const SequenceView& s = (*ds)[2];  // 90 frames, 1.5 s
+  auto frames = TrackersFromSequence(s, 3, 60);
+  const auto plain = frames;
+  std::vector<Vec3> aa(s.frames * 22);
+  for (std::size_t k = 0; k < aa.size(); ++k)
+    aa[k] = Vec3(s.local_aa[3 * k], s.local_aa[3 * k + 1], s.local_aa[3 * k + 2]);
+  TwistTrackerFrames(&frames, &aa, 3, 40);
+  // FK of the twisted ground truth: the same joint positions, and the leaf joints' world
+  // rotations are the twisted trackers'.
+  std::vector<Mat3> local(aa.size()), global(aa.size());
+  std::vector<Vec3> root(s.frames), pos(aa.size());
+  for (std::size_t k = 0; k < aa.size(); ++k) local[k] = AxisAngleToMatrix(aa[k]);
+  for (std::size_t f = 0; f < s.frames; ++f)
+    root[f] = Vec3(s.root[3 * f], s.root[3 * f + 1], s.root[3 * f + 2]) - Smpl22().offsets[0];
+  ForwardKinematics(Smpl22(), local.data(), root.data(), s.frames, global.data(), pos.data());
+  double max_turn = 0;
+  for (std::size_t f = 0; f < s.frames; ++f) {
+    for (int j = 0; j < 22; ++j) {
+      const Vec3 p(s.positions[3 * (f * 22 + j)], s.positions[3 * (f * 22 + j) + 1],
+                   s.positions[3 * (f * 22 + j) + 2]);
+      EXPECT_LT((pos[f * 22 + j] - p).norm(), 1e-5) << "frame " << f << " joint " << j;
+    }
+    const int leaves[] = {smpl::kHead, smpl::kLeftWrist, smpl::kRightWrist};
+    for (int i = 0; i < 3; ++i) {
+      const Mat3 tracker = frames[f].trackers[i].rotation.toRotationMatrix();
+      EXPECT_LT((global[f * 22 + leaves[i]] - tracker).norm(), 1e-5) << "frame " << f;
+      const Mat3 before = plain[f].trackers[i].rotation.toRotationMatrix();
+      max_turn = std::max(max_turn, Eigen::AngleAxisd(before.transpose() * tracker).angle());
+    }
+  }
+  // The head's twist, 40 deg * sin(2 pi t / 3 s), peaks at t = 0.75 s.
+  EXPECT_NEAR(max_turn, 40 * kPi / 180, 1e-3);
+}
+
 }  // namespace
 }  // namespace ap

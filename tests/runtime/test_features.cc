@@ -1,9 +1,10 @@
-// Tracker features: the documented layout, and augmentation equal to recomputing features on a
-// transformed motion.
+// Tracker features: the documented layout, and augmentation (world yaw / shift, leaf twist)
+// equal to recomputing features on a transformed motion.
 #include <gtest/gtest.h>
 
 #include <random>
 
+#include "core/error.h"
 #include "core/skeleton.h"
 #include "runtime/features.h"
 
@@ -82,6 +83,49 @@ TEST(Features, TransformEqualsFeaturesOfTransformedMotion) {
     for (std::size_t i = 0; i < F * D; ++i) EXPECT_NEAR(a[i], b[i], 1e-5) << i;
     for (std::size_t f = 0; f < F; ++f) PoseTargets(&t.local[f * 22], tb.data() + f * 132);
     for (std::size_t i = 0; i < F * 132; ++i) EXPECT_NEAR(ta[i], tb[i], 1e-6) << i;
+  }
+}
+
+TEST(Features, LeafTwistEqualsFeaturesOfTwistedMotion) {
+  std::mt19937 rng(4);
+  const std::size_t F = 6;
+  const Sequence s = RandomSequence(F, rng);
+  const double angles[] = {0.9, -1.4, 0.6};  // head, left wrist, right wrist
+  const int D = FeatureDim(3);
+  std::vector<float> a(F * D), b(F * D), ta(F * 132), tb(F * 132);
+  SequenceFeatures(s.global.data(), s.pos.data(), F, 22, 3, a.data());
+  for (std::size_t f = 0; f < F; ++f) PoseTargets(&s.local[f * 22], ta.data() + f * 132);
+  TwistLeafTrackers(a.data(), ta.data(), F, 3, angles);
+  // The same motion with the head and wrists turned about the bones into them.
+  Sequence t = s;
+  const int leaves[] = {smpl::kHead, smpl::kLeftWrist, smpl::kRightWrist};
+  for (int i = 0; i < 3; ++i) {
+    const Vec3 axis = Smpl22().offsets[leaves[i]].normalized();
+    for (std::size_t f = 0; f < F; ++f)
+      t.local[f * 22 + leaves[i]] =
+          s.local[f * 22 + leaves[i]] * Eigen::AngleAxisd(angles[i], axis).toRotationMatrix();
+  }
+  ForwardKinematics(Smpl22(), t.local.data(), t.trans.data(), F, t.global.data(), t.pos.data());
+  for (std::size_t k = 0; k < F * 22; ++k) EXPECT_LT((t.pos[k] - s.pos[k]).norm(), 1e-12);
+  SequenceFeatures(t.global.data(), t.pos.data(), F, 22, 3, b.data());
+  for (std::size_t f = 0; f < F; ++f) PoseTargets(&t.local[f * 22], tb.data() + f * 132);
+  for (std::size_t i = 0; i < F * D; ++i) EXPECT_NEAR(a[i], b[i], 1e-5) << i;
+  for (std::size_t i = 0; i < F * 132; ++i) EXPECT_NEAR(ta[i], tb[i], 1e-5) << i;
+  // Something did change: the head's orientation feature.
+  std::vector<float> c(F * D);
+  SequenceFeatures(s.global.data(), s.pos.data(), F, 22, 3, c.data());
+  EXPECT_GT(std::abs(a[0] - c[0]) + std::abs(a[2] - c[2]), 1e-2);
+}
+
+TEST(Features, LeafTwistRefusesThePelvisTracker) {
+  std::vector<float> x(FeatureDim(4), 0.f), y(132, 0.f);
+  const double angles[] = {0, 0, 0, 0.3};
+  try {
+    TwistLeafTrackers(x.data(), y.data(), 1, 4, angles);
+    FAIL() << "no error";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("SMPL joint 0 is not a leaf"), std::string::npos)
+        << e.what();
   }
 }
 

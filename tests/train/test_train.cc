@@ -474,6 +474,8 @@ TEST(TrainConfigJson, DefaultsOverridesAndErrors) {
   EXPECT_THROW(TrainConfig::FromJson("{}", {"train.batch"}), Error);
   EXPECT_THROW(TrainConfig::FromJson(R"({"model": {"variant": "lstm"}})"), Error);
   EXPECT_THROW(TrainConfig::FromJson(R"({"model": {"heads": 7}})"), Error);
+  EXPECT_THROW(TrainConfig::FromJson(R"({"data": {"twist_deg": -5}})"), Error);
+  EXPECT_DOUBLE_EQ(TrainConfig::FromJson("{}", {"data.twist_deg=45"}).data.twist_deg, 45);
   // The shipped configs parse; the paper one has the paper's loss weights and schedule.
   TrainConfig paper =
       TrainConfig::FromFile(std::string(AP_SOURCE_DIR) + "/configs/avatarposer-paper.json");

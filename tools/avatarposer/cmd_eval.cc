@@ -20,6 +20,7 @@ struct Args {
   bool per_sequence = false;
   std::size_t max = 0;
   std::uint64_t split_seed = 0;
+  double twist_deg = 0;
   int threads = 2, knn_k = ap::KnnOptions{}.k, knn_stride = ap::kKnnDefaultStride;
 };
 
@@ -87,6 +88,10 @@ ap::tool::Registration reg(
       app.add_option("--trace", a->trace,
                      "keep this sequence's per-frame MPJPE and H-PE (JSON \"trace\")");
       app.add_flag("--per-sequence", a->per_sequence, "print every sequence's row");
+      app.add_option("--twist-deg", a->twist_deg,
+                     "robustness test: twist the head and wrist trackers (and the ground "
+                     "truth with them) about their bones by DEG * sin(2 pi t / (3 + i) s)")
+          ->check(CLI::Range(0.0, 180.0));
       app.add_option("--max-sequences", a->max, "evaluate only the first N sequences");
       app.add_option("-j,--threads", a->threads, "worker threads")->capture_default_str();
       app.footer(
@@ -109,12 +114,14 @@ ap::tool::Registration reg(
         eo.max_sequences = a->max;
         eo.progress = true;
         eo.trace = a->trace;
+        eo.twist_deg = a->twist_deg;
         if (data.sequences.empty())
           throw ap::Error(a->data +
                           ": no sequences to evaluate (that part of the dataset is empty)");
         eo.sequences = data.sequences;
         const std::vector<ap::EvalResult> results = ap::Evaluate(method, options, *data.data, eo);
         nlohmann::json json = {{"method", a->method}, {"model", a->model}, {"data", a->data}};
+        if (a->twist_deg != 0) json["twist_deg"] = a->twist_deg;
         if (a->method == "knn")
           json.update(
               {{"knn_data", a->knn_data}, {"knn_k", a->knn_k}, {"knn_stride", a->knn_stride}});

@@ -77,6 +77,7 @@ struct DataConfig {
   std::string train, val;  // dataset paths, opened by the registered loader
   int split_seed = 0;
   bool augment = false;
+  double twist_deg = 0;    // with augment: leaf-tracker twist range, degrees (SamplerOptions)
   bool synthetic = false;  // train on SyntheticWindowSource instead (tests, smoke runs)
   int synthetic_sequences = 64;
   int synthetic_frames = 600;
@@ -103,7 +104,7 @@ struct TrainConfig {
 
 // Dataset hook: the data engine registers a loader of prepared datasets.
 using WindowSourceFactory = std::function<std::unique_ptr<WindowSource>(
-    const std::string& path, int split_seed, bool augment)>;
+    const std::string& path, int split_seed, bool augment, double twist_deg)>;
 void SetDatasetLoader(WindowSourceFactory factory);
 bool HasDatasetLoader();
 // Opens data.train (augment as configured) and data.val (no augmentation; null when data.val

@@ -96,17 +96,23 @@ demo: build data
 	@bash scripts/demo.sh
 
 # The shipped weights from ../shared/data (models/README.md): the streaming variant, 8,000
-# iterations on 2 threads, about 1.5 hours on this idle 2-core machine; resumes from
-# runs/p1-model/checkpoint when interrupted. The learning rate halves at MODEL_LR_MILESTONES.
-MODEL_ITERATIONS ?= 8000
+# iterations (learning rate halved at MODEL_LR_MILESTONES), then 2,000 more with the head and
+# wrist trackers twisted by up to MODEL_TWIST_DEG (data.twist_deg); 2 threads, about 1 hour 50
+# minutes on this idle 2-core machine. Resumes from runs/p1-model/checkpoint when interrupted
+# (a finished first stage is then skipped).
+MODEL_BASE_ITERATIONS ?= 8000
+MODEL_ITERATIONS ?= 10000
+MODEL_TWIST_DEG ?= 60
 MODEL_LR_MILESTONES ?= [6000,7200]
-model: build prepared
-	build/bin/avatarposer train --config configs/avatarposer-streaming.json \
-	  --set data.train=data/prepared/p1-train.apds#train --set data.val=data/prepared/p1-train.apds#val \
+MODEL_TRAIN = build/bin/avatarposer train --config configs/avatarposer-streaming.json \
+	  --set data.train=data/prepared/p1-train.apds\#train --set data.val=data/prepared/p1-train.apds\#val \
 	  --set data.augment=true --set run.out_dir=runs/p1-model --set run.threads=2 \
 	  --set train.batch=128 --set train.lr=3e-4 --set train.lr_step=1000000 \
-	  --set 'train.lr_milestones=$(MODEL_LR_MILESTONES)' --set train.iterations=$(MODEL_ITERATIONS) \
+	  --set 'train.lr_milestones=$(MODEL_LR_MILESTONES)' \
 	  --set run.val_every=200 --set run.val_windows=512 --set run.checkpoint_every=100 --set run.log_every=20
+model: build prepared
+	$(MODEL_TRAIN) --set train.iterations=$(MODEL_BASE_ITERATIONS)
+	$(MODEL_TRAIN) --set train.iterations=$(MODEL_ITERATIONS) --set data.twist_deg=$(MODEL_TWIST_DEG)
 	build/bin/avatarposer export --checkpoint runs/p1-model/checkpoint --out models/avatarposer.safetensors --fp16
 
 # docs/results.md: every method trained (same budget), evaluated on P1 and P2, reported.

@@ -135,6 +135,43 @@ TEST(TrainModel, DropoutMaskIsFairAndSeeded) {
   EXPECT_TRUE(torch::equal(ReluOp(r), torch::relu(r)));
 }
 
+// The velocity term sees only how the error changes from frame to frame of a window.
+TEST(TrainLoss, VelocityTermSeesOnlyFrameToFrameChange) {
+  torch::manual_seed(3);
+  const int64_t B = 2, T = 5;
+  TorchFk fk(torch::kCPU);
+  // Targets: identity rotations (6D of I), the left elbow bending over the frames.
+  torch::Tensor target = torch::tensor({1.f, 0.f, 0.f, 0.f, 1.f, 0.f}).repeat({B * T, 22});
+  for (int64_t f = 0; f < B * T; ++f) {
+    const double a = 0.2 * static_cast<double>(f % T);
+    target[f][6 * smpl::kLeftElbow + 1] = static_cast<float>(std::sin(a));
+    target[f][6 * smpl::kLeftElbow + 0] = static_cast<float>(std::cos(a));
+    target[f][6 * smpl::kLeftElbow + 3] = static_cast<float>(-std::sin(a));
+    target[f][6 * smpl::kLeftElbow + 4] = static_cast<float>(std::cos(a));
+  }
+  LossConfig with, without;
+  with.w_vel = 10;
+  // A constant pose error (the same right-shoulder rotation in every frame, the right arm
+  // still): no velocity error.
+  torch::Tensor still = target.clone();
+  still.narrow(1, 6 * smpl::kRightShoulder, 6) += torch::tensor({0.f, 0.3f, 0.f, -0.3f, 0.f, 0.f});
+  EXPECT_NEAR(AvatarPoserLoss(still, target, with, fk, T).total.item<double>(),
+              AvatarPoserLoss(still, target, without, fk, T).total.item<double>(), 1e-6);
+  // An error that changes from frame to frame: the term adds to the loss, and only with
+  // windows (window 1 treats the rows as unrelated frames).
+  torch::Tensor moving = target.clone();
+  for (int64_t f = 0; f < B * T; ++f)
+    moving[f].narrow(0, 6 * smpl::kLeftShoulder, 6) +=
+        torch::tensor({0.f, 0.3f, 0.f, -0.3f, 0.f, 0.f}) * static_cast<float>(f % 2);
+  const double base = AvatarPoserLoss(moving, target, without, fk, T).total.item<double>();
+  EXPECT_GT(AvatarPoserLoss(moving, target, with, fk, T).total.item<double>(), base + 1e-3);
+  EXPECT_NEAR(AvatarPoserLoss(moving, target, with, fk, 1).total.item<double>(), base, 1e-6);
+  // The paper model predicts one frame per window: the term is a configuration error there.
+  EXPECT_THROW(TrainConfig::FromJson(R"({"loss": {"w_vel": 1}})"), Error);
+  EXPECT_NO_THROW(
+      TrainConfig::FromJson(R"({"model": {"variant": "streaming"}, "loss": {"w_vel": 1}})"));
+}
+
 TEST(TrainModel, TorchFkMatchesCoreFk) {
   std::mt19937 gen(5);
   std::normal_distribution<double> nd(0.0, 0.8);

@@ -33,11 +33,8 @@ json ToJsonObject(const TrainConfig& c) {
                 {"predict_translation", c.model.predict_translation},
                 {"latent_dim", c.model.latent_dim},
                 {"last_frame_fast_path", c.model.last_frame_fast_path}};
-  j["loss"] = {{"w_ori", c.loss.w_ori},
-               {"w_rot", c.loss.w_rot},
-               {"w_fk", c.loss.w_fk},
-               {"w_trans", c.loss.w_trans},
-               {"w_kl", c.loss.w_kl}};
+  j["loss"] = {{"w_ori", c.loss.w_ori},     {"w_rot", c.loss.w_rot}, {"w_fk", c.loss.w_fk},
+               {"w_trans", c.loss.w_trans}, {"w_kl", c.loss.w_kl},   {"w_vel", c.loss.w_vel}};
   j["train"] = {{"batch", c.train.batch},
                 {"iterations", c.train.iterations},
                 {"lr", c.train.lr},
@@ -97,6 +94,7 @@ TrainConfig FromJsonObject(const json& j) {
   Get(j, "loss", "w_fk", &c.loss.w_fk);
   Get(j, "loss", "w_trans", &c.loss.w_trans);
   Get(j, "loss", "w_kl", &c.loss.w_kl);
+  Get(j, "loss", "w_vel", &c.loss.w_vel);
   Get(j, "train", "batch", &c.train.batch);
   Get(j, "train", "iterations", &c.train.iterations);
   Get(j, "train", "lr", &c.train.lr);
@@ -217,7 +215,12 @@ void TrainConfig::Validate() const {
        "model.variant must be \"paper\", \"streaming\", \"gru\" or \"vae\", not \"" +
            model.variant + "\"");
   need(model.latent_dim >= 1, "model.latent_dim must be >= 1");
-  need(loss.w_trans >= 0 && loss.w_kl >= 0, "loss.w_trans and loss.w_kl must be >= 0");
+  need(loss.w_trans >= 0 && loss.w_kl >= 0 && loss.w_vel >= 0,
+       "loss.w_trans, loss.w_kl and loss.w_vel must be >= 0");
+  need(loss.w_vel == 0 || model.all_frames(),
+       "loss.w_vel needs a model that predicts every frame of the window (streaming or gru), not "
+       "\"" +
+           model.variant + "\"");
   need(model.input_dim > 0 && model.d_model > 0 && model.layers > 0 && model.ff > 0 &&
            model.stabilizer_hidden > 0 && model.decoder_hidden > 0,
        "model sizes must be positive");

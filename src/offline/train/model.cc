@@ -478,7 +478,7 @@ torch::Tensor TorchFk::Positions(const torch::Tensor& R) const {
 }
 
 LossParts AvatarPoserLoss(const torch::Tensor& pred, const torch::Tensor& target,
-                          const LossConfig& w, const TorchFk& fk) {
+                          const LossConfig& w, const TorchFk& fk, int64_t window) {
   const int64_t N = pred.size(0);
   LossParts l;
   l.ori = (pred.narrow(1, 0, 6) - target.narrow(1, 0, 6)).abs().mean();
@@ -492,6 +492,13 @@ LossParts AvatarPoserLoss(const torch::Tensor& pred, const torch::Tensor& target
   }
   l.fk = (p_pred - p_gt).abs().mean();
   l.total = w.w_ori * l.ori + w.w_rot * l.rot + w.w_fk * l.fk;
+  if (w.w_vel > 0 && window > 1) {
+    const auto step = [&](const torch::Tensor& p) {
+      torch::Tensor q = p.view({N / window, window, 22, 3});
+      return q.narrow(1, 1, window - 1) - q.narrow(1, 0, window - 1);
+    };
+    l.total = l.total + w.w_vel * (step(p_pred) - step(p_gt)).abs().mean();
+  }
   if (pred.size(1) == 135) {  // regressed pelvis position relative to the head
     torch::Tensor rel = p_gt.select(1, 0) - p_gt.select(1, smpl::kHead);
     l.total = l.total + w.w_trans * (pred.narrow(1, 132, 3) - rel).abs().mean();

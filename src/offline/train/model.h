@@ -166,9 +166,11 @@ struct LossParts {
   torch::Tensor total, ori, rot, fk;
 };
 // pred [N, 132 or 135], target [N, 132]: w_ori L1(6D pelvis) + w_rot L1(21 x 6D) +
-// w_fk L1(FK positions) (+ w_trans L1(pelvis - head position) with 135 outputs).
+// w_fk L1(FK positions) (+ w_trans L1(pelvis - head position) with 135 outputs). With
+// `window` > 1 the N rows are N / window windows of consecutive frames, and w_vel adds the L1
+// of the FK positions' frame-to-frame change against the ground truth's.
 LossParts AvatarPoserLoss(const torch::Tensor& pred, const torch::Tensor& target,
-                          const LossConfig& w, const TorchFk& fk);
+                          const LossConfig& w, const TorchFk& fk, int64_t window = 1);
 
 // Writes the model's parameters (and the training config as "__metadata__") to safetensors.
 void ExportSafetensors(AvatarPoserNet& model, const TrainConfig& cfg, long long iteration,

@@ -323,7 +323,7 @@ int RunTraining(const TrainConfig& cfg, WindowSource& train, WindowSource* val,
     } else {
       target = target.select(1, T - 1);
     }
-    LossParts loss = AvatarPoserLoss(pred, target, cfg.loss, fk);
+    LossParts loss = AvatarPoserLoss(pred, target, cfg.loss, fk, cfg.model.all_frames() ? T : 1);
     if (fwd.kl.defined()) loss.total = loss.total + cfg.loss.w_kl * fwd.kl;
     opt.zero_grad();
     loss.total.backward();
@@ -379,7 +379,9 @@ int RunTraining(const TrainConfig& cfg, WindowSource& train, WindowSource* val,
   }
   if (start == total && !fs::exists(ckpt / "state.json"))
     SaveCheckpoint(ckpt, cfg, model, opt, train, {total, st.wall_s});
-  ExportSafetensors(model, cfg, total, (out / "model.safetensors").string(), false);
+  // A checkpoint past the target (a later stage's) is exported as it is, with its iteration.
+  ExportSafetensors(model, cfg, std::max(start, total), (out / "model.safetensors").string(),
+                    false);
   if (summary) *summary = sum;
   return 0;
 }

@@ -47,6 +47,9 @@ struct LossConfig {
   double w_fk = 1.0;
   double w_trans = 1.0;  // predict_translation: L1 of the pelvis position relative to the head (m)
   double w_kl = 1e-3;    // vae: KL divergence of the posterior from N(0, I)
+  // Models that predict every frame: L1 of the frame-to-frame change of the FK positions
+  // against the ground truth's (metres per frame); 0: off.
+  double w_vel = 0.0;
 };
 
 struct OptimConfig {

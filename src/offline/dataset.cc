@@ -12,7 +12,6 @@
 
 #include "core/atomic_file.h"
 #include "core/error.h"
-#include "core/skeleton.h"
 #include "runtime/features.h"
 
 namespace ap {
@@ -235,7 +234,7 @@ void WindowSampler::Sample(int batch, int window, float* features, float* target
         const std::vector<int>& joints = TrackerJoints(n);
         std::vector<double> angles(static_cast<std::size_t>(n), 0.0);
         for (int i = 0; i < n; ++i)
-          if (joints[static_cast<std::size_t>(i)] != smpl::kPelvis)
+          if (IsLeafTracker(joints[static_cast<std::size_t>(i)]))
             angles[static_cast<std::size_t>(i)] =
                 options_.max_twist_deg * kPi / 180 * (2 * unit(rng_) - 1);
         TwistLeafTrackers(x, y, T, n, angles.data());

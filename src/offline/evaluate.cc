@@ -41,7 +41,7 @@ void TwistTrackerFrames(std::vector<TrackerFrame>* frames, std::vector<Vec3>* lo
     TrackerFrame& fr = (*frames)[f];
     for (int i = 0; i < n; ++i) {
       const int j = joints[static_cast<std::size_t>(i)];
-      if (j == smpl::kPelvis) continue;
+      if (!IsLeafTracker(j)) continue;
       const double angle = twist_deg * kPi / 180 * std::sin(2 * kPi * fr.time / (3 + i));
       const Mat3 R = LeafTwist(j, angle);
       fr.trackers[i].rotation = Quat(fr.trackers[i].rotation.toRotationMatrix() * R);

@@ -13,13 +13,8 @@ void Store6D(const Mat3& R, float* out) {
   for (int c = 0; c < 2; ++c)
     for (int r = 0; r < 3; ++r) out[3 * c + r] = static_cast<float>(R(r, c));
 }
-// A rotation from its first two columns (exact data: the third is their cross product).
 Mat3 Load6D(const float* in) {
-  Mat3 R;
-  for (int c = 0; c < 2; ++c)
-    for (int r = 0; r < 3; ++r) R(r, c) = in[3 * c + r];
-  R.col(2) = R.col(0).cross(R.col(1));
-  return R;
+  return SixDToMatrix(Vec6(Eigen::Map<const Eigen::Matrix<float, 6, 1>>(in).cast<double>()));
 }
 void Store3(const Vec3& v, float* out) {
   for (int r = 0; r < 3; ++r) out[r] = static_cast<float>(v[r]);
@@ -77,8 +72,12 @@ void TransformTargets(float* targets, std::size_t frames, const Mat3& rot) {
   }
 }
 
+bool IsLeafTracker(int joint) {
+  return joint == smpl::kHead || joint == smpl::kLeftWrist || joint == smpl::kRightWrist;
+}
+
 Mat3 LeafTwist(int joint, double angle) {
-  if (joint != smpl::kHead && joint != smpl::kLeftWrist && joint != smpl::kRightWrist)
+  if (!IsLeafTracker(joint))
     throw Error("LeafTwist: SMPL joint " + std::to_string(joint) +
                 " is not a leaf joint and cannot be twisted");
   const Vec3 axis = Smpl22().offsets[static_cast<std::size_t>(joint)].normalized();
@@ -116,11 +115,7 @@ void PoseTargets(const Mat3* local_rot, float* out) {
 }
 
 void TargetsToLocalRotations(const float* targets, Mat3* local_rot) {
-  for (int j = 0; j < 22; ++j) {
-    Vec6 d;
-    for (int k = 0; k < 6; ++k) d[k] = targets[6 * j + k];
-    local_rot[j] = SixDToMatrix(d);
-  }
+  for (int j = 0; j < 22; ++j) local_rot[j] = Load6D(targets + 6 * j);
 }
 
 }  // namespace ap

@@ -54,7 +54,9 @@ void TransformTargets(float* targets, std::size_t frames, const Mat3& rot);
 // turns on its neck, more freely than in the training takes).
 void TwistLeafTrackers(float* features, float* targets, std::size_t frames, int num_trackers,
                        const double* angles);
-// The R of TwistLeafTrackers for SMPL joint `joint` (head or a wrist; others throw ap::Error).
+// Whether TwistLeafTrackers can twist this tracked SMPL joint: the head and the wrists.
+bool IsLeafTracker(int joint);
+// The R of TwistLeafTrackers for SMPL joint `joint` (IsLeafTracker; others throw ap::Error).
 Mat3 LeafTwist(int joint, double angle);
 
 // The heading of a world orientation (a tracker's, a joint's): its angle about +Y, from its

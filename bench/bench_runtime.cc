@@ -9,6 +9,7 @@
 #include <time.h>
 #include <Eigen/Core>
 
+#include <algorithm>
 #include <cstdio>
 #include <filesystem>
 #include <map>
@@ -18,6 +19,7 @@
 #include "core/safetensors.h"
 #include "runtime/kernels.h"
 #include "runtime/network.h"
+#include "runtime/smoothing.h"
 
 #ifdef AP_HAVE_TORCH
 #include "offline/train/model.h"
@@ -262,5 +264,24 @@ BENCHMARK(BM_TorchForward40)->ArgsProduct({{0, 1}, {0, 1}})->Unit(benchmark::kMi
 #endif
 
 }  // namespace
+
+// The output filter on one frame's 132 outputs (docs/runtime.md, "Output filter").
+void BM_OutputSmoother(benchmark::State& state) {
+  std::mt19937 rng(1);
+  std::normal_distribution<float> n(0.f, 0.1f);
+  std::vector<std::vector<float>> frames(64, std::vector<float>(132));
+  for (auto& f : frames)
+    for (float& x : f) x = n(rng);
+  ap::OutputSmoother s(ap::SmoothingParams{20, 1, 1}, 132);
+  std::vector<float> out(132);
+  std::size_t i = 0;
+  for (auto _ : state) {
+    const auto& f = frames[i++ % frames.size()];
+    std::copy(f.begin(), f.end(), out.begin());
+    s.Filter(out.data(), 1 / 60.0);
+    benchmark::DoNotOptimize(out.data());
+  }
+}
+BENCHMARK(BM_OutputSmoother);
 
 BENCHMARK_MAIN();

@@ -1,10 +1,12 @@
 // libFuzzer target: the safetensors reader must reject or accept any bytes without crashing,
-// and every tensor it accepts must be readable as floats.
+// every tensor it accepts must be readable as floats, and its "smoothing" metadata (the output
+// filter, runtime/smoothing.h) must parse or be rejected cleanly.
 #include <cstddef>
 #include <cstdint>
 
 #include "core/error.h"
 #include "core/safetensors.h"
+#include "runtime/smoothing.h"
 
 extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size) {
   try {
@@ -14,6 +16,11 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
       if (e.numel() > (1 << 22)) continue;
       volatile float sink = 0;
       for (float f : st.Floats(name)) sink = sink + f;
+    }
+    auto it = st.metadata().find("smoothing");
+    if (it != st.metadata().end()) {
+      const ap::SmoothingParams p = ap::ParseSmoothing(it->second);
+      if (ap::ParseSmoothing(ap::SmoothingToString(p)).enabled() != p.enabled()) __builtin_trap();
     }
   } catch (const ap::Error&) {
   }

@@ -16,7 +16,7 @@
 extern "C" {
 #endif
 
-#define AP_API_VERSION 1
+#define AP_API_VERSION 2 /* 2: ap_options.smoothing */
 #define AP_NUM_JOINTS 22
 
 typedef struct ap_engine ap_engine;
@@ -35,6 +35,7 @@ typedef struct ap_options {
   int ik_wrist_rotation; /* 0; 1: the hands take the tracked wrist orientations */
   double ease_s;         /* 0.25: a tracker that comes back is blended in over this time */
   double reset_gap_s;    /* 2.0: no input for longer restarts the stream */
+  int smoothing;         /* 1: the weights file's own output filter (less jitter); 0: none */
 } ap_options;
 
 typedef struct ap_pose {

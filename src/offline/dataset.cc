@@ -230,14 +230,19 @@ void WindowSampler::Sample(int batch, int window, float* features, float* target
       const Vec3 shift(m * (2 * unit(rng_) - 1), 0, m * (2 * unit(rng_) - 1));
       TransformFeatures(x, T, n, yaw, shift);
       TransformTargets(y, T, yaw);
-      if (options_.max_twist_deg > 0) {
+      if (options_.max_twist_deg > 0 || options_.max_twist_rate_dps > 0) {
         const std::vector<int>& joints = TrackerJoints(n);
-        std::vector<double> angles(static_cast<std::size_t>(n), 0.0);
-        for (int i = 0; i < n; ++i)
-          if (IsLeafTracker(joints[static_cast<std::size_t>(i)]))
-            angles[static_cast<std::size_t>(i)] =
-                options_.max_twist_deg * kPi / 180 * (2 * unit(rng_) - 1);
-        TwistLeafTrackers(x, y, T, n, angles.data());
+        std::vector<double> angles(static_cast<std::size_t>(n), 0.0), rates = angles;
+        const double per_frame = kPi / 180 / data_->info().fps;
+        for (int i = 0; i < n; ++i) {
+          if (!IsLeafTracker(joints[static_cast<std::size_t>(i)])) continue;
+          angles[static_cast<std::size_t>(i)] =
+              options_.max_twist_deg * kPi / 180 * (2 * unit(rng_) - 1);
+          if (options_.max_twist_rate_dps > 0)
+            rates[static_cast<std::size_t>(i)] =
+                options_.max_twist_rate_dps * per_frame * (2 * unit(rng_) - 1);
+        }
+        TwistLeafTrackers(x, y, T, n, angles.data(), rates.data());
       }
     }
   }

@@ -82,6 +82,9 @@ struct SamplerOptions {
   // With augment: each leaf tracker (head, wrists) twisted about its bone (TwistLeafTrackers)
   // by an angle uniform in [-max, max] degrees, drawn per tracker and window; 0: no twist.
   double max_twist_deg = 0.0;
+  // ... and turning at a rate uniform in [-max, max] degrees per second over the window (the
+  // angle above is then the one at the window's centre); 0: a constant twist.
+  double max_twist_rate_dps = 0.0;
   std::uint64_t seed = 1;
 };
 

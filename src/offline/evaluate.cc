@@ -56,6 +56,7 @@ namespace {
 // The first pass's model outputs of one sequence, and the inputs that produced them.
 struct Recording {
   int feature_dim = 0, output_dim = 0;
+  SmoothingParams smoothing;  // the model's own output filter
   std::vector<float> features, outputs;
 };
 
@@ -66,9 +67,11 @@ class RecordingModel : public FrameModel {
       : model_(std::move(model)), log_(log) {
     log_->feature_dim = 18 * model_->num_trackers();
     log_->output_dim = model_->output_dim();
+    log_->smoothing = model_->smoothing();
   }
   int num_trackers() const override { return model_->num_trackers(); }
   int output_dim() const override { return model_->output_dim(); }
+  SmoothingParams smoothing() const override { return model_->smoothing(); }
   void Reset() override { model_->Reset(); }
   void Push(const float* features, float* out) override {
     model_->Push(features, out);
@@ -88,6 +91,7 @@ class ReplayModel : public FrameModel {
   explicit ReplayModel(const Recording& log) : log_(log) {}
   int num_trackers() const override { return log_.feature_dim / 18; }
   int output_dim() const override { return log_.output_dim; }
+  SmoothingParams smoothing() const override { return log_.smoothing; }
   void Reset() override {}  // the recorded outputs already hold the effect of every reset
   void Push(const float* features, float* out) override {
     const std::size_t D = static_cast<std::size_t>(log_.feature_dim);
@@ -191,6 +195,8 @@ std::vector<EvalResult> Evaluate(const FrameModelFactory& make_model,
             model = std::make_unique<ReplayModel>(log);
           }
           PoseEngine engine(std::move(model), passes[p]);
+          if (i == 0)
+            results[p].engine.smoothing = engine.smoothing();  // resolved: the filter used
           engine_ns[i][p] = RunEngine(&engine, frames, &pred_pos, &pred_aa);
           if (pred_pos.size() != gt_pos.size())
             throw Error("the engine produced " + std::to_string(pred_pos.size() / 22) +
@@ -282,6 +288,7 @@ nlohmann::json EvalToJson(const EvalResult& r, bool per_sequence) {
   j["n_frames"] = r.mean.frames;
   j["us_per_frame"] = r.us_per_frame;
   j["ik"] = r.engine.ik ? IkMethodName(r.engine.ik_method) : "off";
+  j["smoothing"] = SmoothingToString(r.engine.smoothing.value_or(SmoothingParams{}));
   j["per_joint_mpjpe_cm"] = r.mean.joint_pe_cm;
   j["joints"] = Smpl22().names;
   if (r.trace) {

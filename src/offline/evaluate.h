@@ -44,7 +44,7 @@ struct EvalOptions {
 };
 
 struct EvalResult {
-  EngineOptions engine;  // the pass's options (IK on or off, IK method)
+  EngineOptions engine;  // the pass's options (IK on or off, IK method; smoothing: the one used)
   std::vector<SequenceMetrics> sequences;
   SequenceMetrics mean;
   std::optional<ErrorTrace> trace;  // of EvalOptions::trace
@@ -63,9 +63,10 @@ std::vector<EvalResult> Evaluate(const FrameModelFactory& make_model,
 
 // PROTOCOLS.md's keys (mpjre_deg, mpjpe_cm, mpjve_cms, jitter, jitter_gt, hpe_cm, upe_cm, lpe_cm,
 // rootpe_cm, foot_skate_cms, n_sequences, n_frames) for the mean, plus mpjre_geodesic_deg,
-// us_per_frame, "per_joint_mpjpe_cm" (22 values in SMPL-22 order, with "joints" naming them),
-// "per_sequence" (when asked: the same scalar keys plus "name" per sequence) and "trace" (when
-// kept: {"name", "fps", "mpjpe_cm": [...], "hpe_cm": [...]} per frame).
+// us_per_frame, "ik", "smoothing" (the output filter used, SmoothingToString), "per_joint_mpjpe_cm"
+// (22 values in SMPL-22 order, with "joints" naming them), "per_sequence" (when asked: the same
+// scalar keys plus "name" per sequence) and "trace" (when kept: {"name", "fps", "mpjpe_cm": [...],
+// "hpe_cm": [...]} per frame).
 nlohmann::json EvalToJson(const EvalResult& r, bool per_sequence = true);
 // The mean metrics of an EvalToJson object back: the scalar keys and n_frames (required) and
 // per_joint_mpjpe_cm (when present; zeros otherwise). Throws ap::Error("where: no 'mpjpe_cm'")

@@ -39,6 +39,7 @@ void ap_options_default(ap_options* o) {
   o->ik_wrist_rotation = 0;
   o->ease_s = d.ease_s;
   o->reset_gap_s = d.reset_gap_s;
+  o->smoothing = 1;
 }
 
 ap_engine* ap_engine_create(const char* weights_path, const ap_options* options, char* error,
@@ -60,6 +61,9 @@ ap_engine* ap_engine_create(const char* weights_path, const ap_options* options,
     e.reset_gap_s = o.reset_gap_s;
     if (!(e.ease_s > 0) || !(e.reset_gap_s > 0))
       throw ap::Error("ap_engine_create: ease_s and reset_gap_s must be positive");
+    if (o.smoothing != 0 && o.smoothing != 1)
+      throw ap::Error("ap_engine_create: smoothing must be 0 (none) or 1 (the model's own)");
+    if (o.smoothing == 0) e.smoothing = ap::SmoothingParams{};
     auto h = std::make_unique<ap_engine>();
     h->engine = ap::MakeNetworkEngine(weights_path, e);
     CopyError("", error, error_size);

@@ -85,20 +85,25 @@ Mat3 LeafTwist(int joint, double angle) {
 }
 
 void TwistLeafTrackers(float* features, float* targets, std::size_t frames, int n,
-                       const double* angles) {
+                       const double* angles, const double* rates) {
   const std::vector<int>& joints = TrackerJoints(n);
   const int D = FeatureDim(n);
+  const double centre = 0.5 * (static_cast<double>(frames) - 1);
   for (int i = 0; i < n; ++i) {
-    if (angles[i] == 0) continue;
+    const double rate = rates ? rates[i] : 0.0;
+    if (angles[i] == 0 && rate == 0) continue;
     const int j = joints[static_cast<std::size_t>(i)];
-    const Mat3 R = LeafTwist(j, angles[i]);
+    auto twist = [&](double f) { return LeafTwist(j, angles[i] + rate * (f - centre)); };
+    Mat3 prev = twist(-1);
     for (std::size_t f = 0; f < frames; ++f) {
+      const Mat3 R = rate == 0 ? prev : twist(static_cast<double>(f));
       float* x = features + f * D;
       Store6D(Load6D(x + 6 * i) * R, x + 6 * i);
-      // Rotation velocity: (G_{t-1} R)^T (G_t R) = R^T V R.
-      Store6D(R.transpose() * Load6D(x + 6 * n + 6 * i) * R, x + 6 * n + 6 * i);
+      // Rotation velocity: (G_{t-1} R_{t-1})^T (G_t R_t) = R_{t-1}^T V R_t.
+      Store6D(prev.transpose() * Load6D(x + 6 * n + 6 * i) * R, x + 6 * n + 6 * i);
       float* y = targets + f * kTargetDim + 6 * j;
       Store6D(Load6D(y) * R, y);
+      prev = R;
     }
   }
 }

@@ -45,15 +45,18 @@ void TransformFeatures(float* features, std::size_t frames, int num_trackers, co
 void TransformTargets(float* targets, std::size_t frames, const Mat3& rot);
 
 // Twists the leaf tracked joints (head, wrists: no SMPL-22 joint hangs below them) about the
-// rest direction of the bone into them, tracker i by angles[i] radians, constant over the frames:
-// the joint's local rotation L becomes L * R and its tracker's world rotation G becomes G * R,
-// with R = AxisAngle(axis, angle); positions do not change. Applied in place to features
-// (frames x dim) and targets (frames x 132), exactly as if the motion had been twisted before
-// its features were made. The pelvis tracker of the four-input variant is not a leaf: its angle
-// must be 0. Used for the twist augmentation (a controller rolls about the forearm, a head
-// turns on its neck, more freely than in the training takes).
+// rest direction of the bone into them: tracker i at frame f by the angle
+// a_f = angles[i] + rates[i] * (f - (frames - 1) / 2) radians (rates per frame; null: constant).
+// The joint's local rotation L_f becomes L_f R_f and its tracker's world rotation G_f becomes
+// G_f R_f, with R_f = AxisAngle(axis, a_f); the rotation velocity feature G_{f-1}^T G_f becomes
+// R_{f-1}^T G_{f-1}^T G_f R_f (frame 0's previous frame twisted by a_{-1}); positions do not
+// change. Applied in place to features (frames x dim) and targets (frames x 132), exactly as if
+// the motion had been twisted before its features were made. The pelvis tracker of the
+// four-input variant is not a leaf: its angle and rate must be 0. Used for the twist
+// augmentation (a controller rolls about the forearm, a head turns on its neck, more freely
+// and faster than in the training takes).
 void TwistLeafTrackers(float* features, float* targets, std::size_t frames, int num_trackers,
-                       const double* angles);
+                       const double* angles, const double* rates = nullptr);
 // Whether TwistLeafTrackers can twist this tracked SMPL joint: the head and the wrists.
 bool IsLeafTracker(int joint);
 // The R of TwistLeafTrackers for SMPL joint `joint` (IsLeafTracker; others throw ap::Error).

@@ -148,6 +148,14 @@ NetworkConfig ReadConfig(const SafeTensors& st, const std::string& origin) {
   for (int x : {c.input_dim, c.d_model, c.ff, c.stabilizer_hidden, c.decoder_hidden, c.latent_dim})
     if (x > (1 << 16)) throw Error(where + "a size is implausibly large");
   if (c.layers > 64) throw Error(where + "more than 64 layers");
+  auto sm = meta.find("smoothing");
+  if (sm != meta.end()) {
+    try {
+      c.smoothing = ParseSmoothing(sm->second);
+    } catch (const Error& e) {
+      throw Error(origin + ": metadata " + e.what());
+    }
+  }
   return c;
 }
 

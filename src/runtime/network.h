@@ -18,6 +18,7 @@
 #include <string>
 
 #include "runtime/kernels.h"
+#include "runtime/smoothing.h"
 
 namespace ap {
 
@@ -36,6 +37,9 @@ struct NetworkConfig {
   bool stabilizer = true;            // false: pelvis orientation from the head (ablation)
   bool predict_translation = false;  // outputs 132..134: pelvis position - head position
   int latent_dim = 32;               // vae
+  // Not the architecture: the output filter the weights file asks for (metadata "smoothing",
+  // "MIN_HZ,BETA,D_CUTOFF_HZ", chosen on validation for those weights); off when absent.
+  SmoothingParams smoothing;
   bool causal() const { return variant == "streaming"; }
   bool transformer() const { return variant == "paper" || variant == "streaming"; }
   int output_dim() const { return predict_translation ? 135 : 132; }

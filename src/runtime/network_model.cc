@@ -6,7 +6,10 @@
 namespace ap {
 
 NetworkFrameModel::NetworkFrameModel(const PoseNetwork& net, StreamMode mode)
-    : stream_(net, mode), num_trackers_(net.input_dim() / 18), output_dim_(net.output_dim()) {
+    : stream_(net, mode),
+      num_trackers_(net.input_dim() / 18),
+      output_dim_(net.output_dim()),
+      smoothing_(net.config().smoothing) {
   if (net.input_dim() != 54 && net.input_dim() != 72)
     throw Error("network input has " + std::to_string(net.input_dim()) +
                 " features; the engine supports 54 (3 trackers) or 72 (4 trackers)");

@@ -15,12 +15,14 @@ class NetworkFrameModel : public FrameModel {
   explicit NetworkFrameModel(const PoseNetwork& net, StreamMode mode = StreamMode::kAuto);
   int num_trackers() const override { return num_trackers_; }
   int output_dim() const override { return output_dim_; }
+  SmoothingParams smoothing() const override { return smoothing_; }
   void Reset() override { stream_.Reset(); }
   void Push(const float* features, float* out132) override { stream_.Push(features, out132); }
 
  private:
   PoseNetwork::Stream stream_;
   int num_trackers_, output_dim_;
+  SmoothingParams smoothing_;
 };
 
 // Loads a weights file (safetensors, docs/weights-format.md) and builds the engine on it.

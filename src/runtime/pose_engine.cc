@@ -18,11 +18,17 @@ TrackerSample Blend(const TrackerSample& a, const TrackerSample& b, double t) {
   s.valid = a.valid && b.valid;
   return s;
 }
+const FrameModel& Checked(const std::unique_ptr<FrameModel>& model) {
+  if (!model) throw Error("PoseEngine: no model");
+  return *model;
+}
 }  // namespace
 
 PoseEngine::PoseEngine(std::unique_ptr<FrameModel> model, EngineOptions options)
-    : model_(std::move(model)), options_(options) {
-  if (!model_) throw Error("PoseEngine: no model");
+    : model_(std::move(model)),
+      options_(options),
+      smoothing_(options.smoothing ? *options.smoothing : Checked(model_).smoothing()),
+      smoother_(smoothing_, Checked(model_).output_dim()) {
   if (!(options_.model_fps > 0)) throw Error("PoseEngine: model_fps must be positive");
   const int n = model_->num_trackers();
   if (n != 3 && n != 4) throw Error("PoseEngine: the model must take 3 or 4 trackers");
@@ -30,6 +36,7 @@ PoseEngine::PoseEngine(std::unique_ptr<FrameModel> model, EngineOptions options)
 
 void PoseEngine::Reset() {
   model_->Reset();
+  smoother_.Reset();
   started_ = false;
   have_prev_tick_ = false;
   held_ = {};
@@ -132,6 +139,7 @@ void PoseEngine::Tick(double t, const std::array<TrackerSample, 4>& trackers) {
   float out[FrameModel::kMaxOutputDim];
   TrackerFeatures(cur.data(), prev.data(), n, features);
   model_->Push(features, out);
+  smoother_.Filter(out, 1.0 / options_.model_fps);
 
   BodyPose& b = pose_;
   b.time = t;

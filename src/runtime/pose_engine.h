@@ -1,7 +1,7 @@
 // The real-time pose pipeline of the paper: raw tracker poses at any rate -> resampled to the
 // model rate -> tracker features (runtime/features.h, the same code as dataset preparation) ->
-// a per-frame pose model (the network, or a baseline) -> FK -> global translation from the
-// tracked head -> arm IK onto the tracked wrists. Bad input is handled, never crashed on:
+// a per-frame pose model (the network, or a baseline) -> output filter -> FK -> global translation
+// from the tracked head -> arm IK onto the tracked wrists. Bad input is handled, never crashed on:
 // non-finite or zero quaternions and positions (the tracker counts as lost), non-unit
 // quaternions (normalised), timestamps that go backwards (dropped), lost tracking (the last
 // pose is held, then eased back when tracking returns), long gaps (the stream restarts).
@@ -9,10 +9,12 @@
 
 #include <array>
 #include <memory>
+#include <optional>
 #include <vector>
 
 #include "core/rotation.h"
 #include "runtime/ik.h"
+#include "runtime/smoothing.h"
 
 namespace ap {
 
@@ -20,13 +22,15 @@ namespace ap {
 // orientation, 21 x 6D local rotations) out, then, for a model with output_dim() 135, the
 // pelvis position minus the head position (world, metres), which then places the body instead
 // of the head. It keeps whatever history it needs (the network's window of 40 frames, a GRU's
-// state); Reset starts a new stream (growing windows).
+// state); Reset starts a new stream (growing windows). smoothing() is the output filter the
+// model asks for (the trained network's, from its weights file; none for the baselines).
 class FrameModel {
  public:
   static constexpr int kMaxOutputDim = 135;
   virtual ~FrameModel() = default;
   virtual int num_trackers() const = 0;
   virtual int output_dim() const { return 132; }
+  virtual SmoothingParams smoothing() const { return {}; }
   virtual void Reset() = 0;
   virtual void Push(const float* features, float* out132) = 0;
 };
@@ -59,6 +63,8 @@ struct EngineOptions {
   bool ik_wrist_rotation = false;  // also set the wrists' global orientation to the tracked one
   double ease_s = 0.25;            // a tracker that returns is blended in over this time
   double reset_gap_s = 2.0;        // no input for longer than this restarts the stream
+  // The output filter (runtime/smoothing.h); unset: the model's own (FrameModel::smoothing()).
+  std::optional<SmoothingParams> smoothing;
 };
 
 struct EngineStats {
@@ -83,6 +89,8 @@ class PoseEngine {
   const EngineStats& stats() const { return stats_; }
   const EngineOptions& options() const { return options_; }
   int num_trackers() const { return model_->num_trackers(); }
+  // The output filter in use (EngineOptions::smoothing, or the model's own).
+  const SmoothingParams& smoothing() const { return smoothing_; }
   void Reset();
 
  private:
@@ -97,6 +105,8 @@ class PoseEngine {
 
   std::unique_ptr<FrameModel> model_;
   EngineOptions options_;
+  SmoothingParams smoothing_;
+  OutputSmoother smoother_;
   EngineStats stats_;
   std::array<Held, 4> held_;
   bool started_ = false;

@@ -174,5 +174,33 @@ TEST(Sampler, TwistAugmentationTurnsOnlyTheLeafTrackers) {
   EXPECT_GT(turned, 1e-2);
 }
 
+TEST(Sampler, TwistRateTurnsTheTrackersAcrossTheWindow) {
+  const auto ds = Dataset::Load(WriteSmall("twist-rate.apds"));
+  SamplerOptions plain, turning;
+  plain.seed = turning.seed = 9;
+  turning.max_twist_rate_dps = 120;  // no offset: the twist is 0 at the window's centre
+  WindowSampler a(ds, {0}, plain), b(ds, {0}, turning);
+  const int T = 40;
+  std::vector<float> xa(T * 54), ya(T * 132), xb(T * 54), yb(T * 132);
+  a.Sample(1, T, xa.data(), ya.data());
+  b.Sample(1, T, xb.data(), yb.data());
+  const auto six = [](const float* x) {
+    Vec6 d;
+    for (int k = 0; k < 6; ++k) d[k] = x[k];
+    return SixDToMatrix(d);
+  };
+  std::vector<double> head_angle(T);
+  for (int t = 0; t < T; ++t) {
+    for (int k = 36; k < 54; ++k) EXPECT_NEAR(xa[t * 54 + k], xb[t * 54 + k], 1e-6) << k;
+    head_angle[t] = Eigen::AngleAxisd(six(&xa[t * 54]).transpose() * six(&xb[t * 54])).angle();
+    // At most 120 deg/s * (T - 1) / 2 frames / 60 fps from the centre.
+    EXPECT_LE(head_angle[t], kPi / 180 * 120 * std::abs(t - 19.5) / 60 + 1e-5) << t;
+  }
+  EXPECT_GT(head_angle[0], 1e-3);  // the ends are turned, in opposite directions
+  const Mat3 first = six(&xa[0]).transpose() * six(&xb[0]);
+  const Mat3 last = six(&xa[(T - 1) * 54]).transpose() * six(&xb[(T - 1) * 54]);
+  EXPECT_NEAR(Eigen::AngleAxisd(first * last).angle(), 0, 1e-4);
+}
+
 }  // namespace
 }  // namespace ap

@@ -1,13 +1,16 @@
 // Evaluation by streaming replay: passes that replay the first pass's model outputs give the
-// numbers of separate runs while running the model once; traces, JSON and errors.
+// numbers of separate runs while running the model once; traces, JSON and errors; the choice of
+// an output filter on such replays, and its weights-file copy.
 #include <gtest/gtest.h>
 
 #include <atomic>
 #include <cmath>
 
 #include "core/error.h"
+#include "core/safetensors.h"
 #include "core/skeleton.h"
 #include "offline/evaluate.h"
+#include "offline/smoothing_search.h"
 #include "runtime/features.h"
 
 namespace ap {
@@ -270,6 +273,110 @@ TEST(Evaluate, TwistedInputsStayAMotionOfTheSameJointPositions) {
   }
   // The head's twist, 40 deg * sin(2 pi t / 3 s), peaks at t = 0.75 s.
   EXPECT_NEAR(max_turn, 40 * kPi / 180, 1e-3);
+}
+
+// The stub with the left hip swinging by +-0.15 rad every other frame: jitter to filter.
+class JitteryStub : public StubModel {
+ public:
+  using StubModel::StubModel;
+  void Push(const float* features, float* out) override {
+    StubModel::Push(features, out);
+    const Mat3 hip = AxisRotation(0, (frame_++ % 2) ? 0.15 : -0.15);
+    const Vec6 d = MatrixToSixD(hip);
+    for (int k = 0; k < 6; ++k) out[6 * smpl::kLeftHip + k] = static_cast<float>(d[k]);
+  }
+  void Reset() override {
+    StubModel::Reset();
+    frame_ = 0;
+  }
+
+ private:
+  long frame_ = 0;
+};
+
+TEST(SmoothingSearch, ChoosesTheSmoothestFilterWithinTheMpjpeLimit) {
+  const auto ds = SmallData("smoothing.apds");
+  std::atomic<int> pushes{0};
+  const FrameModelFactory make = [&] { return std::make_unique<JitteryStub>(&pushes, 3, 132); };
+  SmoothingSearchOptions o;
+  o.min_cutoffs_hz = {2, 8};
+  o.betas = {0, 3};
+  o.twists_deg = {0, 40};
+  o.max_mpjpe_increase = 10;  // MPJVE alone decides
+  const SmoothingSearchResult r = SearchSmoothing(make, *ds, {0, 1, 2}, o);
+  ASSERT_EQ(r.candidates.size(), 5u);
+  EXPECT_EQ(pushes.load(), 2 * (70 + 55 + 90));  // the model ran once per twist
+  EXPECT_FALSE(r.candidates[0].params.enabled());
+  for (const SmoothingCandidate& c : r.candidates) {
+    ASSERT_EQ(c.per_twist.size(), 2u);
+    EXPECT_NEAR(c.mean_mpjve_cms, 0.5 * (c.per_twist[0].mpjve_cms + c.per_twist[1].mpjve_cms),
+                1e-9);
+    EXPECT_LE(r.candidates[r.best].mean_mpjve_cms, c.mean_mpjve_cms);
+  }
+  EXPECT_TRUE(r.candidates[r.best].params.enabled());
+  EXPECT_LT(r.candidates[r.best].mean_mpjve_cms, 0.5 * r.candidates[0].mean_mpjve_cms);
+  EXPECT_NE(SmoothingSearchTable(r, o).find("<- chosen"), std::string::npos);
+  // With no MPJPE allowance only filters at least as accurate as none qualify.
+  o.max_mpjpe_increase = 0;
+  const SmoothingSearchResult strict = SearchSmoothing(make, *ds, {0, 1, 2}, o);
+  for (const SmoothingCandidate& c : strict.candidates)
+    EXPECT_EQ(c.eligible, c.mean_mpjpe_cm <= strict.candidates[0].mean_mpjpe_cm);
+  EXPECT_TRUE(strict.candidates[strict.best].eligible);
+  EXPECT_LE(strict.candidates[strict.best].mean_mpjpe_cm, strict.candidates[0].mean_mpjpe_cm);
+}
+
+TEST(SmoothingSearch, RefusesAnEmptyOrBadGrid) {
+  const auto ds = SmallData("smoothing-bad.apds");
+  Counting c;
+  auto message = [&](const SmoothingSearchOptions& o) {
+    try {
+      SearchSmoothing(c.Factory(), *ds, {0}, o);
+    } catch (const Error& e) {
+      return std::string(e.what());
+    }
+    return std::string("no error");
+  };
+  SmoothingSearchOptions o;
+  o.betas = {};
+  EXPECT_NE(message(o).find("grid of cutoffs and betas is empty"), std::string::npos);
+  o = {};
+  o.twists_deg = {};
+  EXPECT_NE(message(o).find("no twist"), std::string::npos);
+  o = {};
+  o.min_cutoffs_hz = {0};
+  EXPECT_NE(message(o).find("0 Hz is the filter off"), std::string::npos);
+  o = {};
+  o.betas = {-2};
+  EXPECT_NE(message(o).find("beta"), std::string::npos);
+  EXPECT_EQ(c.models.load(), 0);  // nothing ran
+}
+
+TEST(SmoothingSearch, WeightsCopyKeepsTensorsAndMetadataAndFailsSafely) {
+  const std::string dir = ::testing::TempDir();
+  const std::string in = dir + "/weights-in.safetensors", out = dir + "/weights-out.safetensors";
+  SafeTensorsWriter w;
+  const std::vector<float> a = {1.f, -2.5f, 3.25f, 0.1f}, b = {0.3333f, 7.f};
+  w.Add("a", {2, 2}, a.data());
+  w.Add("b", {2}, b.data(), TensorDType::kF16);
+  w.SetMetadata("config", "{}");
+  w.SetMetadata("smoothing", "off");
+  w.Write(in);
+  WriteWeightsWithSmoothing(in, out, {20, 1, 1});
+  const SafeTensors src = SafeTensors::Load(in), dst = SafeTensors::Load(out);
+  EXPECT_EQ(dst.Names(), src.Names());
+  for (const std::string& name : src.Names()) {
+    EXPECT_EQ(dst.Floats(name), src.Floats(name)) << name;
+    EXPECT_EQ(dst.Info(name).dtype, src.Info(name).dtype) << name;
+  }
+  EXPECT_EQ(dst.Meta("config"), "{}");
+  EXPECT_EQ(dst.Meta("smoothing"), "20,1,1");
+  // In place, then a failure: a missing input leaves the output as it was.
+  WriteWeightsWithSmoothing(out, out, {8, 0, 1});
+  EXPECT_EQ(SafeTensors::Load(out).Meta("smoothing"), "8,0,1");
+  EXPECT_THROW(WriteWeightsWithSmoothing(dir + "/missing.safetensors", out, {4, 0, 1}), Error);
+  EXPECT_THROW(WriteWeightsWithSmoothing(in, out, {-4, 0, 1}), Error);
+  EXPECT_EQ(SafeTensors::Load(out).Meta("smoothing"), "8,0,1");
+  EXPECT_THROW(WriteWeightsWithSmoothing(in, dir + "/no/such/dir/w.safetensors", {4, 0, 1}), Error);
 }
 
 }  // namespace

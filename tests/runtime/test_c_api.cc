@@ -96,6 +96,15 @@ TEST(CApi, MisuseReturnsErrors) {
   ap_options_default(&o);
   o.ease_s = -1;
   EXPECT_EQ(ap_engine_create(good.c_str(), &o, err, sizeof err), nullptr);
+  ap_options_default(&o);
+  EXPECT_EQ(o.smoothing, 1);
+  o.smoothing = 2;
+  EXPECT_EQ(ap_engine_create(good.c_str(), &o, err, sizeof err), nullptr);
+  EXPECT_NE(std::string(err).find("smoothing must be 0"), std::string::npos) << err;
+  o.smoothing = 0;
+  ap_engine* raw = ap_engine_create(good.c_str(), &o, err, sizeof err);
+  EXPECT_NE(raw, nullptr) << err;
+  ap_engine_destroy(raw);
   ap_engine* e = ap_engine_create(good.c_str(), nullptr, err, sizeof err);
   ASSERT_NE(e, nullptr);
   ap_tracker t[3];

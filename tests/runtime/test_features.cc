@@ -91,30 +91,50 @@ TEST(Features, LeafTwistEqualsFeaturesOfTwistedMotion) {
   const std::size_t F = 6;
   const Sequence s = RandomSequence(F, rng);
   const double angles[] = {0.9, -1.4, 0.6};  // head, left wrist, right wrist
+  const double rates[] = {0.2, -0.35, 0.1};  // radians per frame
   const int D = FeatureDim(3);
-  std::vector<float> a(F * D), b(F * D), ta(F * 132), tb(F * 132);
-  SequenceFeatures(s.global.data(), s.pos.data(), F, 22, 3, a.data());
-  for (std::size_t f = 0; f < F; ++f) PoseTargets(&s.local[f * 22], ta.data() + f * 132);
-  TwistLeafTrackers(a.data(), ta.data(), F, 3, angles);
-  // The same motion with the head and wrists turned about the bones into them.
-  Sequence t = s;
-  const int leaves[] = {smpl::kHead, smpl::kLeftWrist, smpl::kRightWrist};
-  for (int i = 0; i < 3; ++i) {
-    const Vec3 axis = Smpl22().offsets[leaves[i]].normalized();
-    for (std::size_t f = 0; f < F; ++f)
-      t.local[f * 22 + leaves[i]] =
-          s.local[f * 22 + leaves[i]] * Eigen::AngleAxisd(angles[i], axis).toRotationMatrix();
+  for (const double* rate : {static_cast<const double*>(nullptr), rates}) {
+    SCOPED_TRACE(rate ? "turning twist" : "constant twist");
+    std::vector<float> a(F * D), b(F * D), ta(F * 132), tb(F * 132);
+    SequenceFeatures(s.global.data(), s.pos.data(), F, 22, 3, a.data());
+    for (std::size_t f = 0; f < F; ++f) PoseTargets(&s.local[f * 22], ta.data() + f * 132);
+    TwistLeafTrackers(a.data(), ta.data(), F, 3, angles, rate);
+    // The same motion with the head and wrists turned about the bones into them.
+    Sequence t = s;
+    const int leaves[] = {smpl::kHead, smpl::kLeftWrist, smpl::kRightWrist};
+    auto twist = [&](int i, double f) {
+      const double a_f =
+          angles[i] + (rate ? rate[i] : 0.0) * (f - 0.5 * static_cast<double>(F - 1));
+      return Mat3(Eigen::AngleAxisd(a_f, Smpl22().offsets[leaves[i]].normalized()));
+    };
+    for (int i = 0; i < 3; ++i)
+      for (std::size_t f = 0; f < F; ++f)
+        t.local[f * 22 + leaves[i]] =
+            s.local[f * 22 + leaves[i]] * twist(i, static_cast<double>(f));
+    ForwardKinematics(Smpl22(), t.local.data(), t.trans.data(), F, t.global.data(), t.pos.data());
+    for (std::size_t k = 0; k < F * 22; ++k) EXPECT_LT((t.pos[k] - s.pos[k]).norm(), 1e-12);
+    SequenceFeatures(t.global.data(), t.pos.data(), F, 22, 3, b.data());
+    for (std::size_t f = 0; f < F; ++f) PoseTargets(&t.local[f * 22], tb.data() + f * 132);
+    // Frame 0's rotation velocity is against the (twisted) frame before the window, which the
+    // features of this sequence do not hold: R_{-1}^T V_0 R_0 with V_0 of the untwisted take.
+    std::vector<float> c(F * D);
+    SequenceFeatures(s.global.data(), s.pos.data(), F, 22, 3, c.data());
+    for (int i = 0; i < 3; ++i) {
+      const Mat3 v0 = SixDToMatrix(
+          Vec6(Eigen::Map<const Eigen::Matrix<float, 6, 1>>(c.data() + 18 + 6 * i).cast<double>()));
+      const Vec6 d = MatrixToSixD(Mat3(twist(i, -1).transpose() * v0 * twist(i, 0)));
+      float expect[6];
+      for (int k = 0; k < 6; ++k) expect[k] = static_cast<float>(d[k]);
+      for (int k = 0; k < 6; ++k) {
+        EXPECT_NEAR(a[18 + 6 * i + k], expect[k], 1e-5) << i;
+        b[18 + 6 * i + k] = expect[k];
+      }
+    }
+    for (std::size_t i = 0; i < F * D; ++i) EXPECT_NEAR(a[i], b[i], 1e-5) << i;
+    for (std::size_t i = 0; i < F * 132; ++i) EXPECT_NEAR(ta[i], tb[i], 1e-5) << i;
+    // Something did change: the head's orientation feature.
+    EXPECT_GT(std::abs(a[0] - c[0]) + std::abs(a[2] - c[2]), 1e-2);
   }
-  ForwardKinematics(Smpl22(), t.local.data(), t.trans.data(), F, t.global.data(), t.pos.data());
-  for (std::size_t k = 0; k < F * 22; ++k) EXPECT_LT((t.pos[k] - s.pos[k]).norm(), 1e-12);
-  SequenceFeatures(t.global.data(), t.pos.data(), F, 22, 3, b.data());
-  for (std::size_t f = 0; f < F; ++f) PoseTargets(&t.local[f * 22], tb.data() + f * 132);
-  for (std::size_t i = 0; i < F * D; ++i) EXPECT_NEAR(a[i], b[i], 1e-5) << i;
-  for (std::size_t i = 0; i < F * 132; ++i) EXPECT_NEAR(ta[i], tb[i], 1e-5) << i;
-  // Something did change: the head's orientation feature.
-  std::vector<float> c(F * D);
-  SequenceFeatures(s.global.data(), s.pos.data(), F, 22, 3, c.data());
-  EXPECT_GT(std::abs(a[0] - c[0]) + std::abs(a[2] - c[2]), 1e-2);
 }
 
 TEST(Features, LeafTwistRefusesThePelvisTracker) {

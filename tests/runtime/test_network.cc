@@ -318,6 +318,19 @@ TEST(NetworkLoad, ConfigInferredWithoutMetadata) {
   EXPECT_TRUE(net.config().causal());
 }
 
+TEST(NetworkLoad, OutputFilterFromMetadata) {
+  const NetworkConfig c = OddConfig("paper");
+  const std::string path = TempPath("smoothing.safetensors");
+  WriteTensors(path, RandomTensors(c, 6), ConfigJson(c));
+  EXPECT_FALSE(PoseNetwork::Load(path).config().smoothing.enabled());  // absent: off
+  WriteTensors(path, RandomTensors(c, 6), ConfigJson(c), {{"smoothing", "20,1,1"}});
+  EXPECT_EQ(SmoothingToString(PoseNetwork::Load(path).config().smoothing), "20,1,1");
+  WriteTensors(path, RandomTensors(c, 6), ConfigJson(c), {{"smoothing", "20,fast"}});
+  const std::string e = ErrorOf([&] { PoseNetwork::Load(path); });
+  EXPECT_TRUE(Contains(e, path)) << e;
+  EXPECT_TRUE(Contains(e, "metadata smoothing '20,fast'")) << e;
+}
+
 // ---- numerics ----
 
 // One layer, d_model 2, one head, zero queries (uniform attention), V = identity, out_proj =

@@ -1,6 +1,6 @@
 // The pose pipeline with a stand-in model: head placement, IK onto the wrists, resampling from
 // any input rate, and every kind of bad input (NaN, non-unit quaternions, time going backwards,
-// lost tracking with hold and ease-back, long gaps).
+// lost tracking with hold and ease-back, long gaps), and the output filter.
 #include <gtest/gtest.h>
 
 #include <cmath>
@@ -180,11 +180,64 @@ TEST(PoseEngine, LongGapsRestartTheStream) {
   EXPECT_EQ(m->pushes, 2);  // no 600 filler frames
 }
 
+// A jittery model: the left hip swings by +-0.3 rad every other frame; it asks for a filter.
+class JitteryModel : public RestModel {
+ public:
+  SmoothingParams smoothing() const override { return {4, 0, 1}; }
+  void Push(const float* features, float* out) override {
+    std::array<Mat3, 22> local;
+    local.fill(Mat3::Identity());
+    local[smpl::kLeftHip] = AxisRotation(0, pushes % 2 ? 0.3 : -0.3);
+    PoseTargets(local.data(), out);
+    ++pushes;
+    (void)features;
+  }
+};
+
+// The left hip's swing angle of the engine's latest body.
+double HipAngle(const PoseEngine& e) {
+  return Eigen::AngleAxisd(e.pose().local[smpl::kLeftHip]).angle();
+}
+
+TEST(PoseEngine, FiltersTheModelsOutputsWithItsOwnFilterUnlessTold) {
+  auto run = [](std::optional<SmoothingParams> s, std::vector<double>* angles) {
+    EngineOptions o;
+    o.smoothing = s;
+    PoseEngine e(std::make_unique<JitteryModel>(), o);
+    for (int f = 0; f < 60; ++f) {
+      e.Push(RestTrackers(f / 60.0));
+      angles->push_back(HipAngle(e));
+    }
+    return e.smoothing();
+  };
+  std::vector<double> own, off, harder;
+  EXPECT_EQ(SmoothingToString(run(std::nullopt, &own)), "4,0,1");
+  EXPECT_EQ(SmoothingToString(run(SmoothingParams{}, &off)), "off");
+  run(SmoothingParams{1, 0, 1}, &harder);
+  EXPECT_NEAR(own[0], 0.3, 1e-6);  // the first frame passes through
+  for (int f = 0; f < 60; ++f) EXPECT_NEAR(off[f], 0.3, 1e-6) << f;
+  // Settled: the swing is damped, the more so the lower the cutoff.
+  EXPECT_LT(own[59], 0.2);
+  EXPECT_LT(harder[59], 0.5 * own[59]);
+}
+
+TEST(PoseEngine, ResetRestartsTheFilter) {
+  PoseEngine e(std::make_unique<JitteryModel>());
+  for (int f = 0; f < 30; ++f) e.Push(RestTrackers(f / 60.0));
+  EXPECT_LT(HipAngle(e), 0.2);
+  e.Reset();
+  e.Push(RestTrackers(1.0));
+  EXPECT_NEAR(HipAngle(e), 0.3, 1e-6);
+}
+
 TEST(PoseEngine, RejectsABadSetup) {
   EXPECT_THROW(PoseEngine(nullptr), Error);
   EngineOptions o;
   o.model_fps = 0;
   EXPECT_THROW(PoseEngine(std::make_unique<RestModel>(), o), Error);
+  EngineOptions bad_filter;
+  bad_filter.smoothing = SmoothingParams{-1, 0, 1};
+  EXPECT_THROW(PoseEngine(std::make_unique<RestModel>(), bad_filter), Error);
 }
 
 }  // namespace

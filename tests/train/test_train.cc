@@ -513,6 +513,9 @@ TEST(TrainConfigJson, DefaultsOverridesAndErrors) {
   EXPECT_THROW(TrainConfig::FromJson(R"({"model": {"heads": 7}})"), Error);
   EXPECT_THROW(TrainConfig::FromJson(R"({"data": {"twist_deg": -5}})"), Error);
   EXPECT_DOUBLE_EQ(TrainConfig::FromJson("{}", {"data.twist_deg=45"}).data.twist_deg, 45);
+  EXPECT_THROW(TrainConfig::FromJson(R"({"data": {"twist_rate_dps": -1}})"), Error);
+  EXPECT_DOUBLE_EQ(TrainConfig::FromJson("{}", {"data.twist_rate_dps=120"}).data.twist_rate_dps,
+                   120);
   // The shipped configs parse; the paper one has the paper's loss weights and schedule.
   TrainConfig paper =
       TrainConfig::FromFile(std::string(AP_SOURCE_DIR) + "/configs/avatarposer-paper.json");

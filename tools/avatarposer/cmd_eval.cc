@@ -8,6 +8,7 @@
 #include "command.h"
 #include "core/atomic_file.h"
 #include "core/error.h"
+#include "engine_flags.h"
 #include "offline/evaluate.h"
 #include "offline/knn_pose.h"
 #include "runtime/network_model.h"
@@ -16,7 +17,8 @@
 namespace {
 
 struct Args {
-  std::string method = "network", model, knn_data, data, json, ik = "both", trace;
+  std::string method = "network", model, knn_data, data, json, ik = "both", trace,
+              smoothing = "model";
   bool per_sequence = false;
   std::size_t max = 0;
   std::uint64_t split_seed = 0;
@@ -46,18 +48,23 @@ ap::FrameModelFactory MakeMethod(const Args& a) {
   throw ap::Error("--method must be network, ik-only or knn, not '" + a.method + "'");
 }
 
-// The passes of --ik, named as in the JSON ("no_ik", "ik").
-std::vector<std::pair<std::string, ap::EngineOptions>> Passes(const std::string& ik) {
-  ap::EngineOptions with_ik, no_ik;
-  no_ik.ik = false;
-  if (ik == "both") return {{"no_ik", no_ik}, {"ik", with_ik}};
-  if (ik == "off") return {{"no_ik", no_ik}};
-  if (ik == "on" || ik == "analytic") return {{"ik", with_ik}};
-  if (ik == "adam" || ik == "lm") {
-    with_ik.ik_method = ik == "adam" ? ap::IkMethod::kAdam : ap::IkMethod::kLevenbergMarquardt;
-    return {{"ik", with_ik}};
+// The passes of --ik (both: without and with the analytic IK), named as in the JSON ("no_ik",
+// "ik"), each with the filter of --smoothing.
+std::vector<std::pair<std::string, ap::EngineOptions>> Passes(const std::string& ik,
+                                                              const std::string& smoothing) {
+  ap::tool::EngineFlags flags;
+  flags.smoothing = smoothing;
+  if (ik == "both") {
+    flags.ik = "off";
+    const ap::EngineOptions no_ik = flags.Options();
+    flags.ik = "on";
+    return {{"no_ik", no_ik}, {"ik", flags.Options()}};
   }
-  throw ap::Error("--ik must be both, on, off, adam or lm, not '" + ik + "'");
+  if (ik != "off" && ik != "on" && ik != "analytic" && ik != "adam" && ik != "lm")
+    throw ap::Error("--ik must be both, on, off, adam or lm, not '" + ik + "'");
+  flags.ik = ik;
+  const ap::EngineOptions o = flags.Options();
+  return {{o.ik ? "ik" : "no_ik", o}};
 }
 
 ap::tool::Registration reg(
@@ -87,6 +94,10 @@ ap::tool::Registration reg(
           ->capture_default_str();
       app.add_option("--trace", a->trace,
                      "keep this sequence's per-frame MPJPE and H-PE (JSON \"trace\")");
+      app.add_option("--smoothing", a->smoothing,
+                     "output filter: model (the weights file's own), off, or "
+                     "MIN_HZ,BETA[,D_CUTOFF_HZ] (a One Euro filter; docs/runtime.md)")
+          ->capture_default_str();
       app.add_flag("--per-sequence", a->per_sequence, "print every sequence's row");
       app.add_option("--twist-deg", a->twist_deg,
                      "robustness test: twist the head and wrist trackers (and the ground "
@@ -103,7 +114,7 @@ ap::tool::Registration reg(
           "  avatarposer eval --model runs/p1-model/model.safetensors "
           "--data data/prepared/p1-train.apds#val   # validation");
       return [a] {
-        const auto passes = Passes(a->ik);
+        const auto passes = Passes(a->ik, a->smoothing);
         const ap::FrameModelFactory method = MakeMethod(*a);
         const ap::DatasetPart data =
             ap::LoadDatasetPart(a->data, ap::kValidationFraction, a->split_seed);
@@ -131,9 +142,12 @@ ap::tool::Registration reg(
           const std::string how =
               r.engine.ik ? "with IK (" + std::string(ap::IkMethodName(r.engine.ik_method)) + ")"
                           : "without IK";
-          std::printf("%s on %s, %s (%zu sequences, %zu frames, %.1f us/frame%s)\n", who.c_str(),
-                      a->data.c_str(), how.c_str(), r.sequences.size(), r.mean.frames,
-                      r.us_per_frame, p ? ", replayed model outputs" : "");
+          std::printf(
+              "%s on %s, %s, smoothing %s (%zu sequences, %zu frames, %.1f us/frame%s)\n",
+              who.c_str(), a->data.c_str(), how.c_str(),
+              ap::SmoothingToString(r.engine.smoothing.value_or(ap::SmoothingParams{})).c_str(),
+              r.sequences.size(), r.mean.frames, r.us_per_frame,
+              p ? ", replayed model outputs" : "");
           std::cout << ap::EvalTable(r, a->per_sequence) << "\n";
           json[passes[p].first] = ap::EvalToJson(r, true);
         }

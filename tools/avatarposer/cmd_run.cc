@@ -8,6 +8,7 @@
 #include "core/bvh.h"
 #include "core/error.h"
 #include "core/render.h"
+#include "engine_flags.h"
 #include "offline/metrics.h"
 #include "offline/take_trackers.h"
 #include "runtime/network_model.h"
@@ -24,8 +25,8 @@ std::string DefaultModel() {
 ap::tool::Registration reg(
     "run", "Turn tracker poses (CSV, or a BVH take) into a full-body BVH", [](CLI::App& app) {
       struct Args {
-        std::string model = DefaultModel(), method = "network", input, out, ik = "on", map = "auto",
-                    png;
+        std::string model = DefaultModel(), method = "network", input, out, map = "auto", png;
+        ap::tool::EngineFlags engine;
         double fps = 0, fps_override = 0;
       };
       auto a = std::make_shared<Args>();
@@ -39,7 +40,7 @@ ap::tool::Registration reg(
           ->check(CLI::ExistingFile);
       app.add_option("--out", a->out, "full-body BVH to write (SMPL-22, metres)")->required();
       app.add_option("--fps", a->fps, "frame rate of the written BVH (default: the model's 60)");
-      app.add_option("--ik", a->ik, "on (analytic), off, adam or lm")->capture_default_str();
+      a->engine.Add(app);
       app.add_option("--map", a->map,
                      "joint map of a BVH input (auto, bandai, cmu-daz, cmu-31, FILE)")
           ->capture_default_str();
@@ -54,16 +55,7 @@ ap::tool::Registration reg(
           "  avatarposer run --method ik-only --input 01_01.bvh --out ik.bvh --png ik.png\n"
           "  avatarposer run --input session.csv --out body.bvh --fps 30");
       return [a] {
-        ap::EngineOptions o;
-        if (a->ik == "off") {
-          o.ik = false;
-        } else if (a->ik == "adam") {
-          o.ik_method = ap::IkMethod::kAdam;
-        } else if (a->ik == "lm") {
-          o.ik_method = ap::IkMethod::kLevenbergMarquardt;
-        } else if (a->ik != "on" && a->ik != "analytic") {
-          throw ap::Error("--ik must be on, off, adam or lm");
-        }
+        const ap::EngineOptions o = a->engine.Options();
         const bool bvh_in = std::filesystem::path(a->input).extension() == ".bvh";
         ap::TakeTrackers take;
         if (bvh_in) {

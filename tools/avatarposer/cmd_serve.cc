@@ -8,6 +8,7 @@
 
 #include "command.h"
 #include "core/error.h"
+#include "engine_flags.h"
 #include "runtime/calibration.h"
 #include "runtime/network_model.h"
 #include "serve/server.h"
@@ -29,8 +30,8 @@ ap::tool::Registration reg(
     [](CLI::App& app) {
       struct Args {
         std::string model = DefaultModel(), listen = "127.0.0.1", vrchat = "127.0.0.1:9000",
-                    vmc = "127.0.0.1:39539", coords = "openxr", out_coords = "unity", calibration,
-                    ik = "on";
+                    vmc = "127.0.0.1:39539", coords = "openxr", out_coords = "unity", calibration;
+        ap::tool::EngineFlags engine;
         int port = 9100, osc_port = 9101;
         double duration = 0, log_every = 5, tpose = 0;
         long max_frames = 0;
@@ -61,7 +62,7 @@ ap::tool::Registration reg(
       app.add_option("--arm-span", a->arm_span, "user's fingertip arm span in m");
       app.add_option("--tpose", a->tpose,
                      "treat the first S seconds of input as a T-pose capture (sets the size)");
-      app.add_option("--ik", a->ik, "on (analytic), off, adam or lm")->capture_default_str();
+      a->engine.Add(app);
       app.add_option("--duration", a->duration, "stop after S seconds (0: run until Ctrl-C)");
       app.add_option("--max-frames", a->max_frames, "stop after N input frames");
       app.add_option("--log-every", a->log_every, "a status line every S seconds (0: none)")
@@ -97,16 +98,7 @@ ap::tool::Registration reg(
         o.max_frames = a->max_frames;
         o.log_every_s = a->log_every;
         o.log_frames = a->log_frames;
-        ap::EngineOptions eo;
-        if (a->ik == "off") {
-          eo.ik = false;
-        } else if (a->ik == "adam") {
-          eo.ik_method = ap::IkMethod::kAdam;
-        } else if (a->ik == "lm") {
-          eo.ik_method = ap::IkMethod::kLevenbergMarquardt;
-        } else if (a->ik != "on" && a->ik != "analytic") {
-          throw ap::Error("--ik must be on, off, adam or lm");
-        }
+        const ap::EngineOptions eo = a->engine.Options();
         std::unique_ptr<ap::PoseEngine> engine;
         if (a->stand_in) {
           std::fprintf(stderr, "serve: using the rest-pose stand-in model (--stand-in-model)\n");

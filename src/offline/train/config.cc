@@ -61,6 +61,7 @@ json ToJsonObject(const TrainConfig& c) {
                {"split_seed", c.data.split_seed},
                {"augment", c.data.augment},
                {"twist_deg", c.data.twist_deg},
+               {"twist_rate_dps", c.data.twist_rate_dps},
                {"synthetic", c.data.synthetic},
                {"synthetic_sequences", c.data.synthetic_sequences},
                {"synthetic_frames", c.data.synthetic_frames},
@@ -121,6 +122,7 @@ TrainConfig FromJsonObject(const json& j) {
   Get(j, "data", "split_seed", &c.data.split_seed);
   Get(j, "data", "augment", &c.data.augment);
   Get(j, "data", "twist_deg", &c.data.twist_deg);
+  Get(j, "data", "twist_rate_dps", &c.data.twist_rate_dps);
   Get(j, "data", "synthetic", &c.data.synthetic);
   Get(j, "data", "synthetic_sequences", &c.data.synthetic_sequences);
   Get(j, "data", "synthetic_frames", &c.data.synthetic_frames);
@@ -156,12 +158,12 @@ void SetKey(json& base, const std::string& path, const json& value, const std::s
 // Prepared datasets (offline/dataset.h) by default: "PATH", or "PATH#train" / "PATH#val" for
 // a split of its sequences (5% to validation, chosen by data.split_seed).
 WindowSourceFactory& Loader() {
-  static WindowSourceFactory f = [](const std::string& path, int split_seed, bool augment,
-                                    double twist_deg) {
-    const auto seed = static_cast<std::uint64_t>(split_seed);
+  static WindowSourceFactory f = [](const std::string& path, const DataConfig& data, bool augment) {
+    const auto seed = static_cast<std::uint64_t>(data.split_seed);
     SamplerOptions o;
     o.augment = augment;
-    o.max_twist_deg = twist_deg;
+    o.max_twist_deg = augment ? data.twist_deg : 0.0;
+    o.max_twist_rate_dps = augment ? data.twist_rate_dps : 0.0;
     o.seed = seed * 7919 + 1;
     return MakeWindowSource(path, kValidationFraction, seed, o);
   };
@@ -232,6 +234,8 @@ void TrainConfig::Validate() const {
   need(train.lr > 0 && train.lr_step >= 1 && train.lr_gamma > 0, "train.lr, lr_step, lr_gamma > 0");
   need(run.threads >= 1, "run.threads must be >= 1");
   need(data.twist_deg >= 0 && data.twist_deg <= 180, "data.twist_deg must be in [0, 180]");
+  need(data.twist_rate_dps >= 0 && data.twist_rate_dps <= 1000,
+       "data.twist_rate_dps must be in [0, 1000]");
   need(run.device == "auto" || run.device == "cpu" || run.device == "cuda",
        "run.device must be auto, cpu or cuda");
   need(
@@ -259,10 +263,10 @@ void OpenWindowSources(const TrainConfig& cfg, std::unique_ptr<WindowSource>* tr
     throw Error(
         "config: data.train is set but no dataset loader is built in; use "
         "data.synthetic=true until the data engine registers one");
-  *train = Loader()(cfg.data.train, cfg.data.split_seed, cfg.data.augment, cfg.data.twist_deg);
+  *train = Loader()(cfg.data.train, cfg.data, cfg.data.augment);
   if (!*train) throw Error(cfg.data.train + ": the dataset loader returned nothing");
   val->reset();
-  if (!cfg.data.val.empty()) *val = Loader()(cfg.data.val, cfg.data.split_seed, false, 0.0);
+  if (!cfg.data.val.empty()) *val = Loader()(cfg.data.val, cfg.data, false);
 }
 
 void TuneMallocForTraining() {

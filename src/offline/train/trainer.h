@@ -80,8 +80,9 @@ struct DataConfig {
   std::string train, val;  // dataset paths, opened by the registered loader
   int split_seed = 0;
   bool augment = false;
-  double twist_deg = 0;    // with augment: leaf-tracker twist range, degrees (SamplerOptions)
-  bool synthetic = false;  // train on SyntheticWindowSource instead (tests, smoke runs)
+  double twist_deg = 0;       // with augment: leaf-tracker twist range, degrees (SamplerOptions)
+  double twist_rate_dps = 0;  // with augment: its rate range over a window, degrees per second
+  bool synthetic = false;     // train on SyntheticWindowSource instead (tests, smoke runs)
   int synthetic_sequences = 64;
   int synthetic_frames = 600;
   bool synthetic_pelvis = false;  // add the pelvis tracker (72 features)
@@ -105,9 +106,10 @@ struct TrainConfig {
   void Validate() const;
 };
 
-// Dataset hook: the data engine registers a loader of prepared datasets.
+// Dataset hook: the data engine registers a loader of prepared datasets: `path` with the split
+// and augmentation of `data` (augment false: none, as for validation).
 using WindowSourceFactory = std::function<std::unique_ptr<WindowSource>(
-    const std::string& path, int split_seed, bool augment, double twist_deg)>;
+    const std::string& path, const DataConfig& data, bool augment)>;
 void SetDatasetLoader(WindowSourceFactory factory);
 bool HasDatasetLoader();
 // Opens data.train (augment as configured) and data.val (no augmentation; null when data.val

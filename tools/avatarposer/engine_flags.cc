@@ -1,0 +1,37 @@
+// EngineFlags; see engine_flags.h.
+#include "engine_flags.h"
+
+#include "core/error.h"
+
+namespace ap::tool {
+
+void EngineFlags::Add(CLI::App& app) {
+  app.add_option("--ik", ik, "on (analytic), off, adam or lm")->capture_default_str();
+  app.add_option("--smoothing", smoothing,
+                 "output filter: model (the weights file's own), off, or MIN_HZ,BETA[,D_CUTOFF_HZ] "
+                 "(a One Euro filter; docs/runtime.md)")
+      ->capture_default_str();
+}
+
+EngineOptions EngineFlags::Options() const {
+  EngineOptions o;
+  if (ik == "off") {
+    o.ik = false;
+  } else if (ik == "adam") {
+    o.ik_method = IkMethod::kAdam;
+  } else if (ik == "lm") {
+    o.ik_method = IkMethod::kLevenbergMarquardt;
+  } else if (ik != "on" && ik != "analytic") {
+    throw Error("--ik must be on, off, adam or lm, not '" + ik + "'");
+  }
+  if (smoothing != "model") {
+    try {
+      o.smoothing = ParseSmoothing(smoothing);
+    } catch (const Error& e) {
+      throw Error(std::string("--smoothing: ") + e.what());
+    }
+  }
+  return o;
+}
+
+}  // namespace ap::tool

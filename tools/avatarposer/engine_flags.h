@@ -1,0 +1,19 @@
+// The engine flags shared by run, serve and eval: --ik (on = analytic, off, adam, lm) and
+// --smoothing (model: the weights file's own output filter, off, or MIN_HZ,BETA[,D_CUTOFF_HZ]).
+#pragma once
+
+#include <CLI/CLI.hpp>
+#include <string>
+
+#include "runtime/pose_engine.h"
+
+namespace ap::tool {
+
+struct EngineFlags {
+  std::string ik = "on", smoothing = "model";
+  void Add(CLI::App& app);
+  // Throws ap::Error naming the flag and the value when one is not understood.
+  EngineOptions Options() const;
+};
+
+}  // namespace ap::tool

@@ -2,6 +2,7 @@
 #include "runtime/smoothing.h"
 
 #include <algorithm>
+#include <charconv>
 #include <cmath>
 #include <cstdio>
 #include <sstream>
@@ -35,14 +36,10 @@ SmoothingParams ParseSmoothing(const std::string& text) {
   std::stringstream ss(text);
   std::string item;
   while (std::getline(ss, item, ',')) {
-    std::size_t used = 0;
     double x = 0;
-    try {
-      x = std::stod(item, &used);
-    } catch (const std::exception&) {
-      used = 0;
-    }
-    if (used == 0 || used != item.size())
+    const char* end = item.data() + item.size();
+    const auto r = std::from_chars(item.data(), end, x);
+    if (item.empty() || r.ec != std::errc() || r.ptr != end)
       throw Error("smoothing '" + text + "': '" + item + "' is not a number (expected off or " +
                   "MIN_HZ,BETA[,D_CUTOFF_HZ])");
     v.push_back(x);

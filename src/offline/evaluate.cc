@@ -290,6 +290,7 @@ nlohmann::json EvalToJson(const EvalResult& r, bool per_sequence) {
   j["ik"] = r.engine.ik ? IkMethodName(r.engine.ik_method) : "off";
   j["smoothing"] = SmoothingToString(r.engine.smoothing.value_or(SmoothingParams{}));
   j["per_joint_mpjpe_cm"] = r.mean.joint_pe_cm;
+  j["per_joint_mpjve_cms"] = r.mean.joint_ve_cms;
   j["joints"] = Smpl22().names;
   if (r.trace) {
     j["trace"] = {{"name", r.trace->name},

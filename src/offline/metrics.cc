@@ -91,7 +91,9 @@ SequenceMetrics ComputeMetrics(const std::string& name, const std::vector<Vec3>&
       for (int j = 0; j < kJ; ++j) {
         const Vec3 dp = pred_pos[(t + 1) * kJ + j] - pred_pos[t * kJ + j];
         const Vec3 dg = gt_pos[(t + 1) * kJ + j] - gt_pos[t * kJ + j];
-        v += (dp - dg).norm();
+        const double e = (dp - dg).norm();
+        v += e;
+        m.joint_ve_cms[j] += e;
       }
       for (int j : {10, 11}) {
         if ((gt_pos[(t + 1) * kJ + j] - gt_pos[t * kJ + j]).norm() >= 0.01) continue;
@@ -102,6 +104,7 @@ SequenceMetrics ComputeMetrics(const std::string& name, const std::vector<Vec3>&
       }
     }
     m.mpjve_cms = 100.0 * v / static_cast<double>((F - 1) * kJ) * fps;
+    for (double& e : m.joint_ve_cms) e *= 100.0 / static_cast<double>(F - 1) * fps;
     m.foot_skate_cms = n_skate ? 100.0 * skate / static_cast<double>(n_skate) * fps : 0.0;
   }
   m.jitter = Jitter(pred_pos, F, fps);
@@ -121,11 +124,15 @@ SequenceMetrics AverageMetrics(const std::vector<SequenceMetrics>& all) {
                            &s.jitter,    &s.jitter_gt,          &s.hpe_cm,        &s.upe_cm,
                            &s.lpe_cm,    &s.rootpe_cm,          &s.foot_skate_cms};
     for (std::size_t i = 0; i < std::size(fields); ++i) *fields[i] += *src[i];
-    for (int j = 0; j < kJ; ++j) m.joint_pe_cm[j] += s.joint_pe_cm[j];
+    for (int j = 0; j < kJ; ++j) {
+      m.joint_pe_cm[j] += s.joint_pe_cm[j];
+      m.joint_ve_cms[j] += s.joint_ve_cms[j];
+    }
     m.frames += s.frames;
   }
   for (double* f : fields) *f /= static_cast<double>(all.size());
   for (double& e : m.joint_pe_cm) e /= static_cast<double>(all.size());
+  for (double& e : m.joint_ve_cms) e /= static_cast<double>(all.size());
   return m;
 }
 

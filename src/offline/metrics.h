@@ -23,6 +23,9 @@ struct SequenceMetrics {
   // Per joint (SMPL-22 order): the mean over frames of that joint's position error, cm. MPJPE
   // is their mean, H-PE, U-PE, L-PE and Root-PE the means over their joint groups.
   std::array<double, 22> joint_pe_cm{};
+  // Per joint: the mean over frame pairs of that joint's velocity error, cm/s; MPJVE is their
+  // mean.
+  std::array<double, 22> joint_ve_cms{};
 };
 
 // One sequence of F frames: positions [F * 22] (metres), local rotations as axis-angle

@@ -57,6 +57,15 @@ TEST(Metrics, VelocityJitterAndFootSkating) {
     for (int j = 0; j < 22; ++j) pred[f * 22 + j] = Vec3(0.01 * static_cast<double>(f), 0, 0);
   SequenceMetrics m = ComputeMetrics("s", pred, gt, aa, aa, 60);
   EXPECT_NEAR(m.mpjve_cms, 60.0, 1e-9);
+  for (double e : m.joint_ve_cms) EXPECT_NEAR(e, 60.0, 1e-9);
+  // One joint faster: its own velocity error, and MPJVE is the mean over joints.
+  auto faster = pred;
+  for (std::size_t f = 0; f < F; ++f) faster[f * 22 + 7].x() *= 3;
+  const SequenceMetrics k = ComputeMetrics("s", faster, gt, aa, aa, 60);
+  EXPECT_NEAR(k.joint_ve_cms[7], 180.0, 1e-9);
+  EXPECT_NEAR(k.joint_ve_cms[6], 60.0, 1e-9);
+  EXPECT_NEAR(k.mpjve_cms, (21 * 60.0 + 180.0) / 22, 1e-9);
+  EXPECT_NEAR(AverageMetrics({m, k}).joint_ve_cms[7], 120.0, 1e-9);
   EXPECT_NEAR(m.foot_skate_cms, 60.0, 1e-9);  // GT feet still: every frame counts
   EXPECT_NEAR(m.jitter, 0.0, 1e-9);           // constant velocity: no jerk
   // A single 1 cm step at frame 2 of joint 0: third differences of 1, -2, 1 (x 0.01 m).

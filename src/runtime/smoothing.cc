@@ -8,11 +8,11 @@
 #include <sstream>
 
 #include "core/error.h"
+#include "core/rotation.h"
 
 namespace ap {
 
 namespace {
-constexpr double kPi = 3.14159265358979323846;
 // Weight of the new sample in a first-order low-pass of cutoff fc (Hz) at step dt (s).
 double Alpha(double cutoff_hz, double dt_s) {
   const double tau = 1.0 / (2 * kPi * cutoff_hz);

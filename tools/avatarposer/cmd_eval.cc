@@ -17,8 +17,8 @@
 namespace {
 
 struct Args {
-  std::string method = "network", model, knn_data, data, json, ik = "both", trace,
-              smoothing = "model";
+  std::string method = "network", model, knn_data, data, json, trace;
+  ap::tool::EngineFlags engine{"both"};
   bool per_sequence = false;
   std::size_t max = 0;
   std::uint64_t split_seed = 0;
@@ -50,20 +50,17 @@ ap::FrameModelFactory MakeMethod(const Args& a) {
 
 // The passes of --ik (both: without and with the analytic IK), named as in the JSON ("no_ik",
 // "ik"), each with the filter of --smoothing.
-std::vector<std::pair<std::string, ap::EngineOptions>> Passes(const std::string& ik,
-                                                              const std::string& smoothing) {
-  ap::tool::EngineFlags flags;
-  flags.smoothing = smoothing;
-  if (ik == "both") {
-    flags.ik = "off";
-    const ap::EngineOptions no_ik = flags.Options();
-    flags.ik = "on";
-    return {{"no_ik", no_ik}, {"ik", flags.Options()}};
+std::vector<std::pair<std::string, ap::EngineOptions>> Passes(const ap::tool::EngineFlags& flags) {
+  ap::tool::EngineFlags f = flags;
+  if (f.ik == "both") {
+    f.ik = "off";
+    const ap::EngineOptions no_ik = f.Options();
+    f.ik = "on";
+    return {{"no_ik", no_ik}, {"ik", f.Options()}};
   }
-  if (ik != "off" && ik != "on" && ik != "analytic" && ik != "adam" && ik != "lm")
-    throw ap::Error("--ik must be both, on, off, adam or lm, not '" + ik + "'");
-  flags.ik = ik;
-  const ap::EngineOptions o = flags.Options();
+  if (f.ik != "off" && f.ik != "on" && f.ik != "analytic" && f.ik != "adam" && f.ik != "lm")
+    throw ap::Error("--ik must be both, on, off, adam or lm, not '" + f.ik + "'");
+  const ap::EngineOptions o = f.Options();
   return {{o.ik ? "ik" : "no_ik", o}};
 }
 
@@ -90,14 +87,9 @@ ap::tool::Registration reg(
                      "with PATH#val / PATH#train: the trainer's data.split_seed")
           ->capture_default_str();
       app.add_option("--json", a->json, "also write the results as JSON here");
-      app.add_option("--ik", a->ik, "both, on, off, adam or lm (on = the analytic solve)")
-          ->capture_default_str();
+      a->engine.Add(app, "both, on, off, adam or lm (on = the analytic solve)");
       app.add_option("--trace", a->trace,
                      "keep this sequence's per-frame MPJPE and H-PE (JSON \"trace\")");
-      app.add_option("--smoothing", a->smoothing,
-                     "output filter: model (the weights file's own), off, or "
-                     "MIN_HZ,BETA[,D_CUTOFF_HZ] (a One Euro filter; docs/runtime.md)")
-          ->capture_default_str();
       app.add_flag("--per-sequence", a->per_sequence, "print every sequence's row");
       app.add_option("--twist-deg", a->twist_deg,
                      "robustness test: twist the head and wrist trackers (and the ground "
@@ -114,7 +106,7 @@ ap::tool::Registration reg(
           "  avatarposer eval --model runs/p1-model/model.safetensors "
           "--data data/prepared/p1-train.apds#val   # validation");
       return [a] {
-        const auto passes = Passes(a->ik, a->smoothing);
+        const auto passes = Passes(a->engine);
         const ap::FrameModelFactory method = MakeMethod(*a);
         const ap::DatasetPart data =
             ap::LoadDatasetPart(a->data, ap::kValidationFraction, a->split_seed);

@@ -5,8 +5,8 @@
 
 namespace ap::tool {
 
-void EngineFlags::Add(CLI::App& app) {
-  app.add_option("--ik", ik, "on (analytic), off, adam or lm")->capture_default_str();
+void EngineFlags::Add(CLI::App& app, const std::string& ik_help) {
+  app.add_option("--ik", ik, ik_help)->capture_default_str();
   app.add_option("--smoothing", smoothing,
                  "output filter: model (the weights file's own), off, or MIN_HZ,BETA[,D_CUTOFF_HZ] "
                  "(a One Euro filter; docs/runtime.md)")

@@ -11,7 +11,8 @@ namespace ap::tool {
 
 struct EngineFlags {
   std::string ik = "on", smoothing = "model";
-  void Add(CLI::App& app);
+  // Adds --ik (described by ik_help) and --smoothing.
+  void Add(CLI::App& app, const std::string& ik_help = "on (analytic), off, adam or lm");
   // Throws ap::Error naming the flag and the value when one is not understood.
   EngineOptions Options() const;
 };

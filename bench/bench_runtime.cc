@@ -272,7 +272,7 @@ void BM_OutputSmoother(benchmark::State& state) {
   std::vector<std::vector<float>> frames(64, std::vector<float>(132));
   for (auto& f : frames)
     for (float& x : f) x = n(rng);
-  ap::OutputSmoother s(ap::SmoothingParams{20, 1, 1}, 132);
+  ap::OutputSmoother s(ap::SmoothingParams::All({20, 1, 1}), 132);
   std::vector<float> out(132);
   std::size_t i = 0;
   for (auto _ : state) {

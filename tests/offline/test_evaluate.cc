@@ -5,6 +5,7 @@
 
 #include <atomic>
 #include <cmath>
+#include <set>
 
 #include "core/error.h"
 #include "core/safetensors.h"
@@ -303,8 +304,10 @@ TEST(SmoothingSearch, ChoosesTheSmoothestFilterWithinTheMpjpeLimit) {
   o.betas = {0, 3};
   o.twists_deg = {0, 40};
   o.max_mpjpe_increase = 10;  // MPJVE alone decides
+  o.part_cutoffs_hz = {};     // stage 1 only
   const SmoothingSearchResult r = SearchSmoothing(make, *ds, {0, 1, 2}, o);
   ASSERT_EQ(r.candidates.size(), 5u);
+  EXPECT_EQ(r.stage1, 5u);
   EXPECT_EQ(pushes.load(), 2 * (70 + 55 + 90));  // the model ran once per twist
   EXPECT_FALSE(r.candidates[0].params.enabled());
   for (const SmoothingCandidate& c : r.candidates) {
@@ -323,6 +326,45 @@ TEST(SmoothingSearch, ChoosesTheSmoothestFilterWithinTheMpjpeLimit) {
     EXPECT_EQ(c.eligible, c.mean_mpjpe_cm <= strict.candidates[0].mean_mpjpe_cm);
   EXPECT_TRUE(strict.candidates[strict.best].eligible);
   EXPECT_LE(strict.candidates[strict.best].mean_mpjpe_cm, strict.candidates[0].mean_mpjpe_cm);
+}
+
+// Stage 2 scores every combination of a cutoff per part (or off) with stage 1's beta, skips
+// what stage 1 scored, runs the model once more per twist, and can only improve on stage 1.
+// Only the left hip jitters, so the chosen filter smooths the legs.
+TEST(SmoothingSearch, PerPartStageCombinesACutoffPerBodyPart) {
+  const auto ds = SmallData("smoothing-parts.apds");
+  std::atomic<int> pushes{0};
+  const FrameModelFactory make = [&] { return std::make_unique<JitteryStub>(&pushes, 3, 132); };
+  SmoothingSearchOptions o;
+  o.min_cutoffs_hz = {2, 8};
+  o.betas = {0};
+  o.twists_deg = {0, 40};
+  o.part_cutoffs_hz = {2, 8, 16};
+  const SmoothingSearchResult r = SearchSmoothing(make, *ds, {0, 1, 2}, o);
+  EXPECT_EQ(pushes.load(), 2 * 2 * (70 + 55 + 90));  // once per twist in each stage
+  ASSERT_EQ(r.stage1, 3u);
+  // 4 settings per part, 64 combinations; off, 2 and 8 everywhere were stage 1's.
+  ASSERT_EQ(r.candidates.size(), r.stage1 + 64 - 3);
+  std::set<std::string> names;
+  for (const SmoothingCandidate& c : r.candidates) {
+    EXPECT_TRUE(names.insert(SmoothingToString(c.params)).second) << "scored twice";
+    EXPECT_EQ(c.per_twist.size(), 2u);
+    for (const OneEuroParams& p : c.params.part) EXPECT_EQ(p.beta, 0);
+    if (c.eligible) {
+      EXPECT_LE(r.candidates[r.best].mean_mpjve_cms, c.mean_mpjve_cms);
+    }
+  }
+  EXPECT_TRUE(names.count("trunk=off;legs=16,0,1;arms=8,0,1"));
+  const SmoothingCandidate& best = r.candidates[r.best];
+  EXPECT_TRUE(best.eligible);
+  EXPECT_TRUE(best.params[BodyPart::kLegs].enabled()) << SmoothingToString(best.params);
+  for (std::size_t i = 0; i < r.stage1; ++i)
+    if (r.candidates[i].eligible) {
+      EXPECT_LE(best.mean_mpjve_cms, r.candidates[i].mean_mpjve_cms);
+    }
+  const std::string table = SmoothingSearchTable(r, o, 5);
+  EXPECT_NE(table.find("per part (61 combinations"), std::string::npos) << table;
+  EXPECT_NE(table.find("<- chosen"), std::string::npos);
 }
 
 TEST(SmoothingSearch, RefusesAnEmptyOrBadGrid) {
@@ -348,6 +390,9 @@ TEST(SmoothingSearch, RefusesAnEmptyOrBadGrid) {
   o = {};
   o.betas = {-2};
   EXPECT_NE(message(o).find("beta"), std::string::npos);
+  o = {};
+  o.part_cutoffs_hz = {8, 0};
+  EXPECT_NE(message(o).find("part cutoff must be"), std::string::npos);
   EXPECT_EQ(c.models.load(), 0);  // nothing ran
 }
 
@@ -361,7 +406,7 @@ TEST(SmoothingSearch, WeightsCopyKeepsTensorsAndMetadataAndFailsSafely) {
   w.SetMetadata("config", "{}");
   w.SetMetadata("smoothing", "off");
   w.Write(in);
-  WriteWeightsWithSmoothing(in, out, {20, 1, 1});
+  WriteWeightsWithSmoothing(in, out, ParseSmoothing("20,1,1"));
   const SafeTensors src = SafeTensors::Load(in), dst = SafeTensors::Load(out);
   EXPECT_EQ(dst.Names(), src.Names());
   for (const std::string& name : src.Names()) {
@@ -371,12 +416,15 @@ TEST(SmoothingSearch, WeightsCopyKeepsTensorsAndMetadataAndFailsSafely) {
   EXPECT_EQ(dst.Meta("config"), "{}");
   EXPECT_EQ(dst.Meta("smoothing"), "20,1,1");
   // In place, then a failure: a missing input leaves the output as it was.
-  WriteWeightsWithSmoothing(out, out, {8, 0, 1});
-  EXPECT_EQ(SafeTensors::Load(out).Meta("smoothing"), "8,0,1");
-  EXPECT_THROW(WriteWeightsWithSmoothing(dir + "/missing.safetensors", out, {4, 0, 1}), Error);
-  EXPECT_THROW(WriteWeightsWithSmoothing(in, out, {-4, 0, 1}), Error);
-  EXPECT_EQ(SafeTensors::Load(out).Meta("smoothing"), "8,0,1");
-  EXPECT_THROW(WriteWeightsWithSmoothing(in, dir + "/no/such/dir/w.safetensors", {4, 0, 1}), Error);
+  WriteWeightsWithSmoothing(out, out, ParseSmoothing("8,0,1;legs=4,0,1"));
+  EXPECT_EQ(SafeTensors::Load(out).Meta("smoothing"), "trunk=8,0,1;legs=4,0,1;arms=8,0,1");
+  EXPECT_THROW(WriteWeightsWithSmoothing(dir + "/missing.safetensors", out, ParseSmoothing("4,0")),
+               Error);
+  EXPECT_THROW(WriteWeightsWithSmoothing(in, out, SmoothingParams::All({-4, 0, 1})), Error);
+  EXPECT_EQ(SafeTensors::Load(out).Meta("smoothing"), "trunk=8,0,1;legs=4,0,1;arms=8,0,1");
+  EXPECT_THROW(
+      WriteWeightsWithSmoothing(in, dir + "/no/such/dir/w.safetensors", ParseSmoothing("4,0")),
+      Error);
 }
 
 }  // namespace

@@ -183,7 +183,7 @@ TEST(PoseEngine, LongGapsRestartTheStream) {
 // A jittery model: the left hip swings by +-0.3 rad every other frame; it asks for a filter.
 class JitteryModel : public RestModel {
  public:
-  SmoothingParams smoothing() const override { return {4, 0, 1}; }
+  SmoothingParams smoothing() const override { return SmoothingParams::All({4, 0, 1}); }
   void Push(const float* features, float* out) override {
     std::array<Mat3, 22> local;
     local.fill(Mat3::Identity());
@@ -213,7 +213,7 @@ TEST(PoseEngine, FiltersTheModelsOutputsWithItsOwnFilterUnlessTold) {
   std::vector<double> own, off, harder;
   EXPECT_EQ(SmoothingToString(run(std::nullopt, &own)), "4,0,1");
   EXPECT_EQ(SmoothingToString(run(SmoothingParams{}, &off)), "off");
-  run(SmoothingParams{1, 0, 1}, &harder);
+  run(SmoothingParams::All({1, 0, 1}), &harder);
   EXPECT_NEAR(own[0], 0.3, 1e-6);  // the first frame passes through
   for (int f = 0; f < 60; ++f) EXPECT_NEAR(off[f], 0.3, 1e-6) << f;
   // Settled: the swing is damped, the more so the lower the cutoff.
@@ -236,7 +236,7 @@ TEST(PoseEngine, RejectsABadSetup) {
   o.model_fps = 0;
   EXPECT_THROW(PoseEngine(std::make_unique<RestModel>(), o), Error);
   EngineOptions bad_filter;
-  bad_filter.smoothing = SmoothingParams{-1, 0, 1};
+  bad_filter.smoothing = SmoothingParams::All({-1, 0, 1});
   EXPECT_THROW(PoseEngine(std::make_unique<RestModel>(), bad_filter), Error);
 }
 

@@ -371,6 +371,53 @@ TEST(TrainLoop, ResumeFromCheckpointIsExact) {
   fs::remove_all(b);
 }
 
+// train.average_from: the exported model is the mean of the weights after each step from that
+// iteration on (here after steps 11 and 12), the average survives a resume, and export of the
+// checkpoint gives the same average.
+TEST(TrainLoop, WeightAverageIsTheMeanOfTheLastStepsAndResumes) {
+  const fs::path plain = TempDir("avg_plain"), avg = TempDir("avg"), split = TempDir("avg_split");
+  std::unique_ptr<WindowSource> train, val;
+  auto run = [&](const fs::path& dir, int iterations, int average_from) {
+    TrainConfig c = SmallRun(dir.string(), "paper", iterations);
+    c.run.checkpoint_every = 4;
+    c.train.average_from = average_from;
+    OpenWindowSources(c, &train, &val);
+    RunTraining(c, *train, val.get());
+    return AllTensors(dir / "model.safetensors");
+  };
+  const auto w11 = run(plain, 11, -1), w12 = run(plain, 12, -1);
+  const auto mean = run(avg, 12, 10);
+  ASSERT_EQ(mean.size(), w12.size());
+  double max_err = 0, max_step = 0;
+  for (const auto& [name, v] : mean) {
+    const std::vector<float>& a = w11.at(name);
+    const std::vector<float>& b = w12.at(name);
+    for (std::size_t i = 0; i < v.size(); ++i) {
+      max_err = std::max(max_err, std::abs(double(v[i]) - 0.5 * (double(a[i]) + b[i])));
+      max_step = std::max(max_step, std::abs(double(a[i]) - b[i]));
+    }
+  }
+  EXPECT_GT(max_step, 1e-4);  // the two steps differ, so the test can tell
+  EXPECT_LT(max_err, 1e-6);
+  // Stopped after step 11 (one step averaged) and resumed: the same average.
+  run(split, 11, 10);
+  const auto resumed = run(split, 12, 10);
+  for (const auto& [name, v] : mean) EXPECT_EQ(v, resumed.at(name)) << name;
+  const fs::path exported = split / "exported.safetensors";
+  ExportCheckpoint((split / "checkpoint").string(), exported.string(), false);
+  const auto from_checkpoint = AllTensors(exported);
+  for (const auto& [name, v] : mean) EXPECT_EQ(v, from_checkpoint.at(name)) << name;
+  // A checkpoint whose average file is lost is an error that says so.
+  fs::remove(split / "checkpoint" / "average.pt");
+  try {
+    ExportCheckpoint((split / "checkpoint").string(), exported.string(), false);
+    ADD_FAILURE() << "no error";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("average.pt is missing"), std::string::npos) << e.what();
+  }
+  for (const fs::path& d : {plain, avg, split}) fs::remove_all(d);
+}
+
 // A plain C++ forward of the paper variant from the exported weights, as the runtime will do.
 std::vector<double> ReferenceForward(const SafeTensors& st, const ModelConfig& m, const float* x,
                                      int T) {
@@ -516,6 +563,9 @@ TEST(TrainConfigJson, DefaultsOverridesAndErrors) {
   EXPECT_THROW(TrainConfig::FromJson(R"({"data": {"twist_rate_dps": -1}})"), Error);
   EXPECT_DOUBLE_EQ(TrainConfig::FromJson("{}", {"data.twist_rate_dps=120"}).data.twist_rate_dps,
                    120);
+  EXPECT_EQ(TrainConfig::FromJson("{}").train.average_from, -1);
+  EXPECT_EQ(TrainConfig::FromJson("{}", {"train.average_from=9000"}).train.average_from, 9000);
+  EXPECT_THROW(TrainConfig::FromJson(R"({"train": {"average_from": -2}})"), Error);
   // The shipped configs parse; the paper one has the paper's loss weights and schedule.
   TrainConfig paper =
       TrainConfig::FromFile(std::string(AP_SOURCE_DIR) + "/configs/avatarposer-paper.json");

@@ -15,6 +15,7 @@ namespace {
 struct Args {
   std::string model, data, out, json;
   std::uint64_t split_seed = 0;
+  bool uniform = false;
   ap::SmoothingSearchOptions search;
 };
 
@@ -29,6 +30,7 @@ nlohmann::json ToJson(const ap::SmoothingSearchResult& r, const Args& a) {
                    {"mpjve_cms", k.per_twist[w].mpjve_cms},
                    {"jitter", k.per_twist[w].jitter}});
     c.push_back({{"smoothing", ap::SmoothingToString(k.params)},
+                 {"stage", i < r.stage1 ? 1 : 2},
                  {"mean_mpjpe_cm", k.mean_mpjpe_cm},
                  {"mean_mpjve_cms", k.mean_mpjve_cms},
                  {"eligible", k.eligible},
@@ -62,6 +64,13 @@ ap::tool::Registration reg(
       app.add_option("--beta", a->search.betas, "candidate speed coefficients")
           ->delimiter(',')
           ->capture_default_str();
+      app.add_option("--part-cutoff-hz", a->search.part_cutoffs_hz,
+                     "stage 2: candidate cutoffs of each body part (trunk, legs, arms), besides "
+                     "off, with stage 1's beta")
+          ->delimiter(',')
+          ->capture_default_str();
+      app.add_flag("--uniform", a->uniform,
+                   "stage 1 only: one setting for the whole body (no per-part stage)");
       app.add_option("--twist-deg", a->search.twists_deg,
                      "evaluate at these leaf-tracker twists (eval --twist-deg), averaged")
           ->delimiter(',')
@@ -75,6 +84,7 @@ ap::tool::Registration reg(
           "  avatarposer smooth --model runs/p1-model/model.safetensors "
           "--data data/prepared/p1-train.apds#val --out models/avatarposer.safetensors");
       return [a] {
+        if (a->uniform) a->search.part_cutoffs_hz.clear();
         auto net = std::make_shared<const ap::PoseNetwork>(ap::PoseNetwork::Load(a->model));
         const ap::DatasetPart data =
             ap::LoadDatasetPart(a->data, ap::kValidationFraction, a->split_seed);

@@ -44,7 +44,8 @@ json ToJsonObject(const TrainConfig& c) {
                 {"adam_beta1", c.train.beta1},
                 {"adam_beta2", c.train.beta2},
                 {"adam_eps", c.train.eps},
-                {"weight_decay", c.train.weight_decay}};
+                {"weight_decay", c.train.weight_decay},
+                {"average_from", c.train.average_from}};
   j["run"] = {{"seed", c.run.seed},
               {"threads", c.run.threads},
               {"device", c.run.device},
@@ -106,6 +107,7 @@ TrainConfig FromJsonObject(const json& j) {
   Get(j, "train", "adam_beta2", &c.train.beta2);
   Get(j, "train", "adam_eps", &c.train.eps);
   Get(j, "train", "weight_decay", &c.train.weight_decay);
+  Get(j, "train", "average_from", &c.train.average_from);
   Get(j, "run", "seed", &c.run.seed);
   Get(j, "run", "threads", &c.run.threads);
   Get(j, "run", "device", &c.run.device);
@@ -232,6 +234,7 @@ void TrainConfig::Validate() const {
   need(model.window >= 1, "model.window must be >= 1");
   need(train.batch >= 1 && train.iterations >= 0, "train.batch >= 1, train.iterations >= 0");
   need(train.lr > 0 && train.lr_step >= 1 && train.lr_gamma > 0, "train.lr, lr_step, lr_gamma > 0");
+  need(train.average_from >= -1, "train.average_from must be an iteration >= 0, or -1 (off)");
   need(run.threads >= 1, "run.threads must be >= 1");
   need(data.twist_deg >= 0 && data.twist_deg <= 180, "data.twist_deg must be in [0, 180]");
   need(data.twist_rate_dps >= 0 && data.twist_rate_dps <= 1000,

@@ -149,13 +149,47 @@ class Validator {
   Batch data_;
 };
 
+// The running mean of a model's weights after each step (OptimConfig::average_from).
+class WeightAverage {
+ public:
+  WeightAverage(const ModelConfig& cfg, torch::Device device) : model_(cfg) {
+    model_->to(device);
+    model_->eval();
+  }
+  void Add(AvatarPoserNet& m) {
+    torch::NoGradGuard no_grad;
+    const std::vector<torch::Tensor> dst = model_->parameters(), src = m->parameters();
+    ++count_;
+    for (std::size_t i = 0; i < dst.size(); ++i) {
+      if (count_ == 1)
+        dst[i].copy_(src[i]);
+      else
+        dst[i].lerp_(src[i], 1.0 / static_cast<double>(count_));  // mean += (x - mean) / n
+    }
+  }
+  long long count() const { return count_; }
+  AvatarPoserNet& model() { return model_; }
+  void Save(const fs::path& path) { torch::save(model_, path.string()); }
+  void Load(const fs::path& path, long long count, torch::Device device) {
+    torch::load(model_, path.string(), device);
+    model_->eval();
+    count_ = count;
+  }
+
+ private:
+  AvatarPoserNet model_;
+  long long count_ = 0;
+};
+
 struct CheckpointState {
   long long iteration = 0;
   double wall_s = 0;
+  long long averaged = 0;  // steps in the weight average (average.pt)
 };
 
 void SaveCheckpoint(const fs::path& dir, const TrainConfig& cfg, AvatarPoserNet& model,
-                    torch::optim::Adam& opt, const WindowSource& src, const CheckpointState& st) {
+                    torch::optim::Adam& opt, const WindowSource& src, CheckpointState st,
+                    WeightAverage* average) {
   const fs::path tmp = dir.string() + ".tmp", old = dir.string() + ".old";
   fs::remove_all(tmp);
   fs::create_directories(tmp);
@@ -172,7 +206,10 @@ void SaveCheckpoint(const fs::path& dir, const TrainConfig& cfg, AvatarPoserNet&
     torch::save(rng, (tmp / "rng.pt").string());
   }
   WriteFile(tmp / "source_state.bin", src.SaveState());
-  nlohmann::json j = {{"iteration", st.iteration}, {"wall_s", st.wall_s}};
+  st.averaged = average ? average->count() : 0;
+  if (st.averaged > 0) average->Save(tmp / "average.pt");
+  nlohmann::json j = {
+      {"iteration", st.iteration}, {"wall_s", st.wall_s}, {"averaged", st.averaged}};
   WriteFile(tmp / "state.json", j.dump(2));
   fs::remove_all(old);
   if (fs::exists(dir)) fs::rename(dir, old);
@@ -189,7 +226,8 @@ bool SameModel(const ModelConfig& a, const ModelConfig& b) {
 }
 
 CheckpointState LoadCheckpoint(const fs::path& dir, const TrainConfig& cfg, AvatarPoserNet& model,
-                               torch::optim::Adam& opt, WindowSource& src, torch::Device device) {
+                               torch::optim::Adam& opt, WindowSource& src, torch::Device device,
+                               WeightAverage* average) {
   const TrainConfig old = TrainConfig::FromFile((dir / "config.json").string());
   if (!SameModel(old.model, cfg.model))
     throw Error(dir.string() +
@@ -211,6 +249,12 @@ CheckpointState LoadCheckpoint(const fs::path& dir, const TrainConfig& cfg, Avat
   CheckpointState st;
   st.iteration = j["iteration"].get<long long>();
   st.wall_s = j.value("wall_s", 0.0);
+  st.averaged = j.value("averaged", 0LL);
+  if (average && st.averaged > 0) {
+    if (!fs::exists(dir / "average.pt"))
+      throw Error(dir.string() + ": state.json counts a weight average but average.pt is missing");
+    average->Load(dir / "average.pt", st.averaged, device);
+  }
   return st;
 }
 
@@ -259,6 +303,9 @@ int RunTraining(const TrainConfig& cfg, WindowSource& train, WindowSource* val,
     throw Error("config: the validation data has " + std::to_string(val->feature_dim()) +
                 " features per frame, the model expects " + std::to_string(cfg.model.input_dim));
   const torch::Device device = ResolveDevice(cfg.run.device);
+  // Built before seeding, so that its initialisation draws nothing from the training's stream.
+  std::unique_ptr<WeightAverage> average;
+  if (cfg.train.average_from >= 0) average = std::make_unique<WeightAverage>(cfg.model, device);
   torch::manual_seed(static_cast<uint64_t>(cfg.run.seed));
   if (device.is_cuda()) torch::cuda::manual_seed_all(static_cast<uint64_t>(cfg.run.seed));
 
@@ -276,7 +323,11 @@ int RunTraining(const TrainConfig& cfg, WindowSource& train, WindowSource* val,
 
   CheckpointState st;
   if (cfg.run.resume && fs::exists(ckpt / "state.json"))
-    st = LoadCheckpoint(ckpt, cfg, model, opt, train, device);
+    st = LoadCheckpoint(ckpt, cfg, model, opt, train, device, average.get());
+  // The model that is validated and exported: the weight average once it has begun.
+  const auto result = [&]() -> AvatarPoserNet& {
+    return average && average->count() > 0 ? average->model() : model;
+  };
   const long long start = st.iteration, total = cfg.train.iterations;
   const long long params = model->ParameterCount();
   if (cfg.run.progress)
@@ -328,6 +379,7 @@ int RunTraining(const TrainConfig& cfg, WindowSource& train, WindowSource* val,
     opt.zero_grad();
     loss.total.backward();
     opt.step();
+    if (average && it + 1 > cfg.train.average_from) average->Add(model);
     acc += torch::stack({loss.total, loss.ori, loss.rot, loss.fk}).detach();
     ++interval_n;
     ++steps;
@@ -348,7 +400,7 @@ int RunTraining(const TrainConfig& cfg, WindowSource& train, WindowSource* val,
       sum.last_loss = m[0];
       std::string vp, vr;
       if (do_val) {
-        const ValMetrics vm = validator->Run(model);
+        const ValMetrics vm = validator->Run(result());
         sum.val_mpjpe_cm = vm.mpjpe_cm;
         sum.val_mpjre_deg = vm.mpjre_deg;
         char b1[32], b2[32];
@@ -367,7 +419,7 @@ int RunTraining(const TrainConfig& cfg, WindowSource& train, WindowSource* val,
     }
     if (done % cfg.run.checkpoint_every == 0 || done == total) {
       CheckpointState now{done, st.wall_s + Seconds(t_run, Clock::now())};
-      SaveCheckpoint(ckpt, cfg, model, opt, train, now);
+      SaveCheckpoint(ckpt, cfg, model, opt, train, now, average.get());
     }
     progress.Update(done, last_loss, its, its * B, done == total);
   }
@@ -378,9 +430,9 @@ int RunTraining(const TrainConfig& cfg, WindowSource& train, WindowSource* val,
     sum.windows_per_s = double(steps) * B / step_s;
   }
   if (start == total && !fs::exists(ckpt / "state.json"))
-    SaveCheckpoint(ckpt, cfg, model, opt, train, {total, st.wall_s});
+    SaveCheckpoint(ckpt, cfg, model, opt, train, {total, st.wall_s}, average.get());
   // A checkpoint past the target (a later stage's) is exported as it is, with its iteration.
-  ExportSafetensors(model, cfg, std::max(start, total), (out / "model.safetensors").string(),
+  ExportSafetensors(result(), cfg, std::max(start, total), (out / "model.safetensors").string(),
                     false);
   if (summary) *summary = sum;
   return 0;
@@ -391,13 +443,21 @@ void ExportCheckpoint(const std::string& checkpoint_dir, const std::string& out_
   if (!fs::exists(dir / "model.pt") || !fs::exists(dir / "config.json"))
     throw Error(checkpoint_dir + ": not a checkpoint folder (needs config.json and model.pt)");
   const TrainConfig cfg = TrainConfig::FromFile((dir / "config.json").string());
-  long long iteration = 0;
+  long long iteration = 0, averaged = 0;
   if (fs::exists(dir / "state.json")) {
     nlohmann::json j = nlohmann::json::parse(ReadFile(dir / "state.json"), nullptr, false);
-    if (!j.is_discarded()) iteration = j.value("iteration", 0LL);
+    if (!j.is_discarded()) {
+      iteration = j.value("iteration", 0LL);
+      averaged = j.value("averaged", 0LL);
+    }
   }
+  // The weight average when the checkpoint has one (OptimConfig::average_from), as training
+  // exports it.
+  const fs::path weights = averaged > 0 ? dir / "average.pt" : dir / "model.pt";
+  if (!fs::exists(weights))
+    throw Error(checkpoint_dir + ": state.json counts a weight average but average.pt is missing");
   AvatarPoserNet model(cfg.model);
-  torch::load(model, (dir / "model.pt").string());
+  torch::load(model, weights.string());
   ExportSafetensors(model, cfg, iteration, out_path, fp16);
 }
 

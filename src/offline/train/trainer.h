@@ -60,6 +60,9 @@ struct OptimConfig {
   double lr_gamma = 0.5;
   std::vector<int> lr_milestones;  // ... or at these iterations when not empty (official code)
   double beta1 = 0.9, beta2 = 0.999, eps = 1e-8, weight_decay = 0.0;
+  // Weight averaging (SWA, Izmailov et al. 2018): from this iteration on, the exported and
+  // validated model is the running mean of the weights after every step; -1: off.
+  int average_from = -1;
 };
 
 struct RunConfig {

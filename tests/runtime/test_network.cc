@@ -325,6 +325,12 @@ TEST(NetworkLoad, OutputFilterFromMetadata) {
   EXPECT_FALSE(PoseNetwork::Load(path).config().smoothing.enabled());  // absent: off
   WriteTensors(path, RandomTensors(c, 6), ConfigJson(c), {{"smoothing", "20,1,1"}});
   EXPECT_EQ(SmoothingToString(PoseNetwork::Load(path).config().smoothing), "20,1,1");
+  WriteTensors(path, RandomTensors(c, 6), ConfigJson(c),
+               {{"smoothing", "trunk=16,0,1;legs=off;arms=24,0,1"}});
+  const SmoothingParams parts = PoseNetwork::Load(path).config().smoothing;
+  EXPECT_DOUBLE_EQ(parts[BodyPart::kTrunk].min_cutoff_hz, 16);
+  EXPECT_FALSE(parts[BodyPart::kLegs].enabled());
+  EXPECT_DOUBLE_EQ(parts[BodyPart::kArms].min_cutoff_hz, 24);
   WriteTensors(path, RandomTensors(c, 6), ConfigJson(c), {{"smoothing", "20,fast"}});
   const std::string e = ErrorOf([&] { PoseNetwork::Load(path); });
   EXPECT_TRUE(Contains(e, path)) << e;

@@ -1,7 +1,7 @@
 // avatarposer eval --method ik-only | knn end to end on a prepared Debian CMU take: the JSON
 // names the method, KNN with the take itself as database (stride 1, k = 1) scores zero, and
-// missing or bad method options exit with status 1 and a message; PATH#train / PATH#val pick
-// the trainer's split of the takes.
+// missing or bad method options exit with status 1 and a message; --smoothing per body part is
+// the filter the JSON names; PATH#train / PATH#val pick the trainer's split of the takes.
 #include <gtest/gtest.h>
 #include <sys/wait.h>
 #include <unistd.h>
@@ -65,6 +65,17 @@ TEST_F(EvalMethods, IkOnlyScoresTheTakeWithoutAModel) {
   // The arm IK puts the hands on the trackers; the rest of the body is a guess.
   EXPECT_LT(j["ik"]["hpe_cm"].get<double>(), 2.0);
   EXPECT_GT(j["no_ik"]["mpjpe_cm"].get<double>(), 2.0);
+  EXPECT_EQ(j["ik"]["smoothing"], "off");  // the method names no filter
+}
+
+TEST_F(EvalMethods, SmoothingPerBodyPartIsTheFilterThatRan) {
+  const std::string json = Unique("eval_smoothing.json");
+  const Result r = Tool("eval --method ik-only --smoothing '24,0,1;legs=8,0,1' --data '" + data_ +
+                        "' --json '" + json + "'");
+  ASSERT_EQ(r.status, 0) << r.err;
+  const auto j = nlohmann::json::parse(Slurp(json));
+  EXPECT_EQ(j["ik"]["smoothing"], "trunk=24,0,1;legs=8,0,1;arms=24,0,1");
+  EXPECT_EQ(j["no_ik"]["smoothing"], "trunk=24,0,1;legs=8,0,1;arms=24,0,1");
 }
 
 TEST_F(EvalMethods, KnnWithTheTakeAsItsDatabaseFindsEveryFrame) {
@@ -97,6 +108,11 @@ TEST_F(EvalMethods, MissingOrBadOptionsAreErrors) {
   r = Tool("eval --method knn --knn-data '" + data_ + "#test'" + d);
   EXPECT_EQ(r.status, 1);
   EXPECT_NE(r.err.find("'train' or 'val'"), std::string::npos) << r.err;
+  r = Tool("eval --method ik-only --smoothing 'neck=8,0'" + d);
+  EXPECT_EQ(r.status, 1);
+  EXPECT_NE(r.err.find("--smoothing: smoothing 'neck=8,0': 'neck' is not a body part"),
+            std::string::npos)
+      << r.err;
   // One take: the 5% validation part is empty, which is said, not scored as zero.
   r = Tool("eval --method ik-only --data '" + data_ + "#val'");
   EXPECT_EQ(r.status, 1);

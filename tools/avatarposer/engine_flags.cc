@@ -7,9 +7,11 @@ namespace ap::tool {
 
 void EngineFlags::Add(CLI::App& app, const std::string& ik_help) {
   app.add_option("--ik", ik, ik_help)->capture_default_str();
-  app.add_option("--smoothing", smoothing,
-                 "output filter: model (the weights file's own), off, or MIN_HZ,BETA[,D_CUTOFF_HZ] "
-                 "(a One Euro filter; docs/runtime.md)")
+  app.add_option(
+         "--smoothing", smoothing,
+         "output filter: model (the weights file's own), off, or MIN_HZ,BETA[,D_CUTOFF_HZ], "
+         "optionally per body part as in 24,0,1;legs=8,0,1 (a One Euro filter; "
+         "docs/runtime.md)")
       ->capture_default_str();
 }
 

@@ -98,15 +98,17 @@ demo: build data
 # The shipped weights from ../shared/data (models/README.md): the streaming variant, 8,000
 # iterations (learning rate halved at MODEL_LR_MILESTONES), then 2,000 more with the head and
 # wrist trackers twisted by up to MODEL_TWIST_DEG, turning at up to MODEL_TWIST_RATE_DPS
-# (data.twist_deg, data.twist_rate_dps), and a velocity loss of weight MODEL_W_VEL; 2 threads, about 1 hour 50 minutes on this idle 2-core
-# machine. Then the output filter is chosen on the validation takes (avatarposer smooth, 40 s)
-# and written into the weights' metadata. Resumes from runs/p1-model/checkpoint when
-# interrupted (a finished first stage is then skipped).
+# (data.twist_deg, data.twist_rate_dps), a velocity loss of weight MODEL_W_VEL, and the weights
+# averaged from MODEL_AVERAGE_FROM on (train.average_from); 2 threads, about 1 hour 50 minutes on
+# this idle 2-core machine. Then the output filter is chosen on the validation takes
+# (avatarposer smooth, 6 minutes) and written into the weights' metadata. Resumes from
+# runs/p1-model/checkpoint when interrupted (a finished first stage is then skipped).
 MODEL_BASE_ITERATIONS ?= 8000
 MODEL_ITERATIONS ?= 10000
 MODEL_TWIST_DEG ?= 60
 MODEL_TWIST_RATE_DPS ?= 120
-MODEL_W_VEL ?= 0.3
+MODEL_W_VEL ?= 1
+MODEL_AVERAGE_FROM ?= 9000
 MODEL_LR_MILESTONES ?= [6000,7200]
 MODEL_TRAIN = build/bin/avatarposer train --config configs/avatarposer-streaming.json \
 	  --set data.train=data/prepared/p1-train.apds\#train --set data.val=data/prepared/p1-train.apds\#val \
@@ -117,7 +119,8 @@ MODEL_TRAIN = build/bin/avatarposer train --config configs/avatarposer-streaming
 model: build prepared
 	$(MODEL_TRAIN) --set train.iterations=$(MODEL_BASE_ITERATIONS)
 	$(MODEL_TRAIN) --set train.iterations=$(MODEL_ITERATIONS) --set data.twist_deg=$(MODEL_TWIST_DEG) \
-	  --set data.twist_rate_dps=$(MODEL_TWIST_RATE_DPS) --set loss.w_vel=$(MODEL_W_VEL)
+	  --set data.twist_rate_dps=$(MODEL_TWIST_RATE_DPS) --set loss.w_vel=$(MODEL_W_VEL) \
+	  --set train.average_from=$(MODEL_AVERAGE_FROM)
 	build/bin/avatarposer export --checkpoint runs/p1-model/checkpoint --out models/avatarposer.safetensors --fp16
 	build/bin/avatarposer smooth --model models/avatarposer.safetensors --data data/prepared/p1-train.apds\#val \
 	  --out models/avatarposer.safetensors --json models/validation/smoothing.json

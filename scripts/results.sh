@@ -32,7 +32,7 @@ TRAIN_SETS="--set train.iterations=1300 --set train.batch=128 --set train.lr=3e-
 TRAIN_SETS+=" --set train.lr_step=1000000 --set data.augment=true --set run.threads=1"
 TRAIN_SETS+=" --set run.val_every=200 --set run.val_windows=512 --set run.checkpoint_every=100"
 TRAIN_SETS+=" --set run.log_every=20"
-SHIPPED_BUDGET="10,000 iterations of batch 128 (1,280,000 windows), Adam lr 3e-4 halved at 6,000 and 7,200, yaw/shift augmentation, from 8,000 on also a head and wrist twist of up to 60 deg turning at up to 120 deg/s and a velocity loss of weight 0.3, 2 CPU threads; output filter chosen on validation (24 Hz)"
+SHIPPED_BUDGET="10,000 iterations of batch 128 (1,280,000 windows), Adam lr 3e-4 halved at 6,000 and 7,200, yaw/shift augmentation, from 8,000 on also a head and wrist twist of up to 60 deg turning at up to 120 deg/s and a velocity loss of weight 1, weights averaged over the last 1,000 iterations, 2 CPU threads; output filter chosen on validation (24 Hz, beta 1)"
 TRAIN_SETS+=" --set data.train=data/prepared/p1-train.apds#train"
 TRAIN_SETS+=" --set data.val=data/prepared/p1-train.apds#val"
 

@@ -99,7 +99,7 @@ demo: build data
 # iterations (learning rate halved at MODEL_LR_MILESTONES), then 2,000 more with the head and
 # wrist trackers twisted by up to MODEL_TWIST_DEG, turning at up to MODEL_TWIST_RATE_DPS
 # (data.twist_deg, data.twist_rate_dps), a velocity loss of weight MODEL_W_VEL, and the weights
-# averaged from MODEL_AVERAGE_FROM on (train.average_from); 2 threads, about 1 hour 50 minutes on
+# averaged from MODEL_AVERAGE_FROM on (train.average_from); 2 threads, about 1 hour 55 minutes on
 # this idle 2-core machine. Then the output filter is chosen on the validation takes
 # (avatarposer smooth, 6 minutes) and written into the weights' metadata. Resumes from
 # runs/p1-model/checkpoint when interrupted (a finished first stage is then skipped).

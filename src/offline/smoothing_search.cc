@@ -53,7 +53,7 @@ void Choose(const SmoothingSearchOptions& options, SmoothingSearchResult* r) {
 void AddCandidate(const SmoothingParams& p, SmoothingSearchResult* r) {
   ValidateSmoothing(p, "smoothing search");
   for (const SmoothingCandidate& c : r->candidates)
-    if (SmoothingToString(c.params) == SmoothingToString(p)) return;  // scored already
+    if (c.params == p) return;  // scored already
   SmoothingCandidate c;
   c.params = p;
   r->candidates.push_back(c);

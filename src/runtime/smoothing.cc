@@ -136,9 +136,7 @@ std::string OneEuroToString(const OneEuroParams& p) {
 }
 
 std::string SmoothingToString(const SmoothingParams& p) {
-  const auto same = [&](const OneEuroParams& q) {
-    return q.enabled() == p.part[0].enabled() && (!q.enabled() || q == p.part[0]);
-  };
+  const auto same = [&](const OneEuroParams& q) { return q == p.part[0]; };
   if (std::all_of(p.part.begin(), p.part.end(), same)) return OneEuroToString(p.part[0]);
   std::string s;
   for (int b = 0; b < kBodyParts; ++b)

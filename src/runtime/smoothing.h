@@ -18,7 +18,9 @@ struct OneEuroParams {
   double beta = 0;           // cutoff grows by beta * speed (6D units or metres per second)
   double d_cutoff_hz = 1;    // cutoff of the speed estimate
   bool enabled() const { return min_cutoff_hz > 0; }
+  // The same filter: both off (whatever their other values), or all values equal.
   bool operator==(const OneEuroParams& o) const {
+    if (!enabled() || !o.enabled()) return enabled() == o.enabled();
     return min_cutoff_hz == o.min_cutoff_hz && beta == o.beta && d_cutoff_hz == o.d_cutoff_hz;
   }
 };

@@ -35,6 +35,8 @@ TEST(Smoothing, ParsesItsTextFormAndSaysWhatIsWrong) {
   EXPECT_TRUE(parts.enabled());
   EXPECT_EQ(SmoothingToString(parts), "trunk=off;legs=8,1,1;arms=24,0,1");
   EXPECT_EQ(ParseSmoothing(SmoothingToString(parts)), parts);
+  EXPECT_EQ((OneEuroParams{0, 3, 2}), OneEuroParams{});  // off is off, whatever else it says
+  EXPECT_FALSE((OneEuroParams{8, 0, 1}) == (OneEuroParams{8, 0, 2}));
   EXPECT_TRUE(ParseSmoothing("arms=6,0").enabled());
   EXPECT_FALSE(ParseSmoothing("arms=6,0")[BodyPart::kTrunk].enabled());
   const std::pair<const char*, const char*> bad[] = {{"abc", "'abc' is not a number"},

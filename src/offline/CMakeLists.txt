@@ -34,6 +34,9 @@ if(AP_WITH_TORCH)
     target_compile_definitions(ap_train PUBLIC AP_HAVE_TORCH=1)
     message(STATUS "avatarposer: libtorch ${Torch_VERSION} found, building the trainer")
   elseif(NOT Torch_FOUND)
-    message(STATUS "avatarposer: libtorch not found (apt-get install libtorch-dev); no trainer")
+    # The trainer is part of the product: a build without it is asked for, never silent.
+    message(FATAL_ERROR "avatarposer: libtorch not found: run scripts/install-deps.sh (it "
+                        "installs libtorch-dev), or configure with -DAP_WITH_TORCH=OFF for a "
+                        "build without the trainer")
   endif()
 endif()

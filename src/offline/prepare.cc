@@ -7,6 +7,7 @@
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <map>
 #include <mutex>
 #include <sstream>
 #include <thread>
@@ -76,17 +77,54 @@ double FpsOverrideFor(const std::string& path, const std::vector<std::string>& o
 }
 }  // namespace
 
-Motion LoadAsSmpl(const std::string& path, const PrepareOptions& o) {
+namespace {
+Motion ReadBvhFor(const std::string& path, const PrepareOptions& o) {
+  BvhReadOptions bo;
+  bo.fps_override = FpsOverrideFor(path, o.fps_overrides);
+  return ReadBvhMotion(path, bo);
+}
+
+JointMap MapFor(const Skeleton& skeleton, const PrepareOptions& o) {
+  return o.map == "auto" ? JointMap::Detect(skeleton) : JointMap::Resolve(o.map);
+}
+}  // namespace
+
+RigFrames EstimateRigFrames(const std::vector<std::string>& files, const PrepareOptions& o) {
+  std::map<std::string, std::vector<std::size_t>> by_rig;
+  for (std::size_t i = 0; i < files.size(); ++i) {
+    try {
+      by_rig[RigKey(ReadBvhFor(files[i], o).skeleton)].push_back(i);
+    } catch (const std::exception&) {
+      // A file that cannot be read is reported, and skipped, when the takes are loaded.
+    }
+  }
+  RigFrames rigs;
+  for (const auto& [key, members] : by_rig) {
+    const std::size_t n = std::min(members.size(), kRigFrameTakes);
+    std::vector<Motion> takes;
+    for (std::size_t t = 0; t < n; ++t)  // evenly spread over the rig's takes
+      takes.push_back(ReadBvhFor(files[members[t * members.size() / n]], o));
+    try {
+      rigs[key] = EstimateRigOffsets(takes, MapFor(takes[0].skeleton, o));
+    } catch (const std::exception&) {
+      // No map fits this rig: each of its takes is skipped with the reason when loaded.
+    }
+  }
+  return rigs;
+}
+
+Motion LoadAsSmpl(const std::string& path, const PrepareOptions& o, const RigFrames* rigs) {
   Motion smpl;
   if (o.source == "amass") {
     smpl = LoadAmass(path).motion;
   } else {
-    BvhReadOptions bo;
-    bo.fps_override = FpsOverrideFor(path, o.fps_overrides);
-    const Motion src = ReadBvhMotion(path, bo);
-    const JointMap map =
-        o.map == "auto" ? JointMap::Detect(src.skeleton) : JointMap::Resolve(o.map);
-    smpl = Retarget(src, map).motion;
+    const Motion src = ReadBvhFor(path, o);
+    RetargetOptions ro;
+    if (rigs) {
+      const auto it = rigs->find(RigKey(src.skeleton));
+      if (it != rigs->end()) ro.rig_offsets = &it->second;
+    }
+    smpl = Retarget(src, MapFor(src.skeleton, o), ro).motion;
   }
   return Resample(smpl, o.fps);
 }
@@ -101,6 +139,7 @@ void CheckTrackers(const PrepareOptions& o) {
 void LoadSequences(const std::vector<std::string>& files, const std::vector<std::string>& names,
                    const PrepareOptions& o, std::vector<SequenceArrays>* seqs,
                    std::vector<std::string>* errors) {
+  const RigFrames rigs = o.source == "bvh" ? EstimateRigFrames(files, o) : RigFrames();
   seqs->assign(files.size(), SequenceArrays());
   errors->assign(files.size(), std::string());
   std::atomic<std::size_t> next{0}, done{0};
@@ -109,7 +148,7 @@ void LoadSequences(const std::vector<std::string>& files, const std::vector<std:
       try {
         if (o.source == "amass" && !IsAmassMotionFile(files[i]))
           throw Error("not an AMASS motion file (no 'poses', or shape.npz)");
-        const Motion m = LoadAsSmpl(files[i], o);
+        const Motion m = LoadAsSmpl(files[i], o, &rigs);
         if (m.num_frames < 2) throw Error("fewer than 2 frames");
         (*seqs)[i] = MakeSequence(m, names[i], o.num_trackers);
       } catch (const std::exception& e) {

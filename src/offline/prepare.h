@@ -4,6 +4,7 @@
 // one run from the AMASS split lists.
 #pragma once
 
+#include <array>
 #include <map>
 #include <string>
 #include <utility>
@@ -42,8 +43,16 @@ struct PrepareSummary {
 
 // The files a run would read, in order (list order, or sorted when searching a folder).
 std::vector<std::string> PrepareInputs(const PrepareOptions& options);
-// Loads one input as an SMPL-22 motion at the model rate (retargeted when it is a BVH).
-Motion LoadAsSmpl(const std::string& path, const PrepareOptions& options);
+// Each BVH rig's joint frames (RigKey -> RetargetResult::offset), estimated once from up to
+// kRigFrameTakes of its takes, evenly spread (EstimateRigOffsets): every take of a rig is then
+// retargeted with the same frames. Unreadable files and rigs no map fits are left out.
+using RigFrames = std::map<std::string, std::array<Mat3, 22>>;
+inline constexpr std::size_t kRigFrameTakes = 32;
+RigFrames EstimateRigFrames(const std::vector<std::string>& files, const PrepareOptions& options);
+// Loads one input as an SMPL-22 motion at the model rate (retargeted when it is a BVH, with its
+// rig's frames from `rigs` where they are there, else the take's own).
+Motion LoadAsSmpl(const std::string& path, const PrepareOptions& options,
+                  const RigFrames* rigs = nullptr);
 PrepareSummary Prepare(const PrepareOptions& options);
 std::string FormatSummary(const PrepareSummary& s);
 

@@ -1,7 +1,10 @@
 // Retargeting onto SMPL-22; see retarget.h for the method.
 #include "offline/retarget.h"
 
+#include <Eigen/SVD>
 #include <algorithm>
+#include <cctype>
+#include <cstdio>
 #include <fstream>
 #include <nlohmann/json.hpp>
 
@@ -34,7 +37,9 @@ JointMap MakeMap(const std::string& name, const std::array<const char*, 22>& joi
 
 }  // namespace
 
-std::vector<std::string> JointMap::BuiltInNames() { return {"bandai", "cmu-daz", "cmu-31"}; }
+std::vector<std::string> JointMap::BuiltInNames() {
+  return {"bandai", "cmu-daz", "cmu-31", "smpl"};
+}
 
 JointMap JointMap::BuiltIn(const std::string& name) {
   // Order: SMPL-22 indices (smpl22.md).
@@ -56,6 +61,12 @@ JointMap JointMap::BuiltIn(const std::string& name) {
          "Spine",       "LeftFoot",     "RightFoot",     "Spine1",    "LeftToeBase", "RightToeBase",
          "Neck",        "LeftShoulder", "RightShoulder", "Head",      "LeftArm",     "RightArm",
          "LeftForeArm", "RightForeArm", "LeftHand",      "RightHand"});
+  if (name == "smpl") {
+    JointMap m;
+    m.name = name;
+    for (int k = 0; k < 22; ++k) m.source[k] = Smpl22().names[k];
+    return m;
+  }
   std::string known;
   for (const auto& n : BuiltInNames()) known += (known.empty() ? "" : ", ") + n;
   throw Error("unknown joint map '" + name + "' (built in: " + known + "; or give a JSON file)");
@@ -131,12 +142,219 @@ bool IsAncestor(const Skeleton& s, int ancestor, int j) {
   return false;
 }
 
-// Rotation about `axis` (unit) turning a's component orthogonal to the axis onto b's.
-Mat3 TwistOnto(const Vec3& axis, const Vec3& a, const Vec3& b) {
-  const Vec3 ap = a - a.dot(axis) * axis, bp = b - b.dot(axis) * axis;
-  if (ap.norm() < 1e-9 || bp.norm() < 1e-9) return Mat3::Identity();
-  const double angle = std::atan2(ap.cross(bp).dot(axis), ap.dot(bp));
-  return Eigen::AngleAxisd(angle, axis).toRotationMatrix();
+bool IsTrunk(int k) {
+  return k == smpl::kPelvis || k == smpl::kSpine1 || k == smpl::kSpine2 || k == smpl::kSpine3;
+}
+
+// Wahba's problem: the rotation C minimising sum w |C a - b|^2 over direction pairs (a in SMPL's
+// joint frame, b in the source joint's frame), from H = sum w a b^T (Kabsch, by SVD).
+Mat3 SolveWahba(const Mat3& H) {
+  Eigen::JacobiSVD<Mat3> svd(H, Eigen::ComputeFullU | Eigen::ComputeFullV);
+  const Mat3 U = svd.matrixU(), V = svd.matrixV();
+  Mat3 D = Mat3::Identity();
+  D(2, 2) = (V * U.transpose()).determinant() < 0 ? -1.0 : 1.0;
+  return V * D * U.transpose();
+}
+
+// Direction pairs of one joint, gathered over the take: each observed world direction is taken
+// into the source joint's frame, so the fit is a constant rotation of that frame.
+struct FrameFit {
+  Mat3 H = Mat3::Zero();
+  Vec3 primary_target = Vec3::Zero();  // SMPL-frame bone direction that must come out exact
+  Vec3 primary_sum = Vec3::Zero();     // its observations in the source frame, summed
+  void Add(const Vec3& target, const Vec3& observed_local, double weight) {
+    const double n = observed_local.norm();
+    if (!(n > 1e-12) || !(weight > 0)) return;  // a zero-length bone has no direction
+    H += weight * target.normalized() * (observed_local / n).transpose();
+  }
+  void AddPrimary(const Vec3& target, const Vec3& observed_local) {
+    const double n = observed_local.norm();
+    if (!(n > 1e-12)) return;
+    primary_target = target.normalized();
+    primary_sum += observed_local / n;
+    Add(target, observed_local, 1.0);
+  }
+  // The fitted rotation, turned so the primary bone's mean direction matches exactly.
+  Mat3 Solve() const {
+    Mat3 C = SolveWahba(H);
+    if (primary_sum.norm() > 1e-9)
+      C = Quat::FromTwoVectors(C * primary_target, primary_sum.normalized()).toRotationMatrix() * C;
+    return C;
+  }
+};
+
+// Weight of the reference frame's axes (the "mean pose is SMPL's rest" rule, which decides only
+// what the geometry leaves free: it is 1% of a bone direction's weight).
+constexpr double kReferenceWeight = 0.01;
+
+std::string Lower(std::string s) {
+  for (char& c : s) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+  return s;
+}
+
+// The limb whose hinge (knee or elbow) fixes a joint's twist: {upper, middle, lower} SMPL joints
+// and the hinge axis in SMPL's frames (knees flex about +X; elbows about -Y on the left, +Y on
+// the right), or middle = -1.
+struct Hinge {
+  int upper, middle, lower;
+  Vec3 axis;
+};
+Hinge HingeOf(int k) {
+  switch (k) {
+    case smpl::kLeftHip:
+    case smpl::kLeftKnee:
+      return {smpl::kLeftHip, smpl::kLeftKnee, smpl::kLeftAnkle, Vec3::UnitX()};
+    case smpl::kRightHip:
+    case smpl::kRightKnee:
+      return {smpl::kRightHip, smpl::kRightKnee, smpl::kRightAnkle, Vec3::UnitX()};
+    case smpl::kLeftShoulder:
+    case smpl::kLeftElbow:
+      return {smpl::kLeftShoulder, smpl::kLeftElbow, smpl::kLeftWrist, -Vec3::UnitY()};
+    case smpl::kRightShoulder:
+    case smpl::kRightElbow:
+      return {smpl::kRightShoulder, smpl::kRightElbow, smpl::kRightWrist, Vec3::UnitY()};
+    default:
+      return {-1, -1, -1, Vec3::Zero()};
+  }
+}
+
+// World hinge axis of a limb in one frame (upper bone x lower bone) and its weight, the squared
+// sine of the bend (a straight limb says nothing about its hinge).
+std::pair<Vec3, double> HingeAxis(const Vec3& a, const Vec3& b, const Vec3& c) {
+  const Vec3 u = b - a, l = c - b;
+  const double nu = u.norm(), nl = l.norm();
+  if (!(nu > 1e-12) || !(nl > 1e-12)) return {Vec3::Zero(), 0.0};
+  const Vec3 n = u.cross(l) / (nu * nl);
+  return {n, n.squaredNorm()};
+}
+
+// The constant rotations C_k (G_smpl = G_src C_k) that give each SMPL joint SMPL's own frame,
+// root to leaves, from the take's geometry:
+// - the bone to the joint's mapped child points along SMPL's rest bone (exactly, on average);
+//   for the trunk, the line to the head (from the chest, for the neck);
+// - pelvis: the hips' left-right line; chest: the collars' (or shoulders');
+// - hips and knees: the knee's hinge is +X; shoulders and elbows: the elbow's is -Y / +Y;
+// - wrists: the source hand's children (the fingers along +-X, the thumb towards +Z: palms
+//   down); head: a left/right pair of eye joints along +X;
+// - what stays free (the twist of spine, neck and collars, the head's pitch, feet, and wrists
+//   without fingers): the mean rotation relative to the reference joint (the parent; the chest
+//   for the head) is SMPL's rest, identity.
+// One take's world pose, as the fit reads it.
+struct TakePose {
+  std::size_t frames = 0;
+  std::vector<Mat3> G;
+  std::vector<Vec3> P;
+};
+
+// The source joint of each SMPL joint, checked against the map and the skeleton's tree.
+std::array<int, 22> SourceIndex(const Skeleton& S, const JointMap& map) {
+  const Skeleton& T = Smpl22();
+  std::array<int, 22> idx;
+  for (int k = 0; k < 22; ++k) {
+    idx[k] = map.source[k].empty() ? -1 : S.Find(map.source[k]);
+    if (!map.source[k].empty() && idx[k] < 0)
+      throw Error("retarget: joint map '" + map.name + "' names source joint '" + map.source[k] +
+                  "' (for " + T.names[k] + "), which the skeleton does not have");
+    if (idx[k] < 0 && !Optional(k))
+      throw Error("retarget: joint map '" + map.name + "' leaves required joint " + T.names[k] +
+                  " unmapped");
+  }
+  for (int k = 1; k < 22; ++k) {
+    const int a = MappedAncestor(idx, k);
+    if (idx[k] >= 0 && !IsAncestor(S, idx[a], idx[k]))
+      throw Error("retarget: source joint '" + S.names[idx[k]] + "' (" + T.names[k] +
+                  ") is not below '" + S.names[idx[a]] + "' (" + T.names[a] + ")");
+  }
+  return idx;
+}
+
+std::array<Mat3, 22> CanonicalOffsets(const Skeleton& S, const std::array<int, 22>& idx,
+                                      const std::vector<TakePose>& takes) {
+  const std::vector<Vec3> P = Smpl22().RestPositions();
+  const std::size_t J = S.names.size();
+  std::vector<std::vector<int>> children(J);
+  for (std::size_t j = 1; j < J; ++j)
+    children[static_cast<std::size_t>(S.parents[j])].push_back(int(j));
+  std::array<Mat3, 22> C;
+  for (int k = 0; k < 22; ++k) C[k] = Mat3::Identity();
+  const int chest = idx[smpl::kSpine3] >= 0 ? smpl::kSpine3 : smpl::kSpine2;
+  // Whether two mapped SMPL joints' source joints are apart in the first frame, by more than
+  // 0.5% of the pelvis-head distance (a shorter bone has no reliable direction).
+  const std::vector<Vec3>& P0 = takes[0].P;
+  const double body = (P0[static_cast<std::size_t>(idx[smpl::kHead])] -
+                       P0[static_cast<std::size_t>(idx[smpl::kPelvis])])
+                          .norm();
+  auto Apart = [&](int a, int b) {
+    return (P0[static_cast<std::size_t>(idx[a])] - P0[static_cast<std::size_t>(idx[b])]).norm() >
+           0.005 * body;
+  };
+  for (int k = 0; k < 22; ++k) {
+    const int s = idx[k];
+    if (s < 0) continue;
+    // The first mapped joint down the chain that is apart from this one (some rigs put two
+    // joints at one place: CMU-31's Hips and LowerBack, Spine1 and Neck, both collars).
+    int d = MappedDescendant(idx, k);
+    while (d >= 0 && !Apart(k, d)) d = MappedDescendant(idx, d);
+    // The trunk and the neck take the long line to the head instead (from the chest, for the
+    // neck): rigs place their spine joints differently, and a straight rig's short spine bones
+    // swung onto SMPL's curved rest spine would zig-zag by 20-40 deg when the body stands up.
+    int from = k;
+    if (IsTrunk(k)) d = smpl::kHead;
+    if (k == smpl::kNeck) from = chest, d = smpl::kHead;
+    int lat_l = -1, lat_r = -1;
+    if (k == smpl::kPelvis) lat_l = smpl::kLeftHip, lat_r = smpl::kRightHip;
+    if (k == chest) {
+      const bool collars = idx[smpl::kLeftCollar] >= 0 && idx[smpl::kRightCollar] >= 0 &&
+                           Apart(smpl::kLeftCollar, smpl::kRightCollar);
+      lat_l = collars ? smpl::kLeftCollar : smpl::kLeftShoulder;
+      lat_r = collars ? smpl::kRightCollar : smpl::kRightShoulder;
+    }
+    const Hinge hinge = HingeOf(k);
+    const int ref = k == smpl::kHead && idx[chest] >= 0 ? chest : MappedAncestor(idx, k);
+    // Source children of wrists (fingers, thumb) and head (eyes).
+    std::vector<int> fingers, thumbs, eye_l, eye_r;
+    const bool wrist = k == smpl::kLeftWrist || k == smpl::kRightWrist;
+    for (int c : children[static_cast<std::size_t>(s)]) {
+      const std::string n = Lower(S.names[static_cast<std::size_t>(c)]);
+      if (wrist) (n.find("thumb") != std::string::npos ? thumbs : fingers).push_back(c);
+      if (k == smpl::kHead && n.find("eye") != std::string::npos) {
+        if (n.rfind("left", 0) == 0 || n[0] == 'l') eye_l.push_back(c);
+        if (n.rfind("right", 0) == 0 || n[0] == 'r') eye_r.push_back(c);
+      }
+    }
+    const double side = k == smpl::kLeftWrist ? 1.0 : -1.0;
+    FrameFit fit;
+    for (const TakePose& take : takes)
+      for (std::size_t f = 0; f < take.frames; ++f) {
+        const std::vector<Mat3>& Gs = take.G;
+        const Mat3 Gt = Gs[f * J + static_cast<std::size_t>(s)].transpose();
+        auto pos = [&](int j) { return take.P[f * J + static_cast<std::size_t>(j)]; };
+        auto smpl_pos = [&](int j) { return pos(idx[j]); };
+        if (d >= 0) fit.AddPrimary(P[d] - P[from], Gt * (smpl_pos(d) - smpl_pos(from)));
+        if (lat_l >= 0 && idx[lat_l] >= 0 && idx[lat_r] >= 0)
+          fit.Add(P[lat_l] - P[lat_r], Gt * (smpl_pos(lat_l) - smpl_pos(lat_r)), 1.0);
+        if (hinge.middle >= 0) {
+          const auto [axis, w] =
+              HingeAxis(smpl_pos(hinge.upper), smpl_pos(hinge.middle), smpl_pos(hinge.lower));
+          fit.Add(hinge.axis, Gt * axis, w);
+        }
+        if (wrist && !fingers.empty()) {
+          Vec3 hand = Vec3::Zero();
+          for (int c : fingers) hand += pos(c) - pos(s);
+          fit.AddPrimary(side * Vec3::UnitX(), Gt * hand);
+          for (int t : thumbs)
+            fit.Add(-side * Vec3::UnitY(), Gt * hand.cross(pos(t) - pos(s)), 1.0);
+        }
+        if (eye_l.size() == 1 && eye_r.size() == 1)
+          fit.Add(Vec3::UnitX(), Gt * (pos(eye_l[0]) - pos(eye_r[0])), 1.0);
+        if (ref >= 0) {
+          const Mat3 R = Gt * Gs[f * J + static_cast<std::size_t>(idx[ref])] * C[ref];
+          for (int i = 0; i < 3; ++i) fit.Add(Vec3::Unit(i), R.col(i), kReferenceWeight);
+        }
+      }
+    C[k] = fit.Solve();
+  }
+  return C;
 }
 
 double Percentile(std::vector<double> v, double q) {
@@ -158,66 +376,34 @@ RetargetResult Retarget(const Motion& src, const JointMap& map, const RetargetOp
   const std::string err = S.Validate();
   if (!err.empty()) throw Error("retarget: source skeleton: " + err);
   RetargetResult r;
-  for (int k = 0; k < 22; ++k) {
-    r.source_index[k] = map.source[k].empty() ? -1 : S.Find(map.source[k]);
-    if (!map.source[k].empty() && r.source_index[k] < 0)
-      throw Error("retarget: joint map '" + map.name + "' names source joint '" + map.source[k] +
-                  "' (for " + T.names[k] + "), which the skeleton does not have");
-    if (r.source_index[k] < 0 && !Optional(k))
-      throw Error("retarget: joint map '" + map.name + "' leaves required joint " + T.names[k] +
-                  " unmapped");
-  }
+  r.source_index = SourceIndex(S, map);
   const auto& idx = r.source_index;
-  for (int k = 1; k < 22; ++k) {
-    const int a = MappedAncestor(idx, k);
-    if (idx[k] >= 0 && !IsAncestor(S, idx[a], idx[k]))
-      throw Error("retarget: source joint '" + S.names[idx[k]] + "' (" + T.names[k] +
-                  ") is not below '" + S.names[idx[a]] + "' (" + T.names[a] + ")");
-  }
 
-  // Rest geometry: the source's zero pose (all joint frames identity) and SMPL's rest pose.
-  const std::vector<Vec3> Z = S.RestPositions(), P = T.RestPositions();
-  auto src_vec = [&](int a, int b) { return Vec3(Z[idx[b]] - Z[idx[a]]); };
-  auto tgt_vec = [&](int a, int b) { return Vec3(P[b] - P[a]); };
+  // Each SMPL joint's frame is the source joint's turned by a constant C_k (G_smpl = G_src C_k),
+  // estimated from the take's world-space geometry, so the result does not depend on how the
+  // source rig orients its joint frames (docs/retarget.md).
+  std::vector<TakePose> pose(1);
+  pose[0].frames = src.num_frames;
+  src.GlobalPose(&pose[0].G, &pose[0].P);
+  const std::vector<Mat3>& Gs = pose[0].G;
+  const std::vector<Vec3>& Ps = pose[0].P;
+  const std::size_t F = src.num_frames, J = S.names.size();
+  r.offset = options.rig_offsets ? *options.rig_offsets : CanonicalOffsets(S, idx, pose);
 
-  // The source pose matching SMPL's rest pose, built root to leaves by swinging each joint's
-  // bone onto SMPL's direction; pelvis and chest also turn to put left on +X.
-  std::array<Mat3, 22> rest_global;
-  for (int k = 0; k < 22; ++k) {
-    if (idx[k] < 0) continue;
-    const int a = MappedAncestor(idx, k);
-    const Mat3 parent = a < 0 ? Mat3::Identity() : rest_global[a];
-    Mat3 swing = Mat3::Identity();
-    const int d = MappedDescendant(idx, k);
-    if (d >= 0) {
-      const Vec3 v = src_vec(k, d).normalized();
-      const Vec3 w = (parent.transpose() * tgt_vec(k, d)).normalized();
-      swing = Quat::FromTwoVectors(v, w).toRotationMatrix();
-      int left = -1, right = -1;
-      if (k == smpl::kPelvis) {
-        left = smpl::kLeftHip, right = smpl::kRightHip;
-      } else if (k == smpl::kSpine3 || (k == smpl::kSpine2 && idx[smpl::kSpine3] < 0)) {
-        left = idx[smpl::kLeftCollar] >= 0 ? smpl::kLeftCollar : smpl::kLeftShoulder;
-        right = idx[smpl::kRightCollar] >= 0 ? smpl::kRightCollar : smpl::kRightShoulder;
-      }
-      if (left >= 0)
-        swing =
-            TwistOnto(w, swing * src_vec(right, left), parent.transpose() * tgt_vec(right, left)) *
-            swing;
-    }
-    rest_global[k] = parent * swing;
-    r.offset[k] = rest_global[k].transpose();
-  }
-  for (int k = 0; k < 22; ++k)
-    if (idx[k] < 0) r.offset[k] = Mat3::Identity();
-
-  // Body size from bone lengths (pose independent): trunk chain plus mean leg.
+  // Body size from bone lengths along the source's chains (pose and joint-frame independent):
+  // trunk chain plus mean leg.
+  const std::vector<Vec3> P = T.RestPositions();
+  auto path_length = [&](int a, int b) {  // source joints, a an ancestor of b
+    double len = 0;
+    for (int j = b; j != a; j = S.parents[j]) len += S.offsets[j].norm();
+    return len;
+  };
   auto chain_length = [&](const std::vector<int>& chain, bool source) {
     double len = 0;
     int prev = -1;
     for (int k : chain) {
       if (idx[k] < 0) continue;
-      if (prev >= 0) len += (source ? src_vec(prev, k) : tgt_vec(prev, k)).norm();
+      if (prev >= 0) len += source ? path_length(idx[prev], idx[k]) : (P[k] - P[prev]).norm();
       prev = k;
     }
     return len;
@@ -235,10 +421,6 @@ RetargetResult Retarget(const Motion& src, const JointMap& map, const RetargetOp
 
   // Global rotations: mapped joints carry the source's times the constant offset; missing
   // joints interpolate between their mapped neighbours along the chain.
-  std::vector<Mat3> Gs;
-  std::vector<Vec3> Ps;
-  src.GlobalPose(&Gs, &Ps);
-  const std::size_t F = src.num_frames, J = S.names.size();
   std::vector<Mat3> G(F * 22);
   for (std::size_t f = 0; f < F; ++f) {
     Mat3* g = &G[f * 22];
@@ -280,6 +462,34 @@ RetargetResult Retarget(const Motion& src, const JointMap& map, const RetargetOp
   return r;
 }
 
+std::array<Mat3, 22> EstimateRigOffsets(const std::vector<Motion>& takes, const JointMap& map) {
+  if (takes.empty()) throw Error("retarget: no takes to estimate the rig's frames from");
+  const Skeleton& S = takes[0].skeleton;
+  const std::string key = RigKey(S);
+  for (const Motion& m : takes)
+    if (RigKey(m.skeleton) != key)
+      throw Error("retarget: the takes given for one rig have different skeletons");
+  const std::array<int, 22> idx = SourceIndex(S, map);
+  std::vector<TakePose> poses(takes.size());
+  for (std::size_t i = 0; i < takes.size(); ++i) {
+    poses[i].frames = takes[i].num_frames;
+    takes[i].GlobalPose(&poses[i].G, &poses[i].P);
+  }
+  return CanonicalOffsets(S, idx, poses);
+}
+
+std::string RigKey(const Skeleton& s) {
+  std::string key;
+  char buf[96];
+  for (int j = 0; j < s.size(); ++j) {
+    const Vec3& o = s.offsets[static_cast<std::size_t>(j)];
+    std::snprintf(buf, sizeof buf, " %d %.4g %.4g %.4g;", s.parents[static_cast<std::size_t>(j)],
+                  o.x(), o.y(), o.z());
+    key += s.names[static_cast<std::size_t>(j)] + buf;
+  }
+  return key;
+}
+
 RetargetReport EvaluateRetarget(const Motion& src, const RetargetResult& r) {
   RetargetReport rep;
   std::vector<Mat3> Gs, Gt;
@@ -311,6 +521,32 @@ RetargetReport EvaluateRetarget(const Motion& src, const RetargetResult& r) {
     }
   }
   rep.mean_bone_angle_deg = n ? sum / static_cast<double>(n) : 0;
+
+  // Convention check: hinge axes and thigh twist of the result.
+  double hinge_sum = 0, hinge_w = 0;
+  for (int m : {smpl::kLeftKnee, smpl::kRightKnee, smpl::kLeftElbow, smpl::kRightElbow}) {
+    const Hinge h = HingeOf(m);
+    for (std::size_t f = 0; f < F; ++f) {
+      const auto [axis, w] =
+          HingeAxis(Pt[f * 22 + h.upper], Pt[f * 22 + h.middle], Pt[f * 22 + h.lower]);
+      if (!(w > 0)) continue;
+      hinge_sum += w * AngleDeg(axis, Gt[f * 22 + m] * h.axis);
+      hinge_w += w;
+    }
+  }
+  rep.hinge_axis_error_deg = hinge_w > 0 ? hinge_sum / hinge_w : 0;
+  const std::vector<Vec3> P = Smpl22().RestPositions();
+  for (int hip : {smpl::kLeftHip, smpl::kRightHip}) {
+    const Vec3 bone = (P[hip + 3] - P[hip]).normalized();
+    std::vector<double> twist(F);
+    for (std::size_t f = 0; f < F; ++f) {
+      const Quat q(r.motion.rotations[f * 22 + hip]);
+      twist[f] = Rad2Deg(2.0 * std::atan2(q.vec().dot(bone), q.w()));
+      if (twist[f] > 180) twist[f] -= 360;
+      if (twist[f] < -180) twist[f] += 360;
+    }
+    rep.thigh_twist_deg = std::max(rep.thigh_twist_deg, std::abs(Percentile(twist, 0.5)));
+  }
   return rep;
 }
 

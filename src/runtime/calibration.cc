@@ -142,6 +142,45 @@ void CalibrateFromTPose(const std::vector<TrackerFrame>& device_frames, Calibrat
   cal->user.wrist_span = span;
 }
 
+void CalibrateOrientationsFromTPose(const std::vector<TrackerFrame>& device_frames,
+                                    Calibration* cal) {
+  Vec3 lateral = Vec3::Zero();
+  std::array<Eigen::Vector4d, 3> q_sum;
+  for (auto& q : q_sum) q.setZero();
+  int n = 0;
+  for (const TrackerFrame& f : device_frames) {
+    if (!f.trackers[0].valid || !f.trackers[1].valid || !f.trackers[2].valid) continue;
+    bool finite = true;
+    for (int i = 0; i < 3; ++i)
+      finite = finite && f.trackers[i].position.allFinite() &&
+               f.trackers[i].rotation.coeffs().allFinite();
+    if (!finite) continue;
+    lateral += f.trackers[1].position - f.trackers[2].position;
+    for (int i = 0; i < 3; ++i) {  // quaternion mean, signs aligned with the first frame
+      Eigen::Vector4d q = f.trackers[i].rotation.normalized().coeffs();
+      if (n > 0 && q.dot(q_sum[i]) < 0) q = -q;
+      q_sum[i] += q;
+    }
+    ++n;
+  }
+  if (n == 0) throw Error("T-pose calibration: no frame with the head and both hands tracked");
+  lateral.y() = 0;
+  if (!(lateral.norm() > 0.3))
+    throw Error("T-pose calibration: the hands are " + std::to_string(lateral.norm()) +
+                " m apart sideways; not a T-pose (arms straight out to the sides)");
+  // The body's yaw: the turn about +Y taking SMPL's rest right-to-left wrist line onto the
+  // user's (SMPL's is 0.13 deg off +X).
+  const std::vector<Vec3> rest = Smpl22().RestPositions();
+  const Vec3 smpl_line = rest[smpl::kLeftWrist] - rest[smpl::kRightWrist];
+  const double angle =
+      std::atan2(-lateral.z(), lateral.x()) - std::atan2(-smpl_line.z(), smpl_line.x());
+  const Mat3 yaw = Eigen::AngleAxisd(angle, Vec3::UnitY()).toRotationMatrix();
+  for (int i = 0; i < 3; ++i) {
+    const Quat device(Eigen::Vector4d(q_sum[i].normalized()));
+    cal->devices[i].rotation = Quat(device.toRotationMatrix().transpose() * yaw).normalized();
+  }
+}
+
 namespace {
 
 using nlohmann::json;

@@ -75,6 +75,14 @@ struct Calibration {
 // skipped; throws ap::Error when none is usable or the result is implausible.
 void CalibrateFromTPose(const std::vector<TrackerFrame>& device_frames, Calibration* cal);
 
+// Sets cal->devices[i].rotation (head, left and right wrist) from the same T-pose capture,
+// stood with the palms down: SMPL's rest pose, so each of these joints' rotation is then the
+// body's yaw alone (identity wrists and head for a body facing +Z), the yaw taken from the
+// right-to-left wrist line. Measures how the user holds the controllers and wears the headset
+// instead of assuming the default hold. Same frame rules and errors as CalibrateFromTPose.
+void CalibrateOrientationsFromTPose(const std::vector<TrackerFrame>& device_frames,
+                                    Calibration* cal);
+
 // Reads a calibration JSON file (configs/calibration.json documents every key); keys it does
 // not know (other than "_comment"-style keys starting with '_') are errors.
 Calibration LoadCalibration(const std::string& path);

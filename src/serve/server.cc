@@ -215,7 +215,7 @@ bool Server::HandleFrame(TrackerFrame devices, bool has_time, Clock::time_point 
     if (tpose_.empty() || devices.time - tpose_.front().time < options_.tpose_s) {
       if (tpose_.empty())
         Log("serve: T-pose capture for " + Fixed(options_.tpose_s, 1) +
-            " s: stand upright, arms straight out to the sides");
+            " s: stand upright, arms straight out to the sides, palms down");
       tpose_.push_back(devices);
       return false;
     }
@@ -223,10 +223,12 @@ bool Server::HandleFrame(TrackerFrame devices, bool has_time, Clock::time_point 
     Calibration& c = options_.calibration;
     try {
       CalibrateFromTPose(tpose_, &c);
+      CalibrateOrientationsFromTPose(tpose_, &c);
       Log("serve: T-pose calibration from " + std::to_string(tpose_.size()) +
           " frames: head joint " + Fixed(c.user.head_height, 3) + " m above the floor, wrists " +
           Fixed(c.user.wrist_span, 3) + " m apart -> body scale " + Fixed(c.BodyScale(), 3) +
-          ", arm factor " + Fixed(c.ArmFactor(), 3));
+          ", arm factor " + Fixed(c.ArmFactor(), 3) +
+          "; headset and controller rotations measured (palms down = identity wrists)");
     } catch (const Error& e) {
       Log(std::string("serve: T-pose calibration failed, keeping the previous size: ") + e.what());
     }

@@ -3,7 +3,9 @@
 // the floor when the source's do.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <filesystem>
+#include <random>
 
 #include "core/bvh.h"
 #include "core/error.h"
@@ -62,7 +64,8 @@ TEST_P(RetargetData, BonesTrackersSidesAndFloor) {
   const auto& idx = r.source_index;
 
   // Bones driven by a joint's own rotation (every bone but the pelvis->hip and chest->collar
-  // branches, whose directions are fixed by each rig's joint placement) match exactly where
+  // branches, whose directions are fixed by each rig's joint placement, and the trunk and neck,
+  // which follow the line to the head) match exactly where
   // the source has no joints in between (Bandai, CMU Daz) and within a degree where it has
   // (CMU-31's LHipJoint, Neck1).
   double chain_sum = 0;
@@ -71,6 +74,7 @@ TEST_P(RetargetData, BonesTrackersSidesAndFloor) {
     for (int k = 1; k < 22; ++k) {
       const int p = Smpl22().parents[k];
       if (idx[k] < 0 || idx[p] < 0 || k == 1 || k == 2 || k == 13 || k == 14) continue;
+      if (p == 0 || p == 3 || p == 6 || p == 9 || p == 12) continue;  // trunk: the line to the head
       const Vec3 a = Pt[f * 22 + k] - Pt[f * 22 + p], b = Ps[f * J + idx[k]] - Ps[f * J + idx[p]];
       if (b.norm() < 1e-6) continue;  // a zero-length source bone has no direction
       chain_sum += Rad2Deg(std::atan2(a.cross(b).norm(), a.dot(b)));
@@ -83,7 +87,7 @@ TEST_P(RetargetData, BonesTrackersSidesAndFloor) {
       c.path, map.name.c_str(), F, q.mean_bone_angle_deg, q.max_bone_angle_deg, chain_mean,
       q.max_tracker_offset_drift_deg);
   EXPECT_LT(chain_mean, 1.0);
-  EXPECT_LT(q.mean_bone_angle_deg, 12.0);
+  EXPECT_LT(q.mean_bone_angle_deg, 15.0);  // hips, collars and the trunk differ by rig
   EXPECT_LT(q.max_tracker_offset_drift_deg, 1e-6);
 
   // Left stays left: the source's left-named joints are on its geometric left, and the SMPL
@@ -183,7 +187,138 @@ TEST(Retarget, RejectsAMapNamingMissingJoints) {
   m.rotations.assign(22, Mat3::Identity());
   m.translations = m.skeleton.offsets;
   EXPECT_THROW(Retarget(m, JointMap::BuiltIn("bandai")), Error);
+  EXPECT_EQ(JointMap::Detect(m.skeleton).name, "smpl");
+  m.skeleton.names[0] = "root";  // no built-in map fits any more
   EXPECT_THROW(JointMap::Detect(m.skeleton), Error);
+}
+
+// The same motion on a rig whose joint frames are each turned by a constant random rotation of
+// up to `max_deg` (how real rigs differ: T- or A-pose, palms forward or down, bone-aligned axes):
+// G'_j = G_j C_j, L'_j = C_parent^T L_j C_j, OFFSET'_j = C_parent^T OFFSET_j. World motion is
+// unchanged.
+Motion ReRig(const Motion& m, double max_deg, unsigned seed) {
+  std::mt19937 rng(seed);
+  std::normal_distribution<double> g;
+  std::uniform_real_distribution<double> u(0.0, Deg2Rad(max_deg));
+  const int J = m.num_joints();
+  std::vector<Mat3> C(static_cast<std::size_t>(J));
+  for (auto& c : C) {
+    const Vec3 axis = Vec3(g(rng), g(rng), g(rng)).normalized();
+    c = Eigen::AngleAxisd(u(rng), axis).toRotationMatrix();
+  }
+  Motion out = m;
+  for (int j = 0; j < J; ++j) {
+    const int p = m.skeleton.parents[static_cast<std::size_t>(j)];
+    const Mat3 Cp = p < 0 ? Mat3::Identity() : C[static_cast<std::size_t>(p)];
+    out.skeleton.offsets[static_cast<std::size_t>(j)] =
+        Cp.transpose() * m.skeleton.offsets[static_cast<std::size_t>(j)];
+    for (std::size_t f = 0; f < m.num_frames; ++f) {
+      const std::size_t i = f * static_cast<std::size_t>(J) + static_cast<std::size_t>(j);
+      out.rotations[i] = Cp.transpose() * m.rotations[i] * C[static_cast<std::size_t>(j)];
+      out.translations[i] = Cp.transpose() * m.translations[i];
+    }
+  }
+  return out;
+}
+
+// Mean over frames and joints of the pelvis-relative position difference (m) and of the local
+// rotation angle difference (deg) of two SMPL-22 motions of the same length.
+std::pair<double, double> Difference(const Motion& a, const Motion& b) {
+  std::vector<Vec3> pa, pb;
+  a.GlobalPose(nullptr, &pa);
+  b.GlobalPose(nullptr, &pb);
+  double dp = 0, dr = 0;
+  for (std::size_t f = 0; f < a.num_frames; ++f)
+    for (int k = 0; k < 22; ++k) {
+      const std::size_t i = f * 22 + static_cast<std::size_t>(k);
+      dp += ((pa[i] - pa[f * 22]) - (pb[i] - pb[f * 22])).norm();
+      dr += Rad2Deg(MatrixToAxisAngle(Mat3(a.rotations[i].transpose() * b.rotations[i])).norm());
+    }
+  const double n = static_cast<double>(a.num_frames * 22);
+  return {dp / n, dr / n};
+}
+
+struct RigCase {
+  const char* path;
+  double fps_override;
+};
+
+class ReRigInvariance : public ::testing::TestWithParam<RigCase> {};
+
+Motion LoadSource(const RigCase& c) {
+  BvhReadOptions o;
+  o.fps_override = c.fps_override;
+  return ReadBvhMotion(Resolve(c.path), o);
+}
+
+// Turning every joint frame of the source rig by up to 90 deg (three seeds) changes neither the
+// retargeted positions nor the local rotations: the SMPL frames come from the geometry.
+TEST_P(ReRigInvariance, TurnedJointFramesGiveTheSameTake) {
+  const std::string path = Resolve(GetParam().path);
+  ASSERT_TRUE(std::filesystem::exists(path)) << path << " missing (run make data)";
+  const Motion src = LoadSource(GetParam());
+  const JointMap map = JointMap::Detect(src.skeleton);
+  const Motion base = Retarget(src, map).motion;
+  for (unsigned seed : {1u, 2u, 3u}) {
+    const Motion turned = Retarget(ReRig(src, 90.0, seed), map).motion;
+    const auto [dp, dr] = Difference(base, turned);
+    std::printf("[ re-rig ] %-50s seed %u: positions %.2e cm, local rotations %.2e deg\n",
+                GetParam().path, seed, 100 * dp, dr);
+    EXPECT_LT(dp, 0.005) << "seed " << seed;
+    EXPECT_LT(dr, 3.0) << "seed " << seed;
+  }
+}
+
+INSTANTIATE_TEST_SUITE_P(
+    Sources, ReRigInvariance,
+    ::testing::Values(RigCase{"bandai-namco/dataset-1/dataset-1_walk_active_001.bvh", 0},
+                      RigCase{"cmu-subset/salsa/01.bvh", 60},
+                      RigCase{"/usr/share/assimp/models/BVH/01_01.bvh", 0}));
+
+// An SMPL-22 take already in SMPL's frames (as `convert` writes an AMASS sequence to BVH, every
+// joint mapped by the "smpl" map) keeps its rotations within 5 deg, and a turned rig of it gives
+// the same take as the unturned one.
+TEST(Retarget, SmplFramesComeBackOnAnyRig) {
+  const std::string path = Resolve("/usr/share/assimp/models/BVH/01_01.bvh");
+  ASSERT_TRUE(std::filesystem::exists(path)) << path;
+  const Motion smpl = Retarget(ReadBvhMotion(path), JointMap::BuiltIn("cmu-31")).motion;
+  const JointMap map = JointMap::Detect(smpl.skeleton);
+  ASSERT_EQ(map.name, "smpl");
+  const Motion again = Retarget(smpl, map).motion;
+  const auto [dp, dr] = Difference(smpl, again);
+  std::printf("[ smpl ] SMPL frames in: positions %.3f cm, local rotations %.2f deg\n", 100 * dp,
+              dr);
+  EXPECT_LT(dp, 0.02);  // the trunk follows the line to the head, not its short bones
+  EXPECT_LT(dr, 5.0);
+  for (unsigned seed : {4u, 5u}) {
+    const auto [tp, tr] = Difference(again, Retarget(ReRig(smpl, 90.0, seed), map).motion);
+    std::printf("[ smpl ] turned rig, seed %u: positions %.2e cm, local rotations %.2e deg\n", seed,
+                100 * tp, tr);
+    EXPECT_LT(tp, 0.005);
+    EXPECT_LT(tr, 3.0);
+  }
+}
+
+// SMPL's convention on a real Bandai Namco walk: the thighs are not twisted about their bones
+// (the rig's own frames have 140-180 deg there) and the knees bend about +X.
+TEST(Retarget, BandaiWalkIsInSmplConvention) {
+  const std::string path = Resolve("bandai-namco/dataset-1/dataset-1_walk_active_001.bvh");
+  ASSERT_TRUE(std::filesystem::exists(path)) << path << " missing (run make data)";
+  const Motion src = ReadBvhMotion(path);
+  const RetargetResult r = Retarget(src, JointMap::BuiltIn("bandai"));
+  const RetargetReport q = EvaluateRetarget(src, r);
+  std::printf("[ convention ] thigh twist %.1f deg, hinge axis error %.1f deg\n", q.thigh_twist_deg,
+              q.hinge_axis_error_deg);
+  EXPECT_LT(q.thigh_twist_deg, 15.0);
+  EXPECT_LT(q.hinge_axis_error_deg, 15.0);
+  // The knees flex forward: the median knee rotation is about +X by a positive angle.
+  for (int knee : {smpl::kLeftKnee, smpl::kRightKnee}) {
+    std::vector<double> about_x;
+    for (std::size_t f = 0; f < r.motion.num_frames; ++f)
+      about_x.push_back(MatrixToAxisAngle(r.motion.rotations[f * 22 + knee]).x());
+    std::sort(about_x.begin(), about_x.end());
+    EXPECT_GT(about_x[about_x.size() / 2], Deg2Rad(5.0)) << Smpl22().names[knee];
+  }
 }
 
 }  // namespace

@@ -157,6 +157,54 @@ TEST(Calibration, TPoseCaptureRejectsWhatIsNotOne) {
   EXPECT_THROW(CalibrateFromTPose(frames, &c), Error);
 }
 
+// A T-pose with the palms down is SMPL's rest pose: whatever the hold of the controllers and
+// the headset, the calibrated head and wrists come out as the body's yaw alone (identity when
+// the body faces +Z), and a wrist turned in the joint's frame comes out turned the same way.
+TEST(Calibration, TPoseWithPalmsDownGivesIdentityWristsWhateverTheHold) {
+  for (const double yaw_deg : {0.0, 35.0, -120.0}) {
+    const Mat3 yaw = Eigen::AngleAxisd(Deg2Rad(yaw_deg), Vec3::UnitY()).toRotationMatrix();
+    Calibration truth;  // how this user really holds the devices
+    truth.devices[0].rotation = Quat(Eigen::AngleAxisd(0.3, Vec3(1, 2, 3).normalized()));
+    truth.devices[1].rotation = Quat(Eigen::AngleAxisd(1.9, Vec3(-1, 0.5, 2).normalized()));
+    truth.devices[2].rotation = Quat(Eigen::AngleAxisd(2.4, Vec3(0.2, -1, 0.7).normalized()));
+    std::vector<TrackerFrame> frames;
+    const std::vector<Vec3> rest = Smpl22().RestPositions();
+    for (int k = 0; k < 4; ++k) {
+      TrackerFrame f;
+      f.time = k / 60.0;
+      for (int i = 0; i < 3; ++i) {
+        const int joint = i == 0 ? 15 : 19 + i;
+        // Joint rotation = yaw (rest pose, turned); device = joint * offset^-1.
+        const Mat3 wobble = Eigen::AngleAxisd(0.01 * (k - 1.5), Vec3::UnitZ()).toRotationMatrix();
+        f.trackers[i].rotation = Quat(yaw * wobble) * truth.devices[i].rotation.conjugate();
+        f.trackers[i].position = yaw * (rest[joint] + Vec3(0, 1.2, 0));
+      }
+      frames.push_back(f);
+    }
+    Calibration c;  // starts from the default hold, which is wrong for this user
+    CalibrateOrientationsFromTPose(frames, &c);
+    const TrackerFrame m = c.DevicesToJoints(frames[1]);
+    for (int i = 0; i < 3; ++i) {
+      const Mat3 got = m.trackers[i].rotation.toRotationMatrix();
+      const Mat3 want = yaw * Eigen::AngleAxisd(-0.005, Vec3::UnitZ()).toRotationMatrix();
+      EXPECT_LT(Rad2Deg(MatrixToAxisAngle(Mat3(got.transpose() * want)).norm()), 0.01)
+          << "tracker " << i << " yaw " << yaw_deg;
+    }
+    // A wrist flexed by 40 deg about SMPL's +Z in its own frame is seen flexed.
+    TrackerFrame bent = frames[0];
+    const Mat3 flex = Eigen::AngleAxisd(Deg2Rad(40), Vec3::UnitZ()).toRotationMatrix();
+    bent.trackers[1].rotation = Quat(yaw * flex) * truth.devices[1].rotation.conjugate();
+    const Mat3 wrist = c.DevicesToJoints(bent).trackers[1].rotation.toRotationMatrix();
+    EXPECT_LT(Rad2Deg(MatrixToAxisAngle(Mat3(wrist.transpose() * yaw * flex)).norm()), 0.5);
+  }
+  Calibration c;
+  std::vector<TrackerFrame> none(2);
+  for (TrackerFrame& f : none) f.trackers[1].valid = false;  // a hand lost in every frame
+  EXPECT_THROW(CalibrateOrientationsFromTPose(none, &c), Error);
+  std::vector<TrackerFrame> together(2);  // every device at one point: no wrist line
+  EXPECT_THROW(CalibrateOrientationsFromTPose(together, &c), Error);
+}
+
 TEST(Calibration, UnknownSizeMeansNoScaling) {
   Calibration c;
   EXPECT_EQ(c.BodyScale(), 1.0);

@@ -49,7 +49,7 @@ ap::tool::Registration reg(
       auto fps = std::make_shared<double>(0.0);
       app.add_option("input", *in, "source BVH")->required()->check(CLI::ExistingFile);
       app.add_option("output", *out, "SMPL-22 BVH to write")->required();
-      app.add_option("--map", *map, "joint map: auto, bandai, cmu-daz, cmu-31 or a JSON file")
+      app.add_option("--map", *map, "joint map: auto, bandai, cmu-daz, cmu-31, smpl or a JSON file")
           ->capture_default_str();
       app.add_option("--fps-override", *fps, "use this frame rate instead of the header's");
       auto png = std::make_shared<std::string>();
@@ -72,9 +72,12 @@ ap::tool::Registration reg(
         if (!png->empty()) DrawComparison(src, r, *frames, *in, *png);
         std::printf(
             "%s: %zu frames at %g Hz, map %s, scale %.4f m/unit; mean bone direction "
-            "error %.2f deg; head/wrist offset drift %.1e deg\n",
+            "error %.2f deg; head/wrist offset drift %.1e deg\n"
+            "SMPL convention check: knee/elbow hinge axis error %.1f deg, thigh twist %.1f deg "
+            "(both near 0 in SMPL's joint frames)\n",
             out->c_str(), r.motion.num_frames, r.motion.fps, m.name.c_str(),
-            r.unit_scale * r.height_ratio, q.mean_bone_angle_deg, q.max_tracker_offset_drift_deg);
+            r.unit_scale * r.height_ratio, q.mean_bone_angle_deg, q.max_tracker_offset_drift_deg,
+            q.hinge_axis_error_deg, q.thigh_twist_deg);
         return 0;
       };
     });

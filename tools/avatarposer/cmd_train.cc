@@ -13,7 +13,8 @@
 namespace {
 
 constexpr const char* kNotBuilt =
-    "the trainer was not built (needs libtorch: scripts/install-deps.sh --torch, then rebuild)";
+    "the trainer was not built (needs libtorch: scripts/install-deps.sh installs libtorch-dev; "
+    "rebuild without -DAP_WITH_TORCH=OFF)";
 
 ap::tool::Registration train_reg(
     "train", "Train the AvatarPoser network from a JSON config", [](CLI::App& app) {

@@ -45,7 +45,8 @@ json ToJsonObject(const TrainConfig& c) {
                 {"adam_beta2", c.train.beta2},
                 {"adam_eps", c.train.eps},
                 {"weight_decay", c.train.weight_decay},
-                {"average_from", c.train.average_from}};
+                {"average_from", c.train.average_from},
+                {"init_from", c.train.init_from}};
   j["run"] = {{"seed", c.run.seed},
               {"threads", c.run.threads},
               {"device", c.run.device},
@@ -108,6 +109,7 @@ TrainConfig FromJsonObject(const json& j) {
   Get(j, "train", "adam_eps", &c.train.eps);
   Get(j, "train", "weight_decay", &c.train.weight_decay);
   Get(j, "train", "average_from", &c.train.average_from);
+  Get(j, "train", "init_from", &c.train.init_from);
   Get(j, "run", "seed", &c.run.seed);
   Get(j, "run", "threads", &c.run.threads);
   Get(j, "run", "device", &c.run.device);

@@ -322,8 +322,15 @@ int RunTraining(const TrainConfig& cfg, WindowSource& train, WindowSource* val,
   const fs::path ckpt = out / "checkpoint";
 
   CheckpointState st;
-  if (cfg.run.resume && fs::exists(ckpt / "state.json"))
+  if (cfg.run.resume && fs::exists(ckpt / "state.json")) {
     st = LoadCheckpoint(ckpt, cfg, model, opt, train, device, average.get());
+  } else if (!cfg.train.init_from.empty()) {
+    try {
+      LoadSafetensors(model, cfg.train.init_from);
+    } catch (const std::exception& e) {
+      throw Error("train.init_from: " + std::string(e.what()));
+    }
+  }
   // The model that is validated and exported: the weight average once it has begun.
   const auto result = [&]() -> AvatarPoserNet& {
     return average && average->count() > 0 ? average->model() : model;

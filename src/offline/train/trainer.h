@@ -63,6 +63,10 @@ struct OptimConfig {
   // Weight averaging (SWA, Izmailov et al. 2018): from this iteration on, the exported and
   // validated model is the running mean of the weights after every step; -1: off.
   int average_from = -1;
+  // Start from these weights (a safetensors file of the same architecture, as `export` writes)
+  // instead of a random initialisation, e.g. to fine-tune a model on re-prepared data; "": off.
+  // A resumed run ignores it (the checkpoint holds the weights).
+  std::string init_from;
 };
 
 struct RunConfig {

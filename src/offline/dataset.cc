@@ -230,6 +230,10 @@ void WindowSampler::Sample(int batch, int window, float* features, float* target
       const Vec3 shift(m * (2 * unit(rng_) - 1), 0, m * (2 * unit(rng_) - 1));
       TransformFeatures(x, T, n, yaw, shift);
       TransformTargets(y, T, yaw);
+      if (options_.mirror && unit(rng_) < 0.5) {
+        MirrorFeatures(x, T, n);
+        MirrorTargets(y, T);
+      }
       if (options_.max_twist_deg > 0 || options_.max_twist_rate_dps > 0) {
         const std::vector<int>& joints = TrackerJoints(n);
         std::vector<double> angles(static_cast<std::size_t>(n), 0.0), rates = angles;

@@ -85,6 +85,8 @@ struct SamplerOptions {
   // ... and turning at a rate uniform in [-max, max] degrees per second over the window (the
   // angle above is then the one at the window's centre); 0: a constant twist.
   double max_twist_rate_dps = 0.0;
+  // With augment: each window mirrored (MirrorFeatures, MirrorTargets) with probability 1/2.
+  bool mirror = false;
   std::uint64_t seed = 1;
 };
 

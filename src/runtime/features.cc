@@ -1,6 +1,7 @@
 // Tracker features and pose targets; see features.h.
 #include "runtime/features.h"
 
+#include <algorithm>
 #include <cmath>
 
 #include "core/error.h"
@@ -69,6 +70,58 @@ void TransformTargets(float* targets, std::size_t frames, const Mat3& rot) {
   for (std::size_t f = 0; f < frames; ++f) {
     RotateVec(rot, targets + f * kTargetDim);
     RotateVec(rot, targets + f * kTargetDim + 3);
+  }
+}
+
+namespace {
+// Signs of a 6D rotation's entries (R(r, c) at 3c + r) under R -> M R M, M = diag(-1, 1, 1).
+constexpr float kMirror6D[6] = {1, -1, -1, -1, 1, 1};
+void Mirror6D(float* v) {
+  for (int i = 0; i < 6; ++i) v[i] *= kMirror6D[i];
+}
+}  // namespace
+
+int MirrorJoint(int k) {
+  static constexpr int kTwin[22] = {0,  2,  1,  3,  5,  4,  6,  8,  7,  9,  11,
+                                    10, 12, 14, 13, 15, 17, 16, 19, 18, 21, 20};
+  return kTwin[k];
+}
+
+void MirrorFeatures(float* features, std::size_t frames, int n) {
+  const int D = FeatureDim(n);
+  const std::vector<int>& joints = TrackerJoints(n);
+  std::vector<int> twin(static_cast<std::size_t>(n));
+  for (int i = 0; i < n; ++i)
+    twin[static_cast<std::size_t>(i)] = static_cast<int>(
+        std::find(joints.begin(), joints.end(), MirrorJoint(joints[static_cast<std::size_t>(i)])) -
+        joints.begin());
+  std::vector<float> x(static_cast<std::size_t>(D));
+  for (std::size_t f = 0; f < frames; ++f) {
+    float* out = features + f * D;
+    std::copy_n(out, D, x.data());
+    for (int i = 0; i < n; ++i) {
+      const int t = twin[static_cast<std::size_t>(i)];
+      for (int block : {0, 6 * n}) {  // rotation, rotation velocity
+        std::copy_n(x.data() + block + 6 * t, 6, out + block + 6 * i);
+        Mirror6D(out + block + 6 * i);
+      }
+      for (int block : {12 * n, 15 * n}) {  // position, velocity
+        std::copy_n(x.data() + block + 3 * t, 3, out + block + 3 * i);
+        out[block + 3 * i] = -out[block + 3 * i];
+      }
+    }
+  }
+}
+
+void MirrorTargets(float* targets, std::size_t frames) {
+  float y[kTargetDim];
+  for (std::size_t f = 0; f < frames; ++f) {
+    float* out = targets + f * kTargetDim;
+    std::copy_n(out, kTargetDim, y);
+    for (int k = 0; k < 22; ++k) {
+      std::copy_n(y + 6 * MirrorJoint(k), 6, out + 6 * k);
+      Mirror6D(out + 6 * k);
+    }
   }
 }
 

@@ -44,6 +44,17 @@ void TransformFeatures(float* features, std::size_t frames, int num_trackers, co
 // orientation (the first 6 values) changes.
 void TransformTargets(float* targets, std::size_t frames, const Mat3& rot);
 
+// The mirror image of a motion (x -> -x, SMPL's left and right exchanged) applied in place to
+// features (frames x dim) and targets (frames x 132): every rotation R becomes M R M with
+// M = diag(-1, 1, 1), positions and velocities have x negated, and the left and right trackers
+// and joints trade places (MirrorJoint). Exact for what was computed from world poses; SMPL's
+// rest skeleton is symmetric to within 2 mm, so FK of mirrored targets is the mirrored body to
+// that precision. Used for the mirroring augmentation (left-handed users, one-sided takes).
+void MirrorFeatures(float* features, std::size_t frames, int num_trackers);
+void MirrorTargets(float* targets, std::size_t frames);
+// SMPL-22 joint k's mirror twin (left_hip <-> right_hip, ...; the spine, neck and head stay).
+int MirrorJoint(int k);
+
 // Twists the leaf tracked joints (head, wrists: no SMPL-22 joint hangs below them) about the
 // rest direction of the bone into them: tracker i at frame f by the angle
 // a_f = angles[i] + rates[i] * (f - (frames - 1) / 2) radians (rates per frame; null: constant).

@@ -174,6 +174,33 @@ TEST(Sampler, TwistAugmentationTurnsOnlyTheLeafTrackers) {
   EXPECT_GT(turned, 1e-2);
 }
 
+// data.mirror: each window is either the plain one or exactly its mirror image, and both occur.
+TEST(Sampler, MirrorAugmentationMirrorsHalfTheWindows) {
+  const auto ds = Dataset::Load(WriteSmall("mirror.apds"));
+  const int T = 40;
+  int mirrored = 0, plain_count = 0;
+  for (std::uint64_t seed = 1; seed <= 16; ++seed) {
+    SamplerOptions plain, mirror;
+    plain.seed = mirror.seed = seed;
+    mirror.mirror = true;
+    WindowSampler a(ds, {0}, plain), b(ds, {0}, mirror);
+    std::vector<float> xa(T * 54), ya(T * 132), xb(T * 54), yb(T * 132);
+    a.Sample(1, T, xa.data(), ya.data());  // the same start, yaw and shift are drawn first
+    b.Sample(1, T, xb.data(), yb.data());
+    if (xa == xb && ya == yb) {
+      ++plain_count;
+      continue;
+    }
+    MirrorFeatures(xa.data(), T, 3);
+    MirrorTargets(ya.data(), T);
+    EXPECT_EQ(xa, xb) << "seed " << seed;
+    EXPECT_EQ(ya, yb) << "seed " << seed;
+    ++mirrored;
+  }
+  EXPECT_GT(mirrored, 2);
+  EXPECT_GT(plain_count, 2);
+}
+
 TEST(Sampler, TwistRateTurnsTheTrackersAcrossTheWindow) {
   const auto ds = Dataset::Load(WriteSmall("twist-rate.apds"));
   SamplerOptions plain, turning;

@@ -149,6 +149,53 @@ TEST(Features, LeafTwistRefusesThePelvisTracker) {
   }
 }
 
+// Mirroring features and targets equals the features and targets of the mirror-image motion:
+// globals M G_twin M, positions M p_twin, locals M L_twin M (M = diag(-1, 1, 1)); twice is the
+// identity; FK of the mirrored targets is the mirrored body to within SMPL's 2 mm asymmetry.
+TEST(Features, MirrorEqualsFeaturesOfMirroredMotion) {
+  std::mt19937 rng(6);
+  const std::size_t F = 5;
+  const Sequence s = RandomSequence(F, rng);
+  const Mat3 M = Vec3(-1, 1, 1).asDiagonal();
+  Sequence t = s;
+  for (std::size_t f = 0; f < F; ++f)
+    for (int k = 0; k < 22; ++k) {
+      const std::size_t i = f * 22 + static_cast<std::size_t>(k);
+      const std::size_t twin = f * 22 + static_cast<std::size_t>(MirrorJoint(k));
+      t.global[i] = M * s.global[twin] * M;
+      t.pos[i] = M * s.pos[twin];
+      t.local[i] = M * s.local[twin] * M;
+    }
+  for (int n : {3, 4}) {
+    const int D = FeatureDim(n);
+    std::vector<float> a(F * D), b(F * D), ta(F * 132), tb(F * 132);
+    SequenceFeatures(s.global.data(), s.pos.data(), F, 22, n, a.data());
+    const std::vector<float> original = a;
+    MirrorFeatures(a.data(), F, n);
+    SequenceFeatures(t.global.data(), t.pos.data(), F, 22, n, b.data());
+    for (std::size_t i = 0; i < F * D; ++i) EXPECT_NEAR(a[i], b[i], 1e-6) << i;
+    MirrorFeatures(a.data(), F, n);
+    EXPECT_EQ(a, original);
+    for (std::size_t f = 0; f < F; ++f) {
+      PoseTargets(&s.local[f * 22], ta.data() + f * 132);
+      PoseTargets(&t.local[f * 22], tb.data() + f * 132);
+    }
+    MirrorTargets(ta.data(), F);
+    for (std::size_t i = 0; i < F * 132; ++i) EXPECT_NEAR(ta[i], tb[i], 1e-6) << i;
+  }
+  // FK of the mirrored rotations, root mirrored: the mirrored body, to SMPL's asymmetry.
+  std::vector<Vec3> trans(F), pos(F * 22);
+  std::vector<Mat3> glob(F * 22);
+  const Vec3 root = Smpl22().offsets[0];
+  for (std::size_t f = 0; f < F; ++f) trans[f] = M * (s.trans[f] + root) - root;
+  ForwardKinematics(Smpl22(), t.local.data(), trans.data(), F, glob.data(), pos.data());
+  double worst = 0;
+  for (std::size_t i = 0; i < F * 22; ++i) worst = std::max(worst, (pos[i] - t.pos[i]).norm());
+  EXPECT_LT(worst, 0.02);
+  EXPECT_GT(worst, 1e-5);  // SMPL is not exactly symmetric: the comparison can tell
+  for (int k = 0; k < 22; ++k) EXPECT_EQ(MirrorJoint(MirrorJoint(k)), k);
+}
+
 TEST(Features, TargetsRoundTrip) {
   std::mt19937 rng(3);
   const Sequence s = RandomSequence(1, rng);

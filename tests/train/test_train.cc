@@ -371,6 +371,40 @@ TEST(TrainLoop, ResumeFromCheckpointIsExact) {
   fs::remove_all(b);
 }
 
+// train.init_from: a run of 0 iterations exports exactly the weights it started from; one that
+// trains on moves away from them; a file of another architecture is an error naming the option.
+TEST(TrainLoop, InitFromStartsFromTheGivenWeights) {
+  const fs::path first = TempDir("init_a"), second = TempDir("init_b"), third = TempDir("init_c");
+  std::unique_ptr<WindowSource> train, val;
+  TrainConfig a = SmallRun(first.string(), "paper", 6);
+  OpenWindowSources(a, &train, &val);
+  RunTraining(a, *train, val.get());
+  const fs::path init = first / "model.safetensors";
+  TrainConfig b = SmallRun(second.string(), "paper", 0);
+  b.run.seed = 99;  // another random initialisation, overwritten by init_from
+  b.train.init_from = init.string();
+  OpenWindowSources(b, &train, &val);
+  RunTraining(b, *train, val.get());
+  const auto want = AllTensors(init), got = AllTensors(second / "model.safetensors");
+  ASSERT_EQ(want.size(), got.size());
+  for (const auto& [name, v] : want) EXPECT_EQ(v, got.at(name)) << name;
+  TrainConfig c = SmallRun(third.string(), "streaming", 0);
+  c.model.d_model *= 2;
+  c.train.init_from = init.string();
+  OpenWindowSources(c, &train, &val);
+  try {
+    RunTraining(c, *train, val.get());
+    ADD_FAILURE() << "a file of another architecture was accepted";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("train.init_from"), std::string::npos) << e.what();
+  }
+  EXPECT_EQ(TrainConfig::FromJson("{}", {"train.init_from=x.safetensors"}).train.init_from,
+            "x.safetensors");
+  EXPECT_FALSE(TrainConfig::FromJson("{}").data.mirror);
+  EXPECT_TRUE(TrainConfig::FromJson("{}", {"data.mirror=true"}).data.mirror);
+  for (const fs::path& d : {first, second, third}) fs::remove_all(d);
+}
+
 // train.average_from: the exported model is the mean of the weights after each step from that
 // iteration on (here after steps 11 and 12), the average survives a resume, and export of the
 // checkpoint gives the same average.

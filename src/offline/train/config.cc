@@ -64,6 +64,7 @@ json ToJsonObject(const TrainConfig& c) {
                {"augment", c.data.augment},
                {"twist_deg", c.data.twist_deg},
                {"twist_rate_dps", c.data.twist_rate_dps},
+               {"mirror", c.data.mirror},
                {"synthetic", c.data.synthetic},
                {"synthetic_sequences", c.data.synthetic_sequences},
                {"synthetic_frames", c.data.synthetic_frames},
@@ -127,6 +128,7 @@ TrainConfig FromJsonObject(const json& j) {
   Get(j, "data", "augment", &c.data.augment);
   Get(j, "data", "twist_deg", &c.data.twist_deg);
   Get(j, "data", "twist_rate_dps", &c.data.twist_rate_dps);
+  Get(j, "data", "mirror", &c.data.mirror);
   Get(j, "data", "synthetic", &c.data.synthetic);
   Get(j, "data", "synthetic_sequences", &c.data.synthetic_sequences);
   Get(j, "data", "synthetic_frames", &c.data.synthetic_frames);
@@ -168,6 +170,7 @@ WindowSourceFactory& Loader() {
     o.augment = augment;
     o.max_twist_deg = augment ? data.twist_deg : 0.0;
     o.max_twist_rate_dps = augment ? data.twist_rate_dps : 0.0;
+    o.mirror = augment && data.mirror;
     o.seed = seed * 7919 + 1;
     return MakeWindowSource(path, kValidationFraction, seed, o);
   };

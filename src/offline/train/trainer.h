@@ -89,6 +89,7 @@ struct DataConfig {
   bool augment = false;
   double twist_deg = 0;       // with augment: leaf-tracker twist range, degrees (SamplerOptions)
   double twist_rate_dps = 0;  // with augment: its rate range over a window, degrees per second
+  bool mirror = false;        // with augment: half of the windows mirrored (left <-> right)
   bool synthetic = false;     // train on SyntheticWindowSource instead (tests, smoke runs)
   int synthetic_sequences = 64;
   int synthetic_frames = 600;

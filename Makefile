@@ -7,7 +7,7 @@ DATA := data/mocap
 BIN := build/bin
 CMAKE_FLAGS ?=
 
-.PHONY: model results prepared prepared-amass all deps build build-asan build-fuzz data test test-fast test-asan fuzz format format-check demo bench clean
+.PHONY: model model-canonical results prepared prepared-amass all deps build build-asan build-fuzz data test test-fast test-asan fuzz format format-check demo bench clean
 
 all: build
 
@@ -124,6 +124,23 @@ model: build prepared
 	build/bin/avatarposer export --checkpoint runs/p1-model/checkpoint --out models/avatarposer.safetensors --fp16
 	build/bin/avatarposer smooth --model models/avatarposer.safetensors --data data/prepared/p1-train.apds\#val \
 	  --out models/avatarposer.safetensors --json models/validation/smoothing.json
+
+# The shipped weights in SMPL's canonical joint frames (models/README.md): the previous shipped
+# model (trained on the rig-frame retargeting, commit 3de3b03; MODEL_INIT) fine-tuned on the
+# canonical-frame takes for 1,600 iterations with the stage-2 settings above (learning rate
+# 1.5e-4 halved at 1,000, weights averaged from 1,000), then the output filter chosen again.
+# About 72 minutes of training on this 2-core machine (0.37 iterations/s) plus the filter.
+MODEL_INIT ?= runs/rig-frame-model.safetensors
+$(MODEL_INIT):
+	@mkdir -p $(dir $@) && git show 3de3b03:models/avatarposer.safetensors > $@
+model-canonical: build prepared $(MODEL_INIT)
+	$(subst runs/p1-model,runs/p1-canonical,$(MODEL_TRAIN)) --set train.lr=1.5e-4 \
+	  --set 'train.lr_milestones=[1000]' --set train.iterations=1600 --set data.twist_deg=$(MODEL_TWIST_DEG) \
+	  --set data.twist_rate_dps=$(MODEL_TWIST_RATE_DPS) --set loss.w_vel=$(MODEL_W_VEL) \
+	  --set train.average_from=1000 --set train.init_from=$(MODEL_INIT)
+	build/bin/avatarposer export --checkpoint runs/p1-canonical/checkpoint --out models/avatarposer.safetensors --fp16
+	build/bin/avatarposer smooth --model models/avatarposer.safetensors --data data/prepared/p1-train.apds\#val \
+	  --out models/avatarposer.safetensors --json models/validation/smoothing.json --uniform
 
 # docs/results.md: every method trained (same budget), evaluated on P1 and P2, reported.
 results: build prepared

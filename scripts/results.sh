@@ -32,7 +32,7 @@ TRAIN_SETS="--set train.iterations=1300 --set train.batch=128 --set train.lr=3e-
 TRAIN_SETS+=" --set train.lr_step=1000000 --set data.augment=true --set run.threads=1"
 TRAIN_SETS+=" --set run.val_every=200 --set run.val_windows=512 --set run.checkpoint_every=100"
 TRAIN_SETS+=" --set run.log_every=20"
-SHIPPED_BUDGET="10,000 iterations of batch 128 (1,280,000 windows), Adam lr 3e-4 halved at 6,000 and 7,200, yaw/shift augmentation, from 8,000 on also a head and wrist twist of up to 60 deg turning at up to 120 deg/s and a velocity loss of weight 1, weights averaged over the last 1,000 iterations, 2 CPU threads; output filter chosen on validation (24 Hz, beta 1)"
+SHIPPED_BUDGET=${SHIPPED_BUDGET:-"the rig-frame model of commit 3de3b03 (10,000 iterations, Adam lr 3e-4 halved at 6,000 and 7,200, twist and velocity loss from 8,000, weights averaged over the last 1,000) fine-tuned on the canonical-frame takes for 1,600 iterations of batch 128 (204,800 windows), Adam lr 1.5e-4 halved at 1,000, yaw/shift augmentation, head and wrist twist of up to 60 deg turning at up to 120 deg/s, velocity loss of weight 1, weights averaged from 1,000, 2 CPU threads (make model-canonical); output filter chosen on validation"}
 TRAIN_SETS+=" --set data.train=data/prepared/p1-train.apds#train"
 TRAIN_SETS+=" --set data.val=data/prepared/p1-train.apds#val"
 
@@ -51,7 +51,7 @@ trace_of() { case $1 in p1) echo "$P1_TRACE" ;; p2) echo "$P2_TRACE" ;; esac; }
 method() {
   local P=configs/avatarposer-paper.json
   case $1 in
-    shipped) echo "AvatarPoser, shipped (streaming, 10,000 iterations)|ours||--model models/avatarposer.safetensors|||" ;;
+    shipped) echo "AvatarPoser, shipped (streaming, canonical frames)|ours||--model models/avatarposer.safetensors|||" ;;
     avatarposer) echo "AvatarPoser (paper model)|ours|$P||||" ;;
     ik-only) echo "IK only (Final IK's role)|baseline||--method ik-only|||" ;;
     knn) echo "KNN (CoolMoves)|baseline||--method knn --knn-data data/prepared/p1-train.apds#train|||" ;;
@@ -111,7 +111,7 @@ for m in $ALL; do
   case $m in
     shipped)
       budget=$SHIPPED_BUDGET
-      train_cmd="make model  # models/README.md"
+      train_cmd="make model-canonical  # models/README.md"
       model_file=models/avatarposer.safetensors ;;
     knn) budget="none: an index of the P1 training windows (p1-train.apds#train)" ;;
   esac

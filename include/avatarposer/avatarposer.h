@@ -36,6 +36,8 @@ typedef struct ap_options {
   double ease_s;         /* 0.25: a tracker that comes back is blended in over this time */
   double reset_gap_s;    /* 2.0: no input for longer restarts the stream */
   int smoothing;         /* 1: the weights file's own output filter (less jitter); 0: none */
+  int floor;             /* 0; 1: feet kept at or above the floor at y = floor_y (leg IK) */
+  double floor_y;        /* 0: the floor's height in the input frame (0 in an OpenXR STAGE) */
 } ap_options;
 
 typedef struct ap_pose {

@@ -58,6 +58,11 @@ enum Joint : int {
 constexpr int kNumJoints = 22;
 }  // namespace smpl
 
+// Height of SMPL's foot joint (the ball of the foot) above the floor when the sole is down:
+// 4.5 cm, what the Bandai Namco toe joints show at contact after scaling to SMPL's size. The
+// retargeter puts the floor there; the floor IK keeps the feet at or above it.
+constexpr double kSmplFootContact = 0.045;
+
 // The neutral SMPL model's 22 body joints at zero shape, metres, +Y up, facing +Z.
 const Skeleton& Smpl22();
 

@@ -240,17 +240,20 @@ struct Field {
   const char* key;
   double SequenceMetrics::*member;
 };
-constexpr Field kFields[] = {{"mpjre_deg", &SequenceMetrics::mpjre_deg},
-                             {"mpjre_geodesic_deg", &SequenceMetrics::mpjre_geodesic_deg},
-                             {"mpjpe_cm", &SequenceMetrics::mpjpe_cm},
-                             {"mpjve_cms", &SequenceMetrics::mpjve_cms},
-                             {"jitter", &SequenceMetrics::jitter},
-                             {"jitter_gt", &SequenceMetrics::jitter_gt},
-                             {"hpe_cm", &SequenceMetrics::hpe_cm},
-                             {"upe_cm", &SequenceMetrics::upe_cm},
-                             {"lpe_cm", &SequenceMetrics::lpe_cm},
-                             {"rootpe_cm", &SequenceMetrics::rootpe_cm},
-                             {"foot_skate_cms", &SequenceMetrics::foot_skate_cms}};
+constexpr Field kFields[] = {
+    {"mpjre_deg", &SequenceMetrics::mpjre_deg},
+    {"mpjre_geodesic_deg", &SequenceMetrics::mpjre_geodesic_deg},
+    {"mpjpe_cm", &SequenceMetrics::mpjpe_cm},
+    {"mpjve_cms", &SequenceMetrics::mpjve_cms},
+    {"jitter", &SequenceMetrics::jitter},
+    {"jitter_gt", &SequenceMetrics::jitter_gt},
+    {"hpe_cm", &SequenceMetrics::hpe_cm},
+    {"upe_cm", &SequenceMetrics::upe_cm},
+    {"lpe_cm", &SequenceMetrics::lpe_cm},
+    {"rootpe_cm", &SequenceMetrics::rootpe_cm},
+    {"foot_skate_cms", &SequenceMetrics::foot_skate_cms},
+    {"floor_penetration_cm", &SequenceMetrics::floor_penetration_cm},
+    {"floor_penetration_gt_cm", &SequenceMetrics::floor_penetration_gt_cm}};
 
 nlohmann::json ToJson(const SequenceMetrics& m) {
   nlohmann::json j = nlohmann::json::object();
@@ -313,16 +316,18 @@ nlohmann::json EvalToJson(const EvalResult& r, bool per_sequence) {
 std::string EvalTable(const EvalResult& r, bool per_sequence) {
   std::ostringstream o;
   char buf[512];
-  std::snprintf(buf, sizeof buf, "%-44s %7s %6s %6s %7s %6s %6s %6s %6s %6s %6s %7s\n", "sequence",
-                "frames", "MPJRE", "MPJPE", "MPJVE", "Jitter", "JitGT", "H-PE", "U-PE", "L-PE",
-                "RootPE", "FootSk");
+  std::snprintf(buf, sizeof buf, "%-44s %7s %6s %6s %7s %6s %6s %6s %6s %6s %6s %7s %6s %6s\n",
+                "sequence", "frames", "MPJRE", "MPJPE", "MPJVE", "Jitter", "JitGT", "H-PE", "U-PE",
+                "L-PE", "RootPE", "FootSk", "Floor", "FlrGT");
   o << buf;
   auto row = [&](const SequenceMetrics& m) {
     std::string name = m.name.size() > 44 ? "..." + m.name.substr(m.name.size() - 41) : m.name;
     std::snprintf(buf, sizeof buf,
-                  "%-44s %7zu %6.2f %6.2f %7.2f %6.2f %6.2f %6.2f %6.2f %6.2f %6.2f %7.2f\n",
+                  "%-44s %7zu %6.2f %6.2f %7.2f %6.2f %6.2f %6.2f %6.2f %6.2f %6.2f %7.2f %6.2f "
+                  "%6.2f\n",
                   name.c_str(), m.frames, m.mpjre_deg, m.mpjpe_cm, m.mpjve_cms, m.jitter,
-                  m.jitter_gt, m.hpe_cm, m.upe_cm, m.lpe_cm, m.rootpe_cm, m.foot_skate_cms);
+                  m.jitter_gt, m.hpe_cm, m.upe_cm, m.lpe_cm, m.rootpe_cm, m.foot_skate_cms,
+                  m.floor_penetration_cm, m.floor_penetration_gt_cm);
     o << buf;
   };
   if (per_sequence)

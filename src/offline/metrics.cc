@@ -1,10 +1,12 @@
 // Evaluation metrics; see metrics.h and PROTOCOLS.md for the definitions.
 #include "offline/metrics.h"
 
+#include <algorithm>
 #include <cmath>
 #include <initializer_list>
 
 #include "core/error.h"
+#include "core/skeleton.h"
 
 namespace ap {
 
@@ -109,6 +111,14 @@ SequenceMetrics ComputeMetrics(const std::string& name, const std::vector<Vec3>&
   }
   m.jitter = Jitter(pred_pos, F, fps);
   m.jitter_gt = Jitter(gt_pos, F, fps);
+  auto penetration = [&](const std::vector<Vec3>& p) {
+    double sum = 0;
+    for (std::size_t f = 0; f < F; ++f)
+      sum += std::max(0.0, kSmplFootContact - std::min(p[f * kJ + 10].y(), p[f * kJ + 11].y()));
+    return 100.0 * sum / static_cast<double>(F);
+  };
+  m.floor_penetration_cm = penetration(pred_pos);
+  m.floor_penetration_gt_cm = penetration(gt_pos);
   return m;
 }
 
@@ -116,13 +126,33 @@ SequenceMetrics AverageMetrics(const std::vector<SequenceMetrics>& all) {
   SequenceMetrics m;
   m.name = "mean";
   if (all.empty()) return m;
-  double* fields[] = {&m.mpjre_deg, &m.mpjre_geodesic_deg, &m.mpjpe_cm,      &m.mpjve_cms,
-                      &m.jitter,    &m.jitter_gt,          &m.hpe_cm,        &m.upe_cm,
-                      &m.lpe_cm,    &m.rootpe_cm,          &m.foot_skate_cms};
+  double* fields[] = {&m.mpjre_deg,
+                      &m.mpjre_geodesic_deg,
+                      &m.mpjpe_cm,
+                      &m.mpjve_cms,
+                      &m.jitter,
+                      &m.jitter_gt,
+                      &m.hpe_cm,
+                      &m.upe_cm,
+                      &m.lpe_cm,
+                      &m.rootpe_cm,
+                      &m.foot_skate_cms,
+                      &m.floor_penetration_cm,
+                      &m.floor_penetration_gt_cm};
   for (const auto& s : all) {
-    const double* src[] = {&s.mpjre_deg, &s.mpjre_geodesic_deg, &s.mpjpe_cm,      &s.mpjve_cms,
-                           &s.jitter,    &s.jitter_gt,          &s.hpe_cm,        &s.upe_cm,
-                           &s.lpe_cm,    &s.rootpe_cm,          &s.foot_skate_cms};
+    const double* src[] = {&s.mpjre_deg,
+                           &s.mpjre_geodesic_deg,
+                           &s.mpjpe_cm,
+                           &s.mpjve_cms,
+                           &s.jitter,
+                           &s.jitter_gt,
+                           &s.hpe_cm,
+                           &s.upe_cm,
+                           &s.lpe_cm,
+                           &s.rootpe_cm,
+                           &s.foot_skate_cms,
+                           &s.floor_penetration_cm,
+                           &s.floor_penetration_gt_cm};
     for (std::size_t i = 0; i < std::size(fields); ++i) *fields[i] += *src[i];
     for (int j = 0; j < kJ; ++j) {
       m.joint_pe_cm[j] += s.joint_pe_cm[j];

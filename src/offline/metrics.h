@@ -1,7 +1,7 @@
 // The evaluation metrics of ../shared/data/PROTOCOLS.md (AGRoL's and AvatarPoser's code):
-// MPJPE, MPJRE (per-component and geodesic), MPJVE, Jitter, H-PE, U-PE, L-PE, Root-PE and foot
-// skating, per sequence, and their average over sequences; also each joint's position error
-// and, for plots of error over time, one sequence's per-frame MPJPE and H-PE.
+// MPJPE, MPJRE (per-component and geodesic), MPJVE, Jitter, H-PE, U-PE, L-PE, Root-PE, foot
+// skating and floor penetration, per sequence, and their average over sequences; also each joint's
+// position error and, for plots of error over time, one sequence's per-frame MPJPE and H-PE.
 #pragma once
 
 #include <array>
@@ -20,6 +20,11 @@ struct SequenceMetrics {
   double jitter = 0, jitter_gt = 0;  // 10^2 m/s^3
   double hpe_cm = 0, upe_cm = 0, lpe_cm = 0, rootpe_cm = 0;
   double foot_skate_cms = 0;
+  // Floor penetration: the mean over frames of how far the lower foot joint (10/11, the ball of
+  // the foot) is below its contact height kSmplFootContact above the floor y = 0, cm (0 in a
+  // frame where it is not below); the same for the ground truth (whose floor the retargeting
+  // placed at that height in its lowest 5% of frames).
+  double floor_penetration_cm = 0, floor_penetration_gt_cm = 0;
   // Per joint (SMPL-22 order): the mean over frames of that joint's position error, cm. MPJPE
   // is their mean, H-PE, U-PE, L-PE and Root-PE the means over their joint groups.
   std::array<double, 22> joint_pe_cm{};

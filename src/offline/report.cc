@@ -308,7 +308,8 @@ const Column kColumns[] = {{"MPJRE (deg)", &SequenceMetrics::mpjre_deg},
                            {"U-PE (cm)", &SequenceMetrics::upe_cm},
                            {"L-PE (cm)", &SequenceMetrics::lpe_cm},
                            {"Root-PE (cm)", &SequenceMetrics::rootpe_cm},
-                           {"Foot skating (cm/s)", &SequenceMetrics::foot_skate_cms}};
+                           {"Foot skating (cm/s)", &SequenceMetrics::foot_skate_cms},
+                           {"Floor penetration (cm)", &SequenceMetrics::floor_penetration_cm}};
 
 struct Row {
   std::size_t method;
@@ -425,7 +426,8 @@ std::string ReportMarkdown(const ReportData& d, const std::vector<ReportPlot>& p
     o << "\n## " << title << "\n\n"
       << any.n_sequences << " test takes, " << any.mean.frames << " frames";
     if (!p.entries.front().data.empty()) o << ", `" << p.entries.front().data << "`";
-    o << ". Ground truth's jitter: " << Fmt(any.mean.jitter_gt) << ".\n\n"
+    o << ". Ground truth's jitter: " << Fmt(any.mean.jitter_gt)
+      << "; its floor penetration: " << Fmt(any.mean.floor_penetration_gt_cm) << " cm.\n\n"
       << Table(d, p, any.mean.jitter_gt);
     const std::string orderings = Orderings(d, p);
     if (!orderings.empty()) o << "\nThe paper's orderings on these data:\n\n" << orderings;

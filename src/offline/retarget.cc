@@ -17,9 +17,6 @@ namespace {
 // For each SMPL joint, the child whose bone direction fixes the joint's rest alignment.
 constexpr int kPrimaryChild[22] = {3,  4,  5,  6,  7,  8,  9,  10, 11, 12, -1,
                                    -1, 15, 16, 17, -1, 18, 19, 20, 21, -1, -1};
-// Height of SMPL's foot joint (the ball of the foot) above the floor when the sole is down:
-// 4.5 cm, what the Bandai Namco toe joints show at contact after scaling to SMPL's size.
-constexpr double kFootContact = 0.045;
 
 // Joints that may be missing from a source rig.
 bool Optional(int k) {
@@ -450,14 +447,14 @@ RetargetResult Retarget(const Motion& src, const JointMap& map, const RetargetOp
   }
 
   // Floor: sources disagree on where their floor is, so it is placed from the SMPL feet: over
-  // the take, the lower of the two SMPL foot joints is at its contact height (kFootContact)
+  // the take, the lower of the two SMPL foot joints is at its contact height (kSmplFootContact)
   // in the frames where it is lowest (5th percentile), as it is when a sole is on the ground.
   std::vector<Vec3> pt;
   out.GlobalPose(nullptr, &pt);
   std::vector<double> low(F);
   for (std::size_t f = 0; f < F; ++f)
     low[f] = std::min(pt[f * 22 + smpl::kLeftFoot].y(), pt[f * 22 + smpl::kRightFoot].y());
-  const double lift = kFootContact - Percentile(low, 0.05);
+  const double lift = kSmplFootContact - Percentile(low, 0.05);
   for (std::size_t f = 0; f < F; ++f) out.translations[f * 22].y() += lift;
   return r;
 }

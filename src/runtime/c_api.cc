@@ -1,6 +1,7 @@
 // The C API (include/avatarposer/avatarposer.h) over PoseEngine. Nothing throws across it.
 #include "avatarposer/avatarposer.h"
 
+#include <cmath>
 #include <cstring>
 #include <memory>
 #include <string>
@@ -40,6 +41,8 @@ void ap_options_default(ap_options* o) {
   o->ease_s = d.ease_s;
   o->reset_gap_s = d.reset_gap_s;
   o->smoothing = 1;
+  o->floor = 0;
+  o->floor_y = 0.0;
 }
 
 ap_engine* ap_engine_create(const char* weights_path, const ap_options* options, char* error,
@@ -64,6 +67,12 @@ ap_engine* ap_engine_create(const char* weights_path, const ap_options* options,
     if (o.smoothing != 0 && o.smoothing != 1)
       throw ap::Error("ap_engine_create: smoothing must be 0 (none) or 1 (the model's own)");
     if (o.smoothing == 0) e.smoothing = ap::SmoothingParams{};
+    if (o.floor != 0 && o.floor != 1)
+      throw ap::Error("ap_engine_create: floor must be 0 (off) or 1 (feet kept above the floor)");
+    if (!std::isfinite(o.floor_y) || std::abs(o.floor_y) > 100)
+      throw ap::Error("ap_engine_create: floor_y must be a finite height within 100 m");
+    e.floor_ik = o.floor == 1;
+    e.floor_y = o.floor_y;
     auto h = std::make_unique<ap_engine>();
     h->engine = ap::MakeNetworkEngine(weights_path, e);
     CopyError("", error, error_size);

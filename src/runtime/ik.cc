@@ -90,8 +90,22 @@ bool SwingCollar(const Skeleton& skel, const ArmJoints& arm, const Pose& pose, c
 }
 
 // Two-bone solve of one arm on the pose (FK of L); writes the shoulder and elbow rotations.
+// Two-bone solve of one limb (shoulder-elbow-wrist, or hip-knee-ankle) on the pose (FK of L);
+// writes the upper two joints' rotations. rest_hinge: the middle joint's flexion axis in the
+// upper joint's frame, used when the limb is straight (arms: upper arm x +Z; legs: +X).
+void SolveTwoBone(const Skeleton& skel, const ArmJoints& arm, const Pose& pose, const Vec3& target,
+                  double max_extension, const Vec3& rest_hinge, Mat3* L);
+
 void SolveArmAnalytic(const Skeleton& skel, const ArmJoints& arm, const Pose& pose,
                       const Vec3& target, double max_extension, Mat3* L) {
+  const Vec3& up = skel.offsets[arm.elbow];
+  Vec3 h = up.cross(Vec3::UnitZ());
+  if (!(h.norm() > 1e-6 * up.norm())) h = up.cross(Vec3::UnitX());
+  SolveTwoBone(skel, arm, pose, target, max_extension, h, L);
+}
+
+void SolveTwoBone(const Skeleton& skel, const ArmJoints& arm, const Pose& pose, const Vec3& target,
+                  double max_extension, const Vec3& rest_hinge, Mat3* L) {
   const Vec3 s = pose.p[arm.shoulder], e = pose.p[arm.elbow], w = pose.p[arm.wrist];
   const Mat3& Rs = pose.R[arm.shoulder];
   const Vec3 u = e - s, v = w - e;
@@ -102,18 +116,11 @@ void SolveArmAnalytic(const Skeleton& skel, const ArmJoints& arm, const Pose& po
   const double d_max = max_extension * (a + b);
   const double dc = std::clamp(d, d_min, d_max);
 
-  // 1. Elbow flexion about its hinge: the network's bend axis, or the rest-pose hinge (the
-  // upper arm crossed with the body's forward +Z, in the shoulder's frame) when straight.
+  // 1. Elbow flexion about its hinge: the network's bend axis, or the rest-pose hinge when
+  // straight.
   const Vec3 uxv = u.cross(v);
-  Vec3 n;
-  if (uxv.norm() > 1e-3 * a * b) {
-    n = uxv.normalized();
-  } else {
-    const Vec3& up = skel.offsets[arm.elbow];
-    Vec3 h = up.cross(Vec3::UnitZ());
-    if (!(h.norm() > 1e-6 * a)) h = up.cross(Vec3::UnitX());
-    n = (Rs * h).normalized();
-  }
+  const Vec3 n =
+      uxv.norm() > 1e-3 * a * b ? Vec3(uxv.normalized()) : Vec3((Rs * rest_hinge).normalized());
   const Vec3 e1 = u / a, e2 = n.cross(e1);
   const double vx = v.dot(e1), vy = v.dot(e2);
   const double r = std::hypot(vx, vy);
@@ -450,6 +457,50 @@ bool ArmIkJob::Run(IkResult* result) const {
     res.error_after[side] = (pose.p[arm.wrist] - target_wrist[side]).norm();
   }
   if (result) *result = res;
+  return true;
+}
+
+bool FloorIkJob::Validate(std::string* why) const {
+  if (!skeleton) return Fail(why, "skeleton is null");
+  if (!local_rotations) return Fail(why, "local_rotations is null");
+  const Skeleton& s = *skeleton;
+  if (s.parents.size() != kJ || s.offsets.size() != kJ || s.parents != Smpl22().parents)
+    return Fail(why, "the floor IK needs the 22-joint SMPL topology");
+  for (int j = 0; j < kJ; ++j)
+    if (!Finite(local_rotations[j]) || !Finite(s.offsets[j]))
+      return Fail(why, "local rotation or offset of joint " + std::to_string(j) + " is not finite");
+  for (int side = 0; side < 2; ++side)
+    for (int j : {smpl::kLeftKnee + side, smpl::kLeftAnkle + side})
+      if (!(s.offsets[j].norm() > 1e-6))
+        return Fail(why, std::string("skeleton's ") + (side ? "right" : "left") +
+                             " thigh or shin has zero length");
+  if (!Finite(root_translation)) return Fail(why, "root_translation is not finite");
+  if (!std::isfinite(floor_y) || !std::isfinite(min_ankle_height) ||
+      !std::isfinite(min_foot_height) || min_ankle_height < 0 || min_foot_height < 0)
+    return Fail(why, "floor_y and the minimum heights must be finite (heights >= 0)");
+  return true;
+}
+
+bool FloorIkJob::Run(double lifted[2]) const {
+  if (!Validate(nullptr)) return false;
+  const Skeleton& skel = *skeleton;
+  Mat3* L = local_rotations;
+  Pose pose;
+  Fk(skel, L, root_translation, &pose);
+  for (int side = 0; side < 2; ++side) {
+    const ArmJoints leg{smpl::kPelvis, smpl::kLeftHip + side, smpl::kLeftKnee + side,
+                        smpl::kLeftAnkle + side};
+    const int foot = smpl::kLeftFoot + side;
+    const double lift = std::max({0.0, floor_y + min_ankle_height - pose.p[leg.wrist].y(),
+                                  floor_y + min_foot_height - pose.p[foot].y()});
+    if (lifted) lifted[side] = lift;
+    if (!(lift > 0)) continue;
+    const Mat3 ankle_global = pose.R[leg.wrist];
+    SolveTwoBone(skel, leg, pose, pose.p[leg.wrist] + Vec3(0, lift, 0), 0.9999, Vec3::UnitX(), L);
+    Pose after;
+    Fk(skel, L, root_translation, &after);
+    L[leg.wrist] = after.R[leg.elbow].transpose() * ankle_global;  // the foot keeps its angle
+  }
   return true;
 }
 

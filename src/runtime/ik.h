@@ -62,6 +62,29 @@ struct ArmIkJob {
   bool Run(IkResult* result) const;
 };
 
+// Leg IK against the floor (one frame, after the arms): a foot the network put below the floor
+// is lifted onto it by re-solving that leg's hip and knee (the analytic two-bone solve), with
+// the foot's global orientation kept, so it comes up flat as it was. A foot at or above the
+// floor is not touched, so the job never moves a body that does not go through the floor.
+// "Below": the ankle lower than min_ankle_height or the foot joint (the ball of the foot) lower
+// than min_foot_height above floor_y; the lift is the larger shortfall. A leg that cannot reach
+// (the pelvis itself too low) bends as far as the two-bone solve allows.
+struct FloorIkJob {
+  const Skeleton* skeleton = nullptr;    // SMPL-22, or one with the same topology
+  Mat3* local_rotations = nullptr;       // in/out, 22 entries; only hips, knees, ankles change
+  Vec3 root_translation = Vec3::Zero();  // as ForwardKinematics takes it
+  double floor_y = 0.0;                  // the floor's height in the body's frame, metres
+  // SMPL's ankle and ball-of-foot joints above the sole when the foot is flat on the floor:
+  // kSmplFootContact for the foot joint (the retargeted takes' contact height), and the same
+  // plus the rest ankle's height above the foot joint (5.6 cm) for the ankle.
+  double min_ankle_height = kSmplFootContact + 0.056;
+  double min_foot_height = kSmplFootContact;
+  bool Validate(std::string* why) const;
+  // Lifts the feet in place; false (nothing changed) when Validate fails. lifted, when not
+  // null, receives each leg's lift in metres (0 where the foot was not below the floor).
+  bool Run(double lifted[2] = nullptr) const;
+};
+
 // SMPL-22 arm joints; side 0 = left, 1 = right.
 struct ArmJoints {
   int collar, shoulder, elbow, wrist;

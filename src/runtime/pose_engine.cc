@@ -167,6 +167,14 @@ void PoseEngine::Tick(double t, const std::array<TrackerSample, 4>& trackers) {
     }
     job.Run(nullptr);  // Validate only fails on non-finite targets, which Sanitize removed
   }
+  if (options_.floor_ik) {
+    FloorIkJob floor;
+    floor.skeleton = &skel;
+    floor.local_rotations = b.local.data();
+    floor.root_translation = b.root_translation;
+    floor.floor_y = options_.floor_y;
+    floor.Run();
+  }
   ForwardKinematics(skel, b.local.data(), &b.root_translation, 1, b.global.data(),
                     b.position.data());
   ++stats_.model_frames;

@@ -61,8 +61,13 @@ struct EngineOptions {
   bool ik = true;
   IkMethod ik_method = IkMethod::kAnalytic;
   bool ik_wrist_rotation = false;  // also set the wrists' global orientation to the tracked one
-  double ease_s = 0.25;            // a tracker that returns is blended in over this time
-  double reset_gap_s = 2.0;        // no input for longer than this restarts the stream
+  // Keep the feet at or above the floor at y = floor_y (FloorIkJob, after the arm IK). Off by
+  // default: it needs the floor's height in the input frame (0 for an OpenXR STAGE space, or
+  // after calibration).
+  bool floor_ik = false;
+  double floor_y = 0.0;
+  double ease_s = 0.25;      // a tracker that returns is blended in over this time
+  double reset_gap_s = 2.0;  // no input for longer than this restarts the stream
   // The output filter (runtime/smoothing.h); unset: the model's own (FrameModel::smoothing()).
   std::optional<SmoothingParams> smoothing;
 };

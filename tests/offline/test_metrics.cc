@@ -2,6 +2,7 @@
 #include <gtest/gtest.h>
 
 #include "core/error.h"
+#include "core/skeleton.h"
 #include "offline/metrics.h"
 
 namespace ap {
@@ -47,6 +48,21 @@ TEST(Metrics, RotationErrorIsPerComponentWrappedAndGeodesic) {
   const double wrapped = 2 * kPi - 6.2;
   EXPECT_NEAR(m.mpjre_deg, Rad2Deg((0.1 + wrapped) / 63), 1e-9);
   EXPECT_NEAR(m.mpjre_geodesic_deg, Rad2Deg((0.1 + wrapped) / 21), 1e-6);
+}
+
+// Floor penetration: how far the lower ball-of-foot joint is below its contact height, per
+// frame, averaged; a body standing on the floor scores 0.
+TEST(Metrics, FloorPenetration) {
+  const std::size_t F = 4;
+  std::vector<Vec3> gt(F * 22, Vec3(0, 1, 0)), pred = gt, aa(F * 22, Vec3::Zero());
+  for (std::size_t f = 0; f < F; ++f) {
+    gt[f * 22 + 10].y() = gt[f * 22 + 11].y() = kSmplFootContact;              // on the floor
+    pred[f * 22 + 10].y() = kSmplFootContact - 0.02 * static_cast<double>(f);  // sinking
+    pred[f * 22 + 11].y() = 0.3;                                               // lifted
+  }
+  const SequenceMetrics m = ComputeMetrics("s", pred, gt, aa, aa, 60);
+  EXPECT_NEAR(m.floor_penetration_cm, (0 + 2 + 4 + 6) / 4.0, 1e-9);
+  EXPECT_NEAR(m.floor_penetration_gt_cm, 0.0, 1e-12);
 }
 
 TEST(Metrics, VelocityJitterAndFootSkating) {

@@ -44,6 +44,8 @@ json Pass(double mpjpe, double hpe, const std::string& ik, bool trace) {
             {"lpe_cm", 7.0},
             {"rootpe_cm", 8.0},
             {"foot_skate_cms", 9.0},
+            {"floor_penetration_cm", 0.5},
+            {"floor_penetration_gt_cm", 0.1},
             {"n_sequences", 2},
             {"n_frames", 100},
             {"ik", ik}};
@@ -131,7 +133,8 @@ TEST(Report, TablesOrderingsBudgetsAndPlots) {
   // On P2 the GRU is best: its MPJPE is bold there.
   const std::string p2 = md.substr(md.find("## P2: "));
   EXPECT_NE(p2.find("| GRU | baseline | analytic | **4.00** | **3.00** |"), std::string::npos);
-  EXPECT_NE(md.find("Ground truth's jitter: 2.50."), std::string::npos);
+  EXPECT_NE(md.find("Ground truth's jitter: 2.50; its floor penetration: 0.10 cm."),
+            std::string::npos);
   // The orderings: they hold on P1, the MPJPE one does not on P2.
   const std::string p1 = md.substr(0, md.find("## P2: "));
   EXPECT_NE(p1.find("AvatarPoser has a lower MPJPE than every baseline: **holds** (3.50 cm; "

@@ -102,6 +102,15 @@ TEST(CApi, MisuseReturnsErrors) {
   EXPECT_EQ(ap_engine_create(good.c_str(), &o, err, sizeof err), nullptr);
   EXPECT_NE(std::string(err).find("smoothing must be 0"), std::string::npos) << err;
   o.smoothing = 0;
+  EXPECT_EQ(o.floor, 0);
+  o.floor = 3;
+  EXPECT_EQ(ap_engine_create(good.c_str(), &o, err, sizeof err), nullptr);
+  EXPECT_NE(std::string(err).find("floor must be 0"), std::string::npos) << err;
+  o.floor = 1;
+  o.floor_y = std::nan("");
+  EXPECT_EQ(ap_engine_create(good.c_str(), &o, err, sizeof err), nullptr);
+  EXPECT_NE(std::string(err).find("floor_y must be"), std::string::npos) << err;
+  o.floor_y = -0.5;
   ap_engine* raw = ap_engine_create(good.c_str(), &o, err, sizeof err);
   EXPECT_NE(raw, nullptr) << err;
   ap_engine_destroy(raw);

@@ -82,6 +82,73 @@ Vec3 ReachableTarget(const Fk22& f, int side, std::mt19937& rng) {
   return f.p[a.shoulder] + dist(rng) * RandomUnit(rng);
 }
 
+// Floor IK: a body sunk into the floor gets each foot lifted exactly onto its contact height
+// (ankle or ball of foot, whichever was short), the feet keep their world orientation, the
+// knees bend forward (about +X), only hips, knees and ankles change; a body above the floor,
+// and a leg that is not below it, are left exactly as they were.
+TEST(FloorIk, LiftsSunkFeetOntoTheFloorAndLeavesTheRestAlone) {
+  std::mt19937 rng(11);
+  for (int trial = 0; trial < 20; ++trial) {
+    std::vector<Mat3> L = RandomPose(rng, 0.15);
+    const Fk22 rest = RunFk(L, Vec3::Zero());
+    const double lowest = std::min({rest.p[7].y(), rest.p[8].y(), rest.p[10].y(), rest.p[11].y()});
+    // Sink the body so the lowest foot point is 6 cm through the floor, then lift the other
+    // leg's foot clear of it.
+    const double sink = -0.06 - lowest;
+    std::vector<Mat3> original = L;
+    FloorIkJob job;
+    job.skeleton = &Smpl22();
+    job.local_rotations = L.data();
+    job.root_translation = Vec3(0.1, sink, -0.2);
+    const Fk22 before = RunFk(L, job.root_translation);
+    double lifted[2] = {0, 0};
+    ASSERT_TRUE(job.Run(lifted));
+    const Fk22 after = RunFk(L, job.root_translation);
+    for (int side = 0; side < 2; ++side) {
+      const int ankle = 7 + side, foot = 10 + side;
+      const double need = std::max({0.0, job.min_ankle_height - before.p[ankle].y(),
+                                    job.min_foot_height - before.p[foot].y()});
+      EXPECT_NEAR(lifted[side], need, 1e-12);
+      if (need > 0) {
+        // Lifted straight up by the shortfall: at least one of the two is exactly on its height.
+        EXPECT_LT((after.p[ankle] - (before.p[ankle] + Vec3(0, need, 0))).norm(), 1e-6)
+            << "trial " << trial << " side " << side;
+        EXPECT_GE(after.p[ankle].y(), job.min_ankle_height - 1e-6);
+        EXPECT_GE(after.p[foot].y(), job.min_foot_height - 1e-6);
+        EXPECT_LT(MaxDiff(after.R[ankle], before.R[ankle]), 1e-9);  // the foot keeps its angle
+      } else {
+        for (int j : {1 + side, 4 + side, 7 + side}) EXPECT_EQ(L[j], original[j]);
+      }
+    }
+    for (int j = 0; j < kJ; ++j) {
+      const bool leg = j == 1 || j == 2 || j == 4 || j == 5 || j == 7 || j == 8;
+      if (!leg) {
+        EXPECT_EQ(L[j], original[j]) << "joint " << j;
+      }
+    }
+  }
+  // Standing on the floor (lowest foot point above its height): nothing changes.
+  std::vector<Mat3> L(kJ, Mat3::Identity());
+  FloorIkJob job;
+  job.skeleton = &Smpl22();
+  job.local_rotations = L.data();
+  job.root_translation = Vec3(0, 1.5, 0);
+  double lifted[2] = {1, 1};
+  ASSERT_TRUE(job.Run(lifted));
+  EXPECT_EQ(lifted[0], 0.0);
+  EXPECT_EQ(lifted[1], 0.0);
+  for (const Mat3& R : L) EXPECT_EQ(R, Mat3::Identity());
+  // Straight legs 10 cm through the floor: the knees bend forward to lift the feet.
+  job.root_translation = Vec3(0, 1.143 + kSmplFootContact - 0.10, 0);
+  ASSERT_TRUE(job.Run(lifted));
+  EXPECT_GT(MatrixToAxisAngle(L[4]).x(), 0.1);
+  EXPECT_GT(MatrixToAxisAngle(L[5]).x(), 0.1);
+  std::string why;
+  job.floor_y = std::nan("");
+  EXPECT_FALSE(job.Validate(&why));
+  EXPECT_NE(why.find("floor_y"), std::string::npos) << why;
+}
+
 TEST(ArmIk, AnalyticHitsReachableTargetsAndOnlyArmJointsChange) {
   std::mt19937 rng(7);
   double worst = 0;

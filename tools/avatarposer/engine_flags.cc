@@ -13,6 +13,10 @@ void EngineFlags::Add(CLI::App& app, const std::string& ik_help) {
          "optionally per body part as in 24,0,1;legs=8,0,1 (a One Euro filter; "
          "docs/runtime.md)")
       ->capture_default_str();
+  app.add_option("--floor", floor,
+                 "on: a foot the model puts below the floor (y = 0) is lifted onto it by a leg "
+                 "IK; off")
+      ->capture_default_str();
 }
 
 EngineOptions EngineFlags::Options() const {
@@ -26,6 +30,9 @@ EngineOptions EngineFlags::Options() const {
   } else if (ik != "on" && ik != "analytic") {
     throw Error("--ik must be on, off, adam or lm, not '" + ik + "'");
   }
+  if (floor != "on" && floor != "off")
+    throw Error("--floor must be on or off, not '" + floor + "'");
+  o.floor_ik = floor == "on";
   if (smoothing != "model") {
     try {
       o.smoothing = ParseSmoothing(smoothing);

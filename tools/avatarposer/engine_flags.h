@@ -1,5 +1,6 @@
-// The engine flags shared by run, serve and eval: --ik (on = analytic, off, adam, lm) and
-// --smoothing (model: the weights file's own output filter, off, or MIN_HZ,BETA[,D_CUTOFF_HZ]).
+// The engine flags shared by run, serve and eval: --ik (on = analytic, off, adam, lm),
+// --smoothing (model: the weights file's own output filter, off, or MIN_HZ,BETA[,D_CUTOFF_HZ])
+// and --floor (on: the feet kept at or above the floor at y = 0; off).
 #pragma once
 
 #include <CLI/CLI.hpp>
@@ -10,8 +11,8 @@
 namespace ap::tool {
 
 struct EngineFlags {
-  std::string ik = "on", smoothing = "model";
-  // Adds --ik (described by ik_help) and --smoothing.
+  std::string ik = "on", smoothing = "model", floor = "on";
+  // Adds --ik (described by ik_help), --smoothing and --floor.
   void Add(CLI::App& app, const std::string& ik_help = "on (analytic), off, adam or lm");
   // Throws ap::Error naming the flag and the value when one is not understood.
   EngineOptions Options() const;

@@ -54,8 +54,7 @@ std::vector<std::pair<std::string, ap::EngineOptions>> Passes(const ap::tool::En
   ap::tool::EngineFlags f = flags;
   if (f.ik == "both") {
     f.ik = "off";
-    ap::EngineOptions no_ik = f.Options();
-    no_ik.floor_ik = false;  // the method's pose alone
+    const ap::EngineOptions no_ik = f.Options();
     f.ik = "on";
     return {{"no_ik", no_ik}, {"ik", f.Options()}};
   }

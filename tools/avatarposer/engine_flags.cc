@@ -15,7 +15,7 @@ void EngineFlags::Add(CLI::App& app, const std::string& ik_help) {
       ->capture_default_str();
   app.add_option("--floor", floor,
                  "on: a foot the model puts below the floor (y = 0) is lifted onto it by a leg "
-                 "IK; off")
+                 "IK (with --ik on only: --ik off is the method's pose alone); off")
       ->capture_default_str();
 }
 
@@ -32,7 +32,7 @@ EngineOptions EngineFlags::Options() const {
   }
   if (floor != "on" && floor != "off")
     throw Error("--floor must be on or off, not '" + floor + "'");
-  o.floor_ik = floor == "on";
+  o.floor_ik = floor == "on" && o.ik;  // --ik off: the method's pose alone
   if (smoothing != "model") {
     try {
       o.smoothing = ParseSmoothing(smoothing);

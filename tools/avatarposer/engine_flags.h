@@ -1,6 +1,6 @@
 // The engine flags shared by run, serve and eval: --ik (on = analytic, off, adam, lm),
 // --smoothing (model: the weights file's own output filter, off, or MIN_HZ,BETA[,D_CUTOFF_HZ])
-// and --floor (on: the feet kept at or above the floor at y = 0; off).
+// and --floor (on: the feet kept at or above the floor at y = 0, with --ik on; off).
 #pragma once
 
 #include <CLI/CLI.hpp>

@@ -224,6 +224,7 @@ void WindowSampler::Sample(int batch, int window, float* features, float* target
     float* y = targets + static_cast<std::size_t>(b) * T * kTargetDim;
     std::copy_n(s.features + start * D, T * D, x);
     std::copy_n(s.targets + start * kTargetDim, T * kTargetDim, y);
+    if (options_.augment) Remake(s, start, T, x, y);
     if (options_.augment) {
       const Mat3 yaw = AxisRotation(1, 2 * kPi * unit(rng_));
       const double m = options_.max_shift_m;
@@ -250,6 +251,39 @@ void WindowSampler::Sample(int batch, int window, float* features, float* target
       }
     }
   }
+}
+
+void WindowSampler::Remake(const SequenceView& s, std::size_t start, std::size_t T, float* x,
+                           float* y) {
+  const SamplerOptions& o = options_;
+  const bool speed = o.min_speed != 1 || o.max_speed != 1;
+  const bool body = o.max_stature_m > 0 || o.max_limb_ratio > 0;
+  if (!speed && !body && !o.device.any()) return;
+  std::uniform_real_distribution<double> unit(0.0, 1.0);
+  const auto between = [&](double lo, double hi) { return lo + (hi - lo) * unit(rng_); };
+  const int n = data_->info().num_trackers;
+  std::vector<TrackerPose> poses((T + 1) * static_cast<std::size_t>(n));
+  if (speed || body) {
+    // The fastest speed whose window (and the frame before it) fits in the sequence.
+    const double fits = static_cast<double>(s.frames - 1) / static_cast<double>(T);
+    const double v = std::min(speed ? between(o.min_speed, o.max_speed) : 1.0, fits);
+    const double t0 = v + (static_cast<double>(s.frames - 1) - static_cast<double>(T) * v) *
+                              (speed ? unit(rng_) : 0.0);
+    BodyProportions p;
+    if (o.max_stature_m > 0) p.stature = StatureFactor(between(o.min_stature_m, o.max_stature_m));
+    if (o.max_limb_ratio > 0) {
+      p.arms = between(1 - o.max_limb_ratio, 1 + o.max_limb_ratio);
+      p.legs = between(1 - o.max_limb_ratio, 1 + o.max_limb_ratio);
+    }
+    // Without a speed the window keeps its start (frame `start` is time `start`), one frame
+    // later where the window begins the sequence (frame 0 has no frame before it).
+    const double t = speed || v < 1 ? t0 : std::max(static_cast<double>(start), 1.0);
+    SynthesizeWindow(s, t, v, p, n, T, poses.data(), y);
+  } else {
+    PosesFromFeatures(s, n, start, T, poses.data());
+  }
+  if (o.device.any()) PerturbTrackers(o.device, T, n, rng_, poses.data());
+  FeaturesFromPoses(poses.data(), T, n, x);
 }
 
 std::string WindowSampler::SaveState() const {

@@ -2,8 +2,8 @@
 // targets, the ground-truth local rotations, root translation, joint positions and the head
 // transform, in one binary file that loads with a single read (docs/dataset-format.md).
 // Also the training-window sampler (random 40-frame windows with optional yaw / horizontal
-// shift augmentation and leaf-tracker twist) that the trainer reads through WindowSource,
-// without copying the data.
+// shift, mirroring, leaf-tracker twist, playback speed, body proportions and device noise) that the
+// trainer reads through WindowSource, without copying the data.
 #pragma once
 
 #include <cstdint>
@@ -13,6 +13,7 @@
 #include <vector>
 
 #include "core/motion.h"
+#include "offline/augment.h"
 #include "offline/window_source.h"
 
 namespace ap {
@@ -87,6 +88,15 @@ struct SamplerOptions {
   double max_twist_rate_dps = 0.0;
   // With augment: each window mirrored (MirrorFeatures, MirrorTargets) with probability 1/2.
   bool mirror = false;
+  // With augment: playback speed uniform in [min, max] (the window re-made by SynthesizeWindow
+  // on a resampled clock; a sequence too short for the drawn speed plays as fast as it fits).
+  double min_speed = 1, max_speed = 1;
+  // With augment: the body's stature uniform in [min, max] metres (0, 0: SMPL's own), its arms
+  // and its lower body each times a factor uniform in [1 - r, 1 + r] (SynthesizeWindow).
+  double min_stature_m = 0, max_stature_m = 0;
+  double max_limb_ratio = 0;
+  // With augment: held offsets, noise and dropouts of the devices (PerturbTrackers).
+  DeviceNoise device;
   std::uint64_t seed = 1;
 };
 
@@ -103,6 +113,9 @@ class WindowSampler : public WindowSource {
   void LoadState(const std::string& state) override;
 
  private:
+  // The speed, body and device augmentations: re-makes window x (features) and y (targets) of
+  // sequence s from frame `start`, T frames; nothing when they are off.
+  void Remake(const SequenceView& s, std::size_t start, std::size_t T, float* x, float* y);
   std::shared_ptr<const Dataset> data_;
   std::vector<std::size_t> sequences_;
   SamplerOptions options_;

@@ -597,6 +597,21 @@ TEST(TrainConfigJson, DefaultsOverridesAndErrors) {
   EXPECT_THROW(TrainConfig::FromJson(R"({"data": {"twist_rate_dps": -1}})"), Error);
   EXPECT_DOUBLE_EQ(TrainConfig::FromJson("{}", {"data.twist_rate_dps=120"}).data.twist_rate_dps,
                    120);
+  // The speed, body and device augmentations: read, and out-of-range values refused.
+  const TrainConfig aug = TrainConfig::FromJson(
+      R"({"data": {"speed_min": 0.8, "speed_max": 1.5, "stature_min_m": 1.5,
+          "stature_max_m": 1.95, "limb_ratio": 0.05, "offset_cm": 3, "offset_deg": 10,
+          "noise_cm": 0.5, "noise_deg": 1, "dropout": 0.1, "dropout_frames": 30}})");
+  EXPECT_DOUBLE_EQ(aug.data.speed_max, 1.5);
+  EXPECT_DOUBLE_EQ(aug.data.stature_min_m, 1.5);
+  EXPECT_EQ(aug.data.dropout_frames, 30);
+  EXPECT_EQ(TrainConfig::FromJson(aug.ToJson()).ToJson(), aug.ToJson());
+  for (const char* bad : {R"({"data": {"speed_min": 2, "speed_max": 1}})",
+                          R"({"data": {"speed_min": 0}})", R"({"data": {"stature_min_m": 1.5}})",
+                          R"({"data": {"stature_min_m": 0.5, "stature_max_m": 1.9}})",
+                          R"({"data": {"limb_ratio": -0.1}})", R"({"data": {"offset_cm": 50}})",
+                          R"({"data": {"noise_deg": -1}})", R"({"data": {"dropout": 1.5}})"})
+    EXPECT_THROW(TrainConfig::FromJson(bad), Error) << bad;
   EXPECT_EQ(TrainConfig::FromJson("{}").train.average_from, -1);
   EXPECT_EQ(TrainConfig::FromJson("{}", {"train.average_from=9000"}).train.average_from, 9000);
   EXPECT_THROW(TrainConfig::FromJson(R"({"train": {"average_from": -2}})"), Error);

@@ -65,6 +65,17 @@ json ToJsonObject(const TrainConfig& c) {
                {"twist_deg", c.data.twist_deg},
                {"twist_rate_dps", c.data.twist_rate_dps},
                {"mirror", c.data.mirror},
+               {"speed_min", c.data.speed_min},
+               {"speed_max", c.data.speed_max},
+               {"stature_min_m", c.data.stature_min_m},
+               {"stature_max_m", c.data.stature_max_m},
+               {"limb_ratio", c.data.limb_ratio},
+               {"offset_cm", c.data.offset_cm},
+               {"offset_deg", c.data.offset_deg},
+               {"noise_cm", c.data.noise_cm},
+               {"noise_deg", c.data.noise_deg},
+               {"dropout", c.data.dropout},
+               {"dropout_frames", c.data.dropout_frames},
                {"synthetic", c.data.synthetic},
                {"synthetic_sequences", c.data.synthetic_sequences},
                {"synthetic_frames", c.data.synthetic_frames},
@@ -129,6 +140,17 @@ TrainConfig FromJsonObject(const json& j) {
   Get(j, "data", "twist_deg", &c.data.twist_deg);
   Get(j, "data", "twist_rate_dps", &c.data.twist_rate_dps);
   Get(j, "data", "mirror", &c.data.mirror);
+  Get(j, "data", "speed_min", &c.data.speed_min);
+  Get(j, "data", "speed_max", &c.data.speed_max);
+  Get(j, "data", "stature_min_m", &c.data.stature_min_m);
+  Get(j, "data", "stature_max_m", &c.data.stature_max_m);
+  Get(j, "data", "limb_ratio", &c.data.limb_ratio);
+  Get(j, "data", "offset_cm", &c.data.offset_cm);
+  Get(j, "data", "offset_deg", &c.data.offset_deg);
+  Get(j, "data", "noise_cm", &c.data.noise_cm);
+  Get(j, "data", "noise_deg", &c.data.noise_deg);
+  Get(j, "data", "dropout", &c.data.dropout);
+  Get(j, "data", "dropout_frames", &c.data.dropout_frames);
   Get(j, "data", "synthetic", &c.data.synthetic);
   Get(j, "data", "synthetic_sequences", &c.data.synthetic_sequences);
   Get(j, "data", "synthetic_frames", &c.data.synthetic_frames);
@@ -171,6 +193,19 @@ WindowSourceFactory& Loader() {
     o.max_twist_deg = augment ? data.twist_deg : 0.0;
     o.max_twist_rate_dps = augment ? data.twist_rate_dps : 0.0;
     o.mirror = augment && data.mirror;
+    if (augment) {
+      o.min_speed = data.speed_min;
+      o.max_speed = data.speed_max;
+      o.min_stature_m = data.stature_min_m;
+      o.max_stature_m = data.stature_max_m;
+      o.max_limb_ratio = data.limb_ratio;
+      o.device.max_offset_m = data.offset_cm / 100;
+      o.device.max_offset_deg = data.offset_deg;
+      o.device.noise_m = data.noise_cm / 100;
+      o.device.noise_deg = data.noise_deg;
+      o.device.dropout = data.dropout;
+      o.device.max_dropout_frames = data.dropout_frames;
+    }
     o.seed = seed * 7919 + 1;
     return MakeWindowSource(path, kValidationFraction, seed, o);
   };
@@ -244,6 +279,21 @@ void TrainConfig::Validate() const {
   need(data.twist_deg >= 0 && data.twist_deg <= 180, "data.twist_deg must be in [0, 180]");
   need(data.twist_rate_dps >= 0 && data.twist_rate_dps <= 1000,
        "data.twist_rate_dps must be in [0, 1000]");
+  need(data.speed_min > 0 && data.speed_min <= data.speed_max && data.speed_max <= 4,
+       "data.speed_min and speed_max must satisfy 0 < speed_min <= speed_max <= 4");
+  need((data.stature_min_m == 0 && data.stature_max_m == 0) ||
+           (data.stature_min_m >= 1.0 && data.stature_min_m <= data.stature_max_m &&
+            data.stature_max_m <= 2.3),
+       "data.stature_min_m and stature_max_m must both be 0 (off) or satisfy 1.0 <= min <= max "
+       "<= 2.3 metres");
+  need(data.limb_ratio >= 0 && data.limb_ratio <= 0.3, "data.limb_ratio must be in [0, 0.3]");
+  need(data.offset_cm >= 0 && data.offset_cm <= 30 && data.offset_deg >= 0 && data.offset_deg <= 90,
+       "data.offset_cm must be in [0, 30] and data.offset_deg in [0, 90]");
+  need(data.noise_cm >= 0 && data.noise_cm <= 10 && data.noise_deg >= 0 && data.noise_deg <= 30,
+       "data.noise_cm must be in [0, 10] and data.noise_deg in [0, 30]");
+  need(data.dropout >= 0 && data.dropout <= 1 && data.dropout_frames >= 0 &&
+           data.dropout_frames <= 600,
+       "data.dropout must be in [0, 1] and data.dropout_frames in [0, 600]");
   need(run.device == "auto" || run.device == "cpu" || run.device == "cuda",
        "run.device must be auto, cpu or cuda");
   need(

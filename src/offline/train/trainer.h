@@ -90,7 +90,16 @@ struct DataConfig {
   double twist_deg = 0;       // with augment: leaf-tracker twist range, degrees (SamplerOptions)
   double twist_rate_dps = 0;  // with augment: its rate range over a window, degrees per second
   bool mirror = false;        // with augment: half of the windows mirrored (left <-> right)
-  bool synthetic = false;     // train on SyntheticWindowSource instead (tests, smoke runs)
+  // With augment (SamplerOptions, offline/augment.h): playback speed range; body stature range,
+  // metres (0: SMPL's size), and the arms' and legs' factor range 1 +- limb_ratio; the devices'
+  // held offsets (cm, deg), per-frame noise (standard deviations, cm, deg) and dropouts
+  // (probability per tracker and window, up to dropout_frames frames held).
+  double speed_min = 1, speed_max = 1;
+  double stature_min_m = 0, stature_max_m = 0, limb_ratio = 0;
+  double offset_cm = 0, offset_deg = 0, noise_cm = 0, noise_deg = 0;
+  double dropout = 0;
+  int dropout_frames = 0;
+  bool synthetic = false;  // train on SyntheticWindowSource instead (tests, smoke runs)
   int synthetic_sequences = 64;
   int synthetic_frames = 600;
   bool synthetic_pelvis = false;  // add the pelvis tracker (72 features)

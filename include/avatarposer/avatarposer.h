@@ -30,11 +30,12 @@ typedef struct ap_tracker {
 typedef enum ap_ik { AP_IK_OFF = 0, AP_IK_ANALYTIC = 1, AP_IK_ADAM = 2, AP_IK_LM = 3 } ap_ik;
 
 typedef struct ap_options {
-  double model_fps;      /* 60 */
+  double model_fps;      /* 60, in [1, 1000] */
   ap_ik ik;              /* AP_IK_ANALYTIC */
   int ik_wrist_rotation; /* 0; 1: the hands take the tracked wrist orientations */
   double ease_s;         /* 0.25: a tracker that comes back is blended in over this time */
-  double reset_gap_s;    /* 2.0: no input for longer restarts the stream */
+  double reset_gap_s;    /* 2.0, in (0, 60]: no input for longer, or a clock jumping back by more,
+                            restarts the stream */
   int smoothing;         /* 1: the weights file's own output filter (less jitter); 0: none */
   int floor;             /* 0; 1: feet kept at or above the floor at y = floor_y (leg IK) */
   double floor_y;        /* 0: the floor's height in the input frame (0 in an OpenXR STAGE) */

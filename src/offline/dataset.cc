@@ -146,6 +146,16 @@ std::shared_ptr<const Dataset> Dataset::Load(const std::string& path) {
   }
   if (ds->info_.num_trackers != 3 && ds->info_.num_trackers != 4)
     throw Error(path + ": num_trackers must be 3 or 4");
+  if (!(ds->info_.fps >= 1 && ds->info_.fps <= 1000))
+    throw Error(path + ": fps must be in [1, 1000]");
+  // The data must be in the file before any of it is allocated (a header can claim anything).
+  const std::streamoff data_start = in.tellg();
+  in.seekg(0, std::ios::end);
+  const auto file_bytes = static_cast<std::uint64_t>(in.tellg() - data_start);
+  in.seekg(data_start);
+  if (total > file_bytes / sizeof(float) || (total == 0 && !seqs.empty()))
+    throw Error(path + ": truncated: the header promises " + std::to_string(total) +
+                " floats of data, the file holds " + std::to_string(file_bytes / sizeof(float)));
   ds->blob_.resize(total);
   if (!in.read(reinterpret_cast<char*>(ds->blob_.data()),
                static_cast<std::streamsize>(total * sizeof(float))))
@@ -153,9 +163,15 @@ std::shared_ptr<const Dataset> Dataset::Load(const std::string& path) {
                 " floats of data");
   const int D = ds->feature_dim();
   const std::size_t per_frame = FloatsPerFrame(D);
+  std::size_t end_of_previous = 0;
   for (const auto& [name, frames, offset] : seqs) {
-    if (offset + frames * per_frame > total)
+    // Overflow-safe: offset + frames * per_frame <= total.
+    if (offset > total || frames > (total - offset) / per_frame)
       throw Error(path + ": sequence '" + name + "' lies outside the data");
+    if (frames == 0) throw Error(path + ": sequence '" + name + "' has no frames");
+    if (offset < end_of_previous)
+      throw Error(path + ": sequence '" + name + "' overlaps the one before it");
+    end_of_previous = offset + frames * per_frame;
     SequenceView v;
     v.name = name;
     v.frames = frames;

@@ -62,8 +62,10 @@ ap_engine* ap_engine_create(const char* weights_path, const ap_options* options,
     e.ik_wrist_rotation = o.ik_wrist_rotation != 0;
     e.ease_s = o.ease_s;
     e.reset_gap_s = o.reset_gap_s;
-    if (!(e.ease_s > 0) || !(e.reset_gap_s > 0))
-      throw ap::Error("ap_engine_create: ease_s and reset_gap_s must be positive");
+    if (!(e.ease_s > 0) || !(e.reset_gap_s > 0 && e.reset_gap_s <= 60))
+      throw ap::Error("ap_engine_create: ease_s must be positive and reset_gap_s in (0, 60]");
+    if (!(e.model_fps >= 1 && e.model_fps <= 1000))
+      throw ap::Error("ap_engine_create: model_fps must be in [1, 1000]");
     if (o.smoothing != 0 && o.smoothing != 1)
       throw ap::Error("ap_engine_create: smoothing must be 0 (none) or 1 (the model's own)");
     if (o.smoothing == 0) e.smoothing = ap::SmoothingParams{};

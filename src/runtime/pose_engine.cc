@@ -2,6 +2,7 @@
 #include "runtime/pose_engine.h"
 
 #include <cmath>
+#include <string>
 
 #include "core/error.h"
 #include "core/skeleton.h"
@@ -29,7 +30,11 @@ PoseEngine::PoseEngine(std::unique_ptr<FrameModel> model, EngineOptions options)
       options_(options),
       smoothing_(options.smoothing ? *options.smoothing : Checked(model_).smoothing()),
       smoother_(smoothing_, Checked(model_).output_dim()) {
-  if (!(options_.model_fps > 0)) throw Error("PoseEngine: model_fps must be positive");
+  if (!(options_.model_fps >= 1 && options_.model_fps <= 1000))
+    throw Error("PoseEngine: model_fps must be in [1, 1000], got " +
+                std::to_string(options_.model_fps));
+  if (!(options_.reset_gap_s > 0 && options_.reset_gap_s <= 60) || !(options_.ease_s > 0))
+    throw Error("PoseEngine: reset_gap_s must be in (0, 60] seconds and ease_s positive");
   const int n = model_->num_trackers();
   if (n != 3 && n != 4) throw Error("PoseEngine: the model must take 3 or 4 trackers");
 }
@@ -85,11 +90,15 @@ void PoseEngine::Sanitize(TrackerFrame* frame) {
 int PoseEngine::Push(const TrackerFrame& in) {
   produced_.clear();
   ++stats_.frames_in;
-  if (!std::isfinite(in.time) || (started_ && in.time <= last_in_.time)) {
+  if (!std::isfinite(in.time) || std::abs(in.time) > kMaxEngineTime) {
+    ++stats_.dropped_bad_time;
+    return 0;
+  }
+  if (started_ && in.time <= last_in_.time && last_in_.time - in.time <= options_.reset_gap_s) {
     ++stats_.dropped_backwards;
     return 0;
   }
-  if (started_ && in.time - last_in_.time > options_.reset_gap_s) {
+  if (started_ && std::abs(in.time - last_in_.time) > options_.reset_gap_s) {
     ++stats_.resets;
     const auto held = held_;
     Reset();

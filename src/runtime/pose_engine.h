@@ -3,8 +3,9 @@
 // a per-frame pose model (the network, or a baseline) -> output filter -> FK -> global translation
 // from the tracked head -> arm IK onto the tracked wrists. Bad input is handled, never crashed on:
 // non-finite or zero quaternions and positions (the tracker counts as lost), non-unit
-// quaternions (normalised), timestamps that go backwards (dropped), lost tracking (the last
-// pose is held, then eased back when tracking returns), long gaps (the stream restarts).
+// quaternions (normalised), timestamps that go backwards (dropped) or are not finite or too
+// large (dropped), lost tracking (the last pose is held, then eased back when tracking
+// returns), long gaps and clock jumps either way (the stream restarts).
 #pragma once
 
 #include <array>
@@ -66,18 +67,25 @@ struct EngineOptions {
   // after calibration).
   bool floor_ik = false;
   double floor_y = 0.0;
-  double ease_s = 0.25;      // a tracker that returns is blended in over this time
-  double reset_gap_s = 2.0;  // no input for longer than this restarts the stream
+  double ease_s = 0.25;  // a tracker that returns is blended in over this time
+  // No input for longer than this restarts the stream, as does a clock that jumps back by more
+  // than this (a restarted client; a smaller step back is dropped).
+  double reset_gap_s = 2.0;
   // The output filter (runtime/smoothing.h); unset: the model's own (FrameModel::smoothing()).
   std::optional<SmoothingParams> smoothing;
 };
 
+// The largest |timestamp| the engine takes, seconds (317 years: Unix times fit, and the model
+// clock still resolves 2 microseconds there). Frames beyond it are dropped and counted.
+constexpr double kMaxEngineTime = 1e10;
+
 struct EngineStats {
   long frames_in = 0, model_frames = 0;
-  long dropped_backwards = 0;  // timestamps not after the previous frame's
+  long dropped_backwards = 0;  // timestamps not after the previous frame's (by up to the gap)
+  long dropped_bad_time = 0;   // timestamps not finite or beyond kMaxEngineTime
   long invalid_samples = 0;    // tracker samples that were lost, non-finite or zero
   long renormalised = 0;       // quaternions that were not of unit length
-  long resets = 0;             // stream restarts after long gaps
+  long resets = 0;             // stream restarts after long gaps or clock jumps
 };
 
 class PoseEngine {

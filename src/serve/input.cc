@@ -1,6 +1,8 @@
 // serve's input messages (see input.h).
 #include "serve/input.h"
 
+#include <cstdio>
+
 #include <cmath>
 #include <nlohmann/json.hpp>
 
@@ -45,12 +47,38 @@ TrackerSample Sample(const json& j, const std::string& name, Coords coords) {
   const Vec3 pos(Finite(p[0], wp), Finite(p[1], wp), Finite(p[2], wp));
   const Quat rot(Finite(q[0], wq), Finite(q[1], wq), Finite(q[2], wq), Finite(q[3], wq));
   // A zero quaternion is kept: the engine counts it as a lost sample.
+  if (const std::string bad = CheckSample(name, pos, rot); !bad.empty()) throw Error(bad);
   s.position = ConvertPosition(coords, pos);
   s.rotation = ConvertRotation(coords, rot);
   return s;
 }
 
 }  // namespace
+
+namespace {
+std::string Short(double v) {
+  char b[32];
+  std::snprintf(b, sizeof b, "%.6g", v);
+  return b;
+}
+}  // namespace
+
+std::string CheckSample(const std::string& name, const Vec3& p, const Quat& q) {
+  if (!p.allFinite() || p.cwiseAbs().maxCoeff() > kMaxTrackerDistance)
+    return "\"" + name + ".p\" lies beyond " + Short(kMaxTrackerDistance) +
+           " m of the origin (or is not finite)";
+  const double n = q.coeffs().norm();
+  if (!std::isfinite(n) || (n != 0 && (n < 0.5 || n > 2)))
+    return "\"" + name + ".q\" has length " + Short(n) +
+           ": not a rotation (0 marks a lost sample; lengths 0.5-2 are renormalised)";
+  return "";
+}
+
+std::string CheckTime(double t) {
+  if (!std::isfinite(t) || std::abs(t) > kMaxEngineTime)
+    return "the time " + Short(t) + " s is not finite or beyond +-1e10 s";
+  return "";
+}
 
 ParsedFrame ParseJsonFrame(const std::string& line, Coords coords) {
   json j;
@@ -67,6 +95,8 @@ ParsedFrame ParseJsonFrame(const std::string& line, Coords coords) {
   ParsedFrame out;
   if (auto t = j.find("t"); t != j.end() && !t->is_null()) {
     out.frame.time = Finite(*t, "\"t\"");
+    if (const std::string bad = CheckTime(out.frame.time); !bad.empty())
+      throw Error("\"t\": " + bad);
     out.has_time = true;
   }
   for (int i = 0; i < 4; ++i) {

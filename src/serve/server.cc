@@ -59,6 +59,35 @@ std::string Fixed(double v, int digits) {
   return b;
 }
 
+// A non-blocking UDP socket bound to host:port (0: any free port); *bound_port gets the port.
+int BindUdp(const std::string& host, int port, const std::string& what, int* bound_port) {
+  addrinfo hints{}, *res = nullptr;
+  hints.ai_family = AF_INET;
+  hints.ai_socktype = SOCK_DGRAM;
+  hints.ai_flags = AI_PASSIVE | AI_NUMERICSERV;
+  const std::string service = std::to_string(port);
+  if (int rc = getaddrinfo(host.c_str(), service.c_str(), &hints, &res); rc != 0)
+    throw Error("serve: cannot listen on " + host + ": " + gai_strerror(rc));
+  const int fd = socket(res->ai_family, res->ai_socktype | SOCK_NONBLOCK | SOCK_CLOEXEC, 0);
+  if (fd < 0) {
+    freeaddrinfo(res);
+    throw Error(std::string("serve: socket: ") + std::strerror(errno));
+  }
+  if (bind(fd, res->ai_addr, res->ai_addrlen) != 0) {
+    const int e = errno;
+    freeaddrinfo(res);
+    close(fd);
+    throw Error("serve: cannot listen for " + what + " on udp " + host + ":" + service + ": " +
+                std::strerror(e));
+  }
+  freeaddrinfo(res);
+  sockaddr_in bound{};
+  socklen_t len = sizeof bound;
+  getsockname(fd, reinterpret_cast<sockaddr*>(&bound), &len);
+  *bound_port = ntohs(bound.sin_port);
+  return fd;
+}
+
 }  // namespace
 
 struct Server::Impl {
@@ -78,6 +107,10 @@ int OnTracker(const char*, const char*, lo_arg** argv, int, lo_message, void* us
   const std::string name = &argv[0]->s;
   const Vec3 p(argv[1]->f, argv[2]->f, argv[3]->f);
   const Quat q(argv[4]->f, argv[5]->f, argv[6]->f, argv[7]->f);
+  if (const std::string bad = CheckSample(name, p, q); !bad.empty()) {
+    s->first->BadMessage("OSC /avatarposer/tracker: " + bad);
+    return 0;
+  }
   if (!s->second->Tracker(name, p, q))
     s->first->BadMessage("OSC /avatarposer/tracker: unknown tracker '" + name +
                          "' (head, left, right or pelvis)");
@@ -97,9 +130,9 @@ int OnFrame(const char*, const char* types, lo_arg** argv, int argc, lo_message,
   auto* s = static_cast<std::pair<Server*, OscFrameAssembler*>*>(user);
   const bool has_time = argc == 1 && types[0] == 'd';
   const double t = has_time ? argv[0]->d : 0.0;
-  if (has_time && !std::isfinite(t)) {
+  if (const std::string bad = has_time ? CheckTime(t) : ""; !bad.empty()) {
     s->second->Close(0);
-    s->first->BadMessage("OSC /avatarposer/frame: the time is not finite");
+    s->first->BadMessage("OSC /avatarposer/frame: " + bad);
     return 0;
   }
   s->first->HandleFrame(s->second->Close(t), has_time, received, "osc");
@@ -120,44 +153,36 @@ Server::Server(std::unique_ptr<PoseEngine> engine, ServeOptions options)
     : engine_(std::move(engine)), options_(std::move(options)) {
   if (!engine_) throw Error("serve: no pose engine");
   impl_ = std::make_unique<Impl>(options_.in);
-  // JSON lines: a plain UDP socket.
-  addrinfo hints{}, *res = nullptr;
-  hints.ai_family = AF_INET;
-  hints.ai_socktype = SOCK_DGRAM;
-  hints.ai_flags = AI_PASSIVE | AI_NUMERICSERV;
-  const std::string port = std::to_string(options_.json_port);
-  if (int rc = getaddrinfo(options_.listen_host.c_str(), port.c_str(), &hints, &res); rc != 0)
-    throw Error("serve: cannot listen on " + options_.listen_host + ": " + gai_strerror(rc));
-  json_fd_ = socket(res->ai_family, res->ai_socktype | SOCK_NONBLOCK | SOCK_CLOEXEC, 0);
-  if (json_fd_ < 0) {
-    freeaddrinfo(res);
-    throw Error(std::string("serve: socket: ") + std::strerror(errno));
-  }
-  if (bind(json_fd_, res->ai_addr, res->ai_addrlen) != 0) {
-    const int e = errno;
-    freeaddrinfo(res);
-    close(json_fd_);
-    throw Error("serve: cannot listen for JSON lines on udp " + options_.listen_host + ":" + port +
-                ": " + std::strerror(e));
-  }
-  freeaddrinfo(res);
-  sockaddr_in bound{};
-  socklen_t len = sizeof bound;
-  getsockname(json_fd_, reinterpret_cast<sockaddr*>(&bound), &len);
-  json_port_ = ntohs(bound.sin_port);
-
-  // OSC: liblo's server (it listens on every interface).
+  // JSON lines and OSC: plain UDP sockets on listen_host (127.0.0.1 unless the user names one).
+  json_fd_ = BindUdp(options_.listen_host, options_.json_port, "JSON lines", &json_port_);
   if (options_.osc_port >= 0) {
+    try {
+      osc_fd_ = BindUdp(options_.listen_host, options_.osc_port, "OSC", &osc_port_);
+    } catch (...) {
+      close(json_fd_);
+      throw;
+    }
+    // liblo decodes and dispatches what osc_fd_ receives (lo_server_dispatch_data). Its own
+    // server socket is a Unix one whose path is removed at once: liblo's UDP servers bind every
+    // interface, and this one must receive nothing but what serve hands it.
+    char dir[] = "/tmp/avatarposer-osc-XXXXXX";
+    if (!mkdtemp(dir)) {
+      close(json_fd_);
+      close(osc_fd_);
+      throw Error(std::string("serve: cannot make a temporary folder for liblo: ") +
+                  std::strerror(errno));
+    }
+    const std::string path = std::string(dir) + "/osc";
     g_lo_error = &impl_->lo_error;
-    const std::string osc_port = options_.osc_port == 0 ? "" : std::to_string(options_.osc_port);
-    impl_->osc =
-        lo_server_new_with_proto(osc_port.empty() ? nullptr : osc_port.c_str(), LO_UDP, LoError);
+    impl_->osc = lo_server_new_with_proto(path.c_str(), LO_UNIX, LoError);
     g_lo_error = nullptr;
+    unlink(path.c_str());
+    rmdir(dir);
     if (!impl_->osc) {
       close(json_fd_);
-      throw Error("serve: cannot listen for OSC on udp port " + osc_port + ": " + impl_->lo_error);
+      close(osc_fd_);
+      throw Error("serve: cannot start liblo's OSC decoder: " + impl_->lo_error);
     }
-    osc_port_ = lo_server_get_port(impl_->osc);
     impl_->handler_data = {this, &impl_->assembler};
     void* data = &impl_->handler_data;
     lo_server_add_method(impl_->osc, "/avatarposer/tracker", "sfffffff", OnTracker, data);
@@ -182,6 +207,7 @@ Server::Server(std::unique_ptr<PoseEngine> engine, ServeOptions options)
 Server::~Server() {
   if (impl_ && impl_->osc) lo_server_free(impl_->osc);
   if (json_fd_ >= 0) close(json_fd_);
+  if (osc_fd_ >= 0) close(osc_fd_);
 }
 
 void Server::Log(const std::string& s) const {
@@ -234,9 +260,12 @@ bool Server::HandleFrame(TrackerFrame devices, bool has_time, Clock::time_point 
     }
     tpose_.clear();
   }
-  const long dropped = engine_->stats().dropped_backwards;
+  const auto dropped = [&] {
+    return engine_->stats().dropped_backwards + engine_->stats().dropped_bad_time;
+  };
+  const long dropped_before = dropped();
   const int produced = engine_->Push(options_.calibration.Apply(devices));
-  if (engine_->stats().dropped_backwards > dropped) ++stats_.engine_dropped;
+  if (dropped() > dropped_before) ++stats_.engine_dropped;
   if (produced == 0) return false;
   const BodyPose body = options_.calibration.ToUser(engine_->produced().back());
   if (impl_->vrchat)
@@ -264,6 +293,27 @@ bool Server::HandleFrame(TrackerFrame devices, bool has_time, Clock::time_point 
         std::to_string(frames_in_) + ", t=" + Fixed(body.time, 3) + " s" +
         (body.tracking ? "" : ", tracking lost") + "): recv->send " + Fixed(us, 1) + " us");
   return true;
+}
+
+void Server::ReadOsc() {
+  std::vector<char> buf(65536);
+  for (;;) {
+    if (options_.max_frames > 0 && frames_in_ >= options_.max_frames) return;
+    const ssize_t n = recv(osc_fd_, buf.data(), buf.size(), 0);
+    if (n < 0) {
+      if (errno == EINTR) continue;
+      if (errno != EAGAIN && errno != EWOULDBLOCK)
+        BadMessage(std::string("OSC: recv: ") + std::strerror(errno));
+      return;
+    }
+    impl_->lo_error.clear();
+    const int used = lo_server_dispatch_data(impl_->osc, buf.data(), static_cast<std::size_t>(n));
+    if (used < 0 || !impl_->lo_error.empty())
+      BadMessage(
+          "OSC: " +
+          (impl_->lo_error.empty() ? std::string("not a valid OSC packet") : impl_->lo_error) +
+          " (" + std::to_string(n) + " bytes)");
+  }
 }
 
 void Server::ReadJson() {
@@ -303,7 +353,8 @@ void Server::StatusLine(bool final) {
       "serve: " + std::string(final ? "done after " : "") + Fixed(t, 1) + " s: received " +
       std::to_string(frames_in_) + " frames (json " + std::to_string(stats_.json_frames) +
       ", osc " + std::to_string(stats_.osc_frames) + ", bad messages " +
-      std::to_string(stats_.bad_messages) + "), sent " + std::to_string(stats_.poses_sent) +
+      std::to_string(stats_.bad_messages) + ", dropped for their time " +
+      std::to_string(stats_.engine_dropped) + "), sent " + std::to_string(stats_.poses_sent) +
       " poses (" + std::to_string(stats_.vrchat_messages) + " VRChat + " +
       std::to_string(stats_.vmc_messages) + " VMC messages, " + std::to_string(stats_.send_errors) +
       " send errors)";
@@ -330,7 +381,7 @@ const ServeStats& Server::Run(const std::atomic<bool>* stop) {
   const Calibration& c = options_.calibration;
   Log("serve: listening for JSON lines on udp " + options_.listen_host + ":" +
       std::to_string(json_port_) +
-      (osc_port_ >= 0 ? ", OSC on udp port " + std::to_string(osc_port_) + " (all interfaces)"
+      (osc_port_ >= 0 ? ", OSC on udp " + options_.listen_host + ":" + std::to_string(osc_port_)
                       : std::string(", no OSC input")) +
       "; input coords " + CoordsName(options_.in) + "; sending VRChat OSC to " +
       (options_.vrchat.empty() ? "nowhere" : options_.vrchat) + ", VMC to " +
@@ -360,8 +411,8 @@ const ServeStats& Server::Run(const std::atomic<bool>* stop) {
                                 std::chrono::milliseconds(1));
     pollfd fds[2] = {{json_fd_, POLLIN, 0}, {-1, POLLIN, 0}};
     nfds_t nfds = 1;
-    if (impl_->osc) {
-      fds[1].fd = lo_server_get_socket_fd(impl_->osc);
+    if (osc_fd_ >= 0) {
+      fds[1].fd = osc_fd_;
       nfds = 2;
     }
     const int rc = poll(fds, nfds, static_cast<int>(std::max<long>(0, wait.count())));
@@ -372,14 +423,7 @@ const ServeStats& Server::Run(const std::atomic<bool>* stop) {
     }
     if (fds[0].revents & POLLIN) ReadJson();
     if (nfds == 2 && (fds[1].revents & POLLIN)) {
-      impl_->lo_error.clear();
-      while (lo_server_recv_noblock(impl_->osc, 0) > 0) {
-        if (!impl_->lo_error.empty()) {
-          BadMessage("OSC: " + impl_->lo_error);
-          impl_->lo_error.clear();
-        }
-        if (options_.max_frames > 0 && frames_in_ >= options_.max_frames) break;
-      }
+      ReadOsc();
     }
   }
   g_lo_error = nullptr;

@@ -18,7 +18,7 @@
 namespace ap::serve {
 
 struct ServeOptions {
-  std::string listen_host = "127.0.0.1";  // the JSON socket's address
+  std::string listen_host = "127.0.0.1";  // the JSON and OSC sockets' address
   int json_port = 9100;                   // 0: any free port (see Server::json_port())
   int osc_port = 9101;                    // 0: any free port; -1: no OSC input
   std::string vrchat = "127.0.0.1:9000";  // HOST:PORT, empty: no VRChat output
@@ -41,8 +41,8 @@ struct ServeOptions {
 struct ServeStats {
   long json_frames = 0, osc_frames = 0;  // input frames accepted
   long bad_messages = 0;                 // JSON lines or OSC messages rejected
-  long engine_dropped = 0;               // frames the engine dropped (time not increasing)
-  long poses_sent = 0;                   // poses sent (one per input frame that made one)
+  long engine_dropped = 0;  // frames the engine dropped (time not increasing, or out of range)
+  long poses_sent = 0;      // poses sent (one per input frame that made one)
   long vrchat_messages = 0, vmc_messages = 0, send_errors = 0;
   std::vector<float> latency_us;  // receive -> send, one per pose sent (the first 1e6)
   double LatencyMean() const;
@@ -76,6 +76,7 @@ class Server {
  private:
   struct Impl;
   void ReadJson();
+  void ReadOsc();
   void StatusLine(bool final);
   void Log(const std::string& s) const;
 
@@ -83,7 +84,7 @@ class Server {
   ServeOptions options_;
   ServeStats stats_;
   std::unique_ptr<Impl> impl_;
-  int json_fd_ = -1, json_port_ = 0, osc_port_ = -1;
+  int json_fd_ = -1, json_port_ = 0, osc_fd_ = -1, osc_port_ = -1;
   Clock::time_point start_;
   long frames_in_ = 0;
   std::vector<TrackerFrame> tpose_;  // the T-pose capture so far

@@ -3,7 +3,10 @@
 #include <gtest/gtest.h>
 
 #include <cstdio>
+#include <cstring>
 #include <fstream>
+#include <limits>
+#include <nlohmann/json.hpp>
 
 #include "core/error.h"
 #include "offline/dataset.h"
@@ -72,6 +75,47 @@ TEST(Dataset, BadFilesGiveClearErrors) {
   write(magic, "NOTADATASET" + bytes);
   EXPECT_THROW(Dataset::Load(magic), Error);
   EXPECT_THROW(Dataset::Load(::testing::TempDir() + "/none.apds"), Error);
+}
+
+// Headers that lie: each gets a clear error before anything is read or allocated from it, and
+// never a read outside the data (an offset that wraps past 2^64 once crashed eval).
+TEST(Dataset, LyingHeadersAreRefused) {
+  const std::string path = WriteSmall("lying.apds");
+  std::ifstream in(path, std::ios::binary);
+  const std::string bytes((std::istreambuf_iterator<char>(in)), {});
+  std::uint64_t len = 0;
+  std::memcpy(&len, bytes.data() + 8, 8);
+  const nlohmann::json header = nlohmann::json::parse(bytes.substr(16, len));
+  const auto expect_error = [&](const std::string& what, const std::string& message,
+                                const auto& edit) {
+    nlohmann::json h = header;
+    edit(h);
+    std::string text = h.dump();
+    ASSERT_LE(text.size(), len) << what;
+    text.resize(len, ' ');
+    const std::string bad = ::testing::TempDir() + "/lying-edit.apds";
+    std::ofstream(bad, std::ios::binary) << bytes.substr(0, 16) + text + bytes.substr(16 + len);
+    try {
+      Dataset::Load(bad);
+      ADD_FAILURE() << what << ": loaded";
+    } catch (const Error& e) {
+      EXPECT_NE(std::string(e.what()).find(message), std::string::npos) << what << ": " << e.what();
+    }
+  };
+  using J = nlohmann::json;
+  expect_error("wrapping offset", "lies outside", [](J& h) {
+    h["sequences"][1]["offset"] = std::numeric_limits<std::uint64_t>::max() - 99'899'999;
+    h["sequences"][1]["frames"] = 300000;
+  });
+  expect_error("offset past the end", "lies outside",
+               [](J& h) { h["sequences"][1]["offset"] = h["total_floats"]; });
+  expect_error("1e9 floats promised", "truncated", [](J& h) { h["total_floats"] = 1000000000; });
+  expect_error("2^62 floats promised", "truncated",
+               [](J& h) { h["total_floats"] = std::uint64_t{1} << 62; });
+  expect_error("empty sequence", "no frames", [](J& h) { h["sequences"][0]["frames"] = 0; });
+  expect_error("overlap", "overlaps",
+               [](J& h) { h["sequences"][1]["offset"] = h["sequences"][0]["offset"]; });
+  expect_error("fps", "fps", [](J& h) { h["fps"] = 1e300; });
 }
 
 TEST(Dataset, FailedWriteLeavesOldFileIntact) {

@@ -138,8 +138,34 @@ TEST(PoseEngine, TimestampsGoingBackwardsAreDropped) {
   EXPECT_EQ(engine.Push(RestTrackers(1.0)), 0);
   TrackerFrame nan_time = RestTrackers(std::numeric_limits<double>::quiet_NaN());
   EXPECT_EQ(engine.Push(nan_time), 0);
-  EXPECT_EQ(engine.stats().dropped_backwards, 3);
+  EXPECT_EQ(engine.stats().dropped_backwards, 2);
+  EXPECT_EQ(engine.stats().dropped_bad_time, 1);
   EXPECT_EQ(engine.Push(RestTrackers(1.0 + 1.0 / 60)), 1);
+}
+
+// Timestamps that no clock gives (1e300 s, infinity, 1e20 s) are dropped and counted at once,
+// before they can stall the engine or fill memory with filler frames; a clock that jumps far
+// ahead or back (a stray frame, a restarted client) restarts the stream, so the frames after
+// it are not all dropped as "backwards".
+TEST(PoseEngine, AbsurdTimestampsAreDroppedAndClockJumpsRestart) {
+  auto model = std::make_unique<RestModel>();
+  RestModel* m = model.get();
+  PoseEngine engine(std::move(model));
+  EXPECT_EQ(engine.Push(RestTrackers(1e300)), 0);
+  EXPECT_EQ(engine.Push(RestTrackers(-1e20)), 0);
+  EXPECT_EQ(engine.Push(RestTrackers(std::numeric_limits<double>::infinity())), 0);
+  EXPECT_EQ(engine.stats().dropped_bad_time, 3);
+  EXPECT_EQ(m->pushes, 0);
+  EXPECT_EQ(engine.Push(RestTrackers(5.0)), 1);
+  EXPECT_EQ(engine.Push(RestTrackers(1e20)), 0);  // between frames: still dropped
+  EXPECT_EQ(engine.stats().dropped_bad_time, 4);
+  // A stray frame at t = 1e9 s, then the real clock again: two restarts, nothing lost after.
+  EXPECT_EQ(engine.Push(RestTrackers(1e9)), 1);
+  EXPECT_EQ(engine.Push(RestTrackers(5.0 + 1.0 / 60)), 1);
+  EXPECT_EQ(engine.stats().resets, 2);
+  for (int k = 2; k < 10; ++k) EXPECT_EQ(engine.Push(RestTrackers(5.0 + k / 60.0)), 1) << k;
+  EXPECT_EQ(engine.stats().dropped_backwards, 0);
+  EXPECT_EQ(m->pushes, 11);
 }
 
 TEST(PoseEngine, LostTrackingHoldsThenEasesBack) {
@@ -235,6 +261,13 @@ TEST(PoseEngine, RejectsABadSetup) {
   EngineOptions o;
   o.model_fps = 0;
   EXPECT_THROW(PoseEngine(std::make_unique<RestModel>(), o), Error);
+  for (double fps : {1e300, -5.0, 1e-300, std::numeric_limits<double>::quiet_NaN()}) {
+    o.model_fps = fps;
+    EXPECT_THROW(PoseEngine(std::make_unique<RestModel>(), o), Error) << fps;
+  }
+  EngineOptions gap;
+  gap.reset_gap_s = 1e9;
+  EXPECT_THROW(PoseEngine(std::make_unique<RestModel>(), gap), Error);
   EngineOptions bad_filter;
   bad_filter.smoothing = SmoothingParams::All({-1, 0, 1});
   EXPECT_THROW(PoseEngine(std::make_unique<RestModel>(), bad_filter), Error);

@@ -3,9 +3,11 @@
 // messages of a known body, and a liblo loopback round trip through Server.
 #include <arpa/inet.h>
 #include <gtest/gtest.h>
+
 #include <lo/lo.h>
 #include <sys/socket.h>
 #include <unistd.h>
+#include <fstream>
 
 #include <cmath>
 #include <map>
@@ -97,6 +99,11 @@ TEST(Input, JsonLinesV1) {
       R"({"v":1,"head":{"p":[0,1,"x"],"q":[1,0,0,0]}})",
       R"({"v":1,"head":[0,1,2]})",
       R"({"v":1,"head":{"q":[1,0,0,0]}})",
+      R"({"v":1,"t":1e300})",
+      R"({"v":1,"t":-2e10})",
+      R"({"v":1,"head":{"p":[0,1e30,0],"q":[1,0,0,0]}})",
+      R"({"v":1,"head":{"p":[0,1,0],"q":[1e308,0,0,0]}})",
+      R"({"v":1,"head":{"p":[0,1,0],"q":[0.1,0,0,0]}})",
   };
   for (const char* b : bad) EXPECT_THROW(ParseJsonFrame(b, Coords::kOpenXr), Error) << b;
 }
@@ -321,6 +328,76 @@ TEST(Server, LoopbackRoundTripFromJsonAndOsc) {
   for (const Receiver::Msg& m : vmc.got)
     if (m.path == "/VMC/Ext/Bone/Pos") ++bones;
   EXPECT_EQ(bones, 8 * 22);
+}
+
+// The local address of the UDP socket on `port` from /proc/net/udp ("0100007F": 127.0.0.1).
+std::string UdpLocalAddress(int port) {
+  std::ifstream in("/proc/net/udp");
+  std::string line;
+  char want[8];
+  std::snprintf(want, sizeof want, "%04X", port);
+  while (std::getline(in, line)) {
+    const auto colon = line.find(':', line.find(':') + 1);
+    if (colon != std::string::npos && line.compare(colon + 1, 4, want) == 0)
+      return line.substr(colon - 8, 8);
+  }
+  return "";
+}
+
+// Frames no device sends (a time of 1e300 s, a position of 1e30 m, a huge quaternion, bytes that
+// are not OSC) are counted as bad messages; a stray frame far in the future restarts the stream
+// and the valid frames after it all come through. Both inputs listen on loopback only.
+TEST(Server, AbsurdFramesAreCountedAndLaterFramesStillArrive) {
+  ServeOptions o;
+  o.json_port = 0;
+  o.osc_port = 0;
+  o.vrchat.clear();
+  o.vmc.clear();
+  o.duration_s = 1;  // reads everything queued
+  std::string log;
+  o.log = [&log](const std::string& line) { log += line + "\n"; };
+  Server server(MakeStandInEngine(), o);
+  EXPECT_EQ(UdpLocalAddress(server.json_port()), "0100007F");
+  EXPECT_EQ(UdpLocalAddress(server.osc_port()), "0100007F");
+  const int fd = socket(AF_INET, SOCK_DGRAM, 0);
+  sockaddr_in to{};
+  to.sin_family = AF_INET;
+  to.sin_port = htons(static_cast<uint16_t>(server.json_port()));
+  to.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+  const auto send = [&](const std::string& line) {
+    sendto(fd, line.data(), line.size(), 0, reinterpret_cast<sockaddr*>(&to), sizeof to);
+  };
+  const auto frame = [](double t, const char* head_p = "[0,1.6,0]") {
+    char line[512];
+    std::snprintf(line, sizeof line,
+                  "{\"v\":1,\"t\":%.17g,\"head\":{\"p\":%s,\"q\":[1,0,0,0]},"
+                  "\"left\":{\"p\":[-0.6,1.4,-0.1],\"q\":[1,0,0,0]},"
+                  "\"right\":{\"p\":[0.6,1.4,-0.1],\"q\":[1,0,0,0]}}",
+                  t, head_p);
+    return std::string(line);
+  };
+  send(frame(1e300));
+  send(frame(1.0, "[0,1e30,0]"));
+  send(frame(1e9));  // within range: a clock jump, the stream restarts
+  for (int k = 0; k < 6; ++k) send(frame(1.0 + k / 60.0));
+  close(fd);
+  lo_address osc = lo_address_new("127.0.0.1", std::to_string(server.osc_port()).c_str());
+  lo_send(osc, "/avatarposer/frame", "d", 1e300);
+  lo_send(osc, "/avatarposer/tracker", "sfffffff", "head", 0.0f, 3e38f, 0.0f, 1.0f, 0.0f, 0.0f,
+          0.0f);
+  lo_address_free(osc);
+  const int raw = socket(AF_INET, SOCK_DGRAM, 0);
+  to.sin_port = htons(static_cast<uint16_t>(server.osc_port()));
+  const char garbage[] = "\x01\x02garbage that is not OSC";
+  sendto(raw, garbage, sizeof garbage, 0, reinterpret_cast<sockaddr*>(&to), sizeof to);
+  close(raw);
+  const ServeStats& st = server.Run();
+  SCOPED_TRACE(log);
+  EXPECT_EQ(st.json_frames, 7);
+  EXPECT_EQ(st.poses_sent, 7);
+  EXPECT_EQ(st.engine_dropped, 0);
+  EXPECT_EQ(st.bad_messages, 5);  // 2 JSON lines, 2 OSC messages, 1 packet that is not OSC
+  EXPECT_NE(log.find("dropped for their time"), std::string::npos);
 }
 
 TEST(Server, TPoseCaptureSetsTheUsersSize) {

@@ -149,8 +149,11 @@ class Parser {
   BvhFile Parse() {
     if (!(std::isfinite(options_.scale) && options_.scale > 0))
       throw Error(source_ + ": BvhReadOptions::scale must be a positive finite number");
-    if (!(std::isfinite(options_.fps_override) && options_.fps_override >= 0))
-      throw Error(source_ + ": BvhReadOptions::fps_override must be >= 0 (0: use the header)");
+    if (!(std::isfinite(options_.fps_override) && options_.fps_override >= 0 &&
+          (options_.fps_override == 0 || (options_.fps_override >= 1.0 / kBvhMaxFrameTime &&
+                                          options_.fps_override <= 1.0 / kBvhMinFrameTime))))
+      throw Error(source_ + ": the frame rate override must be 0 (use the header) or within " +
+                  "[1/60, 1e5] Hz");
     // A UTF-8 byte order mark is allowed before HIERARCHY.
     if (end_ - p_ >= 3 && std::memcmp(p_, "\xEF\xBB\xBF", 3) == 0) p_ += 3;
     ParseHierarchy();
@@ -223,7 +226,10 @@ class Parser {
     const std::string what = "the OFFSET of " + owner;
     Vec3 v;
     for (int i = 0; i < 3; ++i) {
-      v[i] = NeedNumber(what.c_str()) * options_.scale;
+      const double raw = NeedNumber(what.c_str());
+      if (!(std::abs(raw) <= kBvhMaxCoordinate))
+        Fail(tok_line_, what + " is beyond the limit of 1e7 units");
+      v[i] = raw * options_.scale;
       if (!std::isfinite(v[i])) Fail(tok_line_, what + " overflows when scaled");
     }
     return v;
@@ -256,6 +262,10 @@ class Parser {
            "expected '{' after " + std::string(keyword) + " " + name + ", got " + Quote(brace));
     }
     Skeleton& s = bvh_.motion.skeleton;
+    if (s.size() >= kBvhMaxJoints)
+      Fail(line, "more than " + std::to_string(kBvhMaxJoints) + " joints (the limit)");
+    if (open_.size() >= static_cast<std::size_t>(kBvhMaxDepth))
+      Fail(line, "joints nested more than " + std::to_string(kBvhMaxDepth) + " deep (the limit)");
     s.names.push_back(std::move(name));
     s.parents.push_back(parent);
     s.offsets.push_back(Vec3::Zero());
@@ -413,6 +423,8 @@ class Parser {
     if (!(ft > 0) && options_.fps_override <= 0)
       Fail(tok_line_,
            "Frame Time must be positive, got " + Quote(t) + " (or give a frame rate override)");
+    if (options_.fps_override <= 0 && !(ft >= kBvhMinFrameTime && ft <= kBvhMaxFrameTime))
+      Fail(tok_line_, "Frame Time " + Quote(t) + " s is outside [1e-05, 60] s");
     if (MoreOnLine()) {
       std::string_view extra = Next();
       Fail(tok_line_, "unexpected " + Quote(extra) + " after the Frame Time");
@@ -452,6 +464,10 @@ class Parser {
                                " but the rest of the file can hold at most " +
                                std::to_string(room) + " frames (truncated file?)");
     }
+    if (num_frames_ > 0 && num_frames_ * J > kBvhMaxJointFramesPerByte * remaining + 100000)
+      Fail(frames_line_, "Frames: " + std::to_string(num_frames_) + " of " + std::to_string(J) +
+                             " joints would take far more memory than a file of this size " +
+                             "can describe (most joints have no channels?)");
     const std::size_t N = static_cast<std::size_t>(num_frames_);
     Motion& m = bvh_.motion;
     m.num_frames = N;
@@ -502,7 +518,13 @@ class Parser {
         for (std::size_t j = 0; j < J; ++j) {
           const JointPlan& jp = plan[j];
           Vec3 t = offsets[j];
-          for (int i = 0; i < jp.num_pos; ++i) t[jp.pos_axis[i]] = v[jp.pos_index[i]] * scale;
+          for (int i = 0; i < jp.num_pos; ++i) {
+            const double raw = v[jp.pos_index[i]];
+            if (!(std::abs(raw) <= kBvhMaxCoordinate))
+              Fail(line_, "frame " + std::to_string(f + 1) + ": a position of joint " +
+                              m.skeleton.names[j] + " is beyond the limit of 1e7 units");
+            t[jp.pos_axis[i]] = raw * scale;
+          }
           if (scale > 1 && !t.allFinite())
             Fail(line_, "frame " + std::to_string(f + 1) + ": a position of joint " +
                             m.skeleton.names[j] + " overflows when scaled");

@@ -47,6 +47,18 @@ struct BvhFile {
   int num_channels() const;        // values per frame line
 };
 
+// Limits a file must keep, checked before anything is allocated from it: real rigs have tens
+// to a few hundred joints nested a few tens deep, frame rates of 1 to a few hundred Hz, offsets
+// and positions within kilometres in any unit.
+constexpr int kBvhMaxJoints = 1024;
+constexpr int kBvhMaxDepth = 256;
+constexpr double kBvhMinFrameTime = 1e-5, kBvhMaxFrameTime = 60;  // seconds
+constexpr double kBvhMaxCoordinate =
+    1e7;  // |OFFSET|, |End Site| and |position channel|, file units
+// Frames x joints may be at most this many times the motion section's size in bytes (plus
+// 1e5): a hierarchy of many joints without channels cannot make a small file take gigabytes.
+constexpr std::uint64_t kBvhMaxJointFramesPerByte = 4;
+
 struct BvhReadOptions {
   // > 0: use this frame rate instead of the header's (the CMU salsa takes say 120 Hz, are 60).
   double fps_override = 0.0;

@@ -224,8 +224,8 @@ TEST(Bvh, NumbersMatchStrtod) {
                                       "-0",
                                       "0.1",
                                       "-0.000001",
-                                      "123456789012345",
-                                      "1234567890123456789",
+                                      "1234567.89012345",
+                                      "-9999999.000000000001",
                                       "0.1234567890123456789",
                                       "1e-05",
                                       "-1.5E+3",
@@ -235,7 +235,7 @@ TEST(Bvh, NumbersMatchStrtod) {
                                       "+7",
                                       "0.00833333",
                                       "3.14159265358979323846",
-                                      "1e300"};
+                                      "1e7"};
   for (int i = 0; i < 3000; ++i) {
     const int int_digits = static_cast<int>(rng() % 6), dec_digits = static_cast<int>(rng() % 20);
     std::string n = (rng() % 2) ? "-" : "";
@@ -356,6 +356,49 @@ TEST(Bvh, MalformedInputGivesLineNumbers) {
       EXPECT_NE(msg.find(bc.says), std::string::npos) << bc.name << ": " << msg;
     }
   }
+}
+
+// The limits of bvh.h, each with a clear error before the memory it would take is allocated
+// (10,000 joints without channels in 403 KB once took 1.9 GB; a Frame Time of 1e300 hung run).
+TEST(Bvh, LimitsAreCheckedBeforeAllocating) {
+  const auto says = [](const std::string& text, const std::string& what) {
+    try {
+      ParseBvh(text, "lim.bvh");
+      ADD_FAILURE() << what << ": no error";
+    } catch (const Error& e) {
+      EXPECT_NE(std::string(e.what()).find(what), std::string::npos) << e.what();
+    }
+  };
+  const std::string c = kChain;
+  const auto frame_time = [&](const std::string& ft) {
+    const std::size_t a = c.find("Frame Time:"), b = c.find('\n', a);
+    return c.substr(0, a) + "Frame Time: " + ft + c.substr(b);
+  };
+  says(frame_time("1e+300"), "outside [1e-05, 60] s");
+  says(frame_time("1e-7"), "outside [1e-05, 60] s");
+  EXPECT_NO_THROW(ParseBvh(frame_time("0.0083333")));
+  // Many joints, deep nesting, many joints without channels.
+  const auto flat = [](int joints, std::size_t frames) {
+    std::string t = "HIERARCHY\nROOT r\n{\nOFFSET 0 0 0\nCHANNELS 1 Xposition\n";
+    for (int j = 0; j < joints; ++j)
+      t += "JOINT j" + std::to_string(j) + "\n{\nOFFSET 0 1 0\nCHANNELS 0\n}\n";
+    t += "}\nMOTION\nFrames: " + std::to_string(frames) + "\nFrame Time: 0.1\n";
+    for (std::size_t f = 0; f < frames; ++f) t += "0\n";
+    return t;
+  };
+  says(flat(kBvhMaxJoints, 1), "more than 1024 joints");
+  EXPECT_NO_THROW(ParseBvh(flat(kBvhMaxJoints - 1, 1)));
+  says(flat(1000, 20000), "far more memory");
+  std::string deep = "HIERARCHY\nROOT r\n{\nOFFSET 0 0 0\nCHANNELS 1 Xposition\n";
+  for (int j = 0; j < 300; ++j)
+    deep += "JOINT j" + std::to_string(j) + "\n{\nOFFSET 0 1 0\nCHANNELS 0\n";
+  says(deep, "nested more than 256 deep");
+  // Coordinates beyond kilometres in any unit.
+  says(ChainWith("1 Xposition", "1e308"), "beyond the limit of 1e7 units");
+  says(Replace(c, "OFFSET 0 10 0", "OFFSET 0 1e200 0"), "beyond the limit of 1e7 units");
+  BvhReadOptions fast;
+  fast.fps_override = 1e300;
+  EXPECT_THROW(ParseBvh(c, "x", fast), Error);
 }
 
 TEST(Bvh, MissingFileNamesThePath) {

@@ -39,6 +39,10 @@ set(AP_SAN_FLAGS -fsanitize=address,undefined -fno-sanitize-recover=undefined -f
 function(ap_target_defaults tgt)
   target_compile_options(${tgt} PRIVATE ${AP_WARNINGS})
   target_include_directories(${tgt} PUBLIC ${PROJECT_SOURCE_DIR}/src ${PROJECT_SOURCE_DIR}/include)
+  if(AP_FUZZ)
+    # Coverage for libFuzzer in the code under test, not only in the harnesses.
+    target_compile_options(${tgt} PRIVATE -fsanitize=fuzzer-no-link)
+  endif()
   if(AP_SANITIZE OR AP_FUZZ)
     target_compile_options(${tgt} PRIVATE ${AP_SAN_FLAGS})
     target_link_options(${tgt} PUBLIC -fsanitize=address,undefined)

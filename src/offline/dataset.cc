@@ -3,6 +3,7 @@
 
 #include <algorithm>
 #include <array>
+#include <cmath>
 #include <cstdio>
 #include <cstring>
 #include <fstream>
@@ -161,6 +162,11 @@ std::shared_ptr<const Dataset> Dataset::Load(const std::string& path) {
                static_cast<std::streamsize>(total * sizeof(float))))
     throw Error(path + ": truncated: the header promises " + std::to_string(total) +
                 " floats of data");
+  const auto bad =
+      std::find_if(ds->blob_.begin(), ds->blob_.end(), [](float v) { return !std::isfinite(v); });
+  if (bad != ds->blob_.end())
+    throw Error(path + ": value " + std::to_string(bad - ds->blob_.begin()) +
+                " of the data is not finite");
   const int D = ds->feature_dim();
   const std::size_t per_frame = FloatsPerFrame(D);
   std::size_t end_of_previous = 0;

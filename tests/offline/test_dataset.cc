@@ -116,6 +116,19 @@ TEST(Dataset, LyingHeadersAreRefused) {
   expect_error("overlap", "overlaps",
                [](J& h) { h["sequences"][1]["offset"] = h["sequences"][0]["offset"]; });
   expect_error("fps", "fps", [](J& h) { h["fps"] = 1e300; });
+  // A non-finite value in the data (eval once printed inf and -nan with exit 0).
+  std::string nan_bytes = bytes;
+  const float inf = std::numeric_limits<float>::infinity();
+  std::memcpy(&nan_bytes[16 + len + 4 * 100], &inf, 4);
+  const std::string nan_path = ::testing::TempDir() + "/lying-nan.apds";
+  std::ofstream(nan_path, std::ios::binary) << nan_bytes;
+  try {
+    Dataset::Load(nan_path);
+    ADD_FAILURE() << "non-finite data loaded";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("value 100 of the data is not finite"), std::string::npos)
+        << e.what();
+  }
 }
 
 TEST(Dataset, FailedWriteLeavesOldFileIntact) {

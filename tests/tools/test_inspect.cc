@@ -162,6 +162,20 @@ TEST_F(InspectFile, Text) {
       << r.out;
 }
 
+// Frame rates no file or device has are usage errors that name the option (1e300 once wrote
+// 1 frame of 1376, -5 silently became 60).
+TEST(Inspect, RunRefusesAbsurdFrameRates) {
+  const std::string in = std::string(AP_SOURCE_DIR) + "/README.md";  // never read
+  for (const char* fps : {"1e300", "1e-300", "-5", "0"}) {
+    const RunResult r = Inspect("run --input '" + in + "' --out /tmp/never.bvh --fps " + fps);
+    EXPECT_EQ(r.status, 2) << fps;
+    EXPECT_NE(r.err.find("--fps"), std::string::npos) << fps << ": " << r.err;
+  }
+  const RunResult r = Inspect("run --input '" + in + "' --out /tmp/never.bvh --fps-override 1e9");
+  EXPECT_EQ(r.status, 2);
+  EXPECT_NE(r.err.find("--fps-override"), std::string::npos) << r.err;
+}
+
 TEST(Inspect, ErrorsAndHelp) {
   RunResult r = Inspect("inspect /nonexistent/x.bvh");
   EXPECT_EQ(r.status, 1);

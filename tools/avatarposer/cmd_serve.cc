@@ -44,7 +44,8 @@ ap::tool::Registration reg(
       app.add_option("--port", a->port, "UDP port for JSON-lines frames")->capture_default_str();
       app.add_option("--osc-port", a->osc_port, "UDP port for OSC frames (-1: none)")
           ->capture_default_str();
-      app.add_option("--listen", a->listen, "address the JSON port binds (0.0.0.0: every one)")
+      app.add_option("--listen", a->listen,
+                     "address the JSON and OSC ports bind (0.0.0.0: every one)")
           ->capture_default_str();
       app.add_option("--vrchat", a->vrchat, "VRChat OSC receiver HOST:PORT")->capture_default_str();
       app.add_option("--vmc", a->vmc, "VMC protocol receiver HOST:PORT")->capture_default_str();

@@ -3,6 +3,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <string>
 
 #include "core/error.h"
 #include "core/skeleton.h"
@@ -21,6 +22,21 @@ void Store3(const Vec3& v, float* out) {
   for (int r = 0; r < 3; ++r) out[r] = static_cast<float>(v[r]);
 }
 }  // namespace
+
+int FeatureColumnWithMoreTrackers(int k, int n, int m) {
+  if (n < 1 || m < n || k < 0 || k >= FeatureDim(n))
+    throw Error("FeatureColumnWithMoreTrackers: column " + std::to_string(k) + " of " +
+                std::to_string(n) + " trackers into " + std::to_string(m));
+  // Blocks of per-tracker widths 6 (rotation), 6 (rotation velocity), 3 (position), 3 (velocity).
+  constexpr int widths[4] = {6, 6, 3, 3};
+  int from = 0, to = 0;
+  for (int w : widths) {
+    if (k < from + w * n) return to + (k - from);
+    from += w * n;
+    to += w * m;
+  }
+  return -1;  // unreachable: k < FeatureDim(n)
+}
 
 void TrackerFeatures(const TrackerPose* cur, const TrackerPose* prev, int n, float* out) {
   for (int i = 0; i < n; ++i) {

@@ -19,6 +19,10 @@ inline const std::vector<int>& TrackerJoints(int num_trackers) {
   return num_trackers == 4 ? four : three;
 }
 constexpr int FeatureDim(int num_trackers) { return 18 * num_trackers; }
+// Where feature column k of the n-tracker layout lies in the layout of m >= n trackers (the
+// first n trackers keep their order; the extra ones' columns are the ones no k maps to). Used to
+// start a four-input network from a three-input one.
+int FeatureColumnWithMoreTrackers(int k, int n, int m);
 constexpr int kTargetDim = 132;
 
 struct TrackerPose {

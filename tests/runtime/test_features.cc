@@ -206,5 +206,40 @@ TEST(Features, TargetsRoundTrip) {
   for (int j = 0; j < 22; ++j) EXPECT_LT((back[j] - s.local[j]).norm(), 1e-6);
 }
 
+// The first three trackers' features sit at FeatureColumnWithMoreTrackers in the four-tracker
+// layout, and the columns no three-tracker column maps to are exactly the pelvis tracker's.
+TEST(Features, ColumnsOfThreeTrackersInTheFourTrackerLayout) {
+  std::mt19937 rng(4);
+  std::uniform_real_distribution<double> u(-1, 1);
+  std::vector<TrackerPose> cur(4), prev(4);
+  for (int i = 0; i < 4; ++i) {
+    cur[i] = {AxisAngleToMatrix(Vec3(u(rng), u(rng), u(rng))), Vec3(u(rng), u(rng), u(rng))};
+    prev[i] = {AxisAngleToMatrix(Vec3(u(rng), u(rng), u(rng))), Vec3(u(rng), u(rng), u(rng))};
+  }
+  std::vector<float> three(FeatureDim(3)), four(FeatureDim(4)), moved(FeatureDim(4));
+  TrackerFeatures(cur.data(), prev.data(), 3, three.data());
+  TrackerFeatures(cur.data(), prev.data(), 4, four.data());
+  std::vector<bool> hit(FeatureDim(4), false);
+  for (int k = 0; k < FeatureDim(3); ++k) {
+    const int c = FeatureColumnWithMoreTrackers(k, 3, 4);
+    ASSERT_FALSE(hit[c]) << "two columns land on " << c;
+    hit[c] = true;
+    EXPECT_EQ(four[c], three[k]) << k;
+  }
+  // The rest are the pelvis tracker's: changing it changes only those.
+  cur[3].position += Vec3(0.5, 0.5, 0.5);
+  cur[3].rotation = cur[3].rotation * AxisAngleToMatrix(Vec3(0.2, 0.3, 0.1));
+  TrackerFeatures(cur.data(), prev.data(), 4, moved.data());
+  for (int c = 0; c < FeatureDim(4); ++c)
+    if (hit[c]) {
+      EXPECT_EQ(moved[c], four[c]) << c;
+    }
+  int changed = 0;
+  for (int c = 0; c < FeatureDim(4); ++c) changed += !hit[c] && moved[c] != four[c];
+  EXPECT_EQ(changed, 18);  // all of the pelvis tracker's columns
+  EXPECT_THROW(FeatureColumnWithMoreTrackers(54, 3, 4), Error);
+  EXPECT_THROW(FeatureColumnWithMoreTrackers(0, 4, 3), Error);
+}
+
 }  // namespace
 }  // namespace ap

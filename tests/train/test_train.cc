@@ -15,6 +15,7 @@
 #include "offline/train/model.h"
 #include "offline/train/synthetic_source.h"
 #include "offline/train/trainer.h"
+#include "runtime/features.h"
 #include "runtime/network.h"
 
 namespace ap {
@@ -398,6 +399,40 @@ TEST(TrainLoop, InitFromStartsFromTheGivenWeights) {
   } catch (const Error& e) {
     EXPECT_NE(std::string(e.what()).find("train.init_from"), std::string::npos) << e.what();
   }
+  // A four-input network from a three-input one: the embedding's columns move to where the
+  // three trackers' features lie in the four-tracker layout, the pelvis tracker's start at zero,
+  // and every other tensor is the three-input network's.
+  const fs::path fourth = TempDir("init_d");
+  TrainConfig widened = SmallRun(fourth.string(), "paper", 0);
+  widened.model.input_dim = FeatureDim(4);
+  widened.data.synthetic_pelvis = true;
+  widened.train.init_from = init.string();
+  OpenWindowSources(widened, &train, &val);
+  RunTraining(widened, *train, val.get());
+  const auto four = AllTensors(fourth / "model.safetensors");
+  ASSERT_EQ(four.size(), want.size());
+  for (const auto& [name, v] : want) {
+    if (name != "linear_embedding.weight") {
+      EXPECT_EQ(v, four.at(name)) << name;
+      continue;
+    }
+    const std::vector<float>& w4 = four.at(name);
+    const std::size_t rows = v.size() / FeatureDim(3);
+    ASSERT_EQ(w4.size(), rows * FeatureDim(4));
+    std::vector<bool> used(FeatureDim(4), false);
+    for (std::size_t r = 0; r < rows; ++r)
+      for (int k = 0; k < FeatureDim(3); ++k) {
+        const int col = FeatureColumnWithMoreTrackers(k, 3, 4);
+        used[col] = true;
+        ASSERT_EQ(w4[r * FeatureDim(4) + col], v[r * FeatureDim(3) + k]) << r << " " << k;
+      }
+    for (std::size_t r = 0; r < rows; ++r)
+      for (int col = 0; col < FeatureDim(4); ++col)
+        if (!used[col]) {
+          ASSERT_EQ(w4[r * FeatureDim(4) + col], 0.0f) << r << " " << col;
+        }
+  }
+  fs::remove_all(fourth);
   EXPECT_EQ(TrainConfig::FromJson("{}", {"train.init_from=x.safetensors"}).train.init_from,
             "x.safetensors");
   EXPECT_FALSE(TrainConfig::FromJson("{}").data.mirror);

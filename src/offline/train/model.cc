@@ -9,6 +9,7 @@
 #include "core/error.h"
 #include "core/safetensors.h"
 #include "core/skeleton.h"
+#include "runtime/features.h"
 
 namespace ap {
 
@@ -532,7 +533,23 @@ void LoadSafetensors(AvatarPoserNet& model, const std::string& path) {
   torch::NoGradGuard ng;
   for (auto& item : model->named_parameters()) {
     if (item.key().rfind("posterior_encoder.", 0) == 0) continue;  // not exported
-    std::vector<float> v = st.Floats(item.key(), item.value().sizes().vec());
+    const auto shape = item.value().sizes().vec();
+    if (item.key() == "linear_embedding.weight" && st.Has(item.key()) &&
+        st.Info(item.key()).shape.size() == 2 && st.Info(item.key()).shape[1] == FeatureDim(3) &&
+        shape[1] == FeatureDim(4) && st.Info(item.key()).shape[0] == shape[0]) {
+      // A three-input network into a four-input one: its columns where the three trackers'
+      // features lie, zero for the pelvis tracker's, so the new network starts as the old one.
+      const std::vector<float> v = st.Floats(item.key(), {shape[0], FeatureDim(3)});
+      torch::Tensor w = torch::zeros(item.value().sizes());
+      auto a = w.accessor<float, 2>();
+      for (int64_t r = 0; r < shape[0]; ++r)
+        for (int k = 0; k < FeatureDim(3); ++k)
+          a[r][FeatureColumnWithMoreTrackers(k, 3, 4)] =
+              v[static_cast<std::size_t>(r * FeatureDim(3) + k)];
+      item.value().copy_(w);
+      continue;
+    }
+    std::vector<float> v = st.Floats(item.key(), shape);
     item.value().copy_(torch::from_blob(v.data(), item.value().sizes(), torch::kFloat));
   }
 }

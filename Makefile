@@ -7,7 +7,7 @@ DATA := data/mocap
 BIN := build/bin
 CMAKE_FLAGS ?=
 
-.PHONY: model model-canonical results prepared prepared-amass all deps build build-asan build-fuzz data test test-fast test-asan fuzz format format-check demo bench clean
+.PHONY: model model-canonical model-augmented model-4input prepared-4 results prepared prepared-amass all deps build build-asan build-fuzz data test test-fast test-asan fuzz format format-check demo bench clean
 
 all: build
 
@@ -143,6 +143,44 @@ model-canonical: build prepared $(MODEL_INIT)
 	build/bin/avatarposer export --checkpoint runs/p1-canonical/checkpoint --out models/avatarposer.safetensors --fp16
 	build/bin/avatarposer smooth --model models/avatarposer.safetensors --data data/prepared/p1-train.apds\#val \
 	  --out models/avatarposer.safetensors --json models/validation/smoothing.json --uniform
+
+# The augmented variant (models/avatarposer-augmented.safetensors, models/README.md): the shipped
+# canonical model fine-tuned 1,000 iterations with every augmentation for people and devices the
+# takes never show (mirroring, speed, stature and limb proportions, held offsets, noise,
+# dropouts; docs/training.md); about 50 minutes here. Not the default: it is worse on the P1
+# validation takes (the rule fixed before its run), better across datasets (P2).
+MODEL_SHIPPED ?= models/avatarposer.safetensors
+model-augmented: build prepared
+	$(subst runs/p1-model,runs/p1-augmented,$(MODEL_TRAIN)) --set train.lr=1e-4 \
+	  --set 'train.lr_milestones=[700]' --set train.iterations=1000 --set data.twist_deg=$(MODEL_TWIST_DEG) \
+	  --set data.twist_rate_dps=$(MODEL_TWIST_RATE_DPS) --set loss.w_vel=$(MODEL_W_VEL) \
+	  --set train.average_from=600 --set train.init_from=$(MODEL_SHIPPED) --set data.mirror=true \
+	  --set data.speed_min=0.8 --set data.speed_max=1.25 --set data.stature_min_m=1.60 \
+	  --set data.stature_max_m=1.85 --set data.limb_ratio=0.04 --set data.offset_cm=2 \
+	  --set data.offset_deg=5 --set data.noise_cm=0.3 --set data.noise_deg=1 --set data.dropout=0.05 \
+	  --set data.dropout_frames=30
+	build/bin/avatarposer export --checkpoint runs/p1-augmented/checkpoint --out models/avatarposer-augmented.safetensors --fp16
+
+# The four-input variant (head, wrists and a pelvis tracker; models/avatarposer-4input.safetensors):
+# the shipped three-input model widened to 72 inputs (zero pelvis columns, train.init_from) and
+# fine-tuned 1,000 iterations on the four-tracker P1 takes with the stage-2 settings; about 50
+# minutes here, then its filter.
+$(PREP)/p1-train-4.apds: | build data
+	$(BIN)/avatarposer prepare --root $(DATA)/bandai-namco --list $(SPLITS)/bandai-namco/train.txt --trackers 4 --out $@
+$(PREP)/p1-test-4.apds: | build data
+	$(BIN)/avatarposer prepare --root $(DATA)/bandai-namco --list $(SPLITS)/bandai-namco/test.txt --trackers 4 --out $@
+$(PREP)/p2-cmu-4.apds: | build data
+	$(BIN)/avatarposer prepare --root $(DATA)/cmu-subset --fps-override salsa/=60 --trackers 4 --out $@
+prepared-4: $(PREP)/p1-train-4.apds $(PREP)/p1-test-4.apds $(PREP)/p2-cmu-4.apds
+model-4input: build prepared-4
+	$(subst p1-train.apds,p1-train-4.apds,$(subst runs/p1-model,runs/p1-4input,$(MODEL_TRAIN))) \
+	  --set model.input_dim=72 --set train.lr=1.5e-4 --set 'train.lr_milestones=[600]' \
+	  --set train.iterations=1000 --set data.twist_deg=$(MODEL_TWIST_DEG) \
+	  --set data.twist_rate_dps=$(MODEL_TWIST_RATE_DPS) --set loss.w_vel=$(MODEL_W_VEL) \
+	  --set train.average_from=600 --set train.init_from=$(MODEL_SHIPPED)
+	build/bin/avatarposer export --checkpoint runs/p1-4input/checkpoint --out models/avatarposer-4input.safetensors --fp16
+	build/bin/avatarposer smooth --model models/avatarposer-4input.safetensors --data $(PREP)/p1-train-4.apds\#val \
+	  --out models/avatarposer-4input.safetensors --json models/validation/smoothing-4input.json --uniform
 
 # docs/results.md: every method trained (same budget), evaluated on P1 and P2, reported.
 results: build prepared

@@ -20,7 +20,7 @@ THREADS=${THREADS:-2}
 RESULTS=${RESULTS:-results}
 OUT=${OUT:-docs/results.md}
 IMAGES=${IMAGES:-docs/images}
-ALL="shipped avatarposer ik-only knn gru vae-hmd no-stabilizer pelvis-regression no-fk-loss streaming"
+ALL="shipped augmented four-input avatarposer ik-only knn gru vae-hmd no-stabilizer pelvis-regression no-fk-loss streaming"
 METHODS=${METHODS:-$ALL}
 
 # The training budget of every learned method of the table (the paper model, the learned
@@ -43,15 +43,24 @@ P1_DATA=${P1_DATA:-data/prepared/p1-test.apds}
 P2_DATA=${P2_DATA:-data/prepared/p2-cmu.apds}
 P1_TRACE=${P1_TRACE:-dataset-1/dataset-1_walk_proud_002.bvh}
 P2_TRACE=${P2_TRACE:-martial/04.bvh}
-data_of() { case $1 in p1) echo "$P1_DATA" ;; p2) echo "$P2_DATA" ;; esac; }
+P1_DATA4=${P1_DATA4:-data/prepared/p1-test-4.apds}
+P2_DATA4=${P2_DATA4:-data/prepared/p2-cmu-4.apds}
+# The test set of protocol $1 for method $2 (its four-tracker version for a four-input method).
+data_of() {
+  local four=""
+  [ -n "${2:-}" ] && [ "$(field "$2" 7)" = 4 ] && four=4
+  case $1$four in p1) echo "$P1_DATA" ;; p2) echo "$P2_DATA" ;; p14) echo "$P1_DATA4" ;; p24) echo "$P2_DATA4" ;; esac
+}
 trace_of() { case $1 in p1) echo "$P1_TRACE" ;; p2) echo "$P2_TRACE" ;; esac; }
 
 # Per method: label | kind | training (config and overrides; "" = not trained) | eval options
-# | ablated method | the paper's claim it tests.
+# | ablated method | the paper's claim it tests | trackers (4: the four-tracker test sets).
 method() {
   local P=configs/avatarposer-paper.json
   case $1 in
     shipped) echo "AvatarPoser, shipped (streaming, canonical frames)|ours||--model models/avatarposer.safetensors|||" ;;
+    augmented) echo "AvatarPoser, augmented (people and devices; not the default)|ours||--model models/avatarposer-augmented.safetensors|||" ;;
+    four-input) echo "AvatarPoser, four inputs (+ pelvis tracker)|ours||--model models/avatarposer-4input.safetensors|||4" ;;
     avatarposer) echo "AvatarPoser (paper model)|ours|$P||||" ;;
     ik-only) echo "IK only (Final IK's role)|baseline||--method ik-only|||" ;;
     knn) echo "KNN (CoolMoves)|baseline||--method knn --knn-data data/prepared/p1-train.apds#train|||" ;;
@@ -67,10 +76,12 @@ method() {
 field() { method "$1" | cut -d'|' -f"$2"; }
 
 [ -x "$AP" ] || { echo "results.sh: no $AP (make, or set AP=)" >&2; exit 1; }
-for p in $PROTOCOLS; do
-  [ -f "$(data_of "$p")" ] || { echo "results.sh: no $(data_of "$p") (make prepared)" >&2; exit 1; }
-done
 for m in $METHODS; do method "$m" >/dev/null; done
+for m in $METHODS; do
+  for p in $PROTOCOLS; do
+    [ -f "$(data_of "$p" "$m")" ] || { echo "results.sh: no $(data_of "$p" "$m") (make prepared prepared-4)" >&2; exit 1; }
+  done
+done
 mkdir -p models/table runs/table
 for p in $PROTOCOLS; do mkdir -p "$RESULTS/$p"; done
 
@@ -92,7 +103,7 @@ for m in $METHODS; do
     [ -f "$out" ] && { echo "== $m on $p: $out exists"; continue; }
     echo "== $m on $p"
     # shellcheck disable=SC2086
-    "$AP" eval $eval_opts --data "$(data_of "$p")" --ik both --trace "$(trace_of "$p")" \
+    "$AP" eval $eval_opts --data "$(data_of "$p" "$m")" --ik both --trace "$(trace_of "$p")" \
       -j "$THREADS" --json "$out"
   done
 done
@@ -113,6 +124,14 @@ for m in $ALL; do
       budget=$SHIPPED_BUDGET
       train_cmd="make model-canonical  # models/README.md"
       model_file=models/avatarposer.safetensors ;;
+    augmented)
+      budget="the shipped model + 1,000 iterations with every augmentation (models/README.md)"
+      train_cmd="make model-augmented  # models/README.md"
+      model_file=models/avatarposer-augmented.safetensors ;;
+    four-input)
+      budget="the shipped model widened to 72 inputs + 1,000 iterations (models/README.md)"
+      train_cmd="make model-4input  # models/README.md"
+      model_file=models/avatarposer-4input.safetensors ;;
     knn) budget="none: an index of the P1 training windows (p1-train.apds#train)" ;;
   esac
   if [ -n "$train" ]; then
@@ -122,7 +141,7 @@ for m in $ALL; do
 avatarposer export --checkpoint runs/table/$m/checkpoint --out $model_file --fp16"
     eval_opts="--model $model_file"
   fi
-  eval_cmd="avatarposer eval $eval_opts --data $(data_of p1) --ik both --json $RESULTS/p1/$m.json  # P2: --data $(data_of p2)"
+  eval_cmd="avatarposer eval $eval_opts --data $(data_of p1 "$m") --ik both --json $RESULTS/p1/$m.json  # P2: --data $(data_of p2 "$m")"
   entries+=("$(jq -n --arg name "$m" --arg lbl "$(field "$m" 1)" --arg kind "$(field "$m" 2)" \
     --arg budget "$budget" --arg train "$train_cmd" --arg model "$model_file" \
     --arg eval "$eval_cmd" --arg of "$(field "$m" 5)" --arg claim "$(field "$m" 6)" \

@@ -80,7 +80,7 @@ fuzz: build-fuzz
 	  name=$$(basename $$f); mkdir -p build-fuzz/corpus/$$name; \
 	  if $$f -max_total_time=15 -rss_limit_mb=2048 build-fuzz/corpus/$$name build-fuzz/seeds/$${name#fuzz_} \
 	      > build-fuzz/$$name.log 2>&1; then echo "fuzz: $$name: $$(tail -1 build-fuzz/$$name.log);" \
-	    "coverage $$(grep -o 'cov: [0-9]*' build-fuzz/$$name.log | tail -1) edges," \
+	    "coverage $$(grep -o 'cov: [0-9]*' build-fuzz/$$name.log | tail -1 | cut -d' ' -f2) edges," \
 	    "corpus $$(grep -o 'corp: [0-9]*' build-fuzz/$$name.log | tail -1 | cut -d' ' -f2) inputs"; \
 	  else echo "fuzz: $$name FAILED; see build-fuzz/$$name.log"; tail -40 build-fuzz/$$name.log; exit 1; fi; \
 	done

@@ -233,10 +233,12 @@ Calibration ParseCalibration(const std::string& text, const std::string& where) 
   if (!j.contains("version") || !j["version"].is_number_integer() || j["version"] != 1)
     throw Error(where + ": \"version\" must be 1");
   Calibration c;
+  // Sizes of people: positive, and within what a person measures (metres).
   auto opt = [&](const char* key) -> double {
     if (!j.contains(key) || j[key].is_null()) return 0.0;
     const double v = Number(j[key], where, key);
-    if (v <= 0) throw Error(where + ": \"" + key + "\" must be positive (or null)");
+    if (!(v > 0 && v <= 3))
+      throw Error(where + ": \"" + key + "\" must be a length in (0, 3] m (or null)");
     return v;
   };
   const double stature = opt("stature_m"), arm_span = opt("arm_span_m");
@@ -251,6 +253,8 @@ Calibration ParseCalibration(const std::string& text, const std::string& where) 
     throw Error(where + ": a wrist span needs a height (\"stature_m\" or \"head_height_m\")");
   if (j.contains("floor_height_m"))
     c.floor_height = Number(j["floor_height_m"], where, "floor_height_m");
+  if (std::abs(c.floor_height) > 100)
+    throw Error(where + ": \"floor_height_m\" must be within 100 m of the origin");
   if (j.contains("devices")) {
     const json& d = j["devices"];
     if (!d.is_object()) throw Error(where + ": \"devices\" must be an object");
@@ -263,6 +267,8 @@ Calibration ParseCalibration(const std::string& text, const std::string& where) 
       if (!e.is_object()) throw Error(w + " must be an object");
       CheckKeys(e, w, {"offset_m", "rotation_wxyz"});
       if (e.contains("offset_m")) c.devices[i].offset = Vector3(e["offset_m"], w, "offset_m");
+      if (c.devices[i].offset.norm() > 1)
+        throw Error(w + ": \"offset_m\" is longer than 1 m: not a device on the body");
       if (e.contains("rotation_wxyz"))
         c.devices[i].rotation = QuaternionWxyz(e["rotation_wxyz"], w, "rotation_wxyz");
     }

@@ -176,6 +176,20 @@ TEST(Inspect, RunRefusesAbsurdFrameRates) {
   EXPECT_NE(r.err.find("--fps-override"), std::string::npos) << r.err;
 }
 
+// serve's body sizes are checked (0, -1 and nan were once ignored silently).
+TEST(Inspect, ServeRefusesImplausibleSizes) {
+  for (const char* bad :
+       {"--height 0", "--height -1", "--height nan", "--height 1.8 --arm-span 9"}) {
+    // --duration 1 --port 0 --osc-port 0: a size let through would end the run, not hang it.
+    const RunResult r = Inspect(
+        std::string("serve --duration 1 --port 0 --osc-port 0 --no-vrchat --no-vmc ") + bad);
+    EXPECT_EQ(r.status, 2) << bad;
+    EXPECT_TRUE(r.err.find("--height") != std::string::npos ||
+                r.err.find("--arm-span") != std::string::npos)
+        << bad << ": " << r.err;
+  }
+}
+
 TEST(Inspect, ErrorsAndHelp) {
   RunResult r = Inspect("inspect /nonexistent/x.bvh");
   EXPECT_EQ(r.status, 1);

@@ -80,14 +80,14 @@ Registration reg(
           ->check(CLI::ExistingFile);
       app.add_option("output", a->out, "file to write; its extension picks the format")->required();
       app.add_option("--fps", a->fps, "resample to this frame rate (slerp)")
-          ->check(CLI::PositiveNumber);
+          ->check(ap::tool::FiniteRange(1e-300, 1e300));
       app.add_option("--fps-override", a->in_fps,
                      "input frame rate: replaces a BVH header's; for .npz keeps every "
                      "round(source/override)-th frame")
-          ->check(CLI::PositiveNumber);
+          ->check(ap::tool::FiniteRange(1e-300, 1e300));
       app.add_option("--scale", a->scale,
                      "metres per BVH unit (0.01 for centimetres; CMU-ASF takes: 0.0564)")
-          ->check(CLI::PositiveNumber);
+          ->check(ap::tool::FiniteRange(1e-300, 1e300));
       app.add_option("--gt", a->gt, ".glb only: a second (ground-truth) motion, nodes gt_*")
           ->check(CLI::ExistingFile);
       app.add_option("--gt-offset", a->gt_offset, ".glb only: shift of the ground truth, x,y,z m")

@@ -94,7 +94,7 @@ ap::tool::Registration reg(
       app.add_option("--twist-deg", a->twist_deg,
                      "robustness test: twist the head and wrist trackers (and the ground "
                      "truth with them) about their bones by DEG * sin(2 pi t / (3 + i) s)")
-          ->check(CLI::Range(0.0, 180.0));
+          ->check(ap::tool::FiniteRange(0.0, 180.0));
       app.add_option("--max-sequences", a->max, "evaluate only the first N sequences");
       app.add_option("-j,--threads", a->threads, "worker threads")->capture_default_str();
       app.footer(

@@ -206,7 +206,7 @@ Registration reg("inspect", "Print a motion file's skeleton, frame count, frame 
                    app.add_option("--fps", a->fps,
                                   "Frame rate to use instead of the file's (e.g. 60 for the CMU "
                                   "salsa takes, whose header says 120)")
-                       ->check(CLI::Range(0.001, 100000.0));
+                       ->check(ap::tool::FiniteRange(0.001, 100000.0));
                    app.footer(
                        "Prints the joint tree (indented, with each joint's channels and "
                        "offset, and End Sites), the frame count, frame rate and duration.\n\n"

@@ -219,7 +219,7 @@ Registration reg("render", "Draw BVH frames or the SMPL-22 rest pose to a PNG", 
   app.add_option("--views", a->views, "Views, left to right: front, side, top")->delimiter(',');
   app.add_option("--size", a->size, "Pixels of one (square) view")->check(CLI::Range(64, 2048));
   app.add_option("--elevation", a->elevation, "Downward tilt of front and side views, degrees")
-      ->check(CLI::Range(-80.0, 80.0));
+      ->check(ap::tool::FiniteRange(-80.0, 80.0));
   app.add_option("--fps", a->fps, "Frame rate override (for the labels)");
   app.add_option("--caption", a->caption, "Caption (default: the file name)");
   app.add_flag("--overlay", a->overlay, "All frames in one row, one colour each");

@@ -40,14 +40,14 @@ ap::tool::Registration reg(
           ->check(CLI::ExistingFile);
       app.add_option("--out", a->out, "full-body BVH to write (SMPL-22, metres)")->required();
       app.add_option("--fps", a->fps, "frame rate of the written BVH (default: the model's 60)")
-          ->check(CLI::Range(1.0, 1000.0));
+          ->check(ap::tool::FiniteRange(1.0, 1000.0));
       a->engine.Add(app);
       app.add_option("--map", a->map,
                      "joint map of a BVH input (auto, bandai, cmu-daz, cmu-31, FILE)")
           ->capture_default_str();
       app.add_option("--fps-override", a->fps_override,
                      "frame rate of a BVH input whose header is wrong")
-          ->check(CLI::Range(1.0, 1000.0));
+          ->check(ap::tool::FiniteRange(1.0, 1000.0));
       app.add_option("--png", a->png,
                      "BVH input: draw prediction (joints coloured by error, red = 10 cm) next "
                      "to the take's body (orange) at four frames");

@@ -59,8 +59,10 @@ ap::tool::Registration reg(
           ->capture_default_str();
       app.add_option("--calibration", a->calibration, "calibration JSON (configs/calibration.json)")
           ->check(CLI::ExistingFile);
-      app.add_option("--height", a->stature, "user's standing height in m (overrides the file)");
-      app.add_option("--arm-span", a->arm_span, "user's fingertip arm span in m");
+      app.add_option("--height", a->stature, "user's standing height in m (overrides the file)")
+          ->check(ap::tool::FiniteRange(0.5, 2.8));
+      app.add_option("--arm-span", a->arm_span, "user's fingertip arm span in m")
+          ->check(ap::tool::FiniteRange(0.5, 3.0));
       app.add_option("--tpose", a->tpose,
                      "treat the first S seconds of input as a T-pose capture (sets the size)");
       a->engine.Add(app);

@@ -103,7 +103,7 @@ Registration reg(
           ->check(CLI::ExistingFile);
       app.add_option("--scale", a->scale,
                      "metres per BVH unit (0.01 for centimetres; CMU-ASF takes: 0.0564)")
-          ->check(CLI::PositiveNumber);
+          ->check(ap::tool::FiniteRange(1e-300, 1e300));
       app.add_option("--gt", a->gt, "ground truth (.bvh or .npz, same skeleton)")
           ->check(CLI::ExistingFile);
       app.add_option("--out,-o", a->out, "HTML page to write")->required();
@@ -111,9 +111,9 @@ Registration reg(
       app.add_flag("--overlay", a->overlay, "start with the skeletons overlaid, not side by side");
       app.add_flag("--no-trackers", a->no_trackers, "do not draw the head and wrist trackers");
       app.add_option("--fps-override", a->fps, "frame rate of the input files")
-          ->check(CLI::PositiveNumber);
+          ->check(ap::tool::FiniteRange(1e-300, 1e300));
       app.add_option("--error-scale", a->full_red_cm, "joint error drawn fully red, cm")
-          ->check(CLI::PositiveNumber)
+          ->check(ap::tool::FiniteRange(1e-300, 1e300))
           ->capture_default_str();
       app.footer(
           "Example:\n"

@@ -22,6 +22,21 @@ struct Command {
 
 std::vector<Command>& Commands();
 
+// CLI::Range that also refuses NaN (CLI::Range lets it through: every comparison with NaN is
+// false). Use it for every numeric option with limits.
+inline CLI::Validator FiniteRange(double lo, double hi) {
+  return CLI::Validator(
+      [lo, hi](std::string& in) -> std::string {
+        double v = 0;
+        if (!CLI::detail::lexical_cast(in, v) || !(v >= lo && v <= hi))
+          return "Value " + in + " not in range [" + CLI::detail::to_string(lo) + " - " +
+                 CLI::detail::to_string(hi) + "]";
+        return std::string();
+      },
+      "FLOAT in [" + CLI::detail::to_string(lo) + " - " + CLI::detail::to_string(hi) + "]",
+      "FINITE_RANGE");
+}
+
 struct Registration {
   Registration(std::string name, std::string description, Setup setup) {
     Commands().push_back({std::move(name), std::move(description), std::move(setup)});

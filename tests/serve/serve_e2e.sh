@@ -111,10 +111,12 @@ def messages(path):
         out.append((addr, types, vals))
     return out
 log = open(work + "/serve.log").read()
-m = re.search(r"done after [\d.]+ s: received (\d+) frames \(json (\d+), osc (\d+), bad messages (\d+)\), sent (\d+) poses", log)
+m = re.search(r"done after [\d.]+ s: received (\d+) frames \(json (\d+), osc (\d+), bad messages (\d+), dropped for their time (\d+)\), sent (\d+) poses", log)
 if not m:
     fail("no final summary line")
-frames, nj, no, bad, poses = map(int, m.groups())
+frames, nj, no, bad, time_drops, poses = map(int, m.groups())
+if time_drops != 0:
+    fail(f"{time_drops} valid frames dropped for their time")
 if nj != n_json or no != n_osc:
     fail(f"serve received {nj} JSON and {no} OSC frames, sent {n_json} and {n_osc}")
 if bad < 1:

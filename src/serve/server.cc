@@ -296,10 +296,10 @@ bool Server::HandleFrame(TrackerFrame devices, bool has_time, Clock::time_point 
 }
 
 void Server::ReadOsc() {
-  std::vector<char> buf(65536);
+  char buf[65536];
   for (;;) {
     if (options_.max_frames > 0 && frames_in_ >= options_.max_frames) return;
-    const ssize_t n = recv(osc_fd_, buf.data(), buf.size(), 0);
+    const ssize_t n = recv(osc_fd_, buf, sizeof buf, 0);
     if (n < 0) {
       if (errno == EINTR) continue;
       if (errno != EAGAIN && errno != EWOULDBLOCK)
@@ -307,7 +307,7 @@ void Server::ReadOsc() {
       return;
     }
     impl_->lo_error.clear();
-    const int used = lo_server_dispatch_data(impl_->osc, buf.data(), static_cast<std::size_t>(n));
+    const int used = lo_server_dispatch_data(impl_->osc, buf, static_cast<std::size_t>(n));
     if (used < 0 || !impl_->lo_error.empty())
       BadMessage(
           "OSC: " +

@@ -7,7 +7,7 @@ DATA := data/mocap
 BIN := build/bin
 CMAKE_FLAGS ?=
 
-.PHONY: model model-canonical model-augmented model-4input prepared-4 results prepared prepared-amass all deps build build-asan build-fuzz data test test-fast test-asan fuzz format format-check demo bench clean
+.PHONY: model model-canonical model-augmented model-4input prepared-4 results prepared prepared-amass all deps build build-asan build-fuzz data test test-fast test-asan fuzz fuzz-long format format-check demo bench clean
 
 all: build
 
@@ -24,7 +24,7 @@ build-asan: deps
 	@cmake --build build-asan -j $(JOBS)
 
 build-fuzz: deps
-	@cmake -S . -B build-fuzz -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo -DAP_FUZZ=ON \
+	@cmake -S . -B build-fuzz -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo -DAP_FUZZ=ON -DAP_WITH_TORCH=OFF \
 	  -DCMAKE_C_COMPILER=clang -DCMAKE_CXX_COMPILER=clang++ >/dev/null
 	@cmake --build build-fuzz -j $(JOBS)
 
@@ -68,22 +68,15 @@ test-fast: build data
 test-asan: build-asan data
 	@cd build-asan && ASAN_OPTIONS=detect_leaks=1 UBSAN_OPTIONS=print_stacktrace=1 ctest --output-on-failure -j $(JOBS)
 
-# Each libFuzzer target runs a bounded smoke pass over its seeds and random inputs. Binary
-# seeds are kept as base64 text (fuzz/seeds/*/NAME.b64) and decoded into build-fuzz/seeds.
+# Each libFuzzer target runs a 15 s smoke pass over its seeds and corpus (scripts/fuzz.sh);
+# fuzz-long runs each for FUZZ_SECONDS (docs/fuzzing.md), FUZZ_TARGETS="bvh apds" for some.
+FUZZ_SECONDS ?= 600
+FUZZ_TARGETS ?=
 fuzz: build-fuzz
-	@rm -rf build-fuzz/seeds && for d in fuzz/seeds/*/; do \
-	  out=build-fuzz/seeds/$$(basename $$d); mkdir -p $$out; \
-	  for s in $$d*; do case $$s in \
-	    *.b64) base64 -d $$s > $$out/$$(basename $${s%.b64}) ;; \
-	    *) cp $$s $$out/ ;; esac; done; done
-	@for f in build-fuzz/bin/fuzz_*; do \
-	  name=$$(basename $$f); mkdir -p build-fuzz/corpus/$$name; \
-	  if $$f -max_total_time=15 -rss_limit_mb=2048 build-fuzz/corpus/$$name build-fuzz/seeds/$${name#fuzz_} \
-	      > build-fuzz/$$name.log 2>&1; then echo "fuzz: $$name: $$(tail -1 build-fuzz/$$name.log);" \
-	    "coverage $$(grep -o 'cov: [0-9]*' build-fuzz/$$name.log | tail -1 | cut -d' ' -f2) edges," \
-	    "corpus $$(grep -o 'corp: [0-9]*' build-fuzz/$$name.log | tail -1 | cut -d' ' -f2) inputs"; \
-	  else echo "fuzz: $$name FAILED; see build-fuzz/$$name.log"; tail -40 build-fuzz/$$name.log; exit 1; fi; \
-	done
+	@bash scripts/fuzz.sh 15
+
+fuzz-long: build-fuzz
+	@bash scripts/fuzz.sh $(FUZZ_SECONDS) $(FUZZ_TARGETS)
 
 format-check: deps
 	@files=$$(git ls-files '*.h' '*.cc' '*.cpp'); [ -z "$$files" ] || clang-format --dry-run -Werror $$files

@@ -8,15 +8,57 @@
 #include <cerrno>
 #include <cstdio>
 #include <cstring>
+#include <filesystem>
+#include <fstream>
 #include <vector>
 
 #include "core/error.h"
 
 namespace ap {
 
+namespace {
+
+namespace fs = std::filesystem;
+
+// The file to replace: a symbolic link's final target (written through; the link stays a link),
+// else the path itself.
+std::string ResolveTarget(const std::string& path) {
+  std::error_code ec;
+  if (!fs::is_symlink(fs::symlink_status(path, ec))) return path;
+  const fs::path target = fs::weakly_canonical(path, ec);
+  if (ec)
+    throw Error(path + ": cannot write (resolving the symbolic link failed: " + ec.message() + ")");
+  return target.string();
+}
+
+// The process's umask, read without changing it (umask(2) would, for every thread).
+mode_t CurrentUmask() {
+  std::ifstream in("/proc/self/status");
+  std::string key;
+  while (in >> key) {
+    if (key == "Umask:") {
+      unsigned mask = 022;
+      in >> std::oct >> mask;
+      return static_cast<mode_t>(mask & 0777);
+    }
+    in.ignore(1 << 20, '\n');
+  }
+  return 022;
+}
+
+}  // namespace
+
 AtomicFile::AtomicFile(std::string path) : path_(std::move(path)) {
   if (path_.empty()) throw Error("cannot write: empty path");
-  const std::string tmpl = path_ + ".tmp-XXXXXX";
+  target_ = ResolveTarget(path_);
+  const fs::path parent = fs::path(target_).parent_path();
+  std::error_code ec;
+  if (!parent.empty() && !fs::is_directory(parent, ec))
+    throw Error(path_ + ": cannot write (the folder " + parent.string() +
+                (fs::exists(parent, ec) ? " is not a folder)" : " does not exist)"));
+  struct stat st;
+  mode_ = ::stat(target_.c_str(), &st) == 0 ? (st.st_mode & 07777) : (0666 & ~CurrentUmask());
+  const std::string tmpl = target_ + ".tmp-XXXXXX";
   std::vector<char> name(tmpl.begin(), tmpl.end());
   name.push_back('\0');
   fd_ = ::mkstemp(name.data());
@@ -55,12 +97,12 @@ void AtomicFile::Write(const void* data, std::size_t size) {
 
 void AtomicFile::Commit() {
   if (fd_ < 0) throw Error(path_ + ": cannot write (the file was already committed or failed)");
-  if (::fchmod(fd_, 0644) != 0) Fail("chmod", errno);
+  if (::fchmod(fd_, mode_) != 0) Fail("chmod", errno);
   if (::fsync(fd_) != 0) Fail("fsync", errno);
   const int fd = fd_;
   fd_ = -1;
   if (::close(fd) != 0) Fail("close", errno);
-  if (std::rename(tmp_.c_str(), path_.c_str()) != 0) Fail("rename", errno);
+  if (std::rename(tmp_.c_str(), target_.c_str()) != 0) Fail("rename", errno);
   tmp_.clear();
 }
 

@@ -2,6 +2,11 @@
 // temporary file in the target's folder (so the final rename is atomic), are flushed to disk,
 // and replace the target only when everything was written. A failed write leaves an existing
 // file untouched and removes the temporary. Errors are ap::Error naming the target path.
+// The rules every output of the project follows: a missing parent folder is an error (a typo
+// in a path never creates folders; the folders for outputs are made by the user); a file
+// that is replaced keeps its permissions (a new one gets 0666 minus the umask); a symbolic link
+// is written through (its target is replaced, the link stays); a write past `ulimit -f` fails
+// with an error (EFBIG) where the process ignores SIGXFSZ, as the avatarposer tool does.
 #pragma once
 
 #include <cstddef>
@@ -22,14 +27,15 @@ class AtomicFile {
 
   void Write(const void* data, std::size_t size);
   void Write(std::string_view bytes) { Write(bytes.data(), bytes.size()); }
-  // Flushes, closes and renames the temporary over the target (mode 0644).
+  // Flushes, closes and renames the temporary over the target.
   void Commit();
   const std::string& path() const { return path_; }
 
  private:
   [[noreturn]] void Fail(const char* what, int err);
-  std::string path_, tmp_;
+  std::string path_, target_, tmp_;  // target_: path_ with a symbolic link resolved
   int fd_ = -1;
+  unsigned mode_ = 0644;
 };
 
 // The whole file at once.

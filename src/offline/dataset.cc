@@ -120,6 +120,10 @@ void WriteDataset(const std::string& path, const DatasetInfo& info,
 std::shared_ptr<const Dataset> Dataset::Load(const std::string& path) {
   std::ifstream in(path, std::ios::binary);
   if (!in) throw Error(path + ": cannot open dataset (run `avatarposer prepare` first)");
+  return Read(in, path);
+}
+
+std::shared_ptr<const Dataset> Dataset::Read(std::istream& in, const std::string& path) {
   char magic[8];
   std::uint64_t len = 0;
   if (!in.read(magic, 8) || std::memcmp(magic, kMagic, 8) != 0)
@@ -134,10 +138,16 @@ std::shared_ptr<const Dataset> Dataset::Load(const std::string& path) {
   std::vector<std::tuple<std::string, std::size_t, std::size_t>> seqs;
   try {
     const auto h = nlohmann::json::parse(header);
-    if (h.at("version").get<int>() != 1) throw Error(path + ": unsupported dataset version");
+    if (h.at("version").get<std::int64_t>() != 1)
+      throw Error(path + ": unsupported dataset version");
     ds->info_.fps = h.at("fps").get<double>();
-    ds->info_.num_trackers = h.at("num_trackers").get<int>();
+    const auto trackers = h.at("num_trackers").get<std::int64_t>();
+    ds->info_.num_trackers = trackers == 3 || trackers == 4 ? static_cast<int>(trackers) : 0;
     ds->info_.description = h.value("description", "");
+    if (h.contains("feature_dim") && ds->info_.num_trackers != 0 &&
+        h["feature_dim"] != 18 * ds->info_.num_trackers)
+      throw Error(path + ": feature_dim " + h["feature_dim"].dump() + " does not match " +
+                  std::to_string(ds->info_.num_trackers) + " trackers (18 per tracker)");
     total = h.at("total_floats").get<std::size_t>();
     for (const auto& s : h.at("sequences"))
       seqs.emplace_back(s.at("name").get<std::string>(), s.at("frames").get<std::size_t>(),

@@ -7,6 +7,7 @@
 #pragma once
 
 #include <cstdint>
+#include <istream>
 #include <memory>
 #include <random>
 #include <string>
@@ -59,6 +60,8 @@ class Dataset {
  public:
   // Reads the whole file in one go; throws ap::Error with the path on any inconsistency.
   static std::shared_ptr<const Dataset> Load(const std::string& path);
+  // The same from any stream positioned at the magic; `where` names it in error messages.
+  static std::shared_ptr<const Dataset> Read(std::istream& in, const std::string& where);
 
   const DatasetInfo& info() const { return info_; }
   int feature_dim() const { return 18 * info_.num_trackers; }

@@ -7,6 +7,7 @@
 #include <cstdio>
 #include <fstream>
 #include <nlohmann/json.hpp>
+#include <sstream>
 
 #include "core/error.h"
 
@@ -72,9 +73,16 @@ JointMap JointMap::BuiltIn(const std::string& name) {
 JointMap JointMap::FromJsonFile(const std::string& path) {
   std::ifstream in(path);
   if (!in) throw Error(path + ": cannot open joint map file");
+  std::ostringstream text;
+  text << in.rdbuf();
+  if (!in) throw Error(path + ": cannot read joint map file");
+  return FromJson(text.str(), path);
+}
+
+JointMap JointMap::FromJson(const std::string& text, const std::string& path) {
   nlohmann::json j;
   try {
-    j = nlohmann::json::parse(in);
+    j = nlohmann::json::parse(text);
   } catch (const nlohmann::json::exception& e) {
     throw Error(path + ": not valid JSON: " + e.what());
   }
@@ -367,6 +375,49 @@ double AngleDeg(const Vec3& a, const Vec3& b) {
 
 }  // namespace
 
+// A map with left and right swapped makes the body its own mirror image, which no rotation
+// undoes (and which the bone directions alone do not reveal). Seen in the take: the forward
+// direction the hips and the spine give (left x up) must agree with the way the toes point
+// (ankle -> foot), and the shoulders must lie to the same side as the hips. Throws ap::Error
+// naming the joints when most frames disagree; skipped where the joints involved are unmapped.
+void CheckNotMirrored(const std::vector<Vec3>& P, std::size_t F, std::size_t J,
+                      const std::array<int, 22>& idx, const JointMap& map) {
+  auto at = [&](std::size_t f, int k) { return P[f * J + static_cast<std::size_t>(idx[k])]; };
+  auto mapped = [&](std::initializer_list<int> ks) {
+    for (int k : ks)
+      if (idx[k] < 0) return false;
+    return true;
+  };
+  const int top = idx[smpl::kNeck] >= 0 ? smpl::kNeck : smpl::kHead;
+  auto share_against = [&](auto&& agrees) {
+    std::size_t against = 0;
+    for (std::size_t f = 0; f < F; ++f) against += agrees(f) ? 0 : 1;
+    return F ? static_cast<double>(against) / static_cast<double>(F) : 0.0;
+  };
+  auto side = [&](int l, int r) { return "'" + map.source[l] + "' / '" + map.source[r] + "'"; };
+  char pct[32];
+  if (mapped({0, 1, 2, 7, 8, 10, 11, top})) {
+    const double share = share_against([&](std::size_t f) {
+      const Vec3 forward = (at(f, 1) - at(f, 2)).cross(at(f, top) - at(f, 0));
+      return forward.dot(at(f, 10) - at(f, 7) + at(f, 11) - at(f, 8)) >= 0;
+    });
+    std::snprintf(pct, sizeof pct, "%.0f%%", 100 * share);
+    if (share > 0.5)
+      throw Error("retarget: joint map '" + map.name + "' looks mirrored: with " + side(1, 2) +
+                  " as left_hip / right_hip the toes point backwards in " + pct +
+                  " of the frames; swap the left_* and right_* names");
+  }
+  if (mapped({1, 2, 16, 17})) {
+    const double share = share_against(
+        [&](std::size_t f) { return (at(f, 16) - at(f, 17)).dot(at(f, 1) - at(f, 2)) >= 0; });
+    std::snprintf(pct, sizeof pct, "%.0f%%", 100 * share);
+    if (share > 0.5)
+      throw Error("retarget: joint map '" + map.name + "': the shoulders " + side(16, 17) +
+                  " lie to the other side from the hips " + side(1, 2) + " in " + pct +
+                  " of the frames; the arms' left and right are swapped");
+  }
+}
+
 RetargetResult Retarget(const Motion& src, const JointMap& map, const RetargetOptions& options) {
   const Skeleton& S = src.skeleton;
   const Skeleton& T = Smpl22();
@@ -385,6 +436,7 @@ RetargetResult Retarget(const Motion& src, const JointMap& map, const RetargetOp
   const std::vector<Mat3>& Gs = pose[0].G;
   const std::vector<Vec3>& Ps = pose[0].P;
   const std::size_t F = src.num_frames, J = S.names.size();
+  CheckNotMirrored(Ps, F, J, idx, map);
   r.offset = options.rig_offsets ? *options.rig_offsets : CanonicalOffsets(S, idx, pose);
 
   // Body size from bone lengths along the source's chains (pose and joint-frame independent):

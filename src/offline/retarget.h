@@ -29,6 +29,8 @@ struct JointMap {
   static std::vector<std::string> BuiltInNames();
   // A JSON file: {"name": "...", "joints": {"pelvis": "Hips", "left_hip": "...", ...}}.
   static JointMap FromJsonFile(const std::string& path);
+  // The same from the file's text; `where` names it in error messages.
+  static JointMap FromJson(const std::string& text, const std::string& where);
   // The built-in map whose required joints all exist in `skeleton`; throws if none fits.
   static JointMap Detect(const Skeleton& skeleton);
   // A built-in name or a JSON file path.

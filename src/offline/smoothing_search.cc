@@ -8,6 +8,7 @@
 
 #include "core/error.h"
 #include "core/safetensors.h"
+#include "runtime/network.h"
 
 namespace ap {
 
@@ -142,17 +143,7 @@ std::string SmoothingSearchTable(const SmoothingSearchResult& r,
 void WriteWeightsWithSmoothing(const std::string& in, const std::string& out,
                                const SmoothingParams& p) {
   ValidateSmoothing(p, out);
-  const SafeTensors st = SafeTensors::Load(in);
-  SafeTensorsWriter w;
-  for (const auto& [key, value] : st.metadata()) w.SetMetadata(key, value);
-  w.SetMetadata("smoothing", SmoothingToString(p));
-  for (const std::string& name : st.Names()) {
-    const SafeTensors::Entry& e = st.Info(name);
-    // F16 survives the float round trip exactly; BF16 is widened to F32 (the writer's types).
-    const TensorDType dtype = e.dtype == TensorDType::kF16 ? TensorDType::kF16 : TensorDType::kF32;
-    w.Add(name, e.shape, st.Floats(name).data(), dtype);
-  }
-  w.Write(out);
+  RewriteWeights(in, out, {{"smoothing", SmoothingToString(p)}});
 }
 
 }  // namespace ap

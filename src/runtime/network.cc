@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <cstring>
 #include <map>
 #include <nlohmann/json.hpp>
@@ -51,15 +52,17 @@ std::string LayerName(int l, const std::string& rest) {
 
 int ParseIntMeta(const std::string& origin, const std::string& key, const std::string& v) {
   std::size_t pos = 0;
-  int x = 0;
+  long long x = 0;
   try {
-    x = std::stoi(v, &pos);
+    x = std::stoll(v, &pos);
   } catch (const std::exception&) {
     pos = 0;
   }
   if (pos == 0 || pos != v.size())
     throw Error(origin + ": metadata '" + key + "' = '" + v + "' is not an integer");
-  return x;
+  if (x < -(1ll << 30) || x > (1ll << 30))
+    throw Error(origin + ": metadata '" + key + "' = '" + v + "' is out of range");
+  return static_cast<int>(x);
 }
 
 // The configuration: from the trainer's config JSON when present, else from the tensor shapes
@@ -79,7 +82,13 @@ NetworkConfig ReadConfig(const SafeTensors& st, const std::string& origin) {
       if (!m.contains(key)) throw Error(origin + ": config model." + key + " is missing");
       if (!m[key].is_number_integer())
         throw Error(origin + ": config model." + key + " must be an integer");
-      *out = m[key].get<int>();
+      // Read wide and range-checked: get<int>() would wrap 2^32 + 3 to 3.
+      const bool fits = m[key].is_number_unsigned()
+                            ? m[key].get<std::uint64_t>() <= 1u << 30
+                            : std::abs(m[key].get<std::int64_t>()) <= std::int64_t{1} << 30;
+      if (!fits)
+        throw Error(origin + ": config model." + key + " = " + m[key].dump() + " is out of range");
+      *out = static_cast<int>(m[key].get<std::int64_t>());
     };
     if (!m.contains("variant") || !m["variant"].is_string())
       throw Error(origin + ": config model.variant is missing or not a string");
@@ -129,12 +138,14 @@ NetworkConfig ReadConfig(const SafeTensors& st, const std::string& origin) {
     c.ff = dim(LayerName(0, "linear1.weight"), 0);
     c.stabilizer_hidden = dim("stabilizer.0.weight", 0);
     c.decoder_hidden = dim("joint_rotation_decoder.0.weight", 0);
-    auto h = meta.find("heads");
-    c.heads = h != meta.end() ? ParseIntMeta(origin, "heads", h->second) : 8;
-    auto v = meta.find("variant");
-    if (v != meta.end()) c.variant = v->second;
-    auto w = meta.find("window");
-    if (w != meta.end()) c.window = ParseIntMeta(origin, "window", w->second);
+    // What the shapes cannot tell must be said: a guess would run a different network.
+    for (const char* key : {"variant", "heads", "window"})
+      if (!meta.count(key))
+        throw Error(origin + ": no config in __metadata__ and no metadata '" + key +
+                    "': the tensors' shapes do not tell the " + key);
+    c.heads = ParseIntMeta(origin, "heads", meta.at("heads"));
+    c.variant = meta.at("variant");
+    c.window = ParseIntMeta(origin, "window", meta.at("window"));
   }
   const std::string where = origin + ": network config (" + ConfigStr(c) + "): ";
   if (c.variant != "paper" && c.variant != "streaming" && c.variant != "gru" && c.variant != "vae")
@@ -460,12 +471,87 @@ PoseNetwork& PoseNetwork::operator=(const PoseNetwork& other) {
 }
 
 PoseNetwork PoseNetwork::FromSafeTensors(const SafeTensors& st, const std::string& origin) {
+  return Build(st, origin, true);
+}
+
+PoseNetwork PoseNetwork::Build(const SafeTensors& st, const std::string& origin,
+                               bool verify_self_check) {
   PoseNetwork net;
   net.w_ = BuildWeights(st, origin);
   net.scratch_ = std::make_unique<Scratch>();
   net.scratch_->b.Init(net.w_->cfg);
   net.scratch_->x0.Resize(static_cast<std::size_t>(net.w_->cfg.window * net.w_->cfg.d_model));
+  auto it = st.metadata().find(kSelfCheckKey);
+  if (verify_self_check && it != st.metadata().end()) {
+    std::istringstream in(it->second);
+    std::string version;
+    std::vector<double> want;
+    in >> version;
+    for (double x; in >> x;) want.push_back(x);
+    if (version != "v1" || !in.eof() || static_cast<int>(want.size()) != net.output_dim())
+      throw Error(origin + ": metadata '" + kSelfCheckKey + "' is not \"v1\" and " +
+                  std::to_string(net.output_dim()) + " numbers");
+    const std::vector<float> got = net.SelfCheckOutputs();
+    double worst = 0, scale = 1;
+    for (std::size_t k = 0; k < want.size(); ++k) {
+      worst = std::max(worst, std::abs(got[k] - want[k]));
+      scale = std::max(scale, std::abs(want[k]));
+    }
+    if (!(worst <= kSelfCheckTolerance * scale))
+      throw Error(origin + ": the self-check fails: on the probe window the network's outputs " +
+                  "differ from those stored at export by up to " + std::to_string(worst) +
+                  ", so the config in __metadata__ (heads, window, sizes), a dtype or the " +
+                  "tensors were changed after export (`avatarposer seal` seals a file edited " +
+                  "on purpose)");
+  }
   return net;
+}
+
+std::vector<float> PoseNetwork::SelfCheckOutputs() {
+  const NetworkConfig& c = config();
+  std::vector<float> probe(static_cast<std::size_t>(c.window) * c.input_dim);
+  for (int f = 0; f < c.window; ++f)
+    for (int k = 0; k < c.input_dim; ++k)
+      probe[static_cast<std::size_t>(f) * c.input_dim + k] =
+          static_cast<float>(0.5 * std::sin(0.7 * k + 1.3 * f));
+  std::vector<float> out(kMaxOutputDim);
+  Forward(probe.data(), c.window, out.data());
+  out.resize(static_cast<std::size_t>(output_dim()));
+  return out;
+}
+
+std::string PoseNetwork::SelfCheck() {
+  std::string s = "v1";
+  char buf[32];
+  for (float x : SelfCheckOutputs()) {
+    std::snprintf(buf, sizeof buf, " %.9g", static_cast<double>(x));
+    s += buf;
+  }
+  return s;
+}
+
+void AddSelfCheck(SafeTensorsWriter* w, const std::string& origin) {
+  const std::vector<std::uint8_t> bytes = w->Serialize();
+  const SafeTensors st = SafeTensors::Parse(bytes.data(), bytes.size(), origin);
+  // Built without verifying: a stale check in `w` is what this replaces.
+  w->SetMetadata(kSelfCheckKey, PoseNetwork::Build(st, origin, false).SelfCheck());
+}
+
+void RewriteWeights(const std::string& in, const std::string& out,
+                    const std::map<std::string, std::string>& metadata) {
+  const SafeTensors st = SafeTensors::Load(in);
+  SafeTensorsWriter w;
+  for (const auto& [key, value] : st.metadata())
+    if (key != kSelfCheckKey) w.SetMetadata(key, value);
+  for (const auto& [key, value] : metadata) w.SetMetadata(key, value);
+  for (const std::string& name : st.Names()) {
+    const SafeTensors::Entry& e = st.Info(name);
+    // F16 survives the float round trip exactly; BF16 is widened to F32 (the writer's types).
+    const TensorDType dtype = e.dtype == TensorDType::kF16 ? TensorDType::kF16 : TensorDType::kF32;
+    w.Add(name, e.shape, st.Floats(name).data(), dtype);
+  }
+  AddSelfCheck(&w, out);
+  w.Write(out);
 }
 
 PoseNetwork PoseNetwork::Load(const std::string& path) {

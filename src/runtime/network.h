@@ -14,8 +14,10 @@
 #pragma once
 
 #include <cstdint>
+#include <map>
 #include <memory>
 #include <string>
+#include <vector>
 
 #include "runtime/kernels.h"
 #include "runtime/smoothing.h"
@@ -23,6 +25,7 @@
 namespace ap {
 
 class SafeTensors;
+class SafeTensorsWriter;
 
 struct NetworkConfig {
   std::string variant = "paper";  // "paper" | "streaming" (causal) | "gru" | "vae"
@@ -73,6 +76,13 @@ class PoseNetwork {
   // The same from an already parsed file; `origin` names it in error messages.
   static PoseNetwork FromSafeTensors(const SafeTensors& st, const std::string& origin);
 
+  // The self-check (metadata "self_check", docs/weights-format.md): the network's outputs on a
+  // fixed probe window, stored when weights are written and compared when they are loaded (a
+  // load error beyond kSelfCheckTolerance), so weights whose config, dtype or data changed
+  // after export cannot run as a different network. SelfCheck() is the metadata text.
+  std::vector<float> SelfCheckOutputs();
+  std::string SelfCheck();
+
   // Copies share the (read-only) weights and get their own scratch buffers.
   PoseNetwork(const PoseNetwork& other);
   PoseNetwork& operator=(const PoseNetwork& other);
@@ -120,9 +130,26 @@ class PoseNetwork {
   struct Scratch;
 
  private:
+  friend void AddSelfCheck(SafeTensorsWriter* w, const std::string& origin);
   PoseNetwork();
+  static PoseNetwork Build(const SafeTensors& st, const std::string& origin,
+                           bool verify_self_check);
   std::shared_ptr<const Weights> w_;
   std::unique_ptr<Scratch> scratch_;
 };
+
+// The self-check's metadata key and its tolerance (largest output difference, relative to the
+// largest output when that is above 1): float32 kernels of different CPUs agree to ~1e-5.
+constexpr char kSelfCheckKey[] = "self_check";
+constexpr double kSelfCheckTolerance = 1e-3;
+
+// Computes and sets the self-check of the network in `w` (replacing any stale one); every
+// writer of weights calls it last. Throws ap::Error when `w` does not hold a valid network.
+void AddSelfCheck(SafeTensorsWriter* w, const std::string& origin);
+
+// Rewrites a weights file with every tensor and metadata value kept, `metadata` set on top and
+// a fresh self-check (`avatarposer seal`, `avatarposer smooth`); atomic, `out` may be `in`.
+void RewriteWeights(const std::string& in, const std::string& out,
+                    const std::map<std::string, std::string>& metadata = {});
 
 }  // namespace ap

@@ -35,6 +35,10 @@ PoseEngine::PoseEngine(std::unique_ptr<FrameModel> model, EngineOptions options)
                 std::to_string(options_.model_fps));
   if (!(options_.reset_gap_s > 0 && options_.reset_gap_s <= 60) || !(options_.ease_s > 0))
     throw Error("PoseEngine: reset_gap_s must be in (0, 60] seconds and ease_s positive");
+  if (!(std::abs(options_.floor_y) <= kMaxTrackerDistance))
+    throw Error("PoseEngine: floor_y must be finite and within " +
+                std::to_string(kMaxTrackerDistance) + " m, got " +
+                std::to_string(options_.floor_y));
   const int n = model_->num_trackers();
   if (n != 3 && n != 4) throw Error("PoseEngine: the model must take 3 or 4 trackers");
 }
@@ -52,8 +56,10 @@ void PoseEngine::Sanitize(TrackerFrame* frame) {
   const int n = model_->num_trackers();
   for (int i = 0; i < n; ++i) {
     TrackerSample& s = frame->trackers[i];
-    const double norm = s.rotation.coeffs().norm();
-    bool ok = s.valid && Finite(s.position) && s.rotation.coeffs().allFinite() && norm > 1e-6;
+    const double norm = s.rotation.coeffs().stableNorm();  // no overflow for huge coefficients
+    bool ok = s.valid && Finite(s.position) &&
+              s.position.cwiseAbs().maxCoeff() <= kMaxTrackerDistance &&
+              s.rotation.coeffs().allFinite() && norm > 1e-6 && std::isfinite(norm);
     if (ok && std::abs(norm - 1.0) > 1e-3) ++stats_.renormalised;
     if (ok) s.rotation.coeffs() /= norm;
     Held& h = held_[i];

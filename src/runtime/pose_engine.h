@@ -2,7 +2,8 @@
 // model rate -> tracker features (runtime/features.h, the same code as dataset preparation) ->
 // a per-frame pose model (the network, or a baseline) -> output filter -> FK -> global translation
 // from the tracked head -> arm IK onto the tracked wrists. Bad input is handled, never crashed on:
-// non-finite or zero quaternions and positions (the tracker counts as lost), non-unit
+// non-finite or zero quaternions, non-finite positions or ones beyond kMaxTrackerDistance (the
+// tracker counts as lost), non-unit
 // quaternions (normalised), timestamps that go backwards (dropped) or are not finite or too
 // large (dropped), lost tracking (the last pose is held, then eased back when tracking
 // returns), long gaps and clock jumps either way (the stream restarts).
@@ -66,7 +67,7 @@ struct EngineOptions {
   // default: it needs the floor's height in the input frame (0 for an OpenXR STAGE space, or
   // after calibration).
   bool floor_ik = false;
-  double floor_y = 0.0;
+  double floor_y = 0.0;  // within +-kMaxTrackerDistance
   double ease_s = 0.25;  // a tracker that returns is blended in over this time
   // No input for longer than this restarts the stream, as does a clock that jumps back by more
   // than this (a restarted client; a smaller step back is dropped).
@@ -74,6 +75,10 @@ struct EngineOptions {
   // The output filter (runtime/smoothing.h); unset: the model's own (FrameModel::smoothing()).
   std::optional<SmoothingParams> smoothing;
 };
+
+// The farthest a tracker can be from the origin, metres, on any axis: samples beyond it (a
+// device far outside any play space, or garbage) count as lost.
+constexpr double kMaxTrackerDistance = 1e4;
 
 // The largest |timestamp| the engine takes, seconds (317 years: Unix times fit, and the model
 // clock still resolves 2 microseconds there). Frames beyond it are dropped and counted.

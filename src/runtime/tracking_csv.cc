@@ -1,8 +1,10 @@
 // The tracking CSV format; see tracking_csv.h.
 #include "runtime/tracking_csv.h"
 
+#include <algorithm>
 #include <charconv>
 #include <cmath>
+#include <cstdint>
 #include <cstdio>
 #include <fstream>
 #include <limits>
@@ -33,6 +35,10 @@ TrackingData ParseTrackingCsv(std::string_view text, const std::string& name) {
   std::size_t line_no = 0, pos = 0;
   bool first = true;
   std::vector<double> v;
+  // One allocation for the frames (at most one per line), not a doubling vector's 2x peak.
+  const std::size_t lines =
+      static_cast<std::size_t>(std::count(text.begin(), text.end(), '\n')) + 1;
+  d.frames.reserve(std::min(lines, kMaxTrackingFrames));
   while (pos < text.size()) {
     std::size_t end = text.find('\n', pos);
     if (end == std::string_view::npos) end = text.size();
@@ -56,7 +62,7 @@ TrackingData ParseTrackingCsv(std::string_view text, const std::string& name) {
           line.substr(f0, comma == std::string_view::npos ? line.npos : comma - f0);
       double x;
       if (!ParseField(field, &x))
-        throw Error(name + ":" + std::to_string(line_no) + ": bad number '" + std::string(field) +
+        throw Error(name + ":" + std::to_string(line_no) + ": bad number '" + Printable(field) +
                     "' in column " + std::to_string(v.size() + 1));
       v.push_back(x);
       if (comma == std::string_view::npos) break;
@@ -74,6 +80,9 @@ TrackingData ParseTrackingCsv(std::string_view text, const std::string& name) {
     }
     if (!std::isfinite(v[0]))
       throw Error(name + ":" + std::to_string(line_no) + ": the time is missing");
+    if (d.frames.size() == kMaxTrackingFrames)
+      throw Error(name + ":" + std::to_string(line_no) + ": more than " +
+                  std::to_string(kMaxTrackingFrames) + " frames (split the recording)");
     TrackerFrame f;
     f.time = v[0];
     for (int i = 0; i < d.num_trackers; ++i) {
@@ -91,11 +100,20 @@ TrackingData ParseTrackingCsv(std::string_view text, const std::string& name) {
 }
 
 TrackingData ReadTrackingCsv(const std::string& path) {
-  std::ifstream in(path, std::ios::binary);
+  std::ifstream in(path, std::ios::binary | std::ios::ate);
   if (!in) throw Error(path + ": cannot open tracking file");
-  std::ostringstream s;
-  s << in.rdbuf();
-  return ParseTrackingCsv(s.str(), path);
+  // Read in place (no second copy of the text); a file larger than kMaxTrackingFrames lines of
+  // 1 KB cannot be valid.
+  const std::streamoff size = in.tellg();
+  if (size < 0) throw Error(path + ": cannot read tracking file");
+  if (static_cast<std::uint64_t>(size) > 1024ull * kMaxTrackingFrames)
+    throw Error(path + ": " + std::to_string(size) +
+                " bytes: too large for a tracking file (at most " +
+                std::to_string(kMaxTrackingFrames) + " frames)");
+  std::string text(static_cast<std::size_t>(size), '\0');
+  in.seekg(0);
+  if (!in.read(text.data(), size)) throw Error(path + ": cannot read tracking file");
+  return ParseTrackingCsv(text, path);
 }
 
 std::string FormatTrackingCsv(const TrackingData& d) {

@@ -18,7 +18,11 @@ struct TrackingData {
   std::vector<TrackerFrame> frames;
 };
 
-// Throws ap::Error "name:line: what is wrong" on malformed input.
+// The most frames a file may hold (4.6 hours at 60 Hz); longer recordings are split.
+constexpr std::size_t kMaxTrackingFrames = 1000000;
+
+// Throws ap::Error "name:line: what is wrong" on malformed input, and for more than
+// kMaxTrackingFrames frames.
 TrackingData ParseTrackingCsv(std::string_view text, const std::string& name = "<memory>");
 TrackingData ReadTrackingCsv(const std::string& path);
 std::string FormatTrackingCsv(const TrackingData& data);

@@ -33,10 +33,9 @@ struct ParsedFrame {
 // One JSON line -> a frame. Throws ap::Error saying what is wrong (never crashes on input).
 ParsedFrame ParseJsonFrame(const std::string& line, Coords coords);
 
-// What a device can plausibly send: positions within kMaxTrackerDistance metres of the origin,
+// What a device can plausibly send: positions within kMaxTrackerDistance (pose_engine.h) metres,
 // quaternions of length 0 (a lost sample) or within [0.5, 2] (the engine renormalises those),
 // frame times within +-kMaxEngineTime seconds. Each returns what is wrong, or "" when nothing.
-constexpr double kMaxTrackerDistance = 1e4;
 std::string CheckSample(const std::string& name, const Vec3& position, const Quat& rotation);
 std::string CheckTime(double t);
 

@@ -145,7 +145,7 @@ int OscSender::Send(const std::vector<OscMessage>& messages, bool bundle, int ma
   }
   std::size_t k = 0;
   while (k < messages.size()) {
-    lo_bundle b = lo_bundle_new(LO_TT_IMMEDIATE);
+    lo_bundle b = lo_bundle_new(lo_timetag{0U, 1U});  // LO_TT_IMMEDIATE (a C99 literal)
     const std::size_t first = k;
     std::size_t bytes = 16;  // "#bundle\0" and the timetag
     while (k < messages.size()) {

@@ -102,11 +102,25 @@ struct Server::Impl {
 
 namespace {
 
+// liblo's arguments may be only 4-byte aligned inside the datagram, and lo_arg is a union with
+// 8-byte members: read them through memcpy, never as a misaligned lo_arg.
+float ArgFloat(const lo_arg* a) {
+  float v;
+  std::memcpy(&v, a, sizeof v);
+  return v;
+}
+double ArgDouble(const lo_arg* a) {
+  double v;
+  std::memcpy(&v, a, sizeof v);
+  return v;
+}
+std::string ArgString(const lo_arg* a) { return reinterpret_cast<const char*>(a); }
+
 int OnTracker(const char*, const char*, lo_arg** argv, int, lo_message, void* user) {
   auto* s = static_cast<std::pair<Server*, OscFrameAssembler*>*>(user);
-  const std::string name = &argv[0]->s;
-  const Vec3 p(argv[1]->f, argv[2]->f, argv[3]->f);
-  const Quat q(argv[4]->f, argv[5]->f, argv[6]->f, argv[7]->f);
+  const std::string name = ArgString(argv[0]);
+  const Vec3 p(ArgFloat(argv[1]), ArgFloat(argv[2]), ArgFloat(argv[3]));
+  const Quat q(ArgFloat(argv[4]), ArgFloat(argv[5]), ArgFloat(argv[6]), ArgFloat(argv[7]));
   if (const std::string bad = CheckSample(name, p, q); !bad.empty()) {
     s->first->BadMessage("OSC /avatarposer/tracker: " + bad);
     return 0;
@@ -119,7 +133,7 @@ int OnTracker(const char*, const char*, lo_arg** argv, int, lo_message, void* us
 
 int OnLost(const char*, const char*, lo_arg** argv, int, lo_message, void* user) {
   auto* s = static_cast<std::pair<Server*, OscFrameAssembler*>*>(user);
-  const std::string name = &argv[0]->s;
+  const std::string name = ArgString(argv[0]);
   if (!s->second->Lost(name))
     s->first->BadMessage("OSC /avatarposer/lost: unknown tracker '" + name + "'");
   return 0;
@@ -129,7 +143,7 @@ int OnFrame(const char*, const char* types, lo_arg** argv, int argc, lo_message,
   const auto received = Server::Clock::now();
   auto* s = static_cast<std::pair<Server*, OscFrameAssembler*>*>(user);
   const bool has_time = argc == 1 && types[0] == 'd';
-  const double t = has_time ? argv[0]->d : 0.0;
+  const double t = has_time ? ArgDouble(argv[0]) : 0.0;
   if (const std::string bad = has_time ? CheckTime(t) : ""; !bad.empty()) {
     s->second->Close(0);
     s->first->BadMessage("OSC /avatarposer/frame: " + bad);
@@ -306,14 +320,21 @@ void Server::ReadOsc() {
         BadMessage(std::string("OSC: recv: ") + std::strerror(errno));
       return;
     }
-    impl_->lo_error.clear();
-    const int used = lo_server_dispatch_data(impl_->osc, buf, static_cast<std::size_t>(n));
-    if (used < 0 || !impl_->lo_error.empty())
-      BadMessage(
-          "OSC: " +
-          (impl_->lo_error.empty() ? std::string("not a valid OSC packet") : impl_->lo_error) +
-          " (" + std::to_string(n) + " bytes)");
+    HandleOscDatagram(buf, static_cast<std::size_t>(n));
   }
+}
+
+void Server::HandleOscDatagram(char* data, std::size_t size) {
+  if (!impl_->osc) return BadMessage("OSC: this server has no OSC input");
+  impl_->lo_error.clear();
+  std::string* const outer = g_lo_error;
+  g_lo_error = &impl_->lo_error;
+  const int used = lo_server_dispatch_data(impl_->osc, data, size);
+  g_lo_error = outer;
+  if (used < 0 || !impl_->lo_error.empty())
+    BadMessage("OSC: " +
+               (impl_->lo_error.empty() ? std::string("not a valid OSC packet") : impl_->lo_error) +
+               " (" + std::to_string(size) + " bytes)");
 }
 
 void Server::ReadJson() {
@@ -325,24 +346,27 @@ void Server::ReadJson() {
         BadMessage(std::string("JSON socket: ") + std::strerror(errno));
       return;
     }
-    const auto received = Clock::now();
-    std::size_t start = 0;
-    const std::size_t size = static_cast<std::size_t>(n);
-    while (start < size) {
-      std::size_t end = start;
-      while (end < size && buf[end] != '\n') ++end;
-      std::string line(buf + start, end - start);
-      start = end + 1;
-      const auto first = line.find_first_not_of(" \t\r");
-      if (first == std::string::npos) continue;
-      try {
-        ParsedFrame f = ParseJsonFrame(line, options_.in);
-        HandleFrame(f.frame, f.has_time, received, "json");
-      } catch (const Error& e) {
-        BadMessage(std::string("JSON line: ") + e.what());
-      }
-      if (options_.max_frames > 0 && frames_in_ >= options_.max_frames) return;
+    HandleJsonDatagram(buf, static_cast<std::size_t>(n), Clock::now());
+    if (options_.max_frames > 0 && frames_in_ >= options_.max_frames) return;
+  }
+}
+
+void Server::HandleJsonDatagram(const char* data, std::size_t size, Clock::time_point received) {
+  std::size_t start = 0;
+  while (start < size) {
+    std::size_t end = start;
+    while (end < size && data[end] != '\n') ++end;
+    std::string line(data + start, end - start);
+    start = end + 1;
+    const auto first = line.find_first_not_of(" \t\r");
+    if (first == std::string::npos) continue;
+    try {
+      ParsedFrame f = ParseJsonFrame(line, options_.in);
+      HandleFrame(f.frame, f.has_time, received, "json");
+    } catch (const Error& e) {
+      BadMessage(std::string("JSON line: ") + e.what());
     }
+    if (options_.max_frames > 0 && frames_in_ >= options_.max_frames) return;
   }
 }
 

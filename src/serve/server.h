@@ -72,6 +72,11 @@ class Server {
   bool HandleFrame(TrackerFrame devices, bool has_time, Clock::time_point received,
                    const char* source);
   void BadMessage(const std::string& what);
+  // One received datagram: JSON lines (several per datagram) or an OSC packet (a message or a
+  // bundle; liblo decodes it in place). What they hold goes through HandleFrame; what is wrong,
+  // through BadMessage.
+  void HandleJsonDatagram(const char* data, std::size_t size, Clock::time_point received);
+  void HandleOscDatagram(char* data, std::size_t size);
 
  private:
   struct Impl;

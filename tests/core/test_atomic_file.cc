@@ -1,8 +1,12 @@
 // Atomic writes: the file appears whole, replaces an old one, and a failed or abandoned write
-// leaves the old file and no temporary behind.
+// leaves the old file and no temporary behind; parents, permissions, links and ulimit -f.
 #include <gtest/gtest.h>
+#include <sys/resource.h>
 #include <sys/stat.h>
+#include <sys/wait.h>
+#include <unistd.h>
 
+#include <csignal>
 #include <filesystem>
 #include <fstream>
 #include <sstream>
@@ -60,16 +64,79 @@ TEST(AtomicFile, AbandonedWriteKeepsTheOldFileAndLeavesNoTemporary) {
 }
 
 TEST(AtomicFile, ErrorsNameThePath) {
+  const fs::path file_dir = FreshDir("atomic-file-parent");
+  WriteFileAtomic((file_dir / "f").string(), "x");  // a file where a folder would have to be
+  const std::string below = (file_dir / "f" / "x.txt").string();
   try {
-    WriteFileAtomic("/nonexistent-dir/x.txt", "x");
+    WriteFileAtomic(below, "x");
     FAIL() << "no error";
   } catch (const Error& e) {
-    EXPECT_NE(std::string(e.what()).find("/nonexistent-dir/x.txt"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find(below), std::string::npos) << e.what();
   }
   EXPECT_THROW(WriteFileAtomic("", "x"), Error);
   const fs::path dir = FreshDir("atomic-dir-target");  // renaming a file over a folder fails
   fs::create_directories(dir / "sub");
   EXPECT_THROW(WriteFileAtomic((dir / "sub").string(), "x"), Error);
+  EXPECT_EQ(std::distance(fs::directory_iterator(dir), fs::directory_iterator()), 1);
+}
+
+// One rule for every writer (issue 19): missing parents are an error, permissions are kept,
+// links are written through.
+TEST(AtomicFile, RefusesMissingParentsKeepsPermissionsAndWritesThroughLinks) {
+  const fs::path dir = FreshDir("atomic-rules");
+  const std::string nested = (dir / "a" / "b" / "out.txt").string();
+  try {
+    WriteFileAtomic(nested, "nested");
+    ADD_FAILURE() << "created " << nested;
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("a/b does not exist"), std::string::npos) << e.what();
+  }
+  EXPECT_FALSE(fs::exists(dir / "a"));
+
+  const std::string secret = (dir / "secret.txt").string();
+  WriteFileAtomic(secret, "v1");
+  ASSERT_EQ(::chmod(secret.c_str(), 0600), 0);
+  WriteFileAtomic(secret, "v2");  // was turned into 0644
+  struct stat st;
+  ASSERT_EQ(::stat(secret.c_str(), &st), 0);
+  EXPECT_EQ(st.st_mode & 0777, 0600u);
+  EXPECT_EQ(Slurp(secret), "v2");
+
+  const fs::path link = dir / "link.txt";
+  fs::create_symlink("secret.txt", link);
+  WriteFileAtomic(link.string(), "through the link");  // used to replace the link by a file
+  EXPECT_TRUE(fs::is_symlink(fs::symlink_status(link)));
+  EXPECT_EQ(Slurp(secret), "through the link");
+  ASSERT_EQ(::stat(secret.c_str(), &st), 0);
+  EXPECT_EQ(st.st_mode & 0777, 0600u);
+  // Nothing else is left in the folder: secret.txt, link.txt.
+  EXPECT_EQ(std::distance(fs::directory_iterator(dir), fs::directory_iterator()), 2);
+}
+
+// Past `ulimit -f` (RLIMIT_FSIZE) with SIGXFSZ ignored, as the tool does: an error, the old
+// file intact and no temporary left (the process used to die of SIGXFSZ).
+TEST(AtomicFile, AFileSizeLimitGivesAnErrorAndKeepsTheOldFile) {
+  const fs::path dir = FreshDir("atomic-fsize");
+  const std::string path = (dir / "out.bin").string();
+  WriteFileAtomic(path, "old");
+  const pid_t child = ::fork();
+  ASSERT_GE(child, 0);
+  if (child == 0) {
+    std::signal(SIGXFSZ, SIG_IGN);
+    struct rlimit limit = {4096, 4096};
+    if (::setrlimit(RLIMIT_FSIZE, &limit) != 0) ::_exit(3);
+    try {
+      WriteFileAtomic(path, std::string(1 << 20, 'x'));
+    } catch (const Error& e) {
+      ::_exit(std::string(e.what()).find("File too large") != std::string::npos ? 0 : 4);
+    }
+    ::_exit(5);
+  }
+  int status = 0;
+  ASSERT_EQ(::waitpid(child, &status, 0), child);
+  ASSERT_TRUE(WIFEXITED(status)) << "killed by signal " << WTERMSIG(status);
+  EXPECT_EQ(WEXITSTATUS(status), 0);
+  EXPECT_EQ(Slurp(path), "old");
   EXPECT_EQ(std::distance(fs::directory_iterator(dir), fs::directory_iterator()), 1);
 }
 

@@ -116,6 +116,10 @@ TEST(Dataset, LyingHeadersAreRefused) {
   expect_error("overlap", "overlaps",
                [](J& h) { h["sequences"][1]["offset"] = h["sequences"][0]["offset"]; });
   expect_error("fps", "fps", [](J& h) { h["fps"] = 1e300; });
+  expect_error("feature_dim", "feature_dim 72 does not match 3 trackers",
+               [](J& h) { h["feature_dim"] = 72; });
+  expect_error("trackers wrapping to 3", "num_trackers must be 3 or 4",
+               [](J& h) { h["num_trackers"] = (std::int64_t{1} << 32) + 3; });
   // A non-finite value in the data (eval once printed inf and -nan with exit 0).
   std::string nan_bytes = bytes;
   const float inf = std::numeric_limits<float>::infinity();

@@ -7,12 +7,14 @@
 #include <cmath>
 #include <set>
 
+#include "../runtime/network_fixture.h"
 #include "core/error.h"
 #include "core/safetensors.h"
 #include "core/skeleton.h"
 #include "offline/evaluate.h"
 #include "offline/smoothing_search.h"
 #include "runtime/features.h"
+#include "runtime/network.h"
 
 namespace ap {
 namespace {
@@ -399,11 +401,21 @@ TEST(SmoothingSearch, RefusesAnEmptyOrBadGrid) {
 TEST(SmoothingSearch, WeightsCopyKeepsTensorsAndMetadataAndFailsSafely) {
   const std::string dir = ::testing::TempDir();
   const std::string in = dir + "/weights-in.safetensors", out = dir + "/weights-out.safetensors";
+  NetworkConfig c;  // a tiny network, part F16 (kept as F16 by the copy)
+  c.variant = "streaming";
+  c.input_dim = 54;
+  c.d_model = 8;
+  c.layers = 1;
+  c.heads = 2;
+  c.ff = 8;
+  c.stabilizer_hidden = 8;
+  c.decoder_hidden = 8;
+  c.window = 4;
   SafeTensorsWriter w;
-  const std::vector<float> a = {1.f, -2.5f, 3.25f, 0.1f}, b = {0.3333f, 7.f};
-  w.Add("a", {2, 2}, a.data());
-  w.Add("b", {2}, b.data(), TensorDType::kF16);
-  w.SetMetadata("config", "{}");
+  for (const auto& [name, v] : RandomTensors(c, 3))
+    w.Add(name, v.first, v.second.data(),
+          name.find("bias") != std::string::npos ? TensorDType::kF16 : TensorDType::kF32);
+  w.SetMetadata("config", ConfigJson(c));
   w.SetMetadata("smoothing", "off");
   w.Write(in);
   WriteWeightsWithSmoothing(in, out, ParseSmoothing("20,1,1"));
@@ -413,7 +425,10 @@ TEST(SmoothingSearch, WeightsCopyKeepsTensorsAndMetadataAndFailsSafely) {
     EXPECT_EQ(dst.Floats(name), src.Floats(name)) << name;
     EXPECT_EQ(dst.Info(name).dtype, src.Info(name).dtype) << name;
   }
-  EXPECT_EQ(dst.Meta("config"), "{}");
+  EXPECT_EQ(dst.Meta("config"), ConfigJson(c));
+  // The copy is sealed (docs/weights-format.md) and loads.
+  EXPECT_FALSE(dst.Meta(kSelfCheckKey).empty());
+  EXPECT_EQ(PoseNetwork::Load(out).config().smoothing.enabled(), true);
   EXPECT_EQ(dst.Meta("smoothing"), "20,1,1");
   // In place, then a failure: a missing input leaves the output as it was.
   WriteWeightsWithSmoothing(out, out, ParseSmoothing("8,0,1;legs=4,0,1"));

@@ -179,6 +179,33 @@ TEST(JointMap, JsonFileAndErrors) {
   EXPECT_THROW(JointMap::BuiltIn("nope"), Error);
 }
 
+// A map with left and right swapped was accepted, and its bone error was even lower (1.00 deg
+// against 3.06 for the right map on 01_01): it is refused, for the legs and for the arms alone.
+TEST(Retarget, RefusesAMirroredJointMap) {
+  const std::string path = Resolve("/usr/share/assimp/models/BVH/01_01.bvh");
+  ASSERT_TRUE(std::filesystem::exists(path)) << path;
+  const Motion src = ReadBvhMotion(path);
+  const JointMap right = JointMap::BuiltIn("cmu-31");
+  EXPECT_NO_THROW(Retarget(src, right));
+  auto swapped = [&](std::initializer_list<std::pair<int, int>> pairs) {
+    JointMap m = right;
+    for (auto [l, r] : pairs) std::swap(m.source[l], m.source[r]);
+    return m;
+  };
+  const JointMap all =
+      swapped({{1, 2}, {4, 5}, {7, 8}, {10, 11}, {13, 14}, {16, 17}, {18, 19}, {20, 21}});
+  const JointMap arms = swapped({{13, 14}, {16, 17}, {18, 19}, {20, 21}});
+  for (const auto& [map, words] :
+       {std::pair{all, "looks mirrored"}, std::pair{arms, "arms' left and right are swapped"}}) {
+    try {
+      Retarget(src, map);
+      ADD_FAILURE() << "accepted a mirrored map (" << words << ")";
+    } catch (const Error& e) {
+      EXPECT_NE(std::string(e.what()).find(words), std::string::npos) << e.what();
+    }
+  }
+}
+
 TEST(Retarget, RejectsAMapNamingMissingJoints) {
   Motion m;
   m.skeleton = Smpl22();  // has none of Bandai's names

@@ -6,12 +6,15 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <functional>
 #include <map>
+#include <nlohmann/json.hpp>
 #include <random>
 #include <sstream>
+#include <tuple>
 
 #include "core/error.h"
 #include "core/safetensors.h"
@@ -316,6 +319,103 @@ TEST(NetworkLoad, ConfigInferredWithoutMetadata) {
   EXPECT_EQ(net.config().input_dim, 7);
   EXPECT_EQ(net.config().window, 9);
   EXPECT_TRUE(net.config().causal());
+}
+
+TEST(NetworkLoad, NoMetadataNeedsWhatTheShapesCannotTell) {
+  const NetworkConfig c = OddConfig("streaming");
+  const std::string path = TempPath("nometa-missing.safetensors");
+  WriteTensors(path, RandomTensors(c, 5), "");  // no config, no heads: was loaded as 8 heads
+  EXPECT_TRUE(Contains(ErrorOf([&] { PoseNetwork::Load(path); }), "no metadata 'variant'"));
+  WriteTensors(path, RandomTensors(c, 5), "", {{"variant", "streaming"}, {"window", "9"}});
+  EXPECT_TRUE(Contains(ErrorOf([&] { PoseNetwork::Load(path); }), "no metadata 'heads'"));
+  WriteTensors(path, RandomTensors(c, 5), "",
+               {{"heads", "4294967299"}, {"variant", "streaming"}, {"window", "9"}});
+  EXPECT_TRUE(Contains(ErrorOf([&] { PoseNetwork::Load(path); }), "out of range"));
+}
+
+TEST(NetworkLoad, ConfigIntegersAreNotTruncated) {
+  const NetworkConfig c = OddConfig("paper");
+  const std::string path = TempPath("wide-ints.safetensors");
+  std::string json = ConfigJson(c);
+  // layers 2^32 + 2 was read as 2 (int truncation), a 2^40 d_model as 0.
+  for (const auto& [from, to] : std::vector<std::pair<std::string, std::string>>{
+           {"\"layers\": 2", "\"layers\": 4294967298"},
+           {"\"d_model\": 24", "\"d_model\": 1099511627776"},
+           {"\"heads\": 3", "\"heads\": -4294967293"}}) {
+    std::string bad = json;
+    ASSERT_NE(bad.find(from), std::string::npos) << from;
+    bad.replace(bad.find(from), from.size(), to);
+    WriteTensors(path, RandomTensors(c, 7), bad);
+    EXPECT_TRUE(Contains(ErrorOf([&] { PoseNetwork::Load(path); }), "out of range")) << to;
+  }
+}
+
+TEST(NetworkLoad, TheSelfCheckCatchesWeightsThatRunAsAnotherNetwork) {
+  const NetworkConfig c = OddConfig("paper");  // d_model 24, heads 3, window 9
+  const std::string path = TempPath("sealed.safetensors");
+  const Tensors t = RandomTensors(c, 9);
+  auto write = [&](const NetworkConfig& cfg, TensorDType dtype, bool seal) {
+    SafeTensorsWriter w;
+    for (const auto& [name, v] : t) w.Add(name, v.first, v.second.data(), dtype);
+    w.SetMetadata("config", ConfigJson(cfg));
+    if (seal) AddSelfCheck(&w, path);
+    return w;
+  };
+  SafeTensorsWriter sealed = write(c, TensorDType::kF32, true);
+  sealed.Write(path);
+  PoseNetwork net = PoseNetwork::Load(path);
+  EXPECT_EQ(net.SelfCheck(), PoseNetwork::Load(path).SelfCheck());
+  // The same tensors, relabelled as another network: each would load and run differently.
+  for (const auto& [what, key, value] : std::vector<std::tuple<std::string, std::string, int>>{
+           {"heads", "heads", 6}, {"heads", "heads", 1}, {"window", "window", 1}}) {
+    NetworkConfig other = c;
+    (key == "heads" ? other.heads : other.window) = value;
+    // Carry the original seal over, as a hand edit of the config would.
+    SafeTensorsWriter edited = write(other, TensorDType::kF32, false);
+    const SafeTensors orig = SafeTensors::Load(path);
+    edited.SetMetadata(kSelfCheckKey, orig.metadata().at(kSelfCheckKey));
+    edited.Write(path + ".edited");
+    EXPECT_TRUE(Contains(ErrorOf([&] { PoseNetwork::Load(path + ".edited"); }), "self-check fails"))
+        << what << " " << value;
+    // `avatarposer seal` accepts the edit on purpose.
+    RewriteWeights(path + ".edited", path + ".resealed");
+    EXPECT_EQ(PoseNetwork::Load(path + ".resealed").config().heads, other.heads);
+  }
+  {  // F16 data relabelled BF16
+    SafeTensorsWriter w = write(c, TensorDType::kF16, true);
+    const std::vector<std::uint8_t> bytes = w.Serialize();
+    std::uint64_t n = 0;
+    std::memcpy(&n, bytes.data(), 8);
+    const auto data_start = bytes.begin() + 8 + static_cast<std::ptrdiff_t>(n);
+    nlohmann::json header = nlohmann::json::parse(bytes.begin() + 8, data_start);
+    for (auto& [name, entry] : header.items())
+      if (name != "__metadata__") entry["dtype"] = "BF16";
+    std::string h = header.dump();
+    h.resize((h.size() + 7) / 8 * 8, ' ');
+    const std::uint64_t new_n = h.size();
+    std::string text(reinterpret_cast<const char*>(&new_n), 8);
+    text += h;
+    text.append(data_start, bytes.end());
+    std::ofstream(path + ".bf16", std::ios::binary) << text;
+    EXPECT_TRUE(Contains(ErrorOf([&] { PoseNetwork::Load(path + ".bf16"); }), "self-check fails"));
+  }
+  {  // the data zeroed (a hand-built network may hold zeros: only the seal tells)
+    Tensors zeroed = t;
+    for (auto& [name, v] : zeroed)
+      for (float& x : v.second) x = 0.f;
+    SafeTensorsWriter w;
+    for (const auto& [name, v] : zeroed) w.Add(name, v.first, v.second.data());
+    w.SetMetadata("config", ConfigJson(c));
+    w.SetMetadata(kSelfCheckKey, SafeTensors::Load(path).metadata().at(kSelfCheckKey));
+    w.Write(path + ".zeros");
+    EXPECT_TRUE(Contains(ErrorOf([&] { PoseNetwork::Load(path + ".zeros"); }), "self-check fails"));
+  }
+  {  // a malformed seal
+    SafeTensorsWriter w = write(c, TensorDType::kF32, false);
+    w.SetMetadata(kSelfCheckKey, "v1 1 2 3");
+    w.Write(path + ".short");
+    EXPECT_TRUE(Contains(ErrorOf([&] { PoseNetwork::Load(path + ".short"); }), "self_check"));
+  }
 }
 
 TEST(NetworkLoad, OutputFilterFromMetadata) {

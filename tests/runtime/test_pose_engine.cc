@@ -131,6 +131,24 @@ TEST(PoseEngine, BadQuaternionsAndPositionsAreHeldNotCrashedOn) {
   EXPECT_EQ(engine.stats().renormalised, 1);
 }
 
+TEST(PoseEngine, FarAwayPositionsAndHugeQuaternionsCountAsLost) {
+  // Found by fuzz_pose_engine: a finite position of 1e300 or a quaternion whose norm overflows
+  // made non-finite bodies. The far positions are lost samples; the quaternion is renormalised.
+  EngineOptions o;
+  o.floor_ik = true;
+  PoseEngine engine(std::make_unique<RestModel>(), o);
+  engine.Push(RestTrackers(0.0));
+  TrackerFrame f = RestTrackers(1.0 / 60);
+  f.trackers[0].position.y() = 1e300;
+  f.trackers[1].position.x() = kMaxTrackerDistance * 1.01;
+  f.trackers[2].rotation.coeffs() << 1e200, 1e200, 0, 0;
+  ASSERT_EQ(engine.Push(f), 1);
+  for (const auto& p : engine.pose().position) EXPECT_TRUE(p.allFinite());
+  EXPECT_EQ(engine.stats().invalid_samples, 2);
+  EXPECT_EQ(engine.stats().renormalised, 1);
+  EXPECT_FALSE(engine.pose().tracking);
+}
+
 TEST(PoseEngine, TimestampsGoingBackwardsAreDropped) {
   PoseEngine engine(std::make_unique<RestModel>());
   engine.Push(RestTrackers(1.0));
@@ -265,6 +283,9 @@ TEST(PoseEngine, RejectsABadSetup) {
     o.model_fps = fps;
     EXPECT_THROW(PoseEngine(std::make_unique<RestModel>(), o), Error) << fps;
   }
+  EngineOptions floor;
+  floor.floor_y = 1e300;
+  EXPECT_THROW(PoseEngine(std::make_unique<RestModel>(), floor), Error);
   EngineOptions gap;
   gap.reset_gap_s = 1e9;
   EXPECT_THROW(PoseEngine(std::make_unique<RestModel>(), gap), Error);

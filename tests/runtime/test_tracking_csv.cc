@@ -1,6 +1,9 @@
 // The tracking CSV: parse, lost trackers, round trip, and errors with line numbers.
 #include <gtest/gtest.h>
 
+#include <cstdio>
+#include <string>
+
 #include "core/error.h"
 #include "runtime/tracking_csv.h"
 
@@ -48,6 +51,42 @@ TEST(TrackingCsv, ErrorsSayLineAndColumn) {
                 .find("time is missing"),
             std::string::npos);
   EXPECT_THROW(ReadTrackingCsv("/nonexistent/x.csv"), Error);
+  // Binary garbage is quoted with its control characters escaped, and cut short.
+  const std::string garbage = message(row + "0.1,\x01\x1b[2J" + std::string(200, 'z') + "\n");
+  EXPECT_NE(garbage.find("bad number '\\x01\\x1b[2Jzzz"), std::string::npos) << garbage;
+  EXPECT_EQ(garbage.find('\x1b'), std::string::npos);
+  EXPECT_LT(garbage.size(), 120u);
+}
+
+TEST(TrackingCsv, HowMuchAFileMayHold) {
+  // More frames than kMaxTrackingFrames: an error naming the line, not gigabytes of frames.
+  const std::string row = "0,0,1.6,0,1,0,0,0,0.2,1.1,0.3,1,0,0,0,-0.2,1.1,0.3,1,0,0,0\n";
+  std::string text;
+  text.reserve(row.size() * (kMaxTrackingFrames + 1));
+  for (std::size_t i = 0; i <= kMaxTrackingFrames; ++i) text += row;
+  try {
+    ParseTrackingCsv(text, "long.csv");
+    ADD_FAILURE() << "accepted " << kMaxTrackingFrames + 1 << " frames";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("long.csv:1000001: more than 1000000 frames"),
+              std::string::npos)
+        << e.what();
+  }
+  // A file too large to be valid is refused before it is read (a sparse 1.1 GB file).
+  const std::string big = ::testing::TempDir() + "/ap_big_tracking.csv";
+  FILE* f = std::fopen(big.c_str(), "w");
+  ASSERT_NE(f, nullptr);
+  ASSERT_EQ(std::fseek(f, 1100L * 1000 * 1000, SEEK_SET), 0);
+  std::fputc('\n', f);
+  std::fclose(f);
+  try {
+    ReadTrackingCsv(big);
+    ADD_FAILURE() << "read a 1.1 GB tracking file";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("too large for a tracking file"), std::string::npos)
+        << e.what();
+  }
+  std::remove(big.c_str());
 }
 
 }  // namespace

@@ -13,6 +13,7 @@
 #include "offline/take_trackers.h"
 #include "runtime/network_model.h"
 #include "runtime/procedural_pose.h"
+#include "runtime/tracking_csv.h"
 
 namespace {
 
@@ -85,6 +86,10 @@ ap::tool::Registration reg(
           const auto t0 = std::chrono::steady_clock::now();
           engine->Push(f);
           seconds += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+          if (out.num_frames + engine->produced().size() > ap::kMaxTrackingFrames)
+            throw ap::Error(a->input + ": the input makes more than " +
+                            std::to_string(ap::kMaxTrackingFrames) +
+                            " model frames; split the recording");
           for (const ap::BodyPose& b : engine->produced()) {
             for (int j = 0; j < 22; ++j) {
               out.rotations.push_back(b.local[j]);

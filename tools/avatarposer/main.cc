@@ -1,5 +1,6 @@
 // avatarposer: the command-line tool. Subcommands live in cmd_*.cc and register themselves.
 #include <algorithm>
+#include <csignal>
 #include <iostream>
 #include <map>
 
@@ -15,6 +16,9 @@ std::vector<Command>& Commands() {
 
 int main(int argc, char** argv) {
   using namespace ap::tool;
+  // A write past `ulimit -f` then fails with EFBIG, which the writers report (and clean up
+  // after), instead of the process dying of SIGXFSZ with a temporary file left behind.
+  std::signal(SIGXFSZ, SIG_IGN);
   CLI::App app{"avatarposer: full-body pose from a headset and two controllers (AvatarPoser)"};
   app.require_subcommand(1);
   app.set_version_flag("--version", std::string("avatarposer 0.1.0"));

@@ -10,6 +10,7 @@
 #include "core/safetensors.h"
 #include "core/skeleton.h"
 #include "runtime/features.h"
+#include "runtime/network.h"
 
 namespace ap {
 
@@ -525,6 +526,7 @@ void ExportSafetensors(AvatarPoserNet& model, const TrainConfig& cfg, long long 
   w.SetMetadata("window", std::to_string(cfg.model.window));
   w.SetMetadata("iteration", std::to_string(iteration));
   w.SetMetadata("config", cfg.ToJson());
+  AddSelfCheck(&w, path);  // the runtime's outputs on the probe window, checked at every load
   w.Write(path);
 }
 

@@ -1,0 +1,42 @@
+// libFuzzer target for serve's input path (serve/server.h): a sequence of datagrams, each JSON
+// lines or an OSC packet, through the parsers, the plausibility checks, calibration (a T-pose
+// capture now and then) and the pose engine to the VRChat and VMC senders. Nothing may crash,
+// and every datagram is either used or counted as bad.
+#include <fuzzer/FuzzedDataProvider.h>
+
+#include <cstddef>
+#include <cstdint>
+#include <cstdlib>
+#include <string>
+#include <vector>
+
+#include "core/error.h"
+#include "serve/server.h"
+#include "serve/stand_in_model.h"
+
+extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size) {
+  FuzzedDataProvider in(data, size);
+  ap::serve::ServeOptions o;
+  o.json_port = 0;
+  o.osc_port = 0;
+  o.vrchat = "127.0.0.1:9";  // the discard port: the senders format and send every message
+  o.vmc = "127.0.0.1:9";
+  o.tpose_s = in.ConsumeBool() ? in.ConsumeFloatingPointInRange<double>(0, 1) : 0;
+  o.in = in.ConsumeBool() ? ap::serve::Coords::kOpenXr : ap::serve::Coords::kUnity;
+  o.log_every_s = 0;
+  o.log = [](const std::string&) {};
+  ap::serve::Server server(ap::serve::MakeStandInEngine(), o);
+  long datagrams = 0;
+  while (in.remaining_bytes() > 0 && datagrams < 256) {
+    const bool osc = in.ConsumeBool();
+    std::string bytes = in.ConsumeRandomLengthString(2048);
+    ++datagrams;
+    if (osc)
+      server.HandleOscDatagram(bytes.data(), bytes.size());
+    else
+      server.HandleJsonDatagram(bytes.data(), bytes.size(), ap::serve::Server::Clock::now());
+  }
+  const ap::serve::ServeStats& s = server.stats();
+  if (s.poses_sent > s.json_frames + s.osc_frames) std::abort();
+  return 0;
+}

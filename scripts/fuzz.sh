@@ -11,17 +11,6 @@ set -euo pipefail
 seconds=${1:?usage: scripts/fuzz.sh SECONDS [TARGET...]}
 shift
 cd "$(dirname "$0")/.."
-rm -rf build-fuzz/seeds
-for d in fuzz/seeds/*/; do
-  out=build-fuzz/seeds/$(basename "$d")
-  mkdir -p "$out"
-  for s in "$d"*; do
-    case $s in
-      *.b64) base64 -d "$s" > "$out/$(basename "${s%.b64}")" ;;
-      *) cp "$s" "$out/" ;;
-    esac
-  done
-done
 targets=("$@")
 if [ ${#targets[@]} -eq 0 ]; then
   for f in build-fuzz/bin/fuzz_*; do targets+=("${f##*/fuzz_}"); done
@@ -29,7 +18,17 @@ fi
 for name in "${targets[@]}"; do
   bin=build-fuzz/bin/fuzz_$name log=build-fuzz/fuzz_$name.log
   [ -x "$bin" ] || { echo "fuzz: no target $bin (make build-fuzz)" >&2; exit 1; }
-  mkdir -p "build-fuzz/corpus/fuzz_$name" "build-fuzz/seeds/$name"
+  # Seeds decoded per target (two runs of this script on different targets do not collide).
+  seeds=build-fuzz/seeds/$name
+  rm -rf "$seeds"
+  mkdir -p "build-fuzz/corpus/fuzz_$name" "$seeds"
+  for s in fuzz/seeds/"$name"/*; do
+    [ -e "$s" ] || continue
+    case $s in
+      *.b64) base64 -d "$s" > "$seeds/$(basename "${s%.b64}")" ;;
+      *) cp "$s" "$seeds/" ;;
+    esac
+  done
   if ASAN_OPTIONS=detect_leaks=1 "$bin" -max_total_time="$seconds" -timeout=10 -rss_limit_mb=2048 \
       -print_final_stats=1 -artifact_prefix="build-fuzz/fuzz_$name-" \
       "build-fuzz/corpus/fuzz_$name" "build-fuzz/seeds/$name" > "$log" 2>&1; then

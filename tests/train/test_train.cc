@@ -625,6 +625,12 @@ TEST(TrainConfigJson, DefaultsOverridesAndErrors) {
   EXPECT_THROW(TrainConfig::FromJson(R"({"model": {"dmodel": 3}})"), Error);
   EXPECT_THROW(TrainConfig::FromJson(R"({"model": {"d_model": "big"}})"), Error);
   EXPECT_THROW(TrainConfig::FromJson("{}", {"train.batch"}), Error);
+  // Found by fuzz_train_config: a --set value that is not UTF-8 escaped as nlohmann's
+  // type_error (an "internal error"); integers beyond the field's type wrapped.
+  EXPECT_THROW(TrainConfig::FromJson("{}", {"data.speed_min=0.\x93x"}), Error);
+  EXPECT_THROW(TrainConfig::FromJson("{}", {"data.train=\xff.apds"}), Error);
+  EXPECT_THROW(TrainConfig::FromJson(R"({"model": {"layers": 4294967299}})"), Error);
+  EXPECT_THROW(TrainConfig::FromJson("{}", {"train.batch=-4294967232"}), Error);
   EXPECT_THROW(TrainConfig::FromJson(R"({"model": {"variant": "lstm"}})"), Error);
   EXPECT_THROW(TrainConfig::FromJson(R"({"model": {"heads": 7}})"), Error);
   EXPECT_THROW(TrainConfig::FromJson(R"({"data": {"twist_deg": -5}})"), Error);

@@ -3,8 +3,10 @@
 #include <malloc.h>
 
 #include <fstream>
+#include <limits>
 #include <nlohmann/json.hpp>
 #include <sstream>
+#include <type_traits>
 
 #include "core/error.h"
 #include "offline/dataset.h"
@@ -85,7 +87,21 @@ json ToJsonObject(const TrainConfig& c) {
 
 template <typename T>
 void Get(const json& j, const char* section, const char* key, T* out) {
-  *out = j.at(section).at(key).get<T>();
+  const json& v = j.at(section).at(key);
+  if constexpr (std::is_integral_v<T> && !std::is_same_v<T, bool>) {
+    // Range-checked: get<int>() would wrap 2^32 + 3 to 3.
+    const bool fits =
+        v.is_number_unsigned()
+            ? v.get<std::uint64_t>() <= static_cast<std::uint64_t>(std::numeric_limits<T>::max())
+            : v.get<std::int64_t>() >= static_cast<std::int64_t>(std::numeric_limits<T>::min()) &&
+                  (v.get<std::int64_t>() < 0 ||
+                   static_cast<std::uint64_t>(v.get<std::int64_t>()) <=
+                       static_cast<std::uint64_t>(std::numeric_limits<T>::max()));
+    if (!fits)
+      throw Error(std::string("config: ") + section + "." + key + " = " + v.dump() +
+                  " is out of range");
+  }
+  *out = v.get<T>();
 }
 
 TrainConfig FromJsonObject(const json& j) {
@@ -179,7 +195,7 @@ void SetKey(json& base, const std::string& path, const json& value, const std::s
                   (node->is_array() && value.is_array());
   if (!ok)
     throw Error(origin + ": key '" + path + "' expects a " + node->type_name() + ", got " +
-                value.dump());
+                value.dump(-1, ' ', false, json::error_handler_t::replace));
   *node = value;
 }
 
@@ -234,7 +250,14 @@ TrainConfig TrainConfig::FromJson(const std::string& text, const std::vector<std
     if (eq == std::string::npos) throw Error("--set '" + set + "': expected key=value");
     const std::string key = set.substr(0, eq), text_value = set.substr(eq + 1);
     json v = json::parse(text_value, nullptr, false);
-    if (v.is_discarded()) v = text_value;
+    if (v.is_discarded()) {
+      v = text_value;
+      try {
+        (void)v.dump();  // a raw string must be UTF-8 to be written back (config.json)
+      } catch (const json::exception&) {
+        throw Error("--set '" + Printable(set) + "': the value is not valid UTF-8");
+      }
+    }
     SetKey(base, key, v, "--set");
   }
   TrainConfig c = FromJsonObject(base);

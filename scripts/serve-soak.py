@@ -115,7 +115,7 @@ def main():
     sink.bind(("127.0.0.1", 0))
     sink.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 22)
     sink_port = sink.getsockname()[1]
-    base = 30000 + (os.getpid() % 1000) * 40
+    base = 20000 + (os.getpid() % 1000) * 40
     work = tempfile.mkdtemp(prefix="serve_soak.")
     procs, logs, ports = [], [], []
     for u in range(a.users):
@@ -130,14 +130,14 @@ def main():
         ports.append((jp, op))
     deadline = time.time() + 30
     while time.time() < deadline:
-        if all("listening" in open(l).read() for l in logs):
+        if all("listening" in open(l, errors="replace").read() for l in logs):
             break
         if any(p.poll() is not None for p in procs):
             break
         time.sleep(0.1)
     for u, l in enumerate(logs):
-        if "listening" not in open(l).read():
-            print(f"serve-soak: serve {u} did not start:\n" + open(l).read())
+        if "listening" not in open(l, errors="replace").read():
+            print(f"serve-soak: serve {u} did not start:\n" + open(l, errors="replace").read())
             for p in procs:
                 p.kill()
             return 1
@@ -206,7 +206,7 @@ def main():
                      r"(\d+), dropped for their time (\d+)\), sent (\d+) poses.*p50 ([\d.]+) us, "
                      r"p99 ([\d.]+) us, max ([\d.]+) us")
     for u in range(a.users):
-        text = open(logs[u]).read()
+        text = open(logs[u], errors="replace").read()
         m = pat.search(text)
         if not m:
             failed.append(f"serve {u}: no final status line (exit {procs[u].returncode})")

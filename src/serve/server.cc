@@ -236,7 +236,9 @@ void Server::Log(const std::string& s) const {
 void Server::BadMessage(const std::string& what) {
   ++stats_.bad_messages;
   if (impl_->bad_logged < 10) {
-    Log("serve: bad input: " + what + (impl_->bad_logged == 9 ? " (no more of these)" : ""));
+    // What the sender sent may be binary: quoted with control bytes escaped, cut at 300.
+    Log("serve: bad input: " + Printable(what, 300) +
+        (impl_->bad_logged == 9 ? " (no more of these)" : ""));
     ++impl_->bad_logged;
   }
 }

@@ -400,6 +400,29 @@ TEST(Server, AbsurdFramesAreCountedAndLaterFramesStillArrive) {
   EXPECT_NE(log.find("dropped for their time"), std::string::npos);
 }
 
+// Binary garbage is logged quoted, control bytes escaped (the log once held raw bytes that
+// were not even UTF-8), and each datagram path counts what it cannot use.
+TEST(Server, GarbageIsLoggedEscapedAndCounted) {
+  ServeOptions o;
+  o.json_port = 0;
+  o.osc_port = 0;
+  o.vrchat.clear();
+  o.vmc.clear();
+  std::string log;
+  o.log = [&log](const std::string& line) { log += line + "\n"; };
+  Server server(MakeStandInEngine(), o);
+  const std::string json = std::string("{\"v\":1,\"t\":\x1b[2J\x9c\xff}\n\x01\x02", 21);
+  server.HandleJsonDatagram(json.data(), json.size(), Server::Clock::now());
+  char garbage[] = "\x9c\xff\x01not OSC at all";
+  server.HandleOscDatagram(garbage, sizeof garbage);
+  char odd_path[8] = {'/', '\x9c', '\xff', '\0', ',', '\0', '\0', '\0'};  // a valid OSC message
+  server.HandleOscDatagram(odd_path, sizeof odd_path);
+  EXPECT_EQ(server.stats().bad_messages, 4);  // two JSON lines, two OSC packets
+  for (char raw : {'\x1b', '\x9c', '\xff', '\x01'})
+    EXPECT_EQ(log.find(raw), std::string::npos) << log;
+  EXPECT_NE(log.find("OSC /\\x9c\\xff ,"), std::string::npos) << log;
+}
+
 TEST(Server, TPoseCaptureSetsTheUsersSize) {
   ServeOptions o;
   o.json_port = 0;

@@ -41,12 +41,16 @@ PREP := data/prepared
 SPLITS := $(SHARED)/data/splits
 prepared: $(PREP)/p1-train.apds $(PREP)/p1-test.apds $(PREP)/p2-cmu.apds $(PREP)/cmu-debian.apds
 $(PREP)/p1-train.apds: | build data
+	@mkdir -p $(PREP)
 	$(BIN)/avatarposer prepare --root $(DATA)/bandai-namco --list $(SPLITS)/bandai-namco/train.txt --out $@
 $(PREP)/p1-test.apds: | build data
+	@mkdir -p $(PREP)
 	$(BIN)/avatarposer prepare --root $(DATA)/bandai-namco --list $(SPLITS)/bandai-namco/test.txt --out $@
 $(PREP)/p2-cmu.apds: | build data
+	@mkdir -p $(PREP)
 	$(BIN)/avatarposer prepare --root $(DATA)/cmu-subset --fps-override salsa/=60 --out $@
 $(PREP)/cmu-debian.apds: | build data
+	@mkdir -p $(PREP)
 	$(BIN)/avatarposer prepare /usr/share/assimp/models/BVH/01_01.bvh /usr/share/assimp/models/BVH/01_03.bvh --out $@
 
 # For users who own AMASS: AMASS-P1 and the 3-fold cross-dataset protocol (docs/protocols.md),
@@ -159,10 +163,13 @@ model-augmented: build prepared
 # fine-tuned 1,000 iterations on the four-tracker P1 takes with the stage-2 settings; about 50
 # minutes here, then its filter.
 $(PREP)/p1-train-4.apds: | build data
+	@mkdir -p $(PREP)
 	$(BIN)/avatarposer prepare --root $(DATA)/bandai-namco --list $(SPLITS)/bandai-namco/train.txt --trackers 4 --out $@
 $(PREP)/p1-test-4.apds: | build data
+	@mkdir -p $(PREP)
 	$(BIN)/avatarposer prepare --root $(DATA)/bandai-namco --list $(SPLITS)/bandai-namco/test.txt --trackers 4 --out $@
 $(PREP)/p2-cmu-4.apds: | build data
+	@mkdir -p $(PREP)
 	$(BIN)/avatarposer prepare --root $(DATA)/cmu-subset --fps-override salsa/=60 --trackers 4 --out $@
 prepared-4: $(PREP)/p1-train-4.apds $(PREP)/p1-test-4.apds $(PREP)/p2-cmu-4.apds
 model-4input: build prepared-4

@@ -177,9 +177,7 @@ void WriteSequences(const std::string& path, const PrepareOptions& o,
   info.fps = o.fps;
   info.num_trackers = o.num_trackers;
   info.description = description;
-  fs::path out_dir = fs::path(path).parent_path();
-  if (!out_dir.empty()) fs::create_directories(out_dir);
-  WriteDataset(path, info, seqs);
+  WriteDataset(path, info, seqs);  // a missing folder is an error (core/atomic_file.h)
 }
 
 double Hours(std::size_t frames, double fps) { return static_cast<double>(frames) / fps / 3600.0; }
@@ -351,6 +349,9 @@ ProtocolSummary PrepareAmassProtocols(const PrepareOptions& options) {
     throw Error("prepare: --splits is required (e.g. ../shared/data/splits/amass-protocol1)");
   if (o.out_dir.empty()) throw Error("prepare: --out-dir is required");
   CheckTrackers(o);
+  std::error_code ec;
+  fs::create_directories(o.out_dir, ec);  // the folder asked for by name
+  if (ec) throw Error("prepare: cannot create --out-dir " + o.out_dir + ": " + ec.message());
   if (!fs::is_directory(o.amass_root))
     throw Error("prepare: AMASS root '" + o.amass_root +
                 "' is not a folder (--amass-root: the folder holding CMU/, "

@@ -37,22 +37,7 @@ bool EqualsCI(std::string_view a, std::string_view b) {
 }
 
 // A token for an error message: quoted, at most 40 characters, non-printables escaped.
-std::string Quote(std::string_view s) {
-  std::string out = "'";
-  const std::size_t n = std::min<std::size_t>(s.size(), 40);
-  for (std::size_t i = 0; i < n; ++i) {
-    const unsigned char c = static_cast<unsigned char>(s[i]);
-    if (c >= 0x20 && c < 0x7f) {
-      out += static_cast<char>(c);
-    } else {
-      char buf[8];
-      std::snprintf(buf, sizeof buf, "\\x%02x", c);
-      out += buf;
-    }
-  }
-  if (s.size() > n) out += "...";
-  return out + "'";
-}
+std::string Quote(std::string_view s) { return "'" + Printable(s) + "'"; }
 
 // Plain decimals ("-12.3456") with at most 15 significant digits and 22 decimals: the mantissa
 // and the power of ten are exact doubles, so one division rounds correctly (Clinger's fast

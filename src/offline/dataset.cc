@@ -128,7 +128,13 @@ std::shared_ptr<const Dataset> Dataset::Read(std::istream& in, const std::string
   std::uint64_t len = 0;
   if (!in.read(magic, 8) || std::memcmp(magic, kMagic, 8) != 0)
     throw Error(path + ": not an avatarposer dataset (bad magic)");
-  if (!in.read(reinterpret_cast<char*>(&len), 8) || len > (1u << 30))
+  // Every size the file states is checked against what the file holds before it is allocated.
+  const std::streamoff header_start = in.tellg();
+  in.seekg(0, std::ios::end);
+  const std::streamoff stream_end = in.tellg();
+  in.seekg(header_start);
+  if (!in.read(reinterpret_cast<char*>(&len), 8) || len > (1u << 30) ||
+      len > static_cast<std::uint64_t>(stream_end - header_start - 8))
     throw Error(path + ": truncated or corrupt dataset header");
   std::string header(len, '\0');
   if (!in.read(header.data(), static_cast<std::streamsize>(len)))

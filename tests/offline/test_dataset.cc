@@ -75,6 +75,20 @@ TEST(Dataset, BadFilesGiveClearErrors) {
   write(magic, "NOTADATASET" + bytes);
   EXPECT_THROW(Dataset::Load(magic), Error);
   EXPECT_THROW(Dataset::Load(::testing::TempDir() + "/none.apds"), Error);
+  // A header length of 1 GB in a 20-byte file (found by fuzz_apds: it was allocated first).
+  std::string huge = bytes.substr(0, 8);
+  const std::uint64_t gb = 1u << 30;
+  huge.append(reinterpret_cast<const char*>(&gb), 8);
+  huge += "{}  ";
+  const std::string huge_path = ::testing::TempDir() + "/huge-header.apds";
+  write(huge_path, huge);
+  try {
+    Dataset::Load(huge_path);
+    FAIL();
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("truncated or corrupt dataset header"), std::string::npos)
+        << e.what();
+  }
 }
 
 // Headers that lie: each gets a clear error before anything is read or allocated from it, and

@@ -401,16 +401,7 @@ TEST(SmoothingSearch, RefusesAnEmptyOrBadGrid) {
 TEST(SmoothingSearch, WeightsCopyKeepsTensorsAndMetadataAndFailsSafely) {
   const std::string dir = ::testing::TempDir();
   const std::string in = dir + "/weights-in.safetensors", out = dir + "/weights-out.safetensors";
-  NetworkConfig c;  // a tiny network, part F16 (kept as F16 by the copy)
-  c.variant = "streaming";
-  c.input_dim = 54;
-  c.d_model = 8;
-  c.layers = 1;
-  c.heads = 2;
-  c.ff = 8;
-  c.stabilizer_hidden = 8;
-  c.decoder_hidden = 8;
-  c.window = 4;
+  const NetworkConfig c = TinyConfig("streaming");  // part F16 (kept as F16 by the copy)
   SafeTensorsWriter w;
   for (const auto& [name, v] : RandomTensors(c, 3))
     w.Add(name, v.first, v.second.data(),

@@ -27,6 +27,21 @@ inline std::string ConfigJson(const NetworkConfig& c) {
   return o.str();
 }
 
+// A tiny network of the given variant (three trackers, window 4): fast under any sanitizer.
+inline NetworkConfig TinyConfig(const std::string& variant) {
+  NetworkConfig c;
+  c.variant = variant;
+  c.input_dim = 54;
+  c.d_model = 8;
+  c.layers = 1;
+  c.heads = 2;
+  c.ff = 8;
+  c.stabilizer_hidden = 8;
+  c.decoder_hidden = 8;
+  c.window = 4;
+  return c;
+}
+
 // Random tensors of a network with config c (names as the trainer exports them).
 inline Tensors RandomTensors(const NetworkConfig& c, std::uint32_t seed, float scale = 0.3f) {
   std::mt19937 rng(seed);

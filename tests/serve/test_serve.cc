@@ -347,15 +347,21 @@ std::string UdpLocalAddress(int port) {
 // Frames no device sends (a time of 1e300 s, a position of 1e30 m, a huge quaternion, bytes that
 // are not OSC) are counted as bad messages; a stray frame far in the future restarts the stream
 // and the valid frames after it all come through. Both inputs listen on loopback only.
-TEST(Server, AbsurdFramesAreCountedAndLaterFramesStillArrive) {
+// Both inputs on any free loopback port, no outputs, the log collected in *log.
+ServeOptions LoopbackOptions(std::string* log) {
   ServeOptions o;
   o.json_port = 0;
   o.osc_port = 0;
   o.vrchat.clear();
   o.vmc.clear();
-  o.duration_s = 1;  // reads everything queued
+  o.log = [log](const std::string& line) { *log += line + "\n"; };
+  return o;
+}
+
+TEST(Server, AbsurdFramesAreCountedAndLaterFramesStillArrive) {
   std::string log;
-  o.log = [&log](const std::string& line) { log += line + "\n"; };
+  ServeOptions o = LoopbackOptions(&log);
+  o.duration_s = 1;  // reads everything queued
   Server server(MakeStandInEngine(), o);
   EXPECT_EQ(UdpLocalAddress(server.json_port()), "0100007F");
   EXPECT_EQ(UdpLocalAddress(server.osc_port()), "0100007F");
@@ -403,14 +409,8 @@ TEST(Server, AbsurdFramesAreCountedAndLaterFramesStillArrive) {
 // Binary garbage is logged quoted, control bytes escaped (the log once held raw bytes that
 // were not even UTF-8), and each datagram path counts what it cannot use.
 TEST(Server, GarbageIsLoggedEscapedAndCounted) {
-  ServeOptions o;
-  o.json_port = 0;
-  o.osc_port = 0;
-  o.vrchat.clear();
-  o.vmc.clear();
   std::string log;
-  o.log = [&log](const std::string& line) { log += line + "\n"; };
-  Server server(MakeStandInEngine(), o);
+  Server server(MakeStandInEngine(), LoopbackOptions(&log));
   const std::string json = std::string("{\"v\":1,\"t\":\x1b[2J\x9c\xff}\n\x01\x02", 21);
   server.HandleJsonDatagram(json.data(), json.size(), Server::Clock::now());
   char garbage[] = "\x9c\xff\x01not OSC at all";

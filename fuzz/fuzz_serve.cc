@@ -19,8 +19,11 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
   ap::serve::ServeOptions o;
   o.json_port = 0;
   o.osc_port = 0;
-  o.vrchat = "127.0.0.1:9";  // the discard port: the senders format and send every message
-  o.vmc = "127.0.0.1:9";
+  // Now and then the senders too (to the discard port): they format and send every message,
+  // which costs ~60 datagrams a pose, so most inputs leave them out and fuzz the input side.
+  const bool outputs = in.ConsumeIntegralInRange<int>(0, 7) == 0;
+  o.vrchat = outputs ? "127.0.0.1:9" : "";
+  o.vmc = outputs ? "127.0.0.1:9" : "";
   o.tpose_s = in.ConsumeBool() ? in.ConsumeFloatingPointInRange<double>(0, 1) : 0;
   o.in = in.ConsumeBool() ? ap::serve::Coords::kOpenXr : ap::serve::Coords::kUnity;
   o.log_every_s = 0;

@@ -60,7 +60,7 @@ method() {
   case $1 in
     shipped) echo "AvatarPoser, shipped (streaming, canonical frames)|ours||--model models/avatarposer.safetensors|||" ;;
     augmented) echo "AvatarPoser, augmented (people and devices; not the default)|ours||--model models/avatarposer-augmented.safetensors|||" ;;
-    four-input) echo "AvatarPoser, four inputs (+ pelvis tracker)|ours||--model models/avatarposer-4input.safetensors|||4" ;;
+    four-input) echo "AvatarPoser, four inputs (+ pelvis tracker; not ranked)|ours||--model models/avatarposer-4input.safetensors|||4" ;;
     avatarposer) echo "AvatarPoser (paper model)|ours|$P||||" ;;
     ik-only) echo "IK only (Final IK's role)|baseline||--method ik-only|||" ;;
     knn) echo "KNN (CoolMoves)|baseline||--method knn --knn-data data/prepared/p1-train.apds#train|||" ;;
@@ -145,9 +145,11 @@ avatarposer export --checkpoint runs/table/$m/checkpoint --out $model_file --fp1
   entries+=("$(jq -n --arg name "$m" --arg lbl "$(field "$m" 1)" --arg kind "$(field "$m" 2)" \
     --arg budget "$budget" --arg train "$train_cmd" --arg model "$model_file" \
     --arg eval "$eval_cmd" --arg of "$(field "$m" 5)" --arg claim "$(field "$m" 6)" \
+    --arg inputs "$(field "$m" 7)" \
     '{"name": $name, "label": $lbl, "kind": $kind, "budget": $budget, "train": $train,
       "model": $model, "eval": $eval} + (if $of == "" then {} else {"of": $of} end)
-      + (if $claim == "" then {} else {"claim": $claim} end)')")
+      + (if $claim == "" then {} else {"claim": $claim} end)
+      + (if $inputs == "" then {} else {"inputs": ($inputs | tonumber)} end)')")
 done
 [ ${#entries[@]} -gt 0 ] || { echo "results.sh: no method has results on every protocol" >&2; exit 1; }
 printf '%s\n' "${entries[@]}" | jq -s '{methods: .}' >"$RESULTS/methods.json.tmp"

@@ -77,6 +77,11 @@ std::vector<ReportMethod> LoadMethods(const fs::path& path) {
     m.eval = GetString(e, "eval", where, false);
     m.of = GetString(e, "of", where, false);
     m.claim = GetString(e, "claim", where, false);
+    if (e.contains("inputs")) {
+      if (!e["inputs"].is_number_integer() || (e["inputs"] != 3 && e["inputs"] != 4))
+        throw Error(where + ": 'inputs' must be 3 or 4");
+      m.inputs = e["inputs"].get<int>();
+    }
     if (m.name.empty() || m.name.find('/') != std::string::npos)
       throw Error(where + ": bad name '" + m.name + "'");
     if (m.kind != "ours" && m.kind != "baseline" && m.kind != "ablation")
@@ -327,6 +332,7 @@ std::string Table(const ReportData& d, const ReportProtocol& p, double jitter_gt
     const bool jitter = kColumns[c].member == &SequenceMetrics::jitter;
     double b = std::numeric_limits<double>::infinity();
     for (const Row& r : rows) {
+      if (d.methods[r.method].inputs != 3) continue;  // more input: not ranked
       const double v = r.pass->mean.*kColumns[c].member;
       b = std::min(b, jitter ? std::abs(v - jitter_gt) : v);
     }
@@ -345,7 +351,7 @@ std::string Table(const ReportData& d, const ReportProtocol& p, double jitter_gt
       const double v = r.pass->mean.*kColumns[c].member;
       const bool jitter = kColumns[c].member == &SequenceMetrics::jitter;
       const double score = jitter ? std::abs(v - jitter_gt) : v;
-      const bool is_best = Fmt(score) == Fmt(best[c]) && rows.size() > 1;
+      const bool is_best = Fmt(score) == Fmt(best[c]) && rows.size() > 1 && m.inputs == 3;
       o << " " << (is_best ? "**" + Fmt(v) + "**" : Fmt(v)) << " |";
     }
     o << "\n";
@@ -416,7 +422,8 @@ std::string ReportMarkdown(const ReportData& d, const std::vector<ReportPlot>& p
        "runtime pipeline (growing windows at the start, no look-ahead, the body placed under "
        "the tracked head), averaged over takes. IK `analytic` pulls the arms onto the tracked "
        "wrists (`docs/ik.md`); `off` is the method's pose alone. Best of each column in bold "
-       "(for Jitter: closest to the ground truth's). Budgets and commands are at the end.\n";
+       "(for Jitter: closest to the ground truth's); a method that reads more trackers than the "
+       "head and both hands is listed but not ranked. Budgets and commands are at the end.\n";
   const std::string dir = image_dir.empty() ? "" : image_dir + "/";
   for (const ReportProtocol& p : d.protocols) {
     std::string title;

@@ -28,6 +28,9 @@ struct ReportMethod {
   std::string kind;   // "ours", "baseline" or "ablation"
   std::string budget, train, model, eval;
   std::string of, claim;
+  // Trackers the method reads (3: head and hands). A method that reads more (the four-input
+  // model's pelvis tracker) is listed but not ranked: its rows compete for no bold cell.
+  int inputs = 3;
 };
 
 // One pass of an eval JSON ("no_ik" or "ik").

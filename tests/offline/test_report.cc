@@ -130,6 +130,34 @@ TEST(Report, TablesOrderingsBudgetsAndPlots) {
   ASSERT_NE(md.find(row_off), std::string::npos) << md;
   EXPECT_LT(md.find(row_ik), md.find(row_off));
   EXPECT_NE(md.find("| GRU | baseline | analytic | 7.00 | 6.00 |"), std::string::npos);
+  // A method with more inputs is listed but never bold, even where it is lowest.
+  {
+    const fs::path dir4 = MakeResults("report-four");
+    json m = Methods();
+    m["methods"].push_back({{"name", "four"},
+                            {"label", "Four inputs"},
+                            {"kind", "ours"},
+                            {"budget", ""},
+                            {"train", ""},
+                            {"model", ""},
+                            {"inputs", 4}});
+    Write(dir4 / "methods.json", m.dump());
+    for (const std::string p : {"p1", "p2"})
+      Write(dir4 / p / "four.json", json{{"ik", Pass(1.0, 0.5, "analytic", true)}}.dump());
+    ReportOptions o4 = o;  // the page outside the results folder (a folder there is a protocol)
+    o4.results_dir = dir4.string();
+    const fs::path out4 = dir4.parent_path() / "report-four-page" / "results.md";
+    fs::create_directories(out4.parent_path());
+    o4.out = out4.string();
+    WriteReport(o4);
+    const std::string md4 = Slurp(out4);
+    EXPECT_NE(md4.find("| Four inputs | ours | analytic | 2.00 | 1.00 |"), std::string::npos)
+        << md4;
+    EXPECT_NE(md4.find(row_ik), std::string::npos) << md4;  // still the best of the rest
+    m["methods"].back()["inputs"] = 5;
+    Write(dir4 / "methods.json", m.dump());
+    EXPECT_THROW(WriteReport(o4), Error);
+  }
   // On P2 the GRU is best: its MPJPE is bold there.
   const std::string p2 = md.substr(md.find("## P2: "));
   EXPECT_NE(p2.find("| GRU | baseline | analytic | **4.00** | **3.00** |"), std::string::npos);

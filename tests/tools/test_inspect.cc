@@ -5,6 +5,7 @@
 #include <unistd.h>
 
 #include <cstdio>
+#include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <nlohmann/json.hpp>
@@ -188,6 +189,27 @@ TEST(Inspect, ServeRefusesImplausibleSizes) {
                 r.err.find("--arm-span") != std::string::npos)
         << bad << ": " << r.err;
   }
+}
+
+// Past `ulimit -f` a write is an error message and exit 1, the old file stays as it was and no
+// temporary is left (the tool died of SIGXFSZ with a 0600 OUT.tmp-XXXXXX behind).
+TEST(Inspect, AFileSizeLimitIsAnErrorNotASignal) {
+  const fs::path dir = fs::temp_directory_path() / ("ap_ulimit_" + std::to_string(::getpid()));
+  fs::remove_all(dir);
+  fs::create_directories(dir);
+  const fs::path out = dir / "r.bvh", err = dir.string() + ".err";
+  std::ofstream(out) << "old";
+  const std::string cmd = "ulimit -f 20; '" + std::string(AP_BIN_DIR) +
+                          "/avatarposer' retarget /usr/share/assimp/models/BVH/01_01.bvh '" +
+                          out.string() + "' 2>'" + err.string() + "'";
+  const int st = std::system(cmd.c_str());
+  ASSERT_TRUE(WIFEXITED(st)) << "killed by a signal";
+  EXPECT_EQ(WEXITSTATUS(st), 1);
+  EXPECT_NE(Slurp(err.string()).find("File too large"), std::string::npos) << Slurp(err.string());
+  EXPECT_EQ(Slurp(out.string()), "old");
+  EXPECT_EQ(std::distance(fs::directory_iterator(dir), fs::directory_iterator()), 1);
+  fs::remove_all(dir);
+  fs::remove(err);
 }
 
 TEST(Inspect, ErrorsAndHelp) {

@@ -368,10 +368,16 @@ std::shared_ptr<const Weights> BuildWeights(const SafeTensors& st, const std::st
       throw Error(origin + ": tensor '" + name + "' has shape " + ShapeStr(have) +
                   ", but the network config (" + ConfigStr(c) + ") needs " + ShapeStr(shape));
     std::vector<float> v = st.Floats(name);
-    for (std::size_t i = 0; i < v.size(); ++i)
+    for (std::size_t i = 0; i < v.size(); ++i) {
       if (!std::isfinite(v[i]))
         throw Error(origin + ": tensor '" + name + "' holds a non-finite value at index " +
                     std::to_string(i));
+      // Trained weights are O(1); one beyond this bound is damage, and would overflow float32
+      // in a forward pass (found by fuzz_weights: a 1e37 embedding gave infinite outputs).
+      if (std::abs(v[i]) > kMaxWeightMagnitude)
+        throw Error(origin + ": tensor '" + name + "' holds " + std::to_string(v[i]) +
+                    " at index " + std::to_string(i) + ", beyond +-1e6: not a trained network");
+    }
     w->params += static_cast<long long>(v.size());
     return v;
   };

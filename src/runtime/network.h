@@ -138,6 +138,10 @@ class PoseNetwork {
   std::unique_ptr<Scratch> scratch_;
 };
 
+// The largest |weight| a load accepts: trained weights are O(1), and below this bound no
+// forward pass of a network within the size limits overflows float32.
+constexpr double kMaxWeightMagnitude = 1e6;
+
 // The self-check's metadata key and its tolerance (largest output difference, relative to the
 // largest output when that is above 1): float32 kernels of different CPUs agree to ~1e-5.
 constexpr char kSelfCheckKey[] = "self_check";

@@ -298,6 +298,12 @@ TEST(NetworkLoad, ConfigDoesNotMatchTensors) {
     WriteTensors(path, t, ConfigJson(c), {{"variant", "streaming"}});
     EXPECT_TRUE(Contains(ErrorOf([&] { PoseNetwork::Load(path); }), "does not match"));
   }
+  {  // a weight far beyond any trained network's (found by fuzz_weights: infinite outputs)
+    Tensors u = t;
+    u["linear_embedding.weight"].second[5] = 1.8e37f;
+    WriteTensors(path, u, ConfigJson(c));
+    EXPECT_TRUE(Contains(ErrorOf([&] { PoseNetwork::Load(path); }), "beyond +-1e6"));
+  }
   {  // a non-finite weight
     Tensors u = t;
     u["transformer_encoder.layers.1.linear1.bias"].second[3] = std::nanf("");

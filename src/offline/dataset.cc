@@ -142,22 +142,29 @@ std::shared_ptr<const Dataset> Dataset::Read(std::istream& in, const std::string
   auto ds = std::make_shared<Dataset>();
   std::size_t total = 0;
   std::vector<std::tuple<std::string, std::size_t, std::size_t>> seqs;
+  // A count of the header: a non-negative integer (a float of 7e42 converted to an integer is
+  // undefined behaviour, found by fuzz_apds under UBSan).
+  auto count = [&path](const nlohmann::json& v, const char* what) -> std::uint64_t {
+    if (!v.is_number_integer() ||
+        (v.is_number_integer() && !v.is_number_unsigned() && v.get<std::int64_t>() < 0))
+      throw Error(path + ": dataset header: '" + what + "' must be a non-negative integer");
+    return v.get<std::uint64_t>();
+  };
   try {
     const auto h = nlohmann::json::parse(header);
-    if (h.at("version").get<std::int64_t>() != 1)
-      throw Error(path + ": unsupported dataset version");
+    if (count(h.at("version"), "version") != 1) throw Error(path + ": unsupported dataset version");
     ds->info_.fps = h.at("fps").get<double>();
-    const auto trackers = h.at("num_trackers").get<std::int64_t>();
+    const auto trackers = count(h.at("num_trackers"), "num_trackers");
     ds->info_.num_trackers = trackers == 3 || trackers == 4 ? static_cast<int>(trackers) : 0;
     ds->info_.description = h.value("description", "");
     if (h.contains("feature_dim") && ds->info_.num_trackers != 0 &&
         h["feature_dim"] != 18 * ds->info_.num_trackers)
       throw Error(path + ": feature_dim " + h["feature_dim"].dump() + " does not match " +
                   std::to_string(ds->info_.num_trackers) + " trackers (18 per tracker)");
-    total = h.at("total_floats").get<std::size_t>();
+    total = count(h.at("total_floats"), "total_floats");
     for (const auto& s : h.at("sequences"))
-      seqs.emplace_back(s.at("name").get<std::string>(), s.at("frames").get<std::size_t>(),
-                        s.at("offset").get<std::size_t>());
+      seqs.emplace_back(s.at("name").get<std::string>(), count(s.at("frames"), "frames"),
+                        count(s.at("offset"), "offset"));
   } catch (const nlohmann::json::exception& e) {
     throw Error(path + ": bad dataset header: " + e.what());
   }

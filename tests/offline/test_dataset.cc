@@ -132,6 +132,10 @@ TEST(Dataset, LyingHeadersAreRefused) {
   expect_error("fps", "fps", [](J& h) { h["fps"] = 1e300; });
   expect_error("feature_dim", "feature_dim 72 does not match 3 trackers",
                [](J& h) { h["feature_dim"] = 72; });
+  expect_error("a float count", "'frames' must be a non-negative integer",
+               [](J& h) { h["sequences"][0]["frames"] = 7.8e42; });
+  expect_error("a negative count", "'total_floats' must be a non-negative integer",
+               [](J& h) { h["total_floats"] = -5; });
   expect_error("trackers wrapping to 3", "num_trackers must be 3 or 4",
                [](J& h) { h["num_trackers"] = (std::int64_t{1} << 32) + 3; });
   // A non-finite value in the data (eval once printed inf and -nan with exit 0).

@@ -145,8 +145,7 @@ std::shared_ptr<const Dataset> Dataset::Read(std::istream& in, const std::string
   // A count of the header: a non-negative integer (a float of 7e42 converted to an integer is
   // undefined behaviour, found by fuzz_apds under UBSan).
   auto count = [&path](const nlohmann::json& v, const char* what) -> std::uint64_t {
-    if (!v.is_number_integer() ||
-        (v.is_number_integer() && !v.is_number_unsigned() && v.get<std::int64_t>() < 0))
+    if (!v.is_number_integer() || (!v.is_number_unsigned() && v.get<std::int64_t>() < 0))
       throw Error(path + ": dataset header: '" + what + "' must be a non-negative integer");
     return v.get<std::uint64_t>();
   };
@@ -173,10 +172,7 @@ std::shared_ptr<const Dataset> Dataset::Read(std::istream& in, const std::string
   if (!(ds->info_.fps >= 1 && ds->info_.fps <= 1000))
     throw Error(path + ": fps must be in [1, 1000]");
   // The data must be in the file before any of it is allocated (a header can claim anything).
-  const std::streamoff data_start = in.tellg();
-  in.seekg(0, std::ios::end);
-  const auto file_bytes = static_cast<std::uint64_t>(in.tellg() - data_start);
-  in.seekg(data_start);
+  const auto file_bytes = static_cast<std::uint64_t>(stream_end - in.tellg());
   if (total > file_bytes / sizeof(float) || (total == 0 && !seqs.empty()))
     throw Error(path + ": truncated: the header promises " + std::to_string(total) +
                 " floats of data, the file holds " + std::to_string(file_bytes / sizeof(float)));

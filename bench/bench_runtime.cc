@@ -1,9 +1,11 @@
-// Per-frame cost of the runtime network on ONE core: PoseNetwork::Forward on a 40-frame window,
-// the paper model's per-frame Stream step, the streaming variant's Stream step (per-layer
-// key/value cache, and exact-window), and libtorch's forward of the same window in the same run
-// (torch::set_num_threads(1), at::InferenceMode; only when built with the trainer). Counters:
-// frames/s, MFLOP per frame, GFLOP/s and the fraction of the core's measured peak, the sgemm
-// rate of the runtime's own kernel (and Eigen's, with the default flags) in this binary.
+// Per-frame cost of the runtime network on ONE core, at each precision (f32, bf16, int8):
+// PoseNetwork::Forward on a 40-frame window, the paper model's per-frame Stream step, the
+// streaming variant's Stream step (per-layer key/value cache, and exact-window), many users'
+// streams in one StreamBatch call (user-frames/s at 1..256 users), and libtorch's forward of the
+// same window in the same run (torch::set_num_threads(1), at::InferenceMode). Counters:
+// frames/s, MFLOP per frame, GFLOP/s and the fraction of the core's measured peak at that
+// precision (the runtime's own kernel on a large product), and Eigen's sgemm for scale. A
+// summary of rates and ratios, all from this run, closes the output.
 #include <benchmark/benchmark.h>
 
 #include <time.h>
@@ -15,6 +17,8 @@
 #include <map>
 #include <memory>
 #include <random>
+#include <string>
+#include <vector>
 
 #include "core/safetensors.h"
 #include "runtime/kernels.h"
@@ -80,17 +84,59 @@ std::string WeightsFile(const std::string& variant) {
   return path;
 }
 
-PoseNetwork& Net(const std::string& variant, kn::Isa isa) {
-  static std::map<std::pair<std::string, int>, std::unique_ptr<PoseNetwork>> nets;
-  auto key = std::make_pair(variant, static_cast<int>(isa));
+PoseNetwork& Net(const std::string& variant, kn::Isa isa,
+                 kn::Precision precision = kn::Precision::kF32) {
+  static std::map<std::tuple<std::string, int, int>, std::unique_ptr<PoseNetwork>> nets;
+  auto key = std::make_tuple(variant, static_cast<int>(isa), static_cast<int>(precision));
   auto& p = nets[key];
   if (!p) {
     const kn::Isa old = kn::DefaultIsa();
     kn::SetDefaultIsa(isa);
-    p = std::make_unique<PoseNetwork>(PoseNetwork::Load(WeightsFile(variant)));
+    ap::LoadOptions o;
+    o.precision = precision;
+    p = std::make_unique<PoseNetwork>(PoseNetwork::Load(WeightsFile(variant), o));
     kn::SetDefaultIsa(old);
   }
   return *p;
+}
+
+// Thread CPU time, as Google Benchmark's rates (the machine may be shared).
+double CpuSeconds() {
+  timespec ts{};
+  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
+  return static_cast<double>(ts.tv_sec) + 1e-9 * static_cast<double>(ts.tv_nsec);
+}
+
+// Rates of this run for the closing summary, by key (the last, measured, run of a benchmark
+// overwrites its estimation runs).
+std::map<std::string, double>& Rates() {
+  static std::map<std::string, double> r;
+  return r;
+}
+
+// Times the benchmark loop in thread CPU time and records `per_iteration` units per iteration.
+template <typename Body>
+void TimedLoop(benchmark::State& state, const std::string& key, double per_iteration, Body body) {
+  const double t0 = CpuSeconds();
+  for (auto _ : state) body();
+  const double el = CpuSeconds() - t0;
+  if (el > 0) Rates()[key] = per_iteration * static_cast<double>(state.iterations()) / el;
+}
+
+const kn::Precision kPrecisions[] = {kn::Precision::kF32, kn::Precision::kBF16,
+                                     kn::Precision::kInt8};
+
+// Skips a benchmark whose kernels this CPU lacks; true when it may run.
+bool Runnable(benchmark::State& state, kn::Isa isa, kn::Precision p) {
+  if (isa == kn::Isa::kAvx512 && kn::BestIsa() != kn::Isa::kAvx512) {
+    state.SkipWithError("no AVX-512");
+    return false;
+  }
+  if (!kn::HasFastPrecision(p)) {
+    state.SkipWithError("no AVX512-BF16 / VNNI for this precision");
+    return false;
+  }
+  return true;
 }
 
 std::vector<float> Frames(int n) {
@@ -102,79 +148,78 @@ std::vector<float> Frames(int n) {
 }
 
 // GFLOP/s of the runtime's Linear kernel on [rows x k] x [k x n] for about `seconds`.
-double KernelGflops(kn::Isa isa, int rows, int k, int n, double seconds) {
+double KernelGflops(kn::Isa isa, kn::Precision precision, int rows, int k, int n, double seconds) {
   std::vector<float> a(static_cast<std::size_t>(rows) * k, 0.5f),
       w(static_cast<std::size_t>(n) * k, 0.25f), b(static_cast<std::size_t>(n), 0.f),
       c(static_cast<std::size_t>(rows) * n);
   kn::PackedLinear p;
-  p.Pack(w.data(), b.data(), n, k, isa);
-  // Thread CPU time, as Google Benchmark's rates (the machine may be shared).
-  auto cpu = [] {
-    timespec ts{};
-    clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
-    return static_cast<double>(ts.tv_sec) + 1e-9 * static_cast<double>(ts.tv_nsec);
-  };
-  const double t0 = cpu();
+  p.Pack(w.data(), b.data(), n, k, isa, precision);
+  const double t0 = CpuSeconds();
   long long it = 0;
   double el = 0;
   do {
     kn::Linear(a.data(), k, rows, p, c.data(), n, nullptr, 0, false);
     ++it;
-    el = cpu() - t0;
+    el = CpuSeconds() - t0;
   } while (el < seconds);
   return 2.0 * rows * k * n * static_cast<double>(it) / el / 1e9;
 }
 
-// The core's peak: the best sgemm rate of the runtime kernel (a large, cache-friendly product).
-double PeakGflops() {
-  static const double peak = [] {
-    const double g = KernelGflops(kn::BestIsa(), 240, 512, 1024, 0.5);
-    std::printf("single-core peak (runtime %s sgemm 240x512x1024): %.1f GFLOP/s\n",
-                kn::IsaName(kn::BestIsa()), g);
-    return g;
-  }();
-  return peak;
+// The core's peak at a precision: the best rate of the runtime's kernel at that precision on a
+// large, cache-friendly product (for bf16 / int8, the products of 2 / 4 multiply-adds per lane
+// per instruction count as 2 / 4 FLOP pairs, so a peak above float32's is the faster kernel).
+double PeakGflops(kn::Precision precision = kn::Precision::kF32) {
+  static std::map<int, double> peaks;
+  auto it = peaks.find(static_cast<int>(precision));
+  if (it != peaks.end()) return it->second;
+  const double g = KernelGflops(kn::BestIsa(), precision, 240, 512, 1024, 0.5);
+  std::printf("single-core peak (runtime %s %s product 240x512x1024): %.1f GFLOP/s\n",
+              kn::IsaName(kn::BestIsa()), kn::PrecisionName(precision), g);
+  Rates()[std::string("peak/") + kn::PrecisionName(precision)] = g;
+  return peaks[static_cast<int>(precision)] = g;
 }
 
-void Counters(benchmark::State& state, double flops_per_frame) {
+void Counters(benchmark::State& state, double flops_per_frame,
+              kn::Precision precision = kn::Precision::kF32) {
   state.counters["frames/s"] =
       benchmark::Counter(static_cast<double>(state.iterations()), benchmark::Counter::kIsRate);
   state.counters["MFLOP/frame"] = flops_per_frame / 1e6;
   state.counters["GFLOP/s"] = benchmark::Counter(
       flops_per_frame * static_cast<double>(state.iterations()) / 1e9, benchmark::Counter::kIsRate);
-  state.counters["peak_GFLOP/s"] = PeakGflops();
+  state.counters["peak_GFLOP/s"] = PeakGflops(precision);
   state.counters["peak_frac"] = benchmark::Counter(
-      flops_per_frame * static_cast<double>(state.iterations()) / 1e9 / PeakGflops(),
+      flops_per_frame * static_cast<double>(state.iterations()) / 1e9 / PeakGflops(precision),
       benchmark::Counter::kIsRate);
 }
 
-void BM_Sgemm(benchmark::State& state) {
+void BM_Gemm(benchmark::State& state) {
   const kn::Isa isa = static_cast<kn::Isa>(state.range(0));
-  if (isa == kn::Isa::kAvx512 && kn::BestIsa() != kn::Isa::kAvx512)
-    return state.SkipWithError("no AVX-512");
+  const kn::Precision prec = kPrecisions[state.range(4)];
+  if (!Runnable(state, isa, prec)) return;
   const int m = static_cast<int>(state.range(1)), k = static_cast<int>(state.range(2)),
             n = static_cast<int>(state.range(3));
   std::vector<float> a(static_cast<std::size_t>(m) * k, 0.5f),
       w(static_cast<std::size_t>(n) * k, 0.25f), b(static_cast<std::size_t>(n), 0.f),
       c(static_cast<std::size_t>(m) * n);
   kn::PackedLinear p;
-  p.Pack(w.data(), b.data(), n, k, isa);
+  p.Pack(w.data(), b.data(), n, k, isa, prec);
   for (auto _ : state) {
     kn::Linear(a.data(), k, m, p, c.data(), n, nullptr, 0, false);
     benchmark::DoNotOptimize(c.data());
   }
-  state.SetLabel(kn::IsaName(isa));
+  state.SetLabel(std::string(kn::IsaName(isa)) + "/" + kn::PrecisionName(prec));
   state.counters["GFLOP/s"] = benchmark::Counter(
       2.0 * m * k * n * static_cast<double>(state.iterations()) / 1e9, benchmark::Counter::kIsRate);
 }
-// Runtime kernel (0 = portable/Eigen, 1 = AVX-512) on the peak shape and the network's shapes:
-// feed-forward in/out on a window of 40 frames and one frame.
-BENCHMARK(BM_Sgemm)
-    ->ArgsProduct({{0, 1}, {240}, {512}, {1024}})
-    ->ArgsProduct({{0, 1}, {40}, {256}, {2048}})
-    ->ArgsProduct({{0, 1}, {40}, {2048}, {256}})
-    ->ArgsProduct({{0, 1}, {1}, {256}, {2048}})
-    ->ArgsProduct({{0, 1}, {1}, {2048}, {256}});
+// Runtime kernel (0 = portable/Eigen, 1 = AVX-512) on the peak shape and the network's shapes
+// (feed-forward in/out on a window of 40 frames and one frame), at each precision (last arg).
+BENCHMARK(BM_Gemm)
+    ->ArgsProduct({{0, 1}, {240}, {512}, {1024}, {0}})
+    ->ArgsProduct({{1}, {240}, {512}, {1024}, {1, 2}})
+    ->ArgsProduct({{1}, {40}, {256}, {2048}, {0, 1, 2}})
+    ->ArgsProduct({{1}, {40}, {2048}, {256}, {0, 1, 2}})
+    ->ArgsProduct({{1}, {1}, {256}, {2048}, {0, 1, 2}})
+    ->ArgsProduct({{1}, {1}, {2048}, {256}, {0, 1, 2}});
 
 void BM_EigenSgemm(benchmark::State& state) {
   const int n = static_cast<int>(state.range(0));
@@ -192,48 +237,102 @@ BENCHMARK(BM_EigenSgemm)->Arg(512);
 // (a) Forward on a full 40-frame window (one output per call = per frame).
 void BM_Forward40(benchmark::State& state) {
   const kn::Isa isa = static_cast<kn::Isa>(state.range(0));
-  if (isa == kn::Isa::kAvx512 && kn::BestIsa() != kn::Isa::kAvx512)
-    return state.SkipWithError("no AVX-512");
+  const kn::Precision prec = kPrecisions[state.range(2)];
+  if (!Runnable(state, isa, prec)) return;
   const std::string variant = state.range(1) ? "streaming" : "paper";
-  PoseNetwork& net = Net(variant, isa);
+  PoseNetwork& net = Net(variant, isa, prec);
   const std::vector<float> x = Frames(40);
   float out[132];
-  for (auto _ : state) {
-    net.Forward(x.data(), 40, out);
-    benchmark::DoNotOptimize(out);
-  }
-  state.SetLabel(variant + "/" + kn::IsaName(isa));
-  Counters(state, net.ForwardFlops(40));
+  TimedLoop(state, "forward40/" + variant + "/" + kn::IsaName(isa) + "/" + kn::PrecisionName(prec),
+            1.0, [&] {
+              net.Forward(x.data(), 40, out);
+              benchmark::DoNotOptimize(out);
+            });
+  state.SetLabel(variant + "/" + kn::IsaName(isa) + "/" + kn::PrecisionName(prec));
+  Counters(state, net.ForwardFlops(40), prec);
 }
-BENCHMARK(BM_Forward40)->ArgsProduct({{0, 1}, {0, 1}})->Unit(benchmark::kMicrosecond);
+BENCHMARK(BM_Forward40)
+    ->ArgsProduct({{0, 1}, {0, 1}, {0}})
+    ->ArgsProduct({{1}, {0, 1}, {1, 2}})
+    ->Unit(benchmark::kMicrosecond);
 
 // (b), (c) One Stream step with a full window (after 40 warm-up frames).
 void BM_StreamStep(benchmark::State& state) {
   const kn::Isa isa = static_cast<kn::Isa>(state.range(0));
-  if (isa == kn::Isa::kAvx512 && kn::BestIsa() != kn::Isa::kAvx512)
-    return state.SkipWithError("no AVX-512");
+  const kn::Precision prec = kPrecisions[state.range(3)];
+  if (!Runnable(state, isa, prec)) return;
   const std::string variant = state.range(1) ? "streaming" : "paper";
   const StreamMode mode = state.range(2) ? StreamMode::kLayerCache : StreamMode::kExactWindow;
-  PoseNetwork& net = Net(variant, isa);
+  PoseNetwork& net = Net(variant, isa, prec);
   PoseNetwork::Stream s = net.NewStream(mode);
   const std::vector<float> x = Frames(64);
   float out[132];
   for (int t = 0; t < 40; ++t) s.Push(x.data() + t * 54, out);
   int t = 0;
-  for (auto _ : state) {
+  const std::string label = variant + "/" + (state.range(2) ? "layer-cache" : "exact-window") +
+                            "/" + kn::IsaName(isa) + "/" + kn::PrecisionName(prec);
+  TimedLoop(state, "step/" + label, 1.0, [&] {
     s.Push(x.data() + (t++ % 64) * 54, out);
     benchmark::DoNotOptimize(out);
-  }
-  state.SetLabel(variant + "/" + (state.range(2) ? "layer-cache" : "exact-window") + "/" +
-                 kn::IsaName(isa));
-  Counters(state, net.StreamStepFlops(mode));
+  });
+  state.SetLabel(label);
+  Counters(state, net.StreamStepFlops(mode), prec);
 }
 BENCHMARK(BM_StreamStep)
-    ->Args({0, 0, 0})
-    ->Args({1, 0, 0})
-    ->Args({0, 1, 1})
-    ->Args({1, 1, 1})
-    ->Args({1, 1, 0})
+    ->Args({0, 0, 0, 0})
+    ->Args({1, 0, 0, 0})
+    ->Args({1, 0, 0, 1})
+    ->Args({1, 0, 0, 2})
+    ->Args({0, 1, 1, 0})
+    ->Args({1, 1, 1, 0})
+    ->Args({1, 1, 1, 1})
+    ->Args({1, 1, 1, 2})
+    ->Args({1, 1, 0, 0})
+    ->Unit(benchmark::kMicrosecond);
+
+// (e) Many users: one StreamBatch step of N streaming-variant streams (full windows), the
+// user-frames/s of a server animating N users with one matrix product per layer.
+void BM_StreamBatch(benchmark::State& state) {
+  const kn::Precision prec = kPrecisions[state.range(1)];
+  if (!Runnable(state, kn::BestIsa(), prec)) return;
+  const int users = static_cast<int>(state.range(0));
+  PoseNetwork& net = Net("streaming", kn::BestIsa(), prec);
+  std::vector<PoseNetwork::Stream> streams;
+  for (int u = 0; u < users; ++u) streams.push_back(net.NewStream());
+  PoseNetwork::StreamBatch batch(net, users);
+  std::vector<PoseNetwork::Stream*> sp;
+  for (auto& s : streams) sp.push_back(&s);
+  const std::vector<float> x = Frames(users + 64);
+  std::vector<float> out(static_cast<std::size_t>(users) * 132);
+  std::vector<const float*> in(static_cast<std::size_t>(users));
+  std::vector<float*> op(static_cast<std::size_t>(users));
+  int t = 0;
+  auto step = [&] {
+    for (int u = 0; u < users; ++u) {
+      in[u] = x.data() + ((u + t) % (users + 64)) * 54;
+      op[u] = out.data() + u * 132;
+    }
+    ++t;
+    batch.Push(sp.data(), in.data(), op.data(), users);
+  };
+  for (int w = 0; w < 40; ++w) step();
+  TimedLoop(state, "batch/" + std::to_string(users) + "/" + kn::PrecisionName(prec), users, [&] {
+    step();
+    benchmark::DoNotOptimize(out.data());
+  });
+  state.SetLabel(std::to_string(users) + " users/" + kn::PrecisionName(prec));
+  state.counters["user-frames/s"] =
+      benchmark::Counter(static_cast<double>(users) * static_cast<double>(state.iterations()),
+                         benchmark::Counter::kIsRate);
+  const double flops = static_cast<double>(users) * net.StreamStepFlops(StreamMode::kLayerCache);
+  state.counters["GFLOP/s"] = benchmark::Counter(
+      flops * static_cast<double>(state.iterations()) / 1e9, benchmark::Counter::kIsRate);
+  state.counters["peak_frac"] =
+      benchmark::Counter(flops * static_cast<double>(state.iterations()) / 1e9 / PeakGflops(prec),
+                         benchmark::Counter::kIsRate);
+}
+BENCHMARK(BM_StreamBatch)
+    ->ArgsProduct({{1, 4, 16, 64, 256}, {0, 1, 2}})
     ->Unit(benchmark::kMicrosecond);
 
 #ifdef AP_HAVE_TORCH
@@ -252,10 +351,10 @@ void BM_TorchForward40(benchmark::State& state) {
   at::InferenceMode guard;
   const std::vector<float> xv = Frames(40);
   torch::Tensor x = torch::from_blob(const_cast<float*>(xv.data()), {1, 40, 54}, torch::kFloat);
-  for (auto _ : state) {
+  TimedLoop(state, "torch/" + variant + (fast ? "/onednn" : "/ops"), 1.0, [&] {
     torch::Tensor y = net->ForwardLast(x);
     benchmark::DoNotOptimize(y.data_ptr<float>());
-  }
+  });
   ap::SetFastGemm(true);
   state.SetLabel(variant + (fast ? "/torch+onednn-sgemm" : "/torch-ops"));
   Counters(state, Net(variant, kn::BestIsa()).ForwardFlops(40));
@@ -284,4 +383,69 @@ void BM_OutputSmoother(benchmark::State& state) {
 }
 BENCHMARK(BM_OutputSmoother);
 
-BENCHMARK_MAIN();
+namespace {
+
+// The closing summary: the figures, each a rate or ratio of this run.
+void PrintSummary() {
+  const auto& r = Rates();
+  auto get = [&](const std::string& k) {
+    auto it = r.find(k);
+    return it == r.end() ? 0.0 : it->second;
+  };
+  const std::string isa = kn::IsaName(kn::BestIsa());
+  std::printf("\nsummary (one core, this run; frames/s in thread CPU time)\n");
+  for (const char* v : {"paper", "streaming"}) {
+    std::printf("  %-9s  40-frame forward:", v);
+    double best = 0;
+    for (kn::Precision p : kPrecisions) {
+      const double f = get(std::string("forward40/") + v + "/" + isa + "/" + kn::PrecisionName(p));
+      best = std::max(best, f);
+      if (f > 0) std::printf("  %s %.0f", kn::PrecisionName(p), f);
+    }
+    const double torch = std::max(get(std::string("torch/") + v + "/onednn"),
+                                  get(std::string("torch/") + v + "/ops"));
+    if (torch > 0) std::printf("  | libtorch %.0f | fastest / libtorch %.1fx", torch, best / torch);
+    std::printf("\n");
+  }
+  std::printf("  streaming step (layer cache), 1 user:");
+  for (kn::Precision p : kPrecisions) {
+    const double f =
+        get(std::string("step/streaming/layer-cache/") + isa + "/" + kn::PrecisionName(p));
+    if (f > 0) std::printf("  %s %.0f", kn::PrecisionName(p), f);
+  }
+  const double torch_s = std::max(get("torch/streaming/onednn"), get("torch/streaming/ops"));
+  if (torch_s > 0) {
+    std::printf("  | vs libtorch's forward:");
+    for (kn::Precision p : kPrecisions) {
+      const double f =
+          get(std::string("step/streaming/layer-cache/") + isa + "/" + kn::PrecisionName(p));
+      if (f > 0) std::printf("  %s %.1fx", kn::PrecisionName(p), f / torch_s);
+    }
+  }
+  std::printf("\n  user-frames/s (StreamBatch):\n");
+  for (kn::Precision p : kPrecisions) {
+    std::printf("    %-5s", kn::PrecisionName(p));
+    for (int n : {1, 4, 16, 64, 256}) {
+      const double f = get("batch/" + std::to_string(n) + "/" + kn::PrecisionName(p));
+      if (f > 0) std::printf("  N=%d %.0f", n, f);
+    }
+    std::printf("\n");
+  }
+  std::printf("  peak GFLOP/s:");
+  for (kn::Precision p : kPrecisions) {
+    const double g = get(std::string("peak/") + kn::PrecisionName(p));
+    if (g > 0) std::printf("  %s %.1f", kn::PrecisionName(p), g);
+  }
+  std::printf("\n");
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  benchmark::Initialize(&argc, argv);
+  if (benchmark::ReportUnrecognizedArguments(argc, argv)) return 1;
+  benchmark::RunSpecifiedBenchmarks();
+  PrintSummary();
+  benchmark::Shutdown();
+  return 0;
+}

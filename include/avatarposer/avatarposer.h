@@ -16,7 +16,7 @@
 extern "C" {
 #endif
 
-#define AP_API_VERSION 2 /* 2: ap_options.smoothing */
+#define AP_API_VERSION 3 /* 2: ap_options.smoothing; 3: ap_options.precision, ap_multi */
 #define AP_NUM_JOINTS 22
 
 typedef struct ap_engine ap_engine;
@@ -29,6 +29,16 @@ typedef struct ap_tracker {
 
 typedef enum ap_ik { AP_IK_OFF = 0, AP_IK_ANALYTIC = 1, AP_IK_ADAM = 2, AP_IK_LM = 3 } ap_ik;
 
+/* The network's matrix products (docs/runtime.md, "Precisions"). AUTO: the precision the weights
+ * file says it was validated at (metadata "precision"), else F32. BF16 and INT8 are fast where
+ * the CPU has AVX512-BF16 / AVX512-VNNI, and run (slowly) everywhere. */
+typedef enum ap_precision {
+  AP_PRECISION_AUTO = 0,
+  AP_PRECISION_F32 = 1,
+  AP_PRECISION_BF16 = 2,
+  AP_PRECISION_INT8 = 3
+} ap_precision;
+
 typedef struct ap_options {
   double model_fps;      /* 60, in [1, 1000] */
   ap_ik ik;              /* AP_IK_ANALYTIC */
@@ -39,6 +49,7 @@ typedef struct ap_options {
   int smoothing;         /* 1: the weights file's own output filter (less jitter); 0: none */
   int floor;             /* 0; 1: feet kept at or above the floor at y = floor_y (leg IK) */
   double floor_y;        /* 0: the floor's height in the input frame (0 in an OpenXR STAGE) */
+  int precision;         /* an ap_precision: AP_PRECISION_AUTO */
 } ap_options;
 
 typedef struct ap_pose {
@@ -75,6 +86,28 @@ void ap_engine_reset(ap_engine* engine);
 
 /* The message of the last failed call on this engine ("" when none). */
 const char* ap_engine_last_error(const ap_engine* engine);
+
+/* Many users on one model (a server animating a crowd): each user has an engine of its own
+ * (resampling, lost tracking, filter, IK), and the network steps of all users with a frame due
+ * run together, one matrix product per layer. Each user's bodies are those an ap_engine of its
+ * own would give. Users are 0..max_users-1: a user joins by pushing, and leaves (or starts
+ * over) with ap_multi_reset_user. One thread at a time per ap_multi. */
+typedef struct ap_multi ap_multi;
+
+ap_multi* ap_multi_create(const char* weights_path, const ap_options* options, int max_users,
+                          char* error, size_t error_size);
+void ap_multi_destroy(ap_multi* multi);
+int ap_multi_num_trackers(const ap_multi* multi);
+
+/* Pushes one frame for each of count distinct users: users[i] at times_s[i], its trackers at
+ * trackers[i * num_trackers ...]. Returns the model frames produced in all (each user's latest
+ * body via ap_multi_get_pose), or -1 on a usage error, pushing nothing. */
+int ap_multi_push(ap_multi* multi, int count, const int* users, const double* times_s,
+                  const ap_tracker* trackers, int num_trackers);
+/* User's latest body: 0, or -1 when it has none yet or user is out of range. */
+int ap_multi_get_pose(const ap_multi* multi, int user, ap_pose* pose);
+void ap_multi_reset_user(ap_multi* multi, int user);
+const char* ap_multi_last_error(const ap_multi* multi);
 
 /* SMPL-22 joint name of index 0..21 ("pelvis", ..., "right_wrist"), NULL outside. */
 const char* ap_joint_name(int index);

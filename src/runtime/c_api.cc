@@ -5,14 +5,23 @@
 #include <cstring>
 #include <memory>
 #include <string>
+#include <utility>
+#include <vector>
 
 #include "core/error.h"
 #include "core/skeleton.h"
+#include "runtime/engine_group.h"
 #include "runtime/network_model.h"
 
 struct ap_engine {
   std::unique_ptr<ap::PoseEngine> engine;
   std::string error;
+};
+
+struct ap_multi {
+  std::unique_ptr<ap::EngineGroup> group;
+  std::string error;
+  std::vector<ap::TrackerFrame> frames;  // sized once: max_users
 };
 
 namespace {
@@ -27,6 +36,78 @@ void Store(const ap::Quat& q, float* out) {
   out[1] = static_cast<float>(q.x());
   out[2] = static_cast<float>(q.y());
   out[3] = static_cast<float>(q.z());
+}
+
+// The engine and load options of ap_options (defaults for NULL); throws ap::Error naming the
+// field that is wrong, prefixed by `who`.
+std::pair<ap::EngineOptions, ap::LoadOptions> Options(const ap_options* options,
+                                                      const std::string& who) {
+  ap_options o;
+  ap_options_default(&o);
+  if (options) o = *options;
+  ap::EngineOptions e;
+  e.model_fps = o.model_fps;
+  e.ik = o.ik != AP_IK_OFF;
+  if (o.ik < AP_IK_OFF || o.ik > AP_IK_LM) throw ap::Error(who + ": unknown ik mode");
+  e.ik_method = o.ik == AP_IK_ADAM ? ap::IkMethod::kAdam
+                : o.ik == AP_IK_LM ? ap::IkMethod::kLevenbergMarquardt
+                                   : ap::IkMethod::kAnalytic;
+  e.ik_wrist_rotation = o.ik_wrist_rotation != 0;
+  e.ease_s = o.ease_s;
+  e.reset_gap_s = o.reset_gap_s;
+  if (!(e.ease_s > 0) || !(e.reset_gap_s > 0 && e.reset_gap_s <= 60))
+    throw ap::Error(who + ": ease_s must be positive and reset_gap_s in (0, 60]");
+  if (!(e.model_fps >= 1 && e.model_fps <= 1000))
+    throw ap::Error(who + ": model_fps must be in [1, 1000]");
+  if (o.smoothing != 0 && o.smoothing != 1)
+    throw ap::Error(who + ": smoothing must be 0 (none) or 1 (the model's own)");
+  if (o.smoothing == 0) e.smoothing = ap::SmoothingParams{};
+  if (o.floor != 0 && o.floor != 1)
+    throw ap::Error(who + ": floor must be 0 (off) or 1 (feet kept above the floor)");
+  if (!std::isfinite(o.floor_y) || std::abs(o.floor_y) > 100)
+    throw ap::Error(who + ": floor_y must be a finite height within 100 m");
+  e.floor_ik = o.floor == 1;
+  e.floor_y = o.floor_y;
+  ap::LoadOptions load;
+  switch (o.precision) {
+    case AP_PRECISION_AUTO:
+      break;
+    case AP_PRECISION_F32:
+      load.precision = ap::kernels::Precision::kF32;
+      break;
+    case AP_PRECISION_BF16:
+      load.precision = ap::kernels::Precision::kBF16;
+      break;
+    case AP_PRECISION_INT8:
+      load.precision = ap::kernels::Precision::kInt8;
+      break;
+    default:
+      throw ap::Error(who + ": precision must be AP_PRECISION_AUTO, _F32, _BF16 or _INT8");
+  }
+  return {e, load};
+}
+
+ap::TrackerFrame Frame(double time_s, const ap_tracker* trackers, int num_trackers) {
+  ap::TrackerFrame f;
+  f.time = time_s;
+  for (int i = 0; i < num_trackers; ++i) {
+    const ap_tracker& t = trackers[i];
+    f.trackers[i].position = ap::Vec3(t.position[0], t.position[1], t.position[2]);
+    f.trackers[i].rotation = ap::Quat(t.rotation[0], t.rotation[1], t.rotation[2], t.rotation[3]);
+    f.trackers[i].valid = t.valid != 0;
+  }
+  return f;
+}
+
+void StorePose(const ap::BodyPose& b, ap_pose* pose) {
+  pose->time = b.time;
+  for (int j = 0; j < AP_NUM_JOINTS; ++j) {
+    Store(ap::Quat(b.local[j]), pose->local_rotation[j]);
+    Store(ap::Quat(b.global[j]), pose->global_rotation[j]);
+    for (int c = 0; c < 3; ++c) pose->position[j][c] = static_cast<float>(b.position[j][c]);
+  }
+  for (int c = 0; c < 3; ++c) pose->root_translation[c] = static_cast<float>(b.root_translation[c]);
+  pose->tracking = b.tracking ? 1 : 0;
 }
 }  // namespace
 
@@ -43,40 +124,16 @@ void ap_options_default(ap_options* o) {
   o->smoothing = 1;
   o->floor = 0;
   o->floor_y = 0.0;
+  o->precision = AP_PRECISION_AUTO;
 }
 
 ap_engine* ap_engine_create(const char* weights_path, const ap_options* options, char* error,
                             size_t error_size) {
   try {
     if (!weights_path) throw ap::Error("ap_engine_create: weights_path is NULL");
-    ap_options o;
-    ap_options_default(&o);
-    if (options) o = *options;
-    ap::EngineOptions e;
-    e.model_fps = o.model_fps;
-    e.ik = o.ik != AP_IK_OFF;
-    if (o.ik < AP_IK_OFF || o.ik > AP_IK_LM) throw ap::Error("ap_engine_create: unknown ik mode");
-    e.ik_method = o.ik == AP_IK_ADAM ? ap::IkMethod::kAdam
-                  : o.ik == AP_IK_LM ? ap::IkMethod::kLevenbergMarquardt
-                                     : ap::IkMethod::kAnalytic;
-    e.ik_wrist_rotation = o.ik_wrist_rotation != 0;
-    e.ease_s = o.ease_s;
-    e.reset_gap_s = o.reset_gap_s;
-    if (!(e.ease_s > 0) || !(e.reset_gap_s > 0 && e.reset_gap_s <= 60))
-      throw ap::Error("ap_engine_create: ease_s must be positive and reset_gap_s in (0, 60]");
-    if (!(e.model_fps >= 1 && e.model_fps <= 1000))
-      throw ap::Error("ap_engine_create: model_fps must be in [1, 1000]");
-    if (o.smoothing != 0 && o.smoothing != 1)
-      throw ap::Error("ap_engine_create: smoothing must be 0 (none) or 1 (the model's own)");
-    if (o.smoothing == 0) e.smoothing = ap::SmoothingParams{};
-    if (o.floor != 0 && o.floor != 1)
-      throw ap::Error("ap_engine_create: floor must be 0 (off) or 1 (feet kept above the floor)");
-    if (!std::isfinite(o.floor_y) || std::abs(o.floor_y) > 100)
-      throw ap::Error("ap_engine_create: floor_y must be a finite height within 100 m");
-    e.floor_ik = o.floor == 1;
-    e.floor_y = o.floor_y;
+    const auto [e, load] = Options(options, "ap_engine_create");
     auto h = std::make_unique<ap_engine>();
-    h->engine = ap::MakeNetworkEngine(weights_path, e);
+    h->engine = ap::MakeNetworkEngine(weights_path, e, load);
     CopyError("", error, error_size);
     return h.release();
   } catch (const std::exception& ex) {
@@ -102,16 +159,8 @@ int ap_engine_push(ap_engine* engine, double time_s, const ap_tracker* trackers,
       throw ap::Error("ap_engine_push: the model takes " +
                       std::to_string(engine->engine->num_trackers()) + " trackers, got " +
                       std::to_string(num_trackers));
-    ap::TrackerFrame f;
-    f.time = time_s;
-    for (int i = 0; i < num_trackers; ++i) {
-      const ap_tracker& t = trackers[i];
-      f.trackers[i].position = ap::Vec3(t.position[0], t.position[1], t.position[2]);
-      f.trackers[i].rotation = ap::Quat(t.rotation[0], t.rotation[1], t.rotation[2], t.rotation[3]);
-      f.trackers[i].valid = t.valid != 0;
-    }
     engine->error.clear();
-    return engine->engine->Push(f);
+    return engine->engine->Push(Frame(time_s, trackers, num_trackers));
   } catch (const std::exception& ex) {
     engine->error = ex.what();
     return -1;
@@ -120,15 +169,7 @@ int ap_engine_push(ap_engine* engine, double time_s, const ap_tracker* trackers,
 
 int ap_engine_get_pose(const ap_engine* engine, ap_pose* pose) {
   if (!engine || !pose || !engine->engine->has_pose()) return -1;
-  const ap::BodyPose& b = engine->engine->pose();
-  pose->time = b.time;
-  for (int j = 0; j < AP_NUM_JOINTS; ++j) {
-    Store(ap::Quat(b.local[j]), pose->local_rotation[j]);
-    Store(ap::Quat(b.global[j]), pose->global_rotation[j]);
-    for (int c = 0; c < 3; ++c) pose->position[j][c] = static_cast<float>(b.position[j][c]);
-  }
-  for (int c = 0; c < 3; ++c) pose->root_translation[c] = static_cast<float>(b.root_translation[c]);
-  pose->tracking = b.tracking ? 1 : 0;
+  StorePose(engine->engine->pose(), pose);
   return 0;
 }
 
@@ -138,6 +179,74 @@ void ap_engine_reset(ap_engine* engine) {
 
 const char* ap_engine_last_error(const ap_engine* engine) {
   return engine ? engine->error.c_str() : "no engine";
+}
+
+ap_multi* ap_multi_create(const char* weights_path, const ap_options* options, int max_users,
+                          char* error, size_t error_size) {
+  try {
+    if (!weights_path) throw ap::Error("ap_multi_create: weights_path is NULL");
+    const auto [e, load] = Options(options, "ap_multi_create");
+    if (max_users < 1 || max_users > 65536)
+      throw ap::Error("ap_multi_create: max_users must be in 1..65536, got " +
+                      std::to_string(max_users));
+    const ap::PoseNetwork net = ap::PoseNetwork::Load(weights_path, load);
+    auto h = std::make_unique<ap_multi>();
+    h->group = std::make_unique<ap::EngineGroup>(net, max_users, e);
+    h->frames.resize(static_cast<std::size_t>(max_users));
+    CopyError("", error, error_size);
+    return h.release();
+  } catch (const std::exception& ex) {
+    CopyError(ex.what(), error, error_size);
+    return nullptr;
+  } catch (...) {
+    CopyError("ap_multi_create: unknown error", error, error_size);
+    return nullptr;
+  }
+}
+
+void ap_multi_destroy(ap_multi* multi) { delete multi; }
+
+int ap_multi_num_trackers(const ap_multi* multi) {
+  return multi ? multi->group->num_trackers() : 0;
+}
+
+int ap_multi_push(ap_multi* multi, int count, const int* users, const double* times_s,
+                  const ap_tracker* trackers, int num_trackers) {
+  if (!multi) return -1;
+  try {
+    const int n = multi->group->num_trackers();
+    if (count < 0 || count > multi->group->max_users())
+      throw ap::Error("ap_multi_push: count " + std::to_string(count) + " is not in 0.." +
+                      std::to_string(multi->group->max_users()));
+    if (count > 0 && (!users || !times_s || !trackers))
+      throw ap::Error("ap_multi_push: users, times_s or trackers is NULL");
+    if (num_trackers != n)
+      throw ap::Error("ap_multi_push: the model takes " + std::to_string(n) + " trackers, got " +
+                      std::to_string(num_trackers));
+    for (int i = 0; i < count; ++i)
+      multi->frames[static_cast<std::size_t>(i)] = Frame(times_s[i], trackers + i * n, n);
+    multi->error.clear();
+    return multi->group->Push(users, multi->frames.data(), count);
+  } catch (const std::exception& ex) {
+    multi->error = ex.what();
+    return -1;
+  }
+}
+
+int ap_multi_get_pose(const ap_multi* multi, int user, ap_pose* pose) {
+  if (!multi || !pose || user < 0 || user >= multi->group->max_users()) return -1;
+  const ap::PoseEngine& e = multi->group->engine(user);
+  if (!e.has_pose()) return -1;
+  StorePose(e.pose(), pose);
+  return 0;
+}
+
+void ap_multi_reset_user(ap_multi* multi, int user) {
+  if (multi && user >= 0 && user < multi->group->max_users()) multi->group->Reset(user);
+}
+
+const char* ap_multi_last_error(const ap_multi* multi) {
+  return multi ? multi->error.c_str() : "no ap_multi";
 }
 
 const char* ap_joint_name(int index) {

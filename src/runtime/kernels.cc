@@ -9,6 +9,7 @@
 #include <cstdlib>
 #include <cstring>
 #include <limits>
+#include <vector>
 
 #include "core/error.h"
 
@@ -16,6 +17,10 @@
 #define AP_HAVE_AVX512_KERNELS 1
 #include <immintrin.h>
 #define AP_AVX512 __attribute__((target("avx512f,avx512vl,avx512dq,avx2,fma")))
+#define AP_AVX512_BF16 \
+  __attribute__((target("avx512f,avx512vl,avx512dq,avx512bw,avx512bf16,avx2,fma")))
+#define AP_AVX512_VNNI \
+  __attribute__((target("avx512f,avx512vl,avx512dq,avx512bw,avx512vnni,avx2,fma")))
 #else
 #define AP_HAVE_AVX512_KERNELS 0
 #endif
@@ -31,6 +36,20 @@ bool CpuHasAvx512() {
   return __builtin_cpu_supports("avx512f") && __builtin_cpu_supports("avx512vl") &&
          __builtin_cpu_supports("avx512dq") && __builtin_cpu_supports("fma");
 #else
+  return false;
+#endif
+}
+
+bool CpuHas(Precision p) {
+#if AP_HAVE_AVX512_KERNELS
+  if (!CpuHasAvx512()) return false;
+  if (p == Precision::kBF16)
+    return __builtin_cpu_supports("avx512bw") && __builtin_cpu_supports("avx512bf16");
+  if (p == Precision::kInt8)
+    return __builtin_cpu_supports("avx512bw") && __builtin_cpu_supports("avx512vnni");
+  return true;
+#else
+  (void)p;
   return false;
 #endif
 }
@@ -118,6 +137,121 @@ void LayerNormPortable(float* x, int ld, int m, int d, const float* g, const flo
 }
 
 // ---------------------------------------------------------------------------------------------
+// Reduced precisions: conversions (one implementation for both paths, so the AVX-512 and the
+// portable products see the same bits) and the portable products.
+
+// Float to bfloat16, round to nearest even (NaN stays NaN).
+std::uint16_t ToBf16(float x) {
+  std::uint32_t u = 0;
+  std::memcpy(&u, &x, sizeof u);
+  if ((u & 0x7fffffffu) > 0x7f800000u) return static_cast<std::uint16_t>((u >> 16) | 0x40u);
+  u += 0x7fffu + ((u >> 16) & 1u);
+  return static_cast<std::uint16_t>(u >> 16);
+}
+
+float FromBf16(std::uint32_t h) {
+  const std::uint32_t u = h << 16;
+  float f = 0;
+  std::memcpy(&f, &u, sizeof f);
+  return f;
+}
+
+// Elements of k per 32-bit group: 2 bfloat16 or 4 int8.
+int GroupOf(Precision p) { return p == Precision::kInt8 ? 4 : 2; }
+
+// The per-thread buffer of converted activations: m rows of `groups` 32-bit words, and for
+// int8 each row's scale.
+struct ConvertedRows {
+  std::vector<std::uint32_t> words;
+  std::vector<float> scales;
+};
+ConvertedRows& ThreadRows() {
+  thread_local ConvertedRows rows;
+  return rows;
+}
+
+// Rows of A as bfloat16 pairs (zero-padded to an even k).
+const std::uint32_t* RowsToBf16(const float* a, int lda, int m, int k) {
+  const int g = (k + 1) / 2;
+  ConvertedRows& t = ThreadRows();
+  const std::size_t need = static_cast<std::size_t>(m) * static_cast<std::size_t>(g);
+  if (t.words.size() < need) t.words.resize(need);
+  for (int i = 0; i < m; ++i) {
+    const float* ai = a + static_cast<std::size_t>(i) * lda;
+    std::uint32_t* wi = t.words.data() + static_cast<std::size_t>(i) * g;
+    for (int l = 0; l < g; ++l) {
+      const std::uint32_t lo = ToBf16(ai[2 * l]);
+      const std::uint32_t hi = 2 * l + 1 < k ? ToBf16(ai[2 * l + 1]) : 0u;
+      wi[l] = lo | (hi << 16);
+    }
+  }
+  return t.words.data();
+}
+
+// Rows of A as unsigned bytes q + 128, q = round(x / s) in [-127, 127], s = max |x| / 127 per
+// row (scales in ThreadRows().scales), zero-padded (q = 0) to a multiple of 4.
+const std::uint32_t* RowsToInt8(const float* a, int lda, int m, int k) {
+  const int g = (k + 3) / 4;
+  ConvertedRows& t = ThreadRows();
+  const std::size_t need = static_cast<std::size_t>(m) * static_cast<std::size_t>(g);
+  if (t.words.size() < need) t.words.resize(need);
+  if (t.scales.size() < static_cast<std::size_t>(m)) t.scales.resize(static_cast<std::size_t>(m));
+  for (int i = 0; i < m; ++i) {
+    const float* ai = a + static_cast<std::size_t>(i) * lda;
+    float amax = 0.f;
+    for (int l = 0; l < k; ++l) amax = std::max(amax, std::abs(ai[l]));
+    const float inv = amax > 0.f ? 127.f / amax : 0.f;
+    t.scales[static_cast<std::size_t>(i)] = amax / 127.f;
+    auto* bytes = reinterpret_cast<std::uint8_t*>(t.words.data() + static_cast<std::size_t>(i) * g);
+    for (int l = 0; l < 4 * g; ++l) {
+      const float q = l < k ? std::nearbyint(ai[l] * inv) : 0.f;
+      bytes[l] = static_cast<std::uint8_t>(static_cast<int>(std::clamp(q, -127.f, 127.f)) + 128);
+    }
+  }
+  return t.words.data();
+}
+
+// The epilogue of one output element, as the AVX-512 kernels compute it.
+inline float Finish(float y, const float* r, bool relu) {
+  if (r) y = y + *r;
+  return relu ? std::max(y, 0.f) : y;
+}
+
+void LinearBf16Portable(const std::uint32_t* a, int m, const PackedLinear& w, float* c, int ldc,
+                        const float* r, int ldr, bool relu) {
+  const int n = w.n(), g = (w.k() + 1) / 2;
+  const std::size_t ps = static_cast<std::size_t>(g) * kP * 2;
+  for (int i = 0; i < m; ++i)
+    for (int j = 0; j < n; ++j) {
+      const std::uint16_t* b = w.w_bf16() + (j / kP) * ps + (j % kP) * 2;
+      const std::uint32_t* ai = a + static_cast<std::size_t>(i) * g;
+      float acc = 0.f;
+      for (int l = 0; l < g; ++l) {  // vdpbf16ps: the odd product first, each rounded once
+        acc = acc + FromBf16(ai[l] >> 16) * FromBf16(b[l * kP * 2 + 1]);
+        acc = acc + FromBf16(ai[l] & 0xffffu) * FromBf16(b[l * kP * 2]);
+      }
+      c[i * ldc + j] = Finish(acc + w.bias()[j], r ? r + i * ldr + j : nullptr, relu);
+    }
+}
+
+void LinearInt8Portable(const std::uint32_t* a, const float* ascale, int m, const PackedLinear& w,
+                        float* c, int ldc, const float* r, int ldr, bool relu) {
+  const int n = w.n(), g = (w.k() + 3) / 4;
+  const std::size_t ps = static_cast<std::size_t>(g) * kP * 4;
+  for (int i = 0; i < m; ++i)
+    for (int j = 0; j < n; ++j) {
+      const std::int8_t* b = w.w_int8() + (j / kP) * ps + (j % kP) * 4;
+      const auto* ai = reinterpret_cast<const std::uint8_t*>(a + static_cast<std::size_t>(i) * g);
+      std::int32_t acc = 0;
+      for (int l = 0; l < g; ++l)
+        for (int e = 0; e < 4; ++e) acc += ai[4 * l + e] * b[l * kP * 4 + e];
+      const float y = std::fma(static_cast<float>(acc - w.offsets()[j]), ascale[i] * w.scales()[j],
+                               w.bias()[j]);
+      c[i * ldc + j] = Finish(y, r ? r + i * ldr + j : nullptr, relu);
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
 // AVX-512 implementation.
 
 #if AP_HAVE_AVX512_KERNELS
@@ -127,37 +261,24 @@ AP_AVX512 inline __mmask16 TailMask(int valid) {
                      : static_cast<__mmask16>((1u << std::max(valid, 0)) - 1u);
 }
 
-// C[0..MR, 0..16 NP) for NP consecutive panels starting at `b` (panel stride ps floats).
+// The epilogue of a block of float32 sums: C = acc + bias (+ R), then ReLU; the first `ncols`
+// of the NP panels' columns are stored; bias null: acc holds it already. Shared by every
+// precision, inlined into each kernel.
 template <int MR, int NP>
-AP_AVX512 void MicroAvx512(const float* a, int lda, const float* b, std::size_t ps, int k,
-                           const float* bias, float* c, int ldc, const float* r, int ldr, bool relu,
-                           int ncols) {
-  __m512 acc[MR][NP];
-#pragma GCC unroll 8
-  for (int i = 0; i < MR; ++i)
-#pragma GCC unroll 4
-    for (int p = 0; p < NP; ++p) acc[i][p] = _mm512_setzero_ps();
-  for (int l = 0; l < k; ++l) {
-    __m512 bv[NP];
-#pragma GCC unroll 4
-    for (int p = 0; p < NP; ++p) bv[p] = _mm512_load_ps(b + p * ps + l * kP);
-#pragma GCC unroll 8
-    for (int i = 0; i < MR; ++i) {
-      const __m512 av = _mm512_set1_ps(a[i * lda + l]);
-#pragma GCC unroll 4
-      for (int p = 0; p < NP; ++p) acc[i][p] = _mm512_fmadd_ps(av, bv[p], acc[i][p]);
-    }
-  }
+AP_AVX512 __attribute__((always_inline)) inline void StoreBlock(__m512 (&acc)[MR][NP],
+                                                                const float* bias, float* c,
+                                                                int ldc, const float* r, int ldr,
+                                                                bool relu, int ncols) {
   const __m512 zero = _mm512_setzero_ps();
 #pragma GCC unroll 4
   for (int p = 0; p < NP; ++p) {
     const int valid = ncols - p * kP;
     if (valid <= 0) break;
     const __mmask16 mask = TailMask(valid);
-    const __m512 bb = _mm512_load_ps(bias + p * kP);
+    const __m512 bb = bias ? _mm512_load_ps(bias + p * kP) : zero;
 #pragma GCC unroll 8
     for (int i = 0; i < MR; ++i) {
-      __m512 y = _mm512_add_ps(acc[i][p], bb);
+      __m512 y = bias ? _mm512_add_ps(acc[i][p], bb) : acc[i][p];
       if (r) y = _mm512_add_ps(y, _mm512_maskz_loadu_ps(mask, r + i * ldr + p * kP));
       if (relu) y = _mm512_max_ps(y, zero);
       _mm512_mask_storeu_ps(c + i * ldc + p * kP, mask, y);
@@ -165,14 +286,118 @@ AP_AVX512 void MicroAvx512(const float* a, int lda, const float* b, std::size_t 
   }
 }
 
-template <int NP>
-AP_AVX512 void RowsAvx512(int mr, const float* a, int lda, const float* b, std::size_t ps, int k,
-                          const float* bias, float* c, int ldc, const float* r, int ldr, bool relu,
-                          int ncols) {
-#define AP_MICRO(MR)                                                            \
-  case MR:                                                                      \
-    if constexpr (MR * NP <= 16)                                                \
-      MicroAvx512<MR, NP>(a, lda, b, ps, k, bias, c, ldc, r, ldr, relu, ncols); \
+// One product's operands, as the kernels below read them: A's rows (float32, or 32-bit groups
+// of converted activations with their scales), the panels from `panel` on, the epilogue's.
+struct Block {
+  const float* a;           // kF32: rows of floats, stride lda
+  const std::uint32_t* aq;  // kBF16 / kInt8: rows of groups, stride lda
+  const float* ascale;      // kInt8: the rows' scales
+  int lda;
+  const PackedLinear* w;
+  int panel, kg;  // first panel; k (kF32) or groups of k
+  float* c;
+  int ldc;
+  const float* r;
+  int ldr;
+  bool relu;
+  int ncols;
+};
+
+// C[0..MR, 0..16 NP) for NP consecutive panels, float32.
+template <int MR, int NP>
+AP_AVX512 void MicroF32(const Block& q) {
+  const std::size_t ps = static_cast<std::size_t>(q.kg) * kP;
+  const float* b = q.w->w() + q.panel * ps;
+  const float* a = q.a;
+  __m512 acc[MR][NP];
+#pragma GCC unroll 8
+  for (int i = 0; i < MR; ++i)
+#pragma GCC unroll 4
+    for (int p = 0; p < NP; ++p) acc[i][p] = _mm512_setzero_ps();
+  for (int l = 0; l < q.kg; ++l) {
+    __m512 bv[NP];
+#pragma GCC unroll 4
+    for (int p = 0; p < NP; ++p) bv[p] = _mm512_load_ps(b + p * ps + l * kP);
+#pragma GCC unroll 8
+    for (int i = 0; i < MR; ++i) {
+      const __m512 av = _mm512_set1_ps(a[i * q.lda + l]);
+#pragma GCC unroll 4
+      for (int p = 0; p < NP; ++p) acc[i][p] = _mm512_fmadd_ps(av, bv[p], acc[i][p]);
+    }
+  }
+  StoreBlock<MR, NP>(acc, q.w->bias() + q.panel * kP, q.c, q.ldc, q.r, q.ldr, q.relu, q.ncols);
+}
+
+// The same with bfloat16 pairs: vdpbf16ps adds both products of a pair to each float32 sum.
+template <int MR, int NP>
+AP_AVX512_BF16 void MicroBf16(const Block& q) {
+  const std::size_t ps = static_cast<std::size_t>(q.kg) * kP * 2;
+  const std::uint16_t* b = q.w->w_bf16() + q.panel * ps;
+  __m512 acc[MR][NP];
+#pragma GCC unroll 8
+  for (int i = 0; i < MR; ++i)
+#pragma GCC unroll 4
+    for (int p = 0; p < NP; ++p) acc[i][p] = _mm512_setzero_ps();
+  for (int l = 0; l < q.kg; ++l) {
+    __m512bh bv[NP];
+#pragma GCC unroll 4
+    for (int p = 0; p < NP; ++p) bv[p] = (__m512bh)_mm512_load_si512(b + p * ps + l * kP * 2);
+#pragma GCC unroll 8
+    for (int i = 0; i < MR; ++i) {
+      const __m512bh av = (__m512bh)_mm512_set1_epi32(static_cast<int>(q.aq[i * q.lda + l]));
+#pragma GCC unroll 4
+      for (int p = 0; p < NP; ++p) acc[i][p] = _mm512_dpbf16_ps(acc[i][p], av, bv[p]);
+    }
+  }
+  StoreBlock<MR, NP>(acc, q.w->bias() + q.panel * kP, q.c, q.ldc, q.r, q.ldr, q.relu, q.ncols);
+}
+
+// The same with int8 quadruples: vpdpbusd adds four products (unsigned activation bytes times
+// signed weights) to each int32 sum; the epilogue removes the activations' offset of 128 and
+// scales by the row's and the column's scales, fused with the bias (one rounding, as the
+// portable std::fma: the compiler may not contract it differently per block shape).
+template <int MR, int NP>
+AP_AVX512_VNNI void MicroInt8(const Block& q) {
+  const std::size_t ps = static_cast<std::size_t>(q.kg) * kP * 4;
+  const std::int8_t* b = q.w->w_int8() + q.panel * ps;
+  __m512i acc[MR][NP];
+#pragma GCC unroll 8
+  for (int i = 0; i < MR; ++i)
+#pragma GCC unroll 4
+    for (int p = 0; p < NP; ++p) acc[i][p] = _mm512_setzero_si512();
+  for (int l = 0; l < q.kg; ++l) {
+    __m512i bv[NP];
+#pragma GCC unroll 4
+    for (int p = 0; p < NP; ++p) bv[p] = _mm512_load_si512(b + p * ps + l * kP * 4);
+#pragma GCC unroll 8
+    for (int i = 0; i < MR; ++i) {
+      const __m512i av = _mm512_set1_epi32(static_cast<int>(q.aq[i * q.lda + l]));
+#pragma GCC unroll 4
+      for (int p = 0; p < NP; ++p) acc[i][p] = _mm512_dpbusd_epi32(acc[i][p], av, bv[p]);
+    }
+  }
+  __m512 y[MR][NP];
+#pragma GCC unroll 4
+  for (int p = 0; p < NP; ++p) {
+    const int col = (q.panel + p) * kP;
+    const __m512i off = _mm512_load_si512(q.w->offsets() + col);
+    const __m512 sw = _mm512_load_ps(q.w->scales() + col);
+    const __m512 bb = _mm512_load_ps(q.w->bias() + col);
+#pragma GCC unroll 8
+    for (int i = 0; i < MR; ++i)
+      // (the maskz form: GCC 12 warns about the plain one's undefined pass-through)
+      y[i][p] = _mm512_fmadd_ps(_mm512_maskz_cvtepi32_ps(0xFFFF, _mm512_sub_epi32(acc[i][p], off)),
+                                _mm512_mul_ps(_mm512_set1_ps(q.ascale[i]), sw), bb);
+  }
+  StoreBlock<MR, NP>(y, nullptr, q.c, q.ldc, q.r, q.ldr, q.relu, q.ncols);
+}
+
+// Runs Micro<MR, NP> for the block (MR rows, NP panels; MR NP <= 16 accumulators).
+template <template <int, int> class Micro, int NP>
+void RowsOf(int mr, const Block& q) {
+#define AP_MICRO(MR)                                    \
+  case MR:                                              \
+    if constexpr (MR * NP <= 16) Micro<MR, NP>::Run(q); \
     break;
   switch (mr) {
     AP_MICRO(1)
@@ -189,31 +414,52 @@ AP_AVX512 void RowsAvx512(int mr, const float* a, int lda, const float* b, std::
 #undef AP_MICRO
 }
 
-AP_AVX512 void LinearAvx512(const float* a, int lda, int m, const PackedLinear& w, float* c,
-                            int ldc, const float* r, int ldr, bool relu) {
-  const int n = w.n(), k = w.k();
+template <int MR, int NP>
+struct RunF32 {
+  static void Run(const Block& q) { MicroF32<MR, NP>(q); }
+};
+template <int MR, int NP>
+struct RunBf16 {
+  static void Run(const Block& q) { MicroBf16<MR, NP>(q); }
+};
+template <int MR, int NP>
+struct RunInt8 {
+  static void Run(const Block& q) { MicroInt8<MR, NP>(q); }
+};
+
+// The blocking of every precision: panels in groups (four at once for one or two rows, which
+// gives more independent sums; two otherwise), rows in blocks of up to 8. Each output element
+// is summed over k in order by one accumulator, whatever the blocking.
+template <template <int, int> class Micro>
+void LinearAvx512(Block q, int m) {
+  const PackedLinear& w = *q.w;
+  const int n = w.n();
   const int panels = (n + kP - 1) / kP;
-  const std::size_t ps = static_cast<std::size_t>(k) * kP;
-  // Few rows (per-frame steps): four panels at once for more independent accumulators.
   const int group = m <= 2 ? 4 : 2;
   const int mr_max = m <= 2 ? 2 : 8;
+  const float* a0 = q.a;
+  const std::uint32_t* aq0 = q.aq;
+  const float* as0 = q.ascale;
+  float* c0 = q.c;
+  const float* r0 = q.r;
   for (int p = 0; p < panels;) {
     const int np = std::min(group, panels - p);
     const int np_run = np >= 4 ? 4 : np >= 2 ? 2 : 1;
-    const int ncols = std::min(n - p * kP, np_run * kP);
-    const float* b = w.w() + p * ps;
-    const float* bias = w.bias() + p * kP;
+    q.panel = p;
+    q.ncols = std::min(n - p * kP, np_run * kP);
     for (int i0 = 0; i0 < m; i0 += mr_max) {
       const int mr = std::min(mr_max, m - i0);
-      const float* ai = a + i0 * lda;
-      float* ci = c + i0 * ldc + p * kP;
-      const float* ri = r ? r + i0 * ldr + p * kP : nullptr;
+      if (a0) q.a = a0 + i0 * q.lda;
+      if (aq0) q.aq = aq0 + i0 * q.lda;
+      if (as0) q.ascale = as0 + i0;
+      q.c = c0 + i0 * q.ldc + p * kP;
+      q.r = r0 ? r0 + i0 * q.ldr + p * kP : nullptr;
       if (np_run == 4)
-        RowsAvx512<4>(mr, ai, lda, b, ps, k, bias, ci, ldc, ri, ldr, relu, ncols);
+        RowsOf<Micro, 4>(mr, q);
       else if (np_run == 2)
-        RowsAvx512<2>(mr, ai, lda, b, ps, k, bias, ci, ldc, ri, ldr, relu, ncols);
+        RowsOf<Micro, 2>(mr, q);
       else
-        RowsAvx512<1>(mr, ai, lda, b, ps, k, bias, ci, ldc, ri, ldr, relu, ncols);
+        RowsOf<Micro, 1>(mr, q);
     }
     p += np_run;
   }
@@ -376,54 +622,145 @@ void SetDefaultIsa(Isa isa) {
 
 const char* IsaName(Isa isa) { return isa == Isa::kAvx512 ? "avx512" : "portable"; }
 
-void AlignedFloats::Free::operator()(float* p) const { std::free(p); }
-
-void AlignedFloats::Resize(std::size_t n) {
-  p_.reset();
-  n_ = 0;
-  if (n == 0) return;
-  const std::size_t bytes = (n * sizeof(float) + 63) / 64 * 64;
-  void* mem = std::aligned_alloc(64, bytes);
-  if (!mem)
-    throw Error("runtime kernels: out of memory allocating " + std::to_string(bytes) + " bytes");
-  std::memset(mem, 0, bytes);
-  p_.reset(static_cast<float*>(mem));
-  n_ = n;
+const char* PrecisionName(Precision p) {
+  return p == Precision::kBF16 ? "bf16" : p == Precision::kInt8 ? "int8" : "f32";
 }
 
-void PackedLinear::Pack(const float* w, const float* bias, int n, int k, Isa isa) {
+bool ParsePrecision(const std::string& name, Precision* out) {
+  for (Precision p : {Precision::kF32, Precision::kBF16, Precision::kInt8})
+    if (name == PrecisionName(p)) {
+      *out = p;
+      return true;
+    }
+  return false;
+}
+
+bool HasFastPrecision(Precision p) {
+  static const bool bf16 = CpuHas(Precision::kBF16), int8 = CpuHas(Precision::kInt8);
+  return p == Precision::kF32 || (p == Precision::kBF16 ? bf16 : int8);
+}
+
+void* AlignedZeroAlloc(std::size_t bytes) {
+  const std::size_t rounded = (bytes + 63) / 64 * 64;
+  void* mem = std::aligned_alloc(64, rounded);
+  if (!mem)
+    throw Error("runtime kernels: out of memory allocating " + std::to_string(rounded) + " bytes");
+  std::memset(mem, 0, rounded);
+  return mem;
+}
+
+void AlignedFree(void* p) { std::free(p); }
+
+void PackedLinear::Pack(const float* w, const float* bias, int n, int k, Isa isa,
+                        Precision precision) {
+  if (precision == Precision::kInt8 && k > kMaxInt8K) precision = Precision::kF32;
   if (isa == Isa::kAvx512 && BestIsa() != Isa::kAvx512) isa = Isa::kPortable;
+  if (isa == Isa::kAvx512 && !HasFastPrecision(precision)) isa = Isa::kPortable;
   isa_ = isa;
+  precision_ = precision;
   n_ = n;
   k_ = k;
   const std::size_t nn = static_cast<std::size_t>(n), kk = static_cast<std::size_t>(k);
-  if (isa == Isa::kPortable) {
+  const int panels = (n + kP - 1) / kP;
+  const std::size_t cols = static_cast<std::size_t>(panels) * kP;
+  for (AlignedFloats* f : {&w_, &bias_, &scale_}) f->Resize(0);
+  wb_.Resize(0);
+  wq_.Resize(0);
+  comp_.Resize(0);
+  if (precision == Precision::kF32 && isa == Isa::kPortable) {
     w_.Resize(nn * kk);
     std::copy(w, w + nn * kk, w_.data());
     bias_.Resize(nn);
     std::copy(bias, bias + nn, bias_.data());
     return;
   }
-  const int panels = (n + kP - 1) / kP;
-  w_.Resize(static_cast<std::size_t>(panels) * kk * kP);
-  bias_.Resize(static_cast<std::size_t>(panels) * kP);
-  float* out = w_.data();
-  for (int p = 0; p < panels; ++p)
-    for (int l = 0; l < k; ++l)
-      for (int c = 0; c < kP; ++c) {
-        const int j = p * kP + c;
-        out[(static_cast<std::size_t>(p) * kk + l) * kP + c] = j < n ? w[j * kk + l] : 0.f;
-      }
+  bias_.Resize(cols);
   std::copy(bias, bias + nn, bias_.data());
+  if (precision == Precision::kF32) {
+    w_.Resize(cols * kk);
+    float* out = w_.data();
+    for (int p = 0; p < panels; ++p)
+      for (int l = 0; l < k; ++l)
+        for (int c = 0; c < kP; ++c) {
+          const int j = p * kP + c;
+          out[(static_cast<std::size_t>(p) * kk + l) * kP + c] = j < n ? w[j * kk + l] : 0.f;
+        }
+    return;
+  }
+  // [panel][group][16][G]: the G consecutive k of a column side by side.
+  const int G = GroupOf(precision);
+  const std::size_t groups = static_cast<std::size_t>((k + G - 1) / G);
+  auto at = [&](int j, std::size_t l) {
+    const std::size_t p = static_cast<std::size_t>(j / kP), c = static_cast<std::size_t>(j % kP);
+    return ((p * groups + l / G) * kP + c) * G + l % G;
+  };
+  if (precision == Precision::kBF16) {
+    wb_.Resize(cols * groups * G);
+    for (int j = 0; j < n; ++j)
+      for (std::size_t l = 0; l < kk; ++l) wb_.data()[at(j, l)] = ToBf16(w[j * kk + l]);
+    return;
+  }
+  wq_.Resize(cols * groups * G);
+  scale_.Resize(cols);
+  comp_.Resize(cols);
+  for (int j = 0; j < n; ++j) {
+    const float* wj = w + j * kk;
+    float amax = 0.f;
+    for (std::size_t l = 0; l < kk; ++l) amax = std::max(amax, std::abs(wj[l]));
+    const float inv = amax > 0.f ? 127.f / amax : 0.f;
+    scale_.data()[j] = amax / 127.f;
+    std::int32_t sum = 0;
+    for (std::size_t l = 0; l < kk; ++l) {
+      const int q = static_cast<int>(std::clamp(std::nearbyint(wj[l] * inv), -127.f, 127.f));
+      wq_.data()[at(j, l)] = static_cast<std::int8_t>(q);
+      sum += q;
+    }
+    comp_.data()[j] = 128 * sum;
+  }
 }
 
 void Linear(const float* a, int lda, int m, const PackedLinear& w, float* c, int ldc,
             const float* r, int ldr, bool relu) {
   if (m <= 0) return;
+  const std::uint32_t* aq = nullptr;
+  if (w.precision() == Precision::kBF16) aq = RowsToBf16(a, lda, m, w.k());
+  if (w.precision() == Precision::kInt8) aq = RowsToInt8(a, lda, m, w.k());
+  const float* ascale = ThreadRows().scales.data();
 #if AP_HAVE_AVX512_KERNELS
-  if (w.isa() == Isa::kAvx512) return LinearAvx512(a, lda, m, w, c, ldc, r, ldr, relu);
+  if (w.isa() == Isa::kAvx512) {
+    Block q{};
+    q.w = &w;
+    q.c = c;
+    q.ldc = ldc;
+    q.r = r;
+    q.ldr = ldr;
+    q.relu = relu;
+    switch (w.precision()) {
+      case Precision::kF32:
+        q.a = a;
+        q.lda = lda;
+        q.kg = w.k();
+        return LinearAvx512<RunF32>(q, m);
+      case Precision::kBF16:
+        q.aq = aq;
+        q.lda = q.kg = (w.k() + 1) / 2;
+        return LinearAvx512<RunBf16>(q, m);
+      case Precision::kInt8:
+        q.aq = aq;
+        q.ascale = ascale;
+        q.lda = q.kg = (w.k() + 3) / 4;
+        return LinearAvx512<RunInt8>(q, m);
+    }
+  }
 #endif
-  LinearPortable(a, lda, m, w, c, ldc, r, ldr, relu);
+  switch (w.precision()) {
+    case Precision::kF32:
+      return LinearPortable(a, lda, m, w, c, ldc, r, ldr, relu);
+    case Precision::kBF16:
+      return LinearBf16Portable(aq, m, w, c, ldc, r, ldr, relu);
+    case Precision::kInt8:
+      return LinearInt8Portable(aq, ascale, m, w, c, ldc, r, ldr, relu);
+  }
 }
 
 std::size_t AttentionScratchFloats(int tk, int head_dim) {

@@ -184,6 +184,7 @@ struct GruLayerWeights {
 struct PoseNetwork::Weights {
   NetworkConfig cfg;
   Isa isa = Isa::kPortable;
+  kernels::Precision precision = kernels::Precision::kF32;  // of the encoder layers
   long long params = 0;
   PackedLinear emb;                  // transformer, gru
   std::vector<LayerWeights> layers;  // transformer
@@ -282,18 +283,27 @@ void PelvisFromHeadChain(const float* head6d, const float* local126, float* out6
   for (int i = 0; i < 6; ++i) out6[i] = static_cast<float>(p[i]);
 }
 
-// The output heads on the hidden state h [heads_input] of the frame whose features these are.
-void Heads(const Weights& w, float* hid, const float* h, const float* features, float* out) {
+// The output heads on the hidden states h [m, heads_input] (row stride ldh) of the frames whose
+// features these are (row stride ldf); outputs [m, output_dim] (row stride ldo). hid holds
+// m x HiddenFloats floats.
+void Heads(const Weights& w, float* hid, const float* h, int ldh, const float* features, int ldf,
+           float* out, int ldo, int m) {
   const NetworkConfig& c = w.cfg;
-  const int hd = c.decoder_hidden;
-  kernels::Linear(h, c.heads_input(), 1, w.head0, hid, w.hs + hd + w.ht, nullptr, 0, true);
-  kernels::Linear(hid + w.hs, hd, 1, w.dec2, out + 6, 126, nullptr, 0, false);
+  const int hd = c.decoder_hidden, H = w.hs + hd + w.ht;
+  kernels::Linear(h, ldh, m, w.head0, hid, H, nullptr, 0, true);
+  kernels::Linear(hid + w.hs, H, m, w.dec2, out + 6, ldo, nullptr, 0, false);
   if (c.stabilizer)
-    kernels::Linear(hid, w.hs, 1, w.stab2, out, 6, nullptr, 0, false);
+    kernels::Linear(hid, H, m, w.stab2, out, ldo, nullptr, 0, false);
   else
-    PelvisFromHeadChain(features, out + 6, out);
+    for (int i = 0; i < m; ++i)
+      PelvisFromHeadChain(features + i * ldf, out + i * ldo + 6, out + i * ldo);
   if (c.predict_translation)
-    kernels::Linear(hid + w.hs + hd, w.ht, 1, w.trans2, out + 132, 3, nullptr, 0, false);
+    kernels::Linear(hid + w.hs + hd, H, m, w.trans2, out + 132, ldo, nullptr, 0, false);
+}
+
+// One frame's heads (Forward, exact streams, GRU, VAE).
+void Heads(const Weights& w, float* hid, const float* h, const float* features, float* out) {
+  Heads(w, hid, h, w.cfg.heads_input(), features, w.cfg.input_dim, out, w.cfg.output_dim(), 1);
 }
 
 float Sigmoid(float x) { return 1.f / (1.f + std::exp(-x)); }
@@ -349,10 +359,12 @@ void VaeCondition(const Weights& w, const float* rows, int frames, float* flat, 
   std::fill(h + c.d_model, h + c.d_model + c.latent_dim, 0.f);
 }
 
-std::shared_ptr<const Weights> BuildWeights(const SafeTensors& st, const std::string& origin) {
+std::shared_ptr<const Weights> BuildWeights(const SafeTensors& st, const std::string& origin,
+                                            kernels::Precision precision) {
   auto w = std::make_shared<Weights>();
   w->cfg = ReadConfig(st, origin);
   w->isa = kernels::DefaultIsa();
+  w->precision = w->cfg.transformer() ? precision : kernels::Precision::kF32;
   const NetworkConfig& c = w->cfg;
   const std::int64_t D = c.d_model, F = c.input_dim, FF = c.ff, Hs = c.stabilizer_hidden,
                      Hd = c.decoder_hidden;
@@ -381,10 +393,11 @@ std::shared_ptr<const Weights> BuildWeights(const SafeTensors& st, const std::st
     w->params += static_cast<long long>(v.size());
     return v;
   };
-  auto linear = [&](PackedLinear& p, const std::string& prefix, std::int64_t n, std::int64_t k) {
+  auto linear = [&](PackedLinear& p, const std::string& prefix, std::int64_t n, std::int64_t k,
+                    kernels::Precision pr = kernels::Precision::kF32) {
     std::vector<float> wt = get(prefix + ".weight", {n, k});
     std::vector<float> b = get(prefix + ".bias", {n});
-    p.Pack(wt.data(), b.data(), static_cast<int>(n), static_cast<int>(k), w->isa);
+    p.Pack(wt.data(), b.data(), static_cast<int>(n), static_cast<int>(k), w->isa, pr);
   };
 
   if (c.variant == "vae") {
@@ -412,11 +425,12 @@ std::shared_ptr<const Weights> BuildWeights(const SafeTensors& st, const std::st
     std::vector<float> in_w = get(LayerName(l, "self_attn.in_proj_weight"), {3 * D, D});
     std::vector<float> in_b = get(LayerName(l, "self_attn.in_proj_bias"), {3 * D});
     const std::size_t DD = static_cast<std::size_t>(D * D), Du = static_cast<std::size_t>(D);
-    L.q.Pack(in_w.data(), in_b.data(), c.d_model, c.d_model, w->isa);
-    L.kv.Pack(in_w.data() + DD, in_b.data() + Du, 2 * c.d_model, c.d_model, w->isa);
-    linear(L.out, LayerName(l, "self_attn.out_proj"), D, D);
-    linear(L.ff1, LayerName(l, "linear1"), FF, D);
-    linear(L.ff2, LayerName(l, "linear2"), D, FF);
+    const kernels::Precision pr = w->precision;
+    L.q.Pack(in_w.data(), in_b.data(), c.d_model, c.d_model, w->isa, pr);
+    L.kv.Pack(in_w.data() + DD, in_b.data() + Du, 2 * c.d_model, c.d_model, w->isa, pr);
+    linear(L.out, LayerName(l, "self_attn.out_proj"), D, D, pr);
+    linear(L.ff1, LayerName(l, "linear1"), FF, D, pr);
+    linear(L.ff2, LayerName(l, "linear2"), D, FF, pr);
     L.n1g = get(LayerName(l, "norm1.weight"), {D});
     L.n1b = get(LayerName(l, "norm1.bias"), {D});
     L.n2g = get(LayerName(l, "norm2.weight"), {D});
@@ -476,14 +490,23 @@ PoseNetwork& PoseNetwork::operator=(const PoseNetwork& other) {
   return *this;
 }
 
-PoseNetwork PoseNetwork::FromSafeTensors(const SafeTensors& st, const std::string& origin) {
-  return Build(st, origin, true);
+PoseNetwork PoseNetwork::FromSafeTensors(const SafeTensors& st, const std::string& origin,
+                                         const LoadOptions& options) {
+  return Build(st, origin, true, options);
 }
 
 PoseNetwork PoseNetwork::Build(const SafeTensors& st, const std::string& origin,
-                               bool verify_self_check) {
+                               bool verify_self_check, const LoadOptions& options) {
+  kernels::Precision precision = kernels::Precision::kF32;
+  if (options.precision) {
+    precision = *options.precision;
+  } else if (auto p = st.metadata().find(kPrecisionKey); p != st.metadata().end()) {
+    if (!kernels::ParsePrecision(p->second, &precision))
+      throw Error(origin + ": metadata '" + kPrecisionKey + "' = '" + Printable(p->second, 40) +
+                  "' is not f32, bf16 or int8");
+  }
   PoseNetwork net;
-  net.w_ = BuildWeights(st, origin);
+  net.w_ = BuildWeights(st, origin, kernels::Precision::kF32);
   net.scratch_ = std::make_unique<Scratch>();
   net.scratch_->b.Init(net.w_->cfg);
   net.scratch_->x0.Resize(static_cast<std::size_t>(net.w_->cfg.window * net.w_->cfg.d_model));
@@ -510,6 +533,8 @@ PoseNetwork PoseNetwork::Build(const SafeTensors& st, const std::string& origin,
                   "tensors were changed after export (`avatarposer seal` seals a file edited " +
                   "on purpose)");
   }
+  // Checked in float32, then converted (the check's tolerance is float32's).
+  if (precision != kernels::Precision::kF32) net.w_ = BuildWeights(st, origin, precision);
   return net;
 }
 
@@ -540,7 +565,9 @@ void AddSelfCheck(SafeTensorsWriter* w, const std::string& origin) {
   const std::vector<std::uint8_t> bytes = w->Serialize();
   const SafeTensors st = SafeTensors::Parse(bytes.data(), bytes.size(), origin);
   // Built without verifying: a stale check in `w` is what this replaces.
-  w->SetMetadata(kSelfCheckKey, PoseNetwork::Build(st, origin, false).SelfCheck());
+  LoadOptions f32;
+  f32.precision = kernels::Precision::kF32;
+  w->SetMetadata(kSelfCheckKey, PoseNetwork::Build(st, origin, false, f32).SelfCheck());
 }
 
 void RewriteWeights(const std::string& in, const std::string& out,
@@ -560,14 +587,15 @@ void RewriteWeights(const std::string& in, const std::string& out,
   w.Write(out);
 }
 
-PoseNetwork PoseNetwork::Load(const std::string& path) {
+PoseNetwork PoseNetwork::Load(const std::string& path, const LoadOptions& options) {
   SafeTensors st = SafeTensors::Load(path);  // names the path in its errors
-  return FromSafeTensors(st, path);
+  return FromSafeTensors(st, path, options);
 }
 
 const NetworkConfig& PoseNetwork::config() const { return w_->cfg; }
 long long PoseNetwork::ParameterCount() const { return w_->params; }
 kernels::Isa PoseNetwork::isa() const { return w_->isa; }
+kernels::Precision PoseNetwork::precision() const { return w_->precision; }
 
 void PoseNetwork::Forward(const float* window, int frames, float* out) {
   const NetworkConfig& c = w_->cfg;
@@ -630,6 +658,28 @@ double PoseNetwork::StreamStepFlops(StreamMode mode) const {
 
 // ---- Stream ----
 
+// The buffers of layer-cache steps of up to `rows` streams at once: row i of each belongs to
+// the i-th stream of the step.
+struct PoseNetwork::StreamBatch::Buffers {
+  int rows = 0;
+  kernels::AlignedFloats feats, xa, xb, q, kv, att, h1, ffh, hid, out, attn_scratch;
+  std::vector<PoseNetwork::Stream::State*> batched;  // StreamBatch::Push's layer-cache streams
+  std::vector<int> index;                            // and their places in its arguments
+  void Init(const NetworkConfig& c, int n) {
+    rows = n;
+    batched.reserve(static_cast<std::size_t>(n));
+    index.reserve(static_cast<std::size_t>(n));
+    const std::size_t N = static_cast<std::size_t>(n), D = static_cast<std::size_t>(c.d_model);
+    feats.Resize(N * static_cast<std::size_t>(c.input_dim));
+    for (auto* a : {&xa, &xb, &q, &att, &h1}) a->Resize(N * D);
+    kv.Resize(N * 2 * D);
+    ffh.Resize(N * static_cast<std::size_t>(c.ff));
+    hid.Resize(N * HiddenFloats(c));
+    out.Resize(N * static_cast<std::size_t>(c.output_dim()));
+    attn_scratch.Resize(kernels::AttentionScratchFloats(c.window, c.d_model / c.heads));
+  }
+};
+
 struct PoseNetwork::Stream::State {
   std::shared_ptr<const Weights> w;
   StreamMode mode = StreamMode::kExactWindow;
@@ -642,9 +692,51 @@ struct PoseNetwork::Stream::State {
   // filled rows, in any order (attention without positions does not depend on key order).
   std::vector<kernels::AlignedFloats> ring;
   int slot = 0;
-  kernels::AlignedFloats xa, xb, q, att, h1, ffh, attn_scratch, hid;
+  StreamBatch::Buffers one;     // kLayerCache: a step of this stream alone
   kernels::AlignedFloats rows;  // vae: the window's feature rows [n, F], oldest first
 };
+
+namespace {
+
+using StreamState = PoseNetwork::Stream::State;
+
+// One layer-cache step of n streams (states[i] takes b.feats row i, its outputs go to b.out row
+// i): every product runs once on all n rows; attention runs per stream on its own cache.
+void LayerCacheStep(const Weights& w, StreamState* const* states, int n,
+                    PoseNetwork::StreamBatch::Buffers& b) {
+  const NetworkConfig& c = w.cfg;
+  const int D = c.d_model, W = c.window, hd = D / c.heads, F = c.input_dim;
+  const std::size_t row_kv = sizeof(float) * static_cast<std::size_t>(2 * D);
+  float* x = b.xa.data();
+  float* y = b.xb.data();
+  kernels::Linear(b.feats.data(), F, n, w.emb, x, D, nullptr, 0, false);
+  for (int l = 0; l < c.layers; ++l) {
+    const LayerWeights& L = w.layers[static_cast<std::size_t>(l)];
+    kernels::Linear(x, D, n, L.q, b.q.data(), D, nullptr, 0, false);
+    kernels::Linear(x, D, n, L.kv, b.kv.data(), 2 * D, nullptr, 0, false);
+    for (int i = 0; i < n; ++i) {
+      StreamState& s = *states[i];
+      float* ring = s.ring[static_cast<std::size_t>(l)].data();
+      std::memcpy(ring + s.slot * 2 * D, b.kv.data() + i * 2 * D, row_kv);
+      const int visible = static_cast<int>(std::min<long long>(s.count + 1, W));
+      kernels::Attention(w.isa, b.q.data() + i * D, D, 1, ring, 2 * D, ring + D, 2 * D, visible,
+                         c.heads, hd, -1, b.att.data() + i * D, D, b.attn_scratch.data());
+    }
+    kernels::Linear(b.att.data(), D, n, L.out, b.h1.data(), D, x, D, false);
+    kernels::LayerNorm(w.isa, b.h1.data(), D, n, D, L.n1g.data(), L.n1b.data(), kLnEps);
+    kernels::Linear(b.h1.data(), D, n, L.ff1, b.ffh.data(), c.ff, nullptr, 0, true);
+    kernels::Linear(b.ffh.data(), c.ff, n, L.ff2, y, D, b.h1.data(), D, false);
+    kernels::LayerNorm(w.isa, y, D, n, D, L.n2g.data(), L.n2b.data(), kLnEps);
+    std::swap(x, y);
+  }
+  for (int i = 0; i < n; ++i) {
+    states[i]->slot = (states[i]->slot + 1) % W;
+    ++states[i]->count;
+  }
+  Heads(w, b.hid.data(), x, D, b.feats.data(), F, b.out.data(), c.output_dim(), n);
+}
+
+}  // namespace
 
 PoseNetwork::Stream::Stream(const PoseNetwork& net, StreamMode mode)
     : s_(std::make_unique<State>()) {
@@ -667,10 +759,7 @@ PoseNetwork::Stream::Stream(const PoseNetwork& net, StreamMode mode)
   } else {
     s_->ring.resize(static_cast<std::size_t>(c.layers));
     for (auto& r : s_->ring) r.Resize(W * 2 * D);
-    for (auto* a : {&s_->xa, &s_->xb, &s_->q, &s_->att, &s_->h1}) a->Resize(D);
-    s_->ffh.Resize(static_cast<std::size_t>(c.ff));
-    s_->attn_scratch.Resize(kernels::AttentionScratchFloats(c.window, c.d_model / c.heads));
-    s_->hid.Resize(HiddenFloats(c));
+    s_->one.Init(c, 1);
   }
 }
 
@@ -692,7 +781,7 @@ void PoseNetwork::Stream::Push(const float* features, float* out) {
   State& s = *s_;
   const Weights& w = *s.w;
   const NetworkConfig& c = w.cfg;
-  const int D = c.d_model, D3 = 3 * D, W = c.window, hd = D / c.heads, F = c.input_dim;
+  const int D = c.d_model, D3 = 3 * D, W = c.window, F = c.input_dim;
   auto slide = [&](float* rows, int width) {  // drop the oldest row of a full window
     std::memmove(rows, rows + width, sizeof(float) * static_cast<std::size_t>((W - 1) * width));
   };
@@ -728,28 +817,71 @@ void PoseNetwork::Stream::Push(const float* features, float* out) {
     const float* h = EncodeWindow(w, s.b, s.x0.data(), s.qkv0.data(), s.n);
     Heads(w, s.b.hid.data(), h, features, out);
   } else {
-    float* x = s.xa.data();
-    float* y = s.xb.data();
-    kernels::Linear(features, c.input_dim, 1, w.emb, x, D, nullptr, 0, false);
-    const int visible = static_cast<int>(std::min<long long>(s.count + 1, W));
-    for (int l = 0; l < c.layers; ++l) {
-      const LayerWeights& L = w.layers[static_cast<std::size_t>(l)];
-      float* ring = s.ring[static_cast<std::size_t>(l)].data();
-      kernels::Linear(x, D, 1, L.q, s.q.data(), D, nullptr, 0, false);
-      kernels::Linear(x, D, 1, L.kv, ring + s.slot * 2 * D, 2 * D, nullptr, 0, false);
-      kernels::Attention(w.isa, s.q.data(), D, 1, ring, 2 * D, ring + D, 2 * D, visible, c.heads,
-                         hd, -1, s.att.data(), D, s.attn_scratch.data());
-      kernels::Linear(s.att.data(), D, 1, L.out, s.h1.data(), D, x, D, false);
-      kernels::LayerNorm(w.isa, s.h1.data(), D, 1, D, L.n1g.data(), L.n1b.data(), kLnEps);
-      kernels::Linear(s.h1.data(), D, 1, L.ff1, s.ffh.data(), c.ff, nullptr, 0, true);
-      kernels::Linear(s.ffh.data(), c.ff, 1, L.ff2, y, D, s.h1.data(), D, false);
-      kernels::LayerNorm(w.isa, y, D, 1, D, L.n2g.data(), L.n2b.data(), kLnEps);
-      std::swap(x, y);
-    }
-    s.slot = (s.slot + 1) % W;
-    Heads(w, s.hid.data(), x, features, out);
+    std::memcpy(s.one.feats.data(), features, sizeof(float) * static_cast<std::size_t>(F));
+    State* one = &s;
+    LayerCacheStep(w, &one, 1, s.one);  // counts the frame
+    std::memcpy(out, s.one.out.data(), sizeof(float) * static_cast<std::size_t>(c.output_dim()));
+    return;
   }
   ++s.count;
+}
+
+// ---- StreamBatch ----
+
+PoseNetwork::StreamBatch::StreamBatch(const PoseNetwork& net, int max_streams)
+    : w_(net.w_), b_(std::make_unique<Buffers>()) {
+  if (!w_) throw Error("PoseNetwork::StreamBatch: network not loaded");
+  if (max_streams < 1 || max_streams > (1 << 16))
+    throw Error("PoseNetwork::StreamBatch: max_streams " + std::to_string(max_streams) +
+                " is not in 1..65536");
+  b_->Init(w_->cfg, max_streams);
+}
+
+PoseNetwork::StreamBatch::StreamBatch(StreamBatch&&) noexcept = default;
+PoseNetwork::StreamBatch& PoseNetwork::StreamBatch::operator=(StreamBatch&&) noexcept = default;
+PoseNetwork::StreamBatch::~StreamBatch() = default;
+int PoseNetwork::StreamBatch::max_streams() const { return b_->rows; }
+
+void PoseNetwork::StreamBatch::Push(Stream* const* streams, const float* const* features,
+                                    float* const* out, int n) {
+  const std::string where = "PoseNetwork::StreamBatch::Push: ";
+  if (n < 0 || n > b_->rows)
+    throw Error(where + std::to_string(n) + " streams, this batch takes 0.." +
+                std::to_string(b_->rows));
+  if (n == 0) return;
+  if (!streams || !features || !out) throw Error(where + "null array");
+  for (int i = 0; i < n; ++i) {
+    if (!streams[i] || !streams[i]->s_ || !features[i] || !out[i])
+      throw Error(where + "null stream, input or output at index " + std::to_string(i));
+    if (streams[i]->s_->w != w_)
+      throw Error(where + "the stream at index " + std::to_string(i) +
+                  " belongs to another network");
+    for (int j = 0; j < i; ++j)
+      if (streams[j] == streams[i])
+        throw Error(where + "the stream at index " + std::to_string(i) + " is also at index " +
+                    std::to_string(j));
+  }
+  const NetworkConfig& c = w_->cfg;
+  const std::size_t F = static_cast<std::size_t>(c.input_dim),
+                    O = static_cast<std::size_t>(c.output_dim());
+  // The layer-cache streams go together (their order kept), the rest alone.
+  std::vector<Stream::State*>& batched = b_->batched;
+  std::vector<int>& index = b_->index;
+  batched.clear();
+  index.clear();
+  for (int i = 0; i < n; ++i) {
+    if (streams[i]->s_->mode != StreamMode::kLayerCache) {
+      streams[i]->Push(features[i], out[i]);
+      continue;
+    }
+    std::memcpy(b_->feats.data() + batched.size() * F, features[i], sizeof(float) * F);
+    batched.push_back(streams[i]->s_.get());
+    index.push_back(i);
+  }
+  if (batched.empty()) return;
+  LayerCacheStep(*w_, batched.data(), static_cast<int>(batched.size()), *b_);
+  for (std::size_t k = 0; k < batched.size(); ++k)
+    std::memcpy(out[index[k]], b_->out.data() + k * O, sizeof(float) * O);
 }
 
 }  // namespace ap

@@ -1,7 +1,9 @@
 // The AvatarPoser network at run time, in plain C++ (no libtorch): loads the safetensors weights
 // the trainer exports (offline/train/model.h names, "__metadata__" config) and runs float32
 // inference on one core, for a whole window (Forward) or frame by frame (Stream), reusing the
-// work that stays valid from one frame to the next. docs/runtime.md describes what is reused.
+// work that stays valid from one frame to the next, for one user or many at once
+// (StreamBatch), with the encoder's products in float32, bfloat16 or int8 (LoadOptions).
+// docs/runtime.md describes what is reused and what each precision costs in accuracy.
 //
 // Network: linear embedding -> L post-norm encoder layers (self-attention, ReLU feed-forward,
 // no positional encoding) -> at the last frame, Stabilizer (6) and pose decoder (126) MLPs.
@@ -16,6 +18,7 @@
 #include <cstdint>
 #include <map>
 #include <memory>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -62,8 +65,20 @@ struct NetworkConfig {
 //   kAuto: kExactWindow for the paper model, kLayerCache for the streaming variant.
 enum class StreamMode { kAuto, kExactWindow, kLayerCache };
 
+// The precision of the encoder layers' matrix products (kernels::Precision; the embedding, the
+// heads and the baselines' layers stay float32). Unset: the weights file's metadata
+// "precision" (kPrecisionKey) when it has one, the precision its accuracy was checked at, else
+// float32. The self-check (below) always runs in float32, before the weights are converted.
+struct LoadOptions {
+  std::optional<kernels::Precision> precision;
+};
+constexpr char kPrecisionKey[] = "precision";
+
 class PoseNetwork {
  public:
+  struct Weights;  // the loaded, packed weights (network.cc)
+  struct Scratch;
+  class StreamBatch;
   // Outputs: 6D pelvis orientation + 21 x 6D local rotations (132), then, when the config
   // predicts the translation, the pelvis position minus the head position (world, metres).
   static constexpr int kMaxOutputDim = 135;
@@ -72,9 +87,10 @@ class PoseNetwork {
   // Reads and validates a safetensors file: throws ap::Error naming the file when it is missing
   // or truncated, a tensor is missing, unexpected, of the wrong shape or not finite, or the
   // configuration in "__metadata__" does not match the tensors.
-  static PoseNetwork Load(const std::string& path);
+  static PoseNetwork Load(const std::string& path, const LoadOptions& options = {});
   // The same from an already parsed file; `origin` names it in error messages.
-  static PoseNetwork FromSafeTensors(const SafeTensors& st, const std::string& origin);
+  static PoseNetwork FromSafeTensors(const SafeTensors& st, const std::string& origin,
+                                     const LoadOptions& options = {});
 
   // The self-check (metadata "self_check", docs/weights-format.md): the network's outputs on a
   // fixed probe window, stored when weights are written and compared when they are loaded (a
@@ -95,6 +111,7 @@ class PoseNetwork {
   int window() const { return config().window; }
   long long ParameterCount() const;
   kernels::Isa isa() const;
+  kernels::Precision precision() const;  // of the encoder layers
 
   // `window` holds `frames` (1..window()) rows of input_dim() features, oldest first; writes
   // the last frame's output_dim() outputs. Uses this object's scratch: one call at a time per
@@ -120,20 +137,44 @@ class PoseNetwork {
     long long frames() const;  // pushed since the last Reset
     StreamMode mode() const;   // kExactWindow or kLayerCache (kAuto resolved)
 
-   private:
     struct State;
+
+   private:
+    friend class StreamBatch;
     std::unique_ptr<State> s_;
   };
   Stream NewStream(StreamMode mode = StreamMode::kAuto) const { return Stream(*this, mode); }
 
-  struct Weights;
-  struct Scratch;
+  // One step of many streams of one network at once (a server animating many users): the
+  // layer-cache streams' frames go through one matrix product per layer together, the others
+  // (exact-window, GRU, VAE) one by one. The outputs are those of Push on each stream alone
+  // (bit for bit with the AVX-512 kernels and at bf16 / int8; within float rounding with the
+  // portable float32 kernels). Streams join, leave or Reset independently: a call takes any
+  // set of distinct streams of this network. No allocation after construction.
+  class StreamBatch {
+   public:
+    StreamBatch(const PoseNetwork& net, int max_streams);
+    StreamBatch(StreamBatch&&) noexcept;
+    StreamBatch& operator=(StreamBatch&&) noexcept;
+    ~StreamBatch();
+    int max_streams() const;
+    // Pushes features[i] (input_dim() floats) into *streams[i] and writes its output_dim()
+    // outputs to out[i], for i < n <= max_streams(). Throws ap::Error (pushing nothing) for a
+    // null pointer, a stream of another network, or the same stream twice.
+    void Push(Stream* const* streams, const float* const* features, float* const* out, int n);
+
+    struct Buffers;
+
+   private:
+    std::shared_ptr<const Weights> w_;
+    std::unique_ptr<Buffers> b_;
+  };
 
  private:
   friend void AddSelfCheck(SafeTensorsWriter* w, const std::string& origin);
   PoseNetwork();
-  static PoseNetwork Build(const SafeTensors& st, const std::string& origin,
-                           bool verify_self_check);
+  static PoseNetwork Build(const SafeTensors& st, const std::string& origin, bool verify_self_check,
+                           const LoadOptions& options = {});
   std::shared_ptr<const Weights> w_;
   std::unique_ptr<Scratch> scratch_;
 };

@@ -16,8 +16,9 @@ NetworkFrameModel::NetworkFrameModel(const PoseNetwork& net, StreamMode mode)
 }
 
 std::unique_ptr<PoseEngine> MakeNetworkEngine(const std::string& weights_path,
-                                              const EngineOptions& options) {
-  const PoseNetwork net = PoseNetwork::Load(weights_path);
+                                              const EngineOptions& options,
+                                              const LoadOptions& load) {
+  const PoseNetwork net = PoseNetwork::Load(weights_path, load);
   return std::make_unique<PoseEngine>(std::make_unique<NetworkFrameModel>(net), options);
 }
 

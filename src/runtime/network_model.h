@@ -18,6 +18,7 @@ class NetworkFrameModel : public FrameModel {
   SmoothingParams smoothing() const override { return smoothing_; }
   void Reset() override { stream_.Reset(); }
   void Push(const float* features, float* out132) override { stream_.Push(features, out132); }
+  PoseNetwork::Stream& stream() { return stream_; }  // for batched steps (EngineGroup)
 
  private:
   PoseNetwork::Stream stream_;
@@ -27,6 +28,7 @@ class NetworkFrameModel : public FrameModel {
 
 // Loads a weights file (safetensors, docs/weights-format.md) and builds the engine on it.
 std::unique_ptr<PoseEngine> MakeNetworkEngine(const std::string& weights_path,
-                                              const EngineOptions& options = {});
+                                              const EngineOptions& options = {},
+                                              const LoadOptions& load = {});
 
 }  // namespace ap

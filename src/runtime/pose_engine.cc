@@ -1,6 +1,7 @@
 // The real-time pose pipeline; see pose_engine.h.
 #include "runtime/pose_engine.h"
 
+#include <algorithm>
 #include <cmath>
 #include <string>
 
@@ -94,7 +95,18 @@ void PoseEngine::Sanitize(TrackerFrame* frame) {
 }
 
 int PoseEngine::Push(const TrackerFrame& in) {
+  const int due = BeginPush(in);
+  float out[FrameModel::kMaxOutputDim];
+  for (int k = 0; k < due; ++k) {
+    model_->Push(pending_[static_cast<std::size_t>(k)].features, out);
+    CompleteTick(k, out);
+  }
+  return due;
+}
+
+int PoseEngine::BeginPush(const TrackerFrame& in) {
   produced_.clear();
+  pending_.clear();
   ++stats_.frames_in;
   if (!std::isfinite(in.time) || std::abs(in.time) > kMaxEngineTime) {
     ++stats_.dropped_bad_time;
@@ -127,18 +139,27 @@ int PoseEngine::Push(const TrackerFrame& in) {
     const double span = frame.time - last_in_.time;
     const double a = span > 0 ? std::clamp((next_tick_ - last_in_.time) / span, 0.0, 1.0) : 1.0;
     for (int i = 0; i < n; ++i) at[i] = Blend(last_in_.trackers[i], frame.trackers[i], a);
-    Tick(next_tick_, at);
+    BeginTick(next_tick_, at);
     ++ticks_;
     next_tick_ = stream_start_ + static_cast<double>(ticks_) * dt;
   }
   last_in_ = frame;
-  return static_cast<int>(produced_.size());
+  return static_cast<int>(pending_.size());
 }
 
-void PoseEngine::Tick(double t, const std::array<TrackerSample, 4>& trackers) {
+const float* PoseEngine::PendingFeatures(int k) const {
+  return pending_.at(static_cast<std::size_t>(k)).features;
+}
+
+void PoseEngine::BeginTick(double t, const std::array<TrackerSample, 4>& trackers) {
   const int n = model_->num_trackers();
-  std::array<TrackerPose, 4> cur, prev;
-  bool tracking = true;
+  pending_.emplace_back();
+  PendingTick& tick = pending_.back();
+  tick.t = t;
+  std::array<TrackerPose, 4>& cur = tick.cur;
+  std::array<TrackerPose, 4> prev;
+  bool& tracking = tick.tracking;
+  tracking = true;
   for (int i = 0; i < n; ++i) {
     cur[i].rotation = trackers[i].rotation.toRotationMatrix();
     cur[i].position = trackers[i].position;
@@ -150,15 +171,19 @@ void PoseEngine::Tick(double t, const std::array<TrackerSample, 4>& trackers) {
   prev_tick_ = trackers;
   have_prev_tick_ = true;
 
-  float features[18 * 4];
+  TrackerFeatures(cur.data(), prev.data(), n, tick.features);
+}
+
+void PoseEngine::CompleteTick(int k, const float* model_out) {
+  const PendingTick& p = pending_.at(static_cast<std::size_t>(k));
+  const std::array<TrackerPose, 4>& cur = p.cur;
   float out[FrameModel::kMaxOutputDim];
-  TrackerFeatures(cur.data(), prev.data(), n, features);
-  model_->Push(features, out);
+  std::copy(model_out, model_out + model_->output_dim(), out);
   smoother_.Filter(out, 1.0 / options_.model_fps);
 
   BodyPose& b = pose_;
-  b.time = t;
-  b.tracking = tracking;
+  b.time = p.t;
+  b.tracking = p.tracking;
   TargetsToLocalRotations(out, b.local.data());
   const Skeleton& skel = Smpl22();
   // Global translation: put the predicted head on the tracked head.

@@ -15,6 +15,7 @@
 #include <vector>
 
 #include "core/rotation.h"
+#include "runtime/features.h"
 #include "runtime/ik.h"
 #include "runtime/smoothing.h"
 
@@ -111,6 +112,16 @@ class PoseEngine {
   const SmoothingParams& smoothing() const { return smoothing_; }
   void Reset();
 
+  // Push in two halves, for batching many engines' models (EngineGroup): BeginPush does all of
+  // Push up to the model and returns the model frames due; for k = 0, 1, ... in order, the
+  // caller runs this engine's model on PendingFeatures(k) and hands its outputs to
+  // CompleteTick(k, out), which finishes that frame (filter, FK, IK) into produced().
+  // Push(frame) is exactly this with model() as the model.
+  int BeginPush(const TrackerFrame& frame);
+  const float* PendingFeatures(int k) const;
+  void CompleteTick(int k, const float* model_out);
+  FrameModel& model() { return *model_; }
+
  private:
   struct Held {
     TrackerSample pose;  // what the engine uses for this tracker now
@@ -118,8 +129,15 @@ class PoseEngine {
     double ease_start = -1;   // time tracking returned (easing while < ease_s ago)
     TrackerSample ease_from;  // the held pose easing starts from
   };
+  // A model frame between BeginPush and CompleteTick: its time, tracker poses and features.
+  struct PendingTick {
+    double t = 0;
+    std::array<TrackerPose, 4> cur;
+    bool tracking = true;
+    float features[18 * 4] = {};
+  };
   void Sanitize(TrackerFrame* frame);
-  void Tick(double t, const std::array<TrackerSample, 4>& trackers);
+  void BeginTick(double t, const std::array<TrackerSample, 4>& trackers);
 
   std::unique_ptr<FrameModel> model_;
   EngineOptions options_;
@@ -136,6 +154,7 @@ class PoseEngine {
   bool have_prev_tick_ = false;
   BodyPose pose_;
   std::vector<BodyPose> produced_;
+  std::vector<PendingTick> pending_;
 };
 
 }  // namespace ap

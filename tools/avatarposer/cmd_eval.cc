@@ -30,7 +30,10 @@ struct Args {
 ap::FrameModelFactory MakeMethod(const Args& a) {
   if (a.method == "network") {
     if (a.model.empty()) throw ap::Error("--method network needs --model");
-    auto net = std::make_shared<const ap::PoseNetwork>(ap::PoseNetwork::Load(a.model));
+    auto net =
+        std::make_shared<const ap::PoseNetwork>(ap::PoseNetwork::Load(a.model, a.engine.Load()));
+    std::printf("network: %s, %s products (%s kernels)\n", a.model.c_str(),
+                ap::kernels::PrecisionName(net->precision()), ap::kernels::IsaName(net->isa()));
     return [net] { return std::make_unique<ap::NetworkFrameModel>(*net); };
   }
   if (a.method == "ik-only") return [] { return std::make_unique<ap::ProceduralPoseModel>(); };

@@ -68,7 +68,7 @@ ap::tool::Registration reg(
         }
         std::unique_ptr<ap::PoseEngine> engine;
         if (a->method == "network") {
-          engine = ap::MakeNetworkEngine(a->model, o);
+          engine = ap::MakeNetworkEngine(a->model, o, a->engine.Load());
         } else if (a->method == "ik-only") {
           engine = ap::MakeProceduralEngine(o);
         } else {

@@ -109,7 +109,7 @@ ap::tool::Registration reg(
         } else {
           if (!std::filesystem::exists(a->model))
             throw ap::Error(a->model + ": no such weights file (train one: avatarposer train)");
-          engine = ap::MakeNetworkEngine(a->model, eo);
+          engine = ap::MakeNetworkEngine(a->model, eo, a->engine.Load());
           std::fprintf(stderr, "serve: model %s\n", a->model.c_str());
         }
         ap::serve::Server server(std::move(engine), o);

@@ -17,6 +17,20 @@ void EngineFlags::Add(CLI::App& app, const std::string& ik_help) {
                  "on: a foot the model puts below the floor (y = 0) is lifted onto it by a leg "
                  "IK (with --ik on only: --ik off is the method's pose alone); off")
       ->capture_default_str();
+  app.add_option("--precision", precision,
+                 "the network's matrix products: auto (the precision the weights file was "
+                 "validated at, else f32), f32, bf16 or int8 (docs/runtime.md)")
+      ->capture_default_str();
+}
+
+LoadOptions EngineFlags::Load() const {
+  LoadOptions o;
+  kernels::Precision p = kernels::Precision::kF32;
+  if (precision == "auto") return o;
+  if (!kernels::ParsePrecision(precision, &p))
+    throw Error("--precision must be auto, f32, bf16 or int8, not '" + Printable(precision) + "'");
+  o.precision = p;
+  return o;
 }
 
 EngineOptions EngineFlags::Options() const {

@@ -170,45 +170,29 @@ ConvertedRows& ThreadRows() {
   return rows;
 }
 
-// Rows of A as bfloat16 pairs (zero-padded to an even k).
-const std::uint32_t* RowsToBf16(const float* a, int lda, int m, int k) {
-  const int g = (k + 1) / 2;
-  ConvertedRows& t = ThreadRows();
-  const std::size_t need = static_cast<std::size_t>(m) * static_cast<std::size_t>(g);
-  if (t.words.size() < need) t.words.resize(need);
-  for (int i = 0; i < m; ++i) {
-    const float* ai = a + static_cast<std::size_t>(i) * lda;
-    std::uint32_t* wi = t.words.data() + static_cast<std::size_t>(i) * g;
-    for (int l = 0; l < g; ++l) {
-      const std::uint32_t lo = ToBf16(ai[2 * l]);
-      const std::uint32_t hi = 2 * l + 1 < k ? ToBf16(ai[2 * l + 1]) : 0u;
-      wi[l] = lo | (hi << 16);
-    }
+// One row of A as bfloat16 pairs, zero-padded to an even k.
+void RowToBf16(const float* a, int k, std::uint32_t* out) {
+  for (int l = 0; l < (k + 1) / 2; ++l) {
+    const std::uint32_t lo = ToBf16(a[2 * l]);
+    const std::uint32_t hi = 2 * l + 1 < k ? ToBf16(a[2 * l + 1]) : 0u;
+    out[l] = lo | (hi << 16);
   }
-  return t.words.data();
 }
 
-// Rows of A as unsigned bytes q + 128, q = round(x / s) in [-127, 127], s = max |x| / 127 per
-// row (scales in ThreadRows().scales), zero-padded (q = 0) to a multiple of 4.
-const std::uint32_t* RowsToInt8(const float* a, int lda, int m, int k) {
-  const int g = (k + 3) / 4;
-  ConvertedRows& t = ThreadRows();
-  const std::size_t need = static_cast<std::size_t>(m) * static_cast<std::size_t>(g);
-  if (t.words.size() < need) t.words.resize(need);
-  if (t.scales.size() < static_cast<std::size_t>(m)) t.scales.resize(static_cast<std::size_t>(m));
-  for (int i = 0; i < m; ++i) {
-    const float* ai = a + static_cast<std::size_t>(i) * lda;
-    float amax = 0.f;
-    for (int l = 0; l < k; ++l) amax = std::max(amax, std::abs(ai[l]));
-    const float inv = amax > 0.f ? 127.f / amax : 0.f;
-    t.scales[static_cast<std::size_t>(i)] = amax / 127.f;
-    auto* bytes = reinterpret_cast<std::uint8_t*>(t.words.data() + static_cast<std::size_t>(i) * g);
-    for (int l = 0; l < 4 * g; ++l) {
-      const float q = l < k ? std::nearbyint(ai[l] * inv) : 0.f;
-      bytes[l] = static_cast<std::uint8_t>(static_cast<int>(std::clamp(q, -127.f, 127.f)) + 128);
-    }
+// One row of A as unsigned bytes q + 128, q = round(x inv) in [-127, 127] (NaN: 0), padded with
+// q = 0 to a multiple of 4. inv = 127 / max |x| (0 for a zero row).
+void RowToInt8(const float* a, int k, float inv, std::uint8_t* out) {
+  for (int l = 0; l < (k + 3) / 4 * 4; ++l) {
+    float q = l < k ? std::nearbyint(a[l] * inv) : 0.f;
+    if (!(q == q)) q = 0.f;
+    out[l] = static_cast<std::uint8_t>(static_cast<int>(std::clamp(q, -127.f, 127.f)) + 128);
   }
-  return t.words.data();
+}
+
+float AbsMax(const float* a, int k) {
+  float amax = 0.f;
+  for (int l = 0; l < k; ++l) amax = std::max(amax, std::abs(a[l]));  // NaN: skipped
+  return amax;
 }
 
 // The epilogue of one output element, as the AVX-512 kernels compute it.
@@ -462,6 +446,54 @@ void LinearAvx512(Block q, int m) {
         RowsOf<Micro, 1>(mr, q);
     }
     p += np_run;
+  }
+}
+
+// The conversions of activations, vectorised, bit for bit those of RowToBf16 / RowToInt8 /
+// AbsMax (the same integer rounding of the float bits; cvtps2dq rounds to nearest even, as
+// nearbyint in the default rounding mode).
+AP_AVX512 void RowToBf16Avx512(const float* a, int k, std::uint32_t* out) {
+  const __m512i abs_mask = _mm512_set1_epi32(0x7fffffff), inf = _mm512_set1_epi32(0x7f800000),
+                bias = _mm512_set1_epi32(0x7fff), one = _mm512_set1_epi32(1),
+                quiet = _mm512_set1_epi32(0x40);
+  int l = 0;
+  for (; l + 16 <= k; l += 16) {
+    const __m512i u = _mm512_castps_si512(_mm512_loadu_ps(a + l));
+    const __mmask16 nan = _mm512_cmpgt_epi32_mask(_mm512_and_si512(u, abs_mask), inf);
+    const __m512i r = _mm512_srli_epi32(
+        _mm512_add_epi32(_mm512_add_epi32(u, bias),
+                         _mm512_and_si512(_mm512_srli_epi32(u, 16), one)),
+        16);
+    const __m512i y =
+        _mm512_mask_blend_epi32(nan, r, _mm512_or_si512(_mm512_srli_epi32(u, 16), quiet));
+    _mm256_storeu_si256(reinterpret_cast<__m256i*>(reinterpret_cast<std::uint16_t*>(out) + l),
+                        _mm512_cvtepi32_epi16(y));
+  }
+  if (l < k) RowToBf16(a + l, k - l, out + l / 2);  // l is even
+}
+
+AP_AVX512_VNNI float AbsMaxAvx512(const float* a, int k) {
+  __m512 m = _mm512_setzero_ps();
+  for (int l = 0; l < k; l += 16) {
+    const __m512 x = _mm512_abs_ps(_mm512_maskz_loadu_ps(TailMask(k - l), a + l));
+    m = _mm512_max_ps(x, m);  // vmaxps returns its second operand for a NaN first
+  }
+  alignas(64) float lanes[16];
+  _mm512_store_ps(lanes, m);  // (not _mm512_reduce_max_ps: GCC 12 warns inside it here)
+  return *std::max_element(lanes, lanes + 16);
+}
+
+AP_AVX512_VNNI void RowToInt8Avx512(const float* a, int k, float inv, std::uint8_t* out) {
+  const int padded = (k + 3) / 4 * 4;
+  const __m512 vinv = _mm512_set1_ps(inv);
+  const __m512i lo = _mm512_set1_epi32(-127), hi = _mm512_set1_epi32(127),
+                off = _mm512_set1_epi32(128);
+  for (int l = 0; l < padded; l += 16) {
+    const __m512 x = _mm512_maskz_loadu_ps(TailMask(k - l), a + l);
+    const __mmask16 ord = _mm512_cmp_ps_mask(x, x, _CMP_ORD_Q);
+    __m512i q = _mm512_maskz_cvtps_epi32(ord, _mm512_mul_ps(x, vinv));
+    q = _mm512_add_epi32(_mm512_min_epi32(_mm512_max_epi32(q, lo), hi), off);
+    _mm_mask_storeu_epi8(out + l, TailMask(padded - l), _mm512_cvtepi32_epi8(q));
   }
 }
 
@@ -719,12 +751,57 @@ void PackedLinear::Pack(const float* w, const float* bias, int n, int k, Isa isa
   }
 }
 
+namespace {
+
+// Rows of A converted for a product at kBF16 / kInt8 into the per-thread buffer (row stride
+// `groups` words; int8 rows' scales max |x| / 127 in ThreadRows().scales), vectorised where the
+// product runs on AVX-512 (the same bits either way).
+const std::uint32_t* ConvertRows(const float* a, int lda, int m, const PackedLinear& w) {
+  const int k = w.k(), g = (k + GroupOf(w.precision()) - 1) / GroupOf(w.precision());
+  const bool avx = AP_HAVE_AVX512_KERNELS && w.isa() == Isa::kAvx512;
+  ConvertedRows& t = ThreadRows();
+  const std::size_t need = static_cast<std::size_t>(m) * static_cast<std::size_t>(g);
+  if (t.words.size() < need) t.words.resize(need);
+  if (t.scales.size() < static_cast<std::size_t>(m)) t.scales.resize(static_cast<std::size_t>(m));
+  for (int i = 0; i < m; ++i) {
+    const float* ai = a + static_cast<std::size_t>(i) * lda;
+    std::uint32_t* wi = t.words.data() + static_cast<std::size_t>(i) * g;
+    if (w.precision() == Precision::kBF16) {
+#if AP_HAVE_AVX512_KERNELS
+      if (avx) {
+        RowToBf16Avx512(ai, k, wi);
+        continue;
+      }
+#endif
+      RowToBf16(ai, k, wi);
+      continue;
+    }
+    auto* bytes = reinterpret_cast<std::uint8_t*>(wi);
+    float amax = 0.f;
+#if AP_HAVE_AVX512_KERNELS
+    amax = avx ? AbsMaxAvx512(ai, k) : AbsMax(ai, k);
+#else
+    amax = AbsMax(ai, k);
+#endif
+    const float inv = amax > 0.f ? 127.f / amax : 0.f;
+    t.scales[static_cast<std::size_t>(i)] = amax / 127.f;
+#if AP_HAVE_AVX512_KERNELS
+    if (avx) {
+      RowToInt8Avx512(ai, k, inv, bytes);
+      continue;
+    }
+#endif
+    RowToInt8(ai, k, inv, bytes);
+  }
+  return t.words.data();
+}
+
+}  // namespace
+
 void Linear(const float* a, int lda, int m, const PackedLinear& w, float* c, int ldc,
             const float* r, int ldr, bool relu) {
   if (m <= 0) return;
-  const std::uint32_t* aq = nullptr;
-  if (w.precision() == Precision::kBF16) aq = RowsToBf16(a, lda, m, w.k());
-  if (w.precision() == Precision::kInt8) aq = RowsToInt8(a, lda, m, w.k());
+  const std::uint32_t* aq = w.precision() == Precision::kF32 ? nullptr : ConvertRows(a, lda, m, w);
   const float* ascale = ThreadRows().scales.data();
 #if AP_HAVE_AVX512_KERNELS
   if (w.isa() == Isa::kAvx512) {

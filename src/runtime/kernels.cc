@@ -15,7 +15,12 @@
 
 #if defined(__x86_64__) && (defined(__GNUC__) || defined(__clang__))
 #define AP_HAVE_AVX512_KERNELS 1
+// GCC 12 warns, from inside the intrinsics (their undefined pass-through operands), that a value
+// "is used uninitialized" wherever they are inlined; the warning is about the header's own code.
+#pragma GCC diagnostic push
+#pragma GCC diagnostic ignored "-Wuninitialized"
 #include <immintrin.h>
+#pragma GCC diagnostic pop
 #define AP_AVX512 __attribute__((target("avx512f,avx512vl,avx512dq,avx2,fma")))
 #define AP_AVX512_BF16 \
   __attribute__((target("avx512f,avx512vl,avx512dq,avx512bw,avx512bf16,avx2,fma")))
@@ -119,6 +124,34 @@ void AttentionPortable(const float* q, int ldq, int tq, const float* k, int ldk,
         const float* vj = v + j * ldv + h * hd;
         for (int d = 0; d < hd; ++d) oi[d] += p * vj[d];
       }
+    }
+  }
+}
+
+void CachedAttentionPortable(const float* q, const float* kt, int ldkt, const float* v, int ldv,
+                             int tk, int heads, int hd, float* o, float* scratch) {
+  const float scale = 1.f / std::sqrt(static_cast<float>(hd));
+  float* s = scratch;
+  for (int h = 0; h < heads; ++h) {
+    const float* qh = q + h * hd;
+    float mx = -std::numeric_limits<float>::infinity();
+    for (int j = 0; j < tk; ++j) {
+      float acc = 0.f;
+      for (int d = 0; d < hd; ++d) acc += qh[d] * scale * kt[(h * hd + d) * ldkt + j];
+      s[j] = acc;
+      mx = std::max(mx, acc);
+    }
+    float sum = 0.f;
+    for (int j = 0; j < tk; ++j) {
+      s[j] = std::exp(s[j] - mx);
+      sum += s[j];
+    }
+    const float inv = 1.f / sum;
+    float* oh = o + h * hd;
+    for (int d = 0; d < hd; ++d) oh[d] = 0.f;
+    for (int j = 0; j < tk; ++j) {
+      const float p = s[j] * inv;
+      for (int d = 0; d < hd; ++d) oh[d] += p * v[j * ldv + h * hd + d];
     }
   }
 }
@@ -244,6 +277,9 @@ AP_AVX512 inline __mmask16 TailMask(int valid) {
   return valid >= 16 ? static_cast<__mmask16>(0xFFFF)
                      : static_cast<__mmask16>((1u << std::max(valid, 0)) - 1u);
 }
+
+AP_AVX512 inline float HSum(__m512 v) { return _mm512_reduce_add_ps(v); }
+AP_AVX512 inline float HMax(__m512 v) { return _mm512_reduce_max_ps(v); }
 
 // The epilogue of a block of float32 sums: C = acc + bias (+ R), then ReLU; the first `ncols`
 // of the NP panels' columns are stored; bias null: acc holds it already. Shared by every
@@ -414,7 +450,7 @@ struct RunInt8 {
 // The blocking of every precision: panels in groups (four at once for one or two rows, which
 // gives more independent sums; two otherwise), rows in blocks of up to 8. Each output element
 // is summed over k in order by one accumulator, whatever the blocking.
-template <template <int, int> class Micro>
+template <template <int, int> class Micro, int kChunkRows>
 void LinearAvx512(Block q, int m) {
   const PackedLinear& w = *q.w;
   const int n = w.n();
@@ -426,27 +462,31 @@ void LinearAvx512(Block q, int m) {
   const float* as0 = q.ascale;
   float* c0 = q.c;
   const float* r0 = q.r;
-  for (int p = 0; p < panels;) {
-    const int np = std::min(group, panels - p);
-    const int np_run = np >= 4 ? 4 : np >= 2 ? 2 : 1;
-    q.panel = p;
-    q.ncols = std::min(n - p * kP, np_run * kP);
-    for (int i0 = 0; i0 < m; i0 += mr_max) {
-      const int mr = std::min(mr_max, m - i0);
-      if (a0) q.a = a0 + i0 * q.lda;
-      if (aq0) q.aq = aq0 + i0 * q.lda;
-      if (as0) q.ascale = as0 + i0;
-      q.c = c0 + i0 * q.ldc + p * kP;
-      q.r = r0 ? r0 + i0 * q.ldr + p * kP : nullptr;
-      if (np_run == 4)
-        RowsOf<Micro, 4>(mr, q);
-      else if (np_run == 2)
-        RowsOf<Micro, 2>(mr, q);
-      else
-        RowsOf<Micro, 1>(mr, q);
+  // int8 rows go in chunks of 16 (measured faster for 40 rows and more: a chunk's activations
+  // stay in L1 while every panel passes); the other precisions take all rows at once.
+  const int CH = kChunkRows > 0 ? kChunkRows : m;
+  for (int chunk = 0; chunk < m; chunk += CH)
+    for (int p = 0; p < panels;) {
+      const int np = std::min(group, panels - p);
+      const int np_run = np >= 4 ? 4 : np >= 2 ? 2 : 1;
+      q.panel = p;
+      q.ncols = std::min(n - p * kP, np_run * kP);
+      for (int i0 = chunk; i0 < std::min(m, chunk + CH); i0 += mr_max) {
+        const int mr = std::min(mr_max, std::min(m, chunk + CH) - i0);
+        if (a0) q.a = a0 + i0 * q.lda;
+        if (aq0) q.aq = aq0 + i0 * q.lda;
+        if (as0) q.ascale = as0 + i0;
+        q.c = c0 + i0 * q.ldc + p * kP;
+        q.r = r0 ? r0 + i0 * q.ldr + p * kP : nullptr;
+        if (np_run == 4)
+          RowsOf<Micro, 4>(mr, q);
+        else if (np_run == 2)
+          RowsOf<Micro, 2>(mr, q);
+        else
+          RowsOf<Micro, 1>(mr, q);
+      }
+      p += np_run;
     }
-    p += np_run;
-  }
 }
 
 // The conversions of activations, vectorised, bit for bit those of RowToBf16 / RowToInt8 /
@@ -460,10 +500,10 @@ AP_AVX512 void RowToBf16Avx512(const float* a, int k, std::uint32_t* out) {
   for (; l + 16 <= k; l += 16) {
     const __m512i u = _mm512_castps_si512(_mm512_loadu_ps(a + l));
     const __mmask16 nan = _mm512_cmpgt_epi32_mask(_mm512_and_si512(u, abs_mask), inf);
-    const __m512i r = _mm512_srli_epi32(
-        _mm512_add_epi32(_mm512_add_epi32(u, bias),
-                         _mm512_and_si512(_mm512_srli_epi32(u, 16), one)),
-        16);
+    const __m512i r =
+        _mm512_srli_epi32(_mm512_add_epi32(_mm512_add_epi32(u, bias),
+                                           _mm512_and_si512(_mm512_srli_epi32(u, 16), one)),
+                          16);
     const __m512i y =
         _mm512_mask_blend_epi32(nan, r, _mm512_or_si512(_mm512_srli_epi32(u, 16), quiet));
     _mm256_storeu_si256(reinterpret_cast<__m256i*>(reinterpret_cast<std::uint16_t*>(out) + l),
@@ -478,9 +518,7 @@ AP_AVX512_VNNI float AbsMaxAvx512(const float* a, int k) {
     const __m512 x = _mm512_abs_ps(_mm512_maskz_loadu_ps(TailMask(k - l), a + l));
     m = _mm512_max_ps(x, m);  // vmaxps returns its second operand for a NaN first
   }
-  alignas(64) float lanes[16];
-  _mm512_store_ps(lanes, m);  // (not _mm512_reduce_max_ps: GCC 12 warns inside it here)
-  return *std::max_element(lanes, lanes + 16);
+  return HMax(m);
 }
 
 AP_AVX512_VNNI void RowToInt8Avx512(const float* a, int k, float inv, std::uint8_t* out) {
@@ -496,8 +534,6 @@ AP_AVX512_VNNI void RowToInt8Avx512(const float* a, int k, float inv, std::uint8
     _mm_mask_storeu_epi8(out + l, TailMask(padded - l), _mm512_cvtepi32_epi8(q));
   }
 }
-
-AP_AVX512 inline float HSum(__m512 v) { return _mm512_reduce_add_ps(v); }
 
 // exp(x) for x <= 0 (softmax after the max is subtracted): Cephes expf polynomial after
 // reduction by ln 2, scaled back with vscalefps; relative error about 2e-7.
@@ -517,16 +553,85 @@ AP_AVX512 inline __m512 Exp512(__m512 x) {
   return _mm512_scalef_ps(y, n);
 }
 
+// One query of one head over `lim` keys stored transposed, key j of dimension d at
+// kt[d * ldkt + j] (ldkt a multiple of 16, readable up to the next multiple of 16 past lim):
+// scores, fused softmax, O = P V. qs is the scaled query [hd]; s holds ldkt floats.
+AP_AVX512 void OneQueryAvx512(const float* qs, const float* kt, int ldkt, int lim, const float* v,
+                              int ldv, int hd, float* oi, float* s) {
+  const int nbl = (lim + kP - 1) / kP;
+  // Scores, four blocks of 16 keys at a time.
+  for (int b0 = 0; b0 < nbl; b0 += 4) {
+    __m512 acc0 = _mm512_setzero_ps(), acc1 = acc0, acc2 = acc0, acc3 = acc0;
+    const float* base = kt + b0 * kP;
+    const int cnt = std::min(4, nbl - b0);
+    if (cnt == 4) {
+      for (int d = 0; d < hd; ++d) {
+        const __m512 qd = _mm512_set1_ps(qs[d]);
+        const float* row = base + d * ldkt;
+        acc0 = _mm512_fmadd_ps(qd, _mm512_load_ps(row), acc0);
+        acc1 = _mm512_fmadd_ps(qd, _mm512_load_ps(row + 16), acc1);
+        acc2 = _mm512_fmadd_ps(qd, _mm512_load_ps(row + 32), acc2);
+        acc3 = _mm512_fmadd_ps(qd, _mm512_load_ps(row + 48), acc3);
+      }
+    } else {
+      for (int d = 0; d < hd; ++d) {
+        const __m512 qd = _mm512_set1_ps(qs[d]);
+        const float* row = base + d * ldkt;
+        acc0 = _mm512_fmadd_ps(qd, _mm512_load_ps(row), acc0);
+        if (cnt > 1) acc1 = _mm512_fmadd_ps(qd, _mm512_load_ps(row + 16), acc1);
+        if (cnt > 2) acc2 = _mm512_fmadd_ps(qd, _mm512_load_ps(row + 32), acc2);
+      }
+    }
+    _mm512_store_ps(s + b0 * kP, acc0);
+    if (cnt > 1) _mm512_store_ps(s + b0 * kP + 16, acc1);
+    if (cnt > 2) _mm512_store_ps(s + b0 * kP + 32, acc2);
+    if (cnt > 3) _mm512_store_ps(s + b0 * kP + 48, acc3);
+  }
+  // Fused softmax over the visible keys (the rest get probability 0).
+  __m512 mx = _mm512_set1_ps(-std::numeric_limits<float>::infinity());
+  for (int b = 0; b < nbl; ++b)
+    mx = _mm512_mask_max_ps(mx, TailMask(lim - b * kP), mx, _mm512_load_ps(s + b * kP));
+  const __m512 vmax = _mm512_set1_ps(HMax(mx));
+  __m512 sum = _mm512_setzero_ps();
+  for (int b = 0; b < nbl; ++b) {
+    const __mmask16 mask = TailMask(lim - b * kP);
+    const __m512 e =
+        _mm512_maskz_mov_ps(mask, Exp512(_mm512_sub_ps(_mm512_load_ps(s + b * kP), vmax)));
+    sum = _mm512_add_ps(sum, e);
+    _mm512_store_ps(s + b * kP, e);
+  }
+  const float inv = 1.f / HSum(sum);
+  // O = P V, 64 columns (four vectors) at a time.
+  for (int c0 = 0; c0 < hd; c0 += 64) {
+    const int cols = std::min(64, hd - c0);
+    const __mmask16 m0 = TailMask(cols), m1 = TailMask(cols - 16), m2 = TailMask(cols - 32),
+                    m3 = TailMask(cols - 48);
+    __m512 o0 = _mm512_setzero_ps(), o1 = o0, o2 = o0, o3 = o0;
+    const float* vb = v + c0;
+    for (int j = 0; j < lim; ++j) {
+      const __m512 p = _mm512_set1_ps(s[j]);
+      const float* vj = vb + j * ldv;
+      o0 = _mm512_fmadd_ps(p, _mm512_maskz_loadu_ps(m0, vj), o0);
+      if (cols > 16) o1 = _mm512_fmadd_ps(p, _mm512_maskz_loadu_ps(m1, vj + 16), o1);
+      if (cols > 32) o2 = _mm512_fmadd_ps(p, _mm512_maskz_loadu_ps(m2, vj + 32), o2);
+      if (cols > 48) o3 = _mm512_fmadd_ps(p, _mm512_maskz_loadu_ps(m3, vj + 48), o3);
+    }
+    const __m512 vinv = _mm512_set1_ps(inv);
+    _mm512_mask_storeu_ps(oi + c0, m0, _mm512_mul_ps(o0, vinv));
+    if (cols > 16) _mm512_mask_storeu_ps(oi + c0 + 16, m1, _mm512_mul_ps(o1, vinv));
+    if (cols > 32) _mm512_mask_storeu_ps(oi + c0 + 32, m2, _mm512_mul_ps(o2, vinv));
+    if (cols > 48) _mm512_mask_storeu_ps(oi + c0 + 48, m3, _mm512_mul_ps(o3, vinv));
+  }
+}
+
 AP_AVX512 void AttentionAvx512(const float* q, int ldq, int tq, const float* k, int ldk,
                                const float* v, int ldv, int tk, int heads, int hd,
                                int causal_offset, float* o, int ldo, float* scratch) {
   const int tkp = RoundUp(tk, kP);
-  const int nb = tkp / kP;
   float* kt = scratch;       // [hd][tkp]: this head's keys, transposed
   float* s = kt + hd * tkp;  // [tkp]: scores, then probabilities
   float* qs = s + tkp;       // [hd]: the scaled query
   const float scale = 1.f / std::sqrt(static_cast<float>(hd));
-  const __m512 neg_inf = _mm512_set1_ps(-std::numeric_limits<float>::infinity());
   for (int d = 0; d < hd; ++d)
     for (int j = tk; j < tkp; ++j) kt[d * tkp + j] = 0.f;
   for (int h = 0; h < heads; ++h) {
@@ -536,75 +641,21 @@ AP_AVX512 void AttentionAvx512(const float* q, int ldq, int tq, const float* k, 
     }
     for (int i = 0; i < tq; ++i) {
       const int lim = causal_offset < 0 ? tk : std::min(tk, i + causal_offset + 1);
-      const int nbl = (lim + kP - 1) / kP;
       const float* qi = q + i * ldq + h * hd;
       for (int d = 0; d < hd; ++d) qs[d] = qi[d] * scale;
-      // Scores, four blocks of 16 keys at a time.
-      for (int b0 = 0; b0 < nbl; b0 += 4) {
-        __m512 acc0 = _mm512_setzero_ps(), acc1 = acc0, acc2 = acc0, acc3 = acc0;
-        const float* base = kt + b0 * kP;
-        const int cnt = std::min(4, nbl - b0);
-        if (cnt == 4) {
-          for (int d = 0; d < hd; ++d) {
-            const __m512 qd = _mm512_set1_ps(qs[d]);
-            const float* row = base + d * tkp;
-            acc0 = _mm512_fmadd_ps(qd, _mm512_load_ps(row), acc0);
-            acc1 = _mm512_fmadd_ps(qd, _mm512_load_ps(row + 16), acc1);
-            acc2 = _mm512_fmadd_ps(qd, _mm512_load_ps(row + 32), acc2);
-            acc3 = _mm512_fmadd_ps(qd, _mm512_load_ps(row + 48), acc3);
-          }
-        } else {
-          for (int d = 0; d < hd; ++d) {
-            const __m512 qd = _mm512_set1_ps(qs[d]);
-            const float* row = base + d * tkp;
-            acc0 = _mm512_fmadd_ps(qd, _mm512_load_ps(row), acc0);
-            if (cnt > 1) acc1 = _mm512_fmadd_ps(qd, _mm512_load_ps(row + 16), acc1);
-            if (cnt > 2) acc2 = _mm512_fmadd_ps(qd, _mm512_load_ps(row + 32), acc2);
-          }
-        }
-        _mm512_store_ps(s + b0 * kP, acc0);
-        if (cnt > 1) _mm512_store_ps(s + b0 * kP + 16, acc1);
-        if (cnt > 2) _mm512_store_ps(s + b0 * kP + 32, acc2);
-        if (cnt > 3) _mm512_store_ps(s + b0 * kP + 48, acc3);
-      }
-      // Fused softmax over the visible keys (the rest get probability 0).
-      __m512 mx = neg_inf;
-      for (int b = 0; b < nbl; ++b)
-        mx = _mm512_mask_max_ps(mx, TailMask(lim - b * kP), mx, _mm512_load_ps(s + b * kP));
-      const __m512 vmax = _mm512_set1_ps(_mm512_reduce_max_ps(mx));
-      __m512 sum = _mm512_setzero_ps();
-      for (int b = 0; b < nbl; ++b) {
-        const __mmask16 mask = TailMask(lim - b * kP);
-        const __m512 e =
-            _mm512_maskz_mov_ps(mask, Exp512(_mm512_sub_ps(_mm512_load_ps(s + b * kP), vmax)));
-        sum = _mm512_add_ps(sum, e);
-        _mm512_store_ps(s + b * kP, e);
-      }
-      const float inv = 1.f / HSum(sum);
-      (void)nb;
-      // O = P V, 64 columns (four vectors) at a time.
-      float* oi = o + i * ldo + h * hd;
-      for (int c0 = 0; c0 < hd; c0 += 64) {
-        const int cols = std::min(64, hd - c0);
-        const __mmask16 m0 = TailMask(cols), m1 = TailMask(cols - 16), m2 = TailMask(cols - 32),
-                        m3 = TailMask(cols - 48);
-        __m512 o0 = _mm512_setzero_ps(), o1 = o0, o2 = o0, o3 = o0;
-        const float* vb = v + h * hd + c0;
-        for (int j = 0; j < lim; ++j) {
-          const __m512 p = _mm512_set1_ps(s[j]);
-          const float* vj = vb + j * ldv;
-          o0 = _mm512_fmadd_ps(p, _mm512_maskz_loadu_ps(m0, vj), o0);
-          if (cols > 16) o1 = _mm512_fmadd_ps(p, _mm512_maskz_loadu_ps(m1, vj + 16), o1);
-          if (cols > 32) o2 = _mm512_fmadd_ps(p, _mm512_maskz_loadu_ps(m2, vj + 32), o2);
-          if (cols > 48) o3 = _mm512_fmadd_ps(p, _mm512_maskz_loadu_ps(m3, vj + 48), o3);
-        }
-        const __m512 vinv = _mm512_set1_ps(inv);
-        _mm512_mask_storeu_ps(oi + c0, m0, _mm512_mul_ps(o0, vinv));
-        if (cols > 16) _mm512_mask_storeu_ps(oi + c0 + 16, m1, _mm512_mul_ps(o1, vinv));
-        if (cols > 32) _mm512_mask_storeu_ps(oi + c0 + 32, m2, _mm512_mul_ps(o2, vinv));
-        if (cols > 48) _mm512_mask_storeu_ps(oi + c0 + 48, m3, _mm512_mul_ps(o3, vinv));
-      }
+      OneQueryAvx512(qs, kt, tkp, lim, v + h * hd, ldv, hd, o + i * ldo + h * hd, s);
     }
+  }
+}
+
+AP_AVX512 void CachedAttentionAvx512(const float* q, const float* kt, int ldkt, const float* v,
+                                     int ldv, int tk, int heads, int hd, float* o, float* scratch) {
+  float* s = scratch;    // [ldkt]
+  float* qs = s + ldkt;  // [hd]
+  const float scale = 1.f / std::sqrt(static_cast<float>(hd));
+  for (int h = 0; h < heads; ++h) {
+    for (int d = 0; d < hd; ++d) qs[d] = q[h * hd + d] * scale;
+    OneQueryAvx512(qs, kt + h * hd * ldkt, ldkt, tk, v + h * hd, ldv, hd, o + h * hd, s);
   }
 }
 
@@ -817,16 +868,16 @@ void Linear(const float* a, int lda, int m, const PackedLinear& w, float* c, int
         q.a = a;
         q.lda = lda;
         q.kg = w.k();
-        return LinearAvx512<RunF32>(q, m);
+        return LinearAvx512<RunF32, 0>(q, m);
       case Precision::kBF16:
         q.aq = aq;
         q.lda = q.kg = (w.k() + 1) / 2;
-        return LinearAvx512<RunBf16>(q, m);
+        return LinearAvx512<RunBf16, 0>(q, m);
       case Precision::kInt8:
         q.aq = aq;
         q.ascale = ascale;
         q.lda = q.kg = (w.k() + 3) / 4;
-        return LinearAvx512<RunInt8>(q, m);
+        return LinearAvx512<RunInt8, 16>(q, m);
     }
   }
 #endif
@@ -856,6 +907,20 @@ void Attention(Isa isa, const float* q, int ldq, int tq, const float* k, int ldk
   (void)isa;
   AttentionPortable(q, ldq, tq, k, ldk, v, ldv, tk, heads, head_dim, causal_offset, o, ldo,
                     scratch);
+}
+
+std::size_t CachedAttentionScratchFloats(int ldkt, int head_dim) {
+  return static_cast<std::size_t>(ldkt) + static_cast<std::size_t>(head_dim) + 16;
+}
+
+void CachedAttention(Isa isa, const float* q, const float* kt, int ldkt, const float* v, int ldv,
+                     int tk, int heads, int head_dim, float* o, float* scratch) {
+#if AP_HAVE_AVX512_KERNELS
+  if (isa == Isa::kAvx512 && BestIsa() == Isa::kAvx512)
+    return CachedAttentionAvx512(q, kt, ldkt, v, ldv, tk, heads, head_dim, o, scratch);
+#endif
+  (void)isa;
+  CachedAttentionPortable(q, kt, ldkt, v, ldv, tk, heads, head_dim, o, scratch);
 }
 
 void LayerNorm(Isa isa, float* x, int ld, int m, int d, const float* gamma, const float* beta,

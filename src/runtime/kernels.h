@@ -123,6 +123,14 @@ void Attention(Isa isa, const float* q, int ldq, int tq, const float* k, int ldk
                int ldv, int tk, int heads, int head_dim, int causal_offset, float* o, int ldo,
                float* scratch);
 
+// The same for one query over keys kept transposed, as a stream's layer cache keeps them: key j
+// of column c at kt[c * ldkt + j], for j < tk <= ldkt; ldkt a multiple of 16 and kt 64-byte
+// aligned (it reads whole blocks of 16 keys). V is [tk, ldv] row-major, q and o one row each.
+// `scratch` holds CachedAttentionScratchFloats(ldkt, head_dim) floats, 64-byte aligned.
+std::size_t CachedAttentionScratchFloats(int ldkt, int head_dim);
+void CachedAttention(Isa isa, const float* q, const float* kt, int ldkt, const float* v, int ldv,
+                     int tk, int heads, int head_dim, float* o, float* scratch);
+
 // Row-wise LayerNorm in place (biased variance, as torch): x = (x - mean) / sqrt(var + eps) g + b.
 void LayerNorm(Isa isa, float* x, int ld, int m, int d, const float* gamma, const float* beta,
                float eps);

@@ -663,6 +663,7 @@ double PoseNetwork::StreamStepFlops(StreamMode mode) const {
 struct PoseNetwork::StreamBatch::Buffers {
   int rows = 0;
   kernels::AlignedFloats feats, xa, xb, q, kv, att, h1, ffh, hid, out, attn_scratch;
+  int cache_width = 0;  // keys per row of a layer cache's transposed keys (window, rounded to 16)
   std::vector<PoseNetwork::Stream::State*> batched;  // StreamBatch::Push's layer-cache streams
   std::vector<int> index;                            // and their places in its arguments
   void Init(const NetworkConfig& c, int n) {
@@ -676,7 +677,8 @@ struct PoseNetwork::StreamBatch::Buffers {
     ffh.Resize(N * static_cast<std::size_t>(c.ff));
     hid.Resize(N * HiddenFloats(c));
     out.Resize(N * static_cast<std::size_t>(c.output_dim()));
-    attn_scratch.Resize(kernels::AttentionScratchFloats(c.window, c.d_model / c.heads));
+    cache_width = (c.window + 15) / 16 * 16;
+    attn_scratch.Resize(kernels::CachedAttentionScratchFloats(cache_width, c.d_model / c.heads));
   }
 };
 
@@ -688,9 +690,11 @@ struct PoseNetwork::Stream::State {
   int n = 0;
   kernels::AlignedFloats x0, qkv0;
   WindowBuffers b;
-  // kLayerCache: per layer, a ring of `window` rows of [K | V] (2D); the visible keys are the
-  // filled rows, in any order (attention without positions does not depend on key order).
-  std::vector<kernels::AlignedFloats> ring;
+  // kLayerCache: per layer, a ring of `window` slots: the keys transposed, [D][cache_width]
+  // (slot j of column c at c * cache_width + j, zero beyond), and the values [window][D]. The
+  // visible keys are the filled slots 0.. in any order (attention without positions does not
+  // depend on key order).
+  std::vector<kernels::AlignedFloats> keys_t, values;
   int slot = 0;
   StreamBatch::Buffers one;     // kLayerCache: a step of this stream alone
   kernels::AlignedFloats rows;  // vae: the window's feature rows [n, F], oldest first
@@ -705,8 +709,8 @@ using StreamState = PoseNetwork::Stream::State;
 void LayerCacheStep(const Weights& w, StreamState* const* states, int n,
                     PoseNetwork::StreamBatch::Buffers& b) {
   const NetworkConfig& c = w.cfg;
-  const int D = c.d_model, W = c.window, hd = D / c.heads, F = c.input_dim;
-  const std::size_t row_kv = sizeof(float) * static_cast<std::size_t>(2 * D);
+  const int D = c.d_model, W = c.window, hd = D / c.heads, F = c.input_dim, Wp = b.cache_width;
+  const std::size_t row = sizeof(float) * static_cast<std::size_t>(D);
   float* x = b.xa.data();
   float* y = b.xb.data();
   kernels::Linear(b.feats.data(), F, n, w.emb, x, D, nullptr, 0, false);
@@ -716,11 +720,14 @@ void LayerCacheStep(const Weights& w, StreamState* const* states, int n,
     kernels::Linear(x, D, n, L.kv, b.kv.data(), 2 * D, nullptr, 0, false);
     for (int i = 0; i < n; ++i) {
       StreamState& s = *states[i];
-      float* ring = s.ring[static_cast<std::size_t>(l)].data();
-      std::memcpy(ring + s.slot * 2 * D, b.kv.data() + i * 2 * D, row_kv);
+      float* kt = s.keys_t[static_cast<std::size_t>(l)].data();
+      float* v = s.values[static_cast<std::size_t>(l)].data();
+      const float* kv = b.kv.data() + i * 2 * D;
+      for (int d = 0; d < D; ++d) kt[d * Wp + s.slot] = kv[d];
+      std::memcpy(v + s.slot * D, kv + D, row);
       const int visible = static_cast<int>(std::min<long long>(s.count + 1, W));
-      kernels::Attention(w.isa, b.q.data() + i * D, D, 1, ring, 2 * D, ring + D, 2 * D, visible,
-                         c.heads, hd, -1, b.att.data() + i * D, D, b.attn_scratch.data());
+      kernels::CachedAttention(w.isa, b.q.data() + i * D, kt, Wp, v, D, visible, c.heads, hd,
+                               b.att.data() + i * D, b.attn_scratch.data());
     }
     kernels::Linear(b.att.data(), D, n, L.out, b.h1.data(), D, x, D, false);
     kernels::LayerNorm(w.isa, b.h1.data(), D, n, D, L.n1g.data(), L.n1b.data(), kLnEps);
@@ -757,9 +764,12 @@ PoseNetwork::Stream::Stream(const PoseNetwork& net, StreamMode mode)
     s_->b.Init(c);
     if (c.variant == "vae") s_->rows.Resize(W * static_cast<std::size_t>(c.input_dim));
   } else {
-    s_->ring.resize(static_cast<std::size_t>(c.layers));
-    for (auto& r : s_->ring) r.Resize(W * 2 * D);
     s_->one.Init(c, 1);
+    const std::size_t Wp = static_cast<std::size_t>(s_->one.cache_width);
+    s_->keys_t.resize(static_cast<std::size_t>(c.layers));
+    s_->values.resize(static_cast<std::size_t>(c.layers));
+    for (auto& k : s_->keys_t) k.Resize(D * Wp);
+    for (auto& v : s_->values) v.Resize(W * D);
   }
 }
 

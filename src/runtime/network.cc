@@ -359,6 +359,15 @@ void VaeCondition(const Weights& w, const float* rows, int frames, float* flat, 
   std::fill(h + c.d_model, h + c.d_model + c.latent_dim, 0.f);
 }
 
+// The feed-forward's first product at int8 is bf16 (float32 where bf16 is not fast): its
+// inputs, the attention block's LayerNorm outputs, have a few large channels, and int8 rows
+// scaled by their largest value added jitter (P1 MPJVE +12.6%, docs/runtime.md "Precisions").
+kernels::Precision Ff1Precision(kernels::Precision p) {
+  if (p != kernels::Precision::kInt8) return p;
+  return kernels::HasFastPrecision(kernels::Precision::kBF16) ? kernels::Precision::kBF16
+                                                              : kernels::Precision::kF32;
+}
+
 std::shared_ptr<const Weights> BuildWeights(const SafeTensors& st, const std::string& origin,
                                             kernels::Precision precision) {
   auto w = std::make_shared<Weights>();
@@ -429,7 +438,7 @@ std::shared_ptr<const Weights> BuildWeights(const SafeTensors& st, const std::st
     L.q.Pack(in_w.data(), in_b.data(), c.d_model, c.d_model, w->isa, pr);
     L.kv.Pack(in_w.data() + DD, in_b.data() + Du, 2 * c.d_model, c.d_model, w->isa, pr);
     linear(L.out, LayerName(l, "self_attn.out_proj"), D, D, pr);
-    linear(L.ff1, LayerName(l, "linear1"), FF, D, pr);
+    linear(L.ff1, LayerName(l, "linear1"), FF, D, Ff1Precision(pr));
     linear(L.ff2, LayerName(l, "linear2"), D, FF, pr);
     L.n1g = get(LayerName(l, "norm1.weight"), {D});
     L.n1b = get(LayerName(l, "norm1.bias"), {D});
@@ -504,6 +513,9 @@ PoseNetwork PoseNetwork::Build(const SafeTensors& st, const std::string& origin,
     if (!kernels::ParsePrecision(p->second, &precision))
       throw Error(origin + ": metadata '" + kPrecisionKey + "' = '" + Printable(p->second, 40) +
                   "' is not f32, bf16 or int8");
+    // The file's precision where this CPU runs it fast (the portable int8 and bf16 loops are
+    // slower than float32).
+    if (!kernels::HasFastPrecision(precision)) precision = kernels::Precision::kF32;
   }
   PoseNetwork net;
   net.w_ = BuildWeights(st, origin, kernels::Precision::kF32);

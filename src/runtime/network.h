@@ -66,9 +66,11 @@ struct NetworkConfig {
 enum class StreamMode { kAuto, kExactWindow, kLayerCache };
 
 // The precision of the encoder layers' matrix products (kernels::Precision; the embedding, the
-// heads and the baselines' layers stay float32). Unset: the weights file's metadata
-// "precision" (kPrecisionKey) when it has one, the precision its accuracy was checked at, else
-// float32. The self-check (below) always runs in float32, before the weights are converted.
+// heads and the baselines' layers stay float32, and at int8 each layer's first feed-forward
+// product is bf16). Unset: the weights file's metadata
+// "precision" (kPrecisionKey) when it has one, the precision its accuracy was checked at, if
+// this CPU runs it fast (kernels::HasFastPrecision), else float32. The self-check (below)
+// always runs in float32, before the weights are converted.
 struct LoadOptions {
   std::optional<kernels::Precision> precision;
 };

@@ -49,24 +49,34 @@ TEST(PrecisionOnARealTake, ShippedModelStaysNearFloat32) {
       stream.Push(s.features.data() + f * F, outs[k].back().data());
     }
   }
-  // Stated tolerances (measured 2026-12-20 on this take: see docs/runtime.md "Precisions"):
-  // mean joint distance from float32's body, and the worst joint of any frame.
-  const double mean_tol[3] = {0, 0.001, 0.005}, worst_tol[3] = {0, 0.01, 0.04};
+  // Stated tolerances (measured 2026-12-20 on this take, docs/runtime.md "Precisions"): the
+  // mean joint distance from float32's body, the worst joint of any frame, and the mean
+  // difference of the joints' frame-to-frame motion (the jitter a precision adds).
+  const double mean_tol[3] = {0, 0.001, 0.002}, worst_tol[3] = {0, 0.01, 0.02},
+               motion_tol[3] = {0, 0.0002, 0.0005};
   for (int k = 1; k < 3; ++k) {
-    double sum = 0, worst = 0;
+    double sum = 0, worst = 0, motion = 0;
+    std::vector<Vec3> a0, b0;
     for (std::size_t f = 0; f < s.frames; ++f) {
       const std::vector<Vec3> a = Joints(outs[0][f].data()), b = Joints(outs[k][f].data());
       for (int j = 0; j < 22; ++j) {
         const double d = (a[j] - b[j]).norm();
         sum += d;
         worst = std::max(worst, d);
+        if (f > 0) motion += ((b[j] - b0[j]) - (a[j] - a0[j])).norm();
       }
+      a0 = a;
+      b0 = b;
     }
-    const double mean = sum / (22.0 * static_cast<double>(s.frames));
-    std::printf("%s vs f32 on 01_01 (%zu frames): mean joint distance %.3f cm, worst %.2f cm\n",
-                kernels::PrecisionName(ps[k]), s.frames, 100 * mean, 100 * worst);
+    const double n = 22.0 * static_cast<double>(s.frames);
+    const double mean = sum / n, dmotion = motion / (n - 22.0);
+    std::printf(
+        "%s vs f32 on 01_01 (%zu frames): mean joint distance %.3f cm, worst %.2f cm, "
+        "motion difference %.4f cm/frame\n",
+        kernels::PrecisionName(ps[k]), s.frames, 100 * mean, 100 * worst, 100 * dmotion);
     EXPECT_LT(mean, mean_tol[k]) << kernels::PrecisionName(ps[k]);
     EXPECT_LT(worst, worst_tol[k]) << kernels::PrecisionName(ps[k]);
+    EXPECT_LT(dmotion, motion_tol[k]) << kernels::PrecisionName(ps[k]);
     EXPECT_GT(mean, 0) << kernels::PrecisionName(ps[k]) << " ran as float32";
   }
 }

@@ -1,7 +1,8 @@
 // avatarposer eval --method ik-only | knn end to end on a prepared Debian CMU take: the JSON
 // names the method, KNN with the take itself as database (stride 1, k = 1) scores zero, and
 // missing or bad method options exit with status 1 and a message; --smoothing per body part is
-// the filter the JSON names; PATH#train / PATH#val pick the trainer's split of the takes.
+// the filter the JSON names; PATH#train / PATH#val pick the trainer's split of the takes;
+// --precision f32 | bf16 | int8 score alike, and seal --precision sets a file's default.
 #include <gtest/gtest.h>
 #include <sys/wait.h>
 #include <unistd.h>
@@ -117,6 +118,41 @@ TEST_F(EvalMethods, MissingOrBadOptionsAreErrors) {
   r = Tool("eval --method ik-only --data '" + data_ + "#val'");
   EXPECT_EQ(r.status, 1);
   EXPECT_NE(r.err.find("no sequences to evaluate"), std::string::npos) << r.err;
+}
+
+// --precision: the network's products at each precision score the take alike (the shipped
+// model), a file sealed with --precision runs at it by default, and a bad value is a usage
+// error (status 2) before any model is loaded.
+TEST_F(EvalMethods, PrecisionsScoreAlikeAndASealedPrecisionIsTheDefault) {
+  const std::string model = std::string(AP_SOURCE_DIR) + "/models/avatarposer.safetensors";
+  const std::string d = " --data '" + data_ + "' --ik on";
+  double mpjpe[3] = {};
+  const char* names[3] = {"f32", "bf16", "int8"};
+  for (int k = 0; k < 3; ++k) {
+    const std::string json = Unique(std::string("precision_") + names[k] + ".json");
+    const Result r =
+        Tool("eval --model '" + model + "' --precision " + names[k] + d + " --json '" + json + "'");
+    ASSERT_EQ(r.status, 0) << r.err;
+    EXPECT_NE(r.out.find(std::string(names[k]) + " products"), std::string::npos) << r.out;
+    mpjpe[k] = nlohmann::json::parse(Slurp(json))["ik"]["mpjpe_cm"].get<double>();
+  }
+  EXPECT_NEAR(mpjpe[1], mpjpe[0], 0.01 * mpjpe[0]);
+  EXPECT_NEAR(mpjpe[2], mpjpe[0], 0.02 * mpjpe[0]);
+  const std::string sealed = Unique("sealed_int8.safetensors");
+  Result r = Tool("seal '" + model + "' --out '" + sealed + "' --precision int8");
+  ASSERT_EQ(r.status, 0) << r.err;
+  r = Tool("eval --model '" + sealed + "'" + d);
+  ASSERT_EQ(r.status, 0) << r.err;
+  // int8 where this CPU has VNNI, else the file's precision is not fast here: float32.
+  EXPECT_TRUE(r.out.find("int8 products") != std::string::npos ||
+              r.out.find("f32 products") != std::string::npos)
+      << r.out;
+  r = Tool("eval --model '" + model + "' --precision fp8" + d);
+  EXPECT_EQ(r.status, 2);
+  EXPECT_NE(r.err.find("--precision"), std::string::npos) << r.err;
+  r = Tool("seal '" + model + "' --out '" + sealed + "' --precision fp16");
+  EXPECT_EQ(r.status, 2);
+  EXPECT_NE(r.err.find("--precision"), std::string::npos) << r.err;
 }
 
 TEST_F(EvalMethods, TrainPartOfADatasetIsItsNonValidationTakes) {

@@ -20,7 +20,8 @@ void EngineFlags::Add(CLI::App& app, const std::string& ik_help) {
   app.add_option("--precision", precision,
                  "the network's matrix products: auto (the precision the weights file was "
                  "validated at, else f32), f32, bf16 or int8 (docs/runtime.md)")
-      ->capture_default_str();
+      ->capture_default_str()
+      ->check(CLI::IsMember({"auto", "f32", "bf16", "int8"}));
 }
 
 LoadOptions EngineFlags::Load() const {

@@ -87,6 +87,21 @@ std::pair<ap::EngineOptions, ap::LoadOptions> Options(const ap_options* options,
   return {e, load};
 }
 
+// Runs a create call's body: the handle, or NULL with the reason in error[0..error_size).
+template <typename Make>
+auto Create(const char* who, char* error, size_t error_size, Make make) -> decltype(make()) {
+  try {
+    auto h = make();
+    CopyError("", error, error_size);
+    return h;
+  } catch (const std::exception& ex) {
+    CopyError(ex.what(), error, error_size);
+  } catch (...) {
+    CopyError(std::string(who) + ": unknown error", error, error_size);
+  }
+  return nullptr;
+}
+
 ap::TrackerFrame Frame(double time_s, const ap_tracker* trackers, int num_trackers) {
   ap::TrackerFrame f;
   f.time = time_s;
@@ -129,20 +144,13 @@ void ap_options_default(ap_options* o) {
 
 ap_engine* ap_engine_create(const char* weights_path, const ap_options* options, char* error,
                             size_t error_size) {
-  try {
+  return Create("ap_engine_create", error, error_size, [&] {
     if (!weights_path) throw ap::Error("ap_engine_create: weights_path is NULL");
     const auto [e, load] = Options(options, "ap_engine_create");
     auto h = std::make_unique<ap_engine>();
     h->engine = ap::MakeNetworkEngine(weights_path, e, load);
-    CopyError("", error, error_size);
     return h.release();
-  } catch (const std::exception& ex) {
-    CopyError(ex.what(), error, error_size);
-    return nullptr;
-  } catch (...) {
-    CopyError("ap_engine_create: unknown error", error, error_size);
-    return nullptr;
-  }
+  });
 }
 
 void ap_engine_destroy(ap_engine* engine) { delete engine; }
@@ -183,7 +191,7 @@ const char* ap_engine_last_error(const ap_engine* engine) {
 
 ap_multi* ap_multi_create(const char* weights_path, const ap_options* options, int max_users,
                           char* error, size_t error_size) {
-  try {
+  return Create("ap_multi_create", error, error_size, [&] {
     if (!weights_path) throw ap::Error("ap_multi_create: weights_path is NULL");
     const auto [e, load] = Options(options, "ap_multi_create");
     if (max_users < 1 || max_users > 65536)
@@ -193,15 +201,8 @@ ap_multi* ap_multi_create(const char* weights_path, const ap_options* options, i
     auto h = std::make_unique<ap_multi>();
     h->group = std::make_unique<ap::EngineGroup>(net, max_users, e);
     h->frames.resize(static_cast<std::size_t>(max_users));
-    CopyError("", error, error_size);
     return h.release();
-  } catch (const std::exception& ex) {
-    CopyError(ex.what(), error, error_size);
-    return nullptr;
-  } catch (...) {
-    CopyError("ap_multi_create: unknown error", error, error_size);
-    return nullptr;
-  }
+  });
 }
 
 void ap_multi_destroy(ap_multi* multi) { delete multi; }

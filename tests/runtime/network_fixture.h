@@ -4,12 +4,14 @@
 
 #include <cmath>
 #include <cstdint>
+#include <functional>
 #include <map>
 #include <random>
 #include <sstream>
 #include <string>
 #include <vector>
 
+#include "core/error.h"
 #include "core/safetensors.h"
 #include "runtime/network.h"
 
@@ -77,6 +79,16 @@ inline Tensors RandomTensors(const NetworkConfig& c, std::uint32_t seed, float s
   lin("joint_rotation_decoder.0", c.decoder_hidden, D);
   lin("joint_rotation_decoder.2", 126, c.decoder_hidden);
   return t;
+}
+
+// The message of the ap::Error that f throws ("" when it throws none).
+inline std::string ErrorOf(const std::function<void()>& f) {
+  try {
+    f();
+  } catch (const Error& e) {
+    return e.what();
+  }
+  return "";
 }
 
 inline void WriteTensors(const std::string& path, const Tensors& t, const std::string& config_json,

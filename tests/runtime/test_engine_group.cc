@@ -101,21 +101,13 @@ TEST(EngineGroup, RefusesMisuseAndPushesNothing) {
   EngineGroup group(net, 2);
   const int twice[2] = {1, 1}, out_of_range[1] = {2};
   const TrackerFrame f[2] = {UserFrame(0, 0), UserFrame(1, 0)};
-  auto error = [](auto&& fn) {
-    try {
-      fn();
-    } catch (const Error& e) {
-      return std::string(e.what());
-    }
-    return std::string();
-  };
-  EXPECT_NE(error([&] { group.Push(twice, f, 2); }).find("user 1 is named twice"),
+  EXPECT_NE(ErrorOf([&] { group.Push(twice, f, 2); }).find("user 1 is named twice"),
             std::string::npos);
-  EXPECT_NE(error([&] { group.Push(out_of_range, f, 1); }).find("user 2 is not in 0..1"),
+  EXPECT_NE(ErrorOf([&] { group.Push(out_of_range, f, 1); }).find("user 2 is not in 0..1"),
             std::string::npos);
-  EXPECT_NE(error([&] { group.Push(twice, f, 3); }).find("at most 2"), std::string::npos);
+  EXPECT_NE(ErrorOf([&] { group.Push(twice, f, 3); }).find("at most 2"), std::string::npos);
   EXPECT_EQ(group.engine(1).stats().frames_in, 0);
-  EXPECT_NE(error([&] { EngineGroup(net, 0); }).find("max_users 0"), std::string::npos);
+  EXPECT_NE(ErrorOf([&] { EngineGroup(net, 0); }).find("max_users 0"), std::string::npos);
 }
 
 TEST(CApiMulti, PushesManyUsersAndMatchesSingleEngines) {

@@ -44,15 +44,6 @@ NetworkConfig OddConfig(const std::string& variant) {
   return c;
 }
 
-std::string ErrorOf(const std::function<void()>& f) {
-  try {
-    f();
-  } catch (const Error& e) {
-    return e.what();
-  }
-  return "";
-}
-
 bool Contains(const std::string& s, const std::string& part) {
   return s.find(part) != std::string::npos;
 }

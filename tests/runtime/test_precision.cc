@@ -198,15 +198,6 @@ NetworkConfig SmallConfig(const std::string& variant) {
   return c;
 }
 
-std::string ErrorOf(const std::function<void()>& f) {
-  try {
-    f();
-  } catch (const Error& e) {
-    return e.what();
-  }
-  return "";
-}
-
 TEST(Precision, ChosenByOptionsOrTheWeightsMetadata) {
   const NetworkConfig c = SmallConfig("streaming");
   const std::string path = TempPath("meta.safetensors");

@@ -6,16 +6,27 @@ SHARED ?= ../shared
 DATA := data/mocap
 BIN := build/bin
 CMAKE_FLAGS ?=
+# The trainer (libtorch) is built and tested by default; NO_TORCH=1 leaves it out on purpose
+# (install-deps.sh --no-torch, -DAP_WITH_TORCH=OFF). Said on every configure, so a cached
+# OFF from an earlier NO_TORCH build cannot drop the trainer silently.
+NO_TORCH ?=
+ifeq ($(NO_TORCH),1)
+DEPS_FLAGS := --no-torch
+TORCH_FLAGS := -DAP_WITH_TORCH=OFF
+else
+DEPS_FLAGS :=
+TORCH_FLAGS := -DAP_WITH_TORCH=ON
+endif
 
 .PHONY: model model-canonical model-augmented model-4input prepared-4 results prepared prepared-amass all deps build build-asan build-fuzz data test test-fast test-asan fuzz fuzz-long format format-check demo bench clean
 
 all: build
 
 deps:
-	@bash scripts/install-deps.sh
+	@bash scripts/install-deps.sh $(DEPS_FLAGS)
 
 build: deps
-	@cmake -S . -B build -G Ninja -DCMAKE_BUILD_TYPE=Release $(CMAKE_FLAGS) >/dev/null
+	@cmake -S . -B build -G Ninja -DCMAKE_BUILD_TYPE=Release $(TORCH_FLAGS) $(CMAKE_FLAGS) >/dev/null
 	@cmake --build build -j $(JOBS)
 
 # Core and runtime tests under AddressSanitizer and UndefinedBehaviorSanitizer.

@@ -126,7 +126,9 @@ class PoseNetwork {
   double StreamStepFlops(StreamMode mode) const;
 
   // Per-frame inference with state; independent of the network object it came from (it holds
-  // the weights), so streams may run on different threads. No allocation after construction.
+  // the weights), so streams may run on different threads. No allocation after construction
+  // (at bf16 / int8, the kernels' per-thread buffer of converted activations grows during a
+  // thread's first frame, kernels.h).
   class Stream {
    public:
     explicit Stream(const PoseNetwork& net, StreamMode mode = StreamMode::kAuto);
@@ -152,7 +154,8 @@ class PoseNetwork {
   // (exact-window, GRU, VAE) one by one. The outputs are those of Push on each stream alone
   // (bit for bit with the AVX-512 kernels and at bf16 / int8; within float rounding with the
   // portable float32 kernels). Streams join, leave or Reset independently: a call takes any
-  // set of distinct streams of this network. No allocation after construction.
+  // set of distinct streams of this network. No allocation after construction (but for the
+  // kernels' per-thread buffer, as for Stream).
   class StreamBatch {
    public:
     StreamBatch(const PoseNetwork& net, int max_streams);

@@ -1,7 +1,9 @@
 #!/usr/bin/env bash
 # make bench: the speed figures of the project, each measured side by side in one run.
-#  1. the runtime network on one core (paper model, streaming variant) against libtorch's
-#     forward of the same network, FLOPs per frame and the fraction of the core's peak;
+#  1. the runtime network on one core (paper model, streaming variant) at f32, bf16 and int8,
+#     one user and 1..256 users per batched step, against libtorch's forward of the same
+#     network, FLOPs per frame and the fraction of the core's peak at each precision, and a
+#     closing summary of the rates and ratios;
 #  2. the IK solvers (time per frame, wrist error);
 #  3. training throughput of both variants with libtorch's and oneDNN's sgemm rates;
 #  4. the whole pipeline (features, network, FK, IK) per frame on a real take.
@@ -11,7 +13,7 @@ BIN=${BIN:-build/bin}
 MODEL=${MODEL:-models/avatarposer.safetensors}
 echo "machine: $(nproc) cores, $(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2 | sed 's/^ //')"
 echo
-echo "== 1. runtime network (one core) vs libtorch"
+echo "== 1. runtime network (one core), f32 / bf16 / int8, one and many users, vs libtorch"
 taskset -c 0 "$BIN/bench_runtime" --benchmark_min_time=0.3
 echo
 echo "== 2. IK"

@@ -350,6 +350,11 @@ void ParseDescr(const std::string& descr, const std::string& where, NpyArray* a)
     default:
       UnsupportedDtype(where, descr, "");
   }
+  // Zero-width strings ('|S0', '<U0') hold nothing, and would let a shape of 1e9 elements
+  // pass the data-size check (found by fuzz_npy): NumPy itself never writes them (b"" is
+  // '|S1').
+  if ((a->type == NpyType::kUnicode || a->type == NpyType::kBytes) && n == 0)
+    unsupported("zero-width strings are not supported");
   a->itemsize = a->type == NpyType::kUnicode ? 4 * n
                 : a->type == NpyType::kBytes ? n
                                              : ByteWidth(a->type);

@@ -266,6 +266,11 @@ TEST(Npy, MalformedInputsGiveUsefulErrors) {
       {with_dict("{'descr': '<f2', 'fortran_order': False, 'shape': (2,), }"),
        "unsupported dtype '<f2'"},
       {with_dict("{'descr': '<x7', 'fortran_order': False, 'shape': (2,), }"), "unsupported dtype"},
+      // Found by fuzz_npy: zero-width strings let a shape of 1.5e9 pass the size check.
+      {with_dict("{'descr': '|S0', 'fortran_order': False, 'shape': (1, 1464959655), }"),
+       "unsupported dtype '|S0': zero-width strings"},
+      {with_dict("{'descr': '<U0', 'fortran_order': False, 'shape': (3,), }"),
+       "zero-width strings"},
       {with_dict("{'descr': [('a', '<f4')], 'fortran_order': False, 'shape': (2,), }"),
        "structured"},
       {with_dict("{'descr': '<f8', 'fortran_order': False, 'shape': (2, -3), }"), "malformed"},

@@ -405,8 +405,7 @@ AP_AVX512_VNNI void MicroInt8(const Block& q) {
     const __m512 bb = _mm512_load_ps(q.w->bias() + col);
 #pragma GCC unroll 8
     for (int i = 0; i < MR; ++i)
-      // (the maskz form: GCC 12 warns about the plain one's undefined pass-through)
-      y[i][p] = _mm512_fmadd_ps(_mm512_maskz_cvtepi32_ps(0xFFFF, _mm512_sub_epi32(acc[i][p], off)),
+      y[i][p] = _mm512_fmadd_ps(_mm512_cvtepi32_ps(_mm512_sub_epi32(acc[i][p], off)),
                                 _mm512_mul_ps(_mm512_set1_ps(q.ascale[i]), sw), bb);
   }
   StoreBlock<MR, NP>(y, nullptr, q.c, q.ldc, q.r, q.ldr, q.relu, q.ncols);

@@ -3,6 +3,7 @@
 #include "runtime/network.h"
 
 #include <algorithm>
+#include <atomic>
 #include <cmath>
 #include <cstdio>
 #include <cstring>
@@ -517,13 +518,15 @@ PoseNetwork PoseNetwork::Build(const SafeTensors& st, const std::string& origin,
     // slower than float32).
     if (!kernels::HasFastPrecision(precision)) precision = kernels::Precision::kF32;
   }
+  auto it = st.metadata().find(kSelfCheckKey);
+  const bool verify = verify_self_check && it != st.metadata().end();
   PoseNetwork net;
-  net.w_ = BuildWeights(st, origin, kernels::Precision::kF32);
+  // A self-check runs in float32 (its tolerance is float32's), then the weights are converted.
+  net.w_ = BuildWeights(st, origin, verify ? kernels::Precision::kF32 : precision);
   net.scratch_ = std::make_unique<Scratch>();
   net.scratch_->b.Init(net.w_->cfg);
   net.scratch_->x0.Resize(static_cast<std::size_t>(net.w_->cfg.window * net.w_->cfg.d_model));
-  auto it = st.metadata().find(kSelfCheckKey);
-  if (verify_self_check && it != st.metadata().end()) {
+  if (verify) {
     std::istringstream in(it->second);
     std::string version;
     std::vector<double> want;
@@ -545,8 +548,7 @@ PoseNetwork PoseNetwork::Build(const SafeTensors& st, const std::string& origin,
                   "tensors were changed after export (`avatarposer seal` seals a file edited " +
                   "on purpose)");
   }
-  // Checked in float32, then converted (the check's tolerance is float32's).
-  if (precision != kernels::Precision::kF32) net.w_ = BuildWeights(st, origin, precision);
+  if (verify && precision != kernels::Precision::kF32) net.w_ = BuildWeights(st, origin, precision);
   return net;
 }
 
@@ -708,8 +710,9 @@ struct PoseNetwork::Stream::State {
   // depend on key order).
   std::vector<kernels::AlignedFloats> keys_t, values;
   int slot = 0;
-  StreamBatch::Buffers one;     // kLayerCache: a step of this stream alone
-  kernels::AlignedFloats rows;  // vae: the window's feature rows [n, F], oldest first
+  std::uint64_t batch_call = 0;  // the StreamBatch::Push call that last took this stream
+  StreamBatch::Buffers one;      // kLayerCache: a step of this stream alone
+  kernels::AlignedFloats rows;   // vae: the window's feature rows [n, F], oldest first
 };
 
 namespace {
@@ -866,22 +869,30 @@ int PoseNetwork::StreamBatch::max_streams() const { return b_->rows; }
 
 void PoseNetwork::StreamBatch::Push(Stream* const* streams, const float* const* features,
                                     float* const* out, int n) {
-  const std::string where = "PoseNetwork::StreamBatch::Push: ";
+  auto fail = [](const std::string& what) {
+    return Error("PoseNetwork::StreamBatch::Push: " + what);
+  };
   if (n < 0 || n > b_->rows)
-    throw Error(where + std::to_string(n) + " streams, this batch takes 0.." +
-                std::to_string(b_->rows));
+    throw fail(std::to_string(n) + " streams, this batch takes 0.." + std::to_string(b_->rows));
   if (n == 0) return;
-  if (!streams || !features || !out) throw Error(where + "null array");
+  if (!streams || !features || !out) throw fail("null array");
+  // Each call stamps its streams with a number no other call (of any batch) uses, so a stream
+  // named twice is found in one pass.
+  static std::atomic<std::uint64_t> calls{0};
+  const std::uint64_t call = ++calls;
   for (int i = 0; i < n; ++i) {
     if (!streams[i] || !streams[i]->s_ || !features[i] || !out[i])
-      throw Error(where + "null stream, input or output at index " + std::to_string(i));
-    if (streams[i]->s_->w != w_)
-      throw Error(where + "the stream at index " + std::to_string(i) +
-                  " belongs to another network");
-    for (int j = 0; j < i; ++j)
-      if (streams[j] == streams[i])
-        throw Error(where + "the stream at index " + std::to_string(i) + " is also at index " +
-                    std::to_string(j));
+      throw fail("null stream, input or output at index " + std::to_string(i));
+    Stream::State& s = *streams[i]->s_;
+    if (s.w != w_)
+      throw fail("the stream at index " + std::to_string(i) + " belongs to another network");
+    if (s.batch_call == call) {
+      int j = 0;
+      while (streams[j] != streams[i]) ++j;
+      throw fail("the stream at index " + std::to_string(i) + " is also at index " +
+                 std::to_string(j));
+    }
+    s.batch_call = call;
   }
   const NetworkConfig& c = w_->cfg;
   const std::size_t F = static_cast<std::size_t>(c.input_dim),

@@ -81,8 +81,9 @@ void TrainStep(benchmark::State& state, const std::string& variant) {
   ap::TorchFk fk(torch::kCPU);
   ap::SyntheticWindowSource src(32, 400, 7);
   torch::Tensor f = torch::empty({B, T, 54}), t = torch::empty({B, T, 132});
+  std::uint64_t next = 0;  // the next window of the source's stream
   {  // one untimed warm-up step: oneDNN kernel generation and first-touch allocations
-    src.Sample(B, T, f.data_ptr<float>(), t.data_ptr<float>());
+    src.Sample(next, B, T, f.data_ptr<float>(), t.data_ptr<float>());
     torch::Tensor pred = net->forward(f);
     torch::Tensor target = m.streaming() ? t.reshape({-1, 132}) : t.select(1, T - 1);
     if (m.streaming()) pred = pred.reshape({-1, 132});
@@ -94,7 +95,8 @@ void TrainStep(benchmark::State& state, const std::string& variant) {
   double phase[5] = {0, 0, 0, 0, 0};  // sample, forward, loss, backward, optimizer
   for (auto _ : state) {
     auto t0 = Clock::now();
-    src.Sample(B, T, f.data_ptr<float>(), t.data_ptr<float>());
+    next += B;
+    src.Sample(next, B, T, f.data_ptr<float>(), t.data_ptr<float>());
     auto t1 = Clock::now();
     torch::Tensor pred = net->forward(f);
     auto t2 = Clock::now();

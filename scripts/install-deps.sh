@@ -1,16 +1,17 @@
 #!/usr/bin/env bash
 # Installs the Debian 12 packages the build, tests and demo need, skipping those present.
-# Usage: scripts/install-deps.sh [--no-torch]   (--no-torch skips libtorch-dev, the trainer's)
+# Usage: scripts/install-deps.sh [--no-torch]   (--no-torch skips the trainer's libtorch-dev and
+# libgloo-dev, the headers of libtorch's data-parallel Gloo backend)
 set -euo pipefail
 pkgs=(cmake ninja-build g++ clang libclang-rt-14-dev libfuzzer-14-dev libeigen3-dev libzip-dev
   libpng-dev zlib1g-dev libcli11-dev nlohmann-json3-dev libgtest-dev libgmock-dev
   libbenchmark-dev assimp-testmodels xz-utils liblo-dev liblo-tools
-  chromium nodejs libtorch-dev)
+  chromium nodejs libtorch-dev libgloo-dev)
 # npm only rebuilds the viewer bundle (viewer/build.sh); NodeSource's nodejs ships its own npm.
 command -v npm >/dev/null 2>&1 || pkgs+=(npm)
 for a in "$@"; do
   case "$a" in
-    --no-torch) pkgs=("${pkgs[@]/libtorch-dev}") ;;
+    --no-torch) pkgs=("${pkgs[@]/libtorch-dev}") pkgs=("${pkgs[@]/libgloo-dev}") ;;
     *) echo "install-deps.sh: unknown option '$a' (known: --no-torch)" >&2; exit 2 ;;
   esac
 done

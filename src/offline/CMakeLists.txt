@@ -32,6 +32,20 @@ if(AP_WITH_TORCH)
     ap_target_defaults(ap_train)
     target_link_libraries(ap_train PUBLIC ap_offline ap_core nlohmann_json::nlohmann_json ${TORCH_LIBRARIES})
     target_compile_definitions(ap_train PUBLIC AP_HAVE_TORCH=1)
+    # Data-parallel training (distributed.cc) includes c10d's Gloo backend, whose headers are
+    # libgloo-dev's (libtorch's own library holds the code).
+    include(CheckIncludeFileCXX)
+    check_include_file_cxx(gloo/algorithm.h AP_HAVE_GLOO_HEADERS)
+    if(NOT AP_HAVE_GLOO_HEADERS)
+      message(FATAL_ERROR "avatarposer: gloo/algorithm.h not found: run scripts/install-deps.sh "
+                          "(it installs libgloo-dev), or configure with -DAP_WITH_TORCH=OFF")
+    endif()
+    # NCCL for CUDA ranks: needs a CUDA libtorch (a PyTorch wheel) and nccl.h on the include
+    # path; without it CUDA ranks all-reduce over Gloo.
+    option(AP_WITH_NCCL "data-parallel training over NCCL on CUDA devices" OFF)
+    if(AP_WITH_NCCL)
+      target_compile_definitions(ap_train PRIVATE AP_WITH_NCCL=1 USE_C10D_NCCL=1)
+    endif()
     message(STATUS "avatarposer: libtorch ${Torch_VERSION} found, building the trainer")
   elseif(NOT Torch_FOUND)
     # The trainer is part of the product: a build without it is asked for, never silent.

@@ -1,15 +1,20 @@
 // Prepared datasets and the window sampler; see dataset.h and docs/dataset-format.md.
 #include "offline/dataset.h"
 
+#include <fcntl.h>
+#include <sys/mman.h>
+#include <sys/stat.h>
+#include <unistd.h>
+
 #include <algorithm>
 #include <array>
+#include <cerrno>
 #include <cmath>
 #include <cstdio>
 #include <cstring>
 #include <fstream>
 #include <nlohmann/json.hpp>
 #include <numeric>
-#include <sstream>
 
 #include "core/atomic_file.h"
 #include "core/error.h"
@@ -118,27 +123,53 @@ void WriteDataset(const std::string& path, const DatasetInfo& info,
 }
 
 std::shared_ptr<const Dataset> Dataset::Load(const std::string& path) {
-  std::ifstream in(path, std::ios::binary);
-  if (!in) throw Error(path + ": cannot open dataset (run `avatarposer prepare` first)");
-  return Read(in, path);
+  const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
+  if (fd < 0) throw Error(path + ": cannot open dataset (run `avatarposer prepare` first)");
+  struct stat st {};
+  if (::fstat(fd, &st) != 0 || !S_ISREG(st.st_mode)) {
+    ::close(fd);
+    throw Error(path + ": not a regular file");
+  }
+  const auto size = static_cast<std::size_t>(st.st_size);
+  if (size < 16) {
+    ::close(fd);
+    throw Error(path + ": not an avatarposer dataset (bad magic)");
+  }
+  // Read-only and shared: processes that load the same file (data-parallel ranks) share its
+  // pages in the page cache instead of each holding a copy.
+  void* map = ::mmap(nullptr, size, PROT_READ, MAP_SHARED, fd, 0);
+  ::close(fd);
+  if (map == MAP_FAILED) throw Error(path + ": cannot map the dataset: " + std::strerror(errno));
+  std::shared_ptr<const char> bytes(static_cast<const char*>(map), [size](const char* p) {
+    ::munmap(const_cast<char*>(p), size);
+  });
+  return FromBytes(std::move(bytes), size, path);
 }
 
 std::shared_ptr<const Dataset> Dataset::Read(std::istream& in, const std::string& path) {
-  char magic[8];
-  std::uint64_t len = 0;
-  if (!in.read(magic, 8) || std::memcmp(magic, kMagic, 8) != 0)
-    throw Error(path + ": not an avatarposer dataset (bad magic)");
-  // Every size the file states is checked against what the file holds before it is allocated.
-  const std::streamoff header_start = in.tellg();
+  const std::streamoff begin = in.tellg();
   in.seekg(0, std::ios::end);
-  const std::streamoff stream_end = in.tellg();
-  in.seekg(header_start);
-  if (!in.read(reinterpret_cast<char*>(&len), 8) || len > (1u << 30) ||
-      len > static_cast<std::uint64_t>(stream_end - header_start - 8))
+  const std::streamoff end = in.tellg();
+  in.seekg(begin);
+  if (!in || begin < 0 || end < begin) throw Error(path + ": cannot read the dataset");
+  const auto size = static_cast<std::size_t>(end - begin);
+  std::shared_ptr<char[]> buffer(new char[std::max<std::size_t>(size, 1)]);
+  if (!in.read(buffer.get(), static_cast<std::streamsize>(size)))
+    throw Error(path + ": cannot read the dataset");
+  return FromBytes(std::shared_ptr<const char>(buffer, buffer.get()), size, path);
+}
+
+std::shared_ptr<const Dataset> Dataset::FromBytes(std::shared_ptr<const char> bytes,
+                                                  std::size_t size, const std::string& path) {
+  std::uint64_t len = 0;
+  if (size < 8 || std::memcmp(bytes.get(), kMagic, 8) != 0)
+    throw Error(path + ": not an avatarposer dataset (bad magic)");
+  // Every size the file states is checked against what the file holds before it is used.
+  if (size < 16) throw Error(path + ": truncated or corrupt dataset header");
+  std::memcpy(&len, bytes.get() + 8, 8);
+  if (len > (1u << 30) || len > size - 16)
     throw Error(path + ": truncated or corrupt dataset header");
-  std::string header(len, '\0');
-  if (!in.read(header.data(), static_cast<std::streamsize>(len)))
-    throw Error(path + ": truncated dataset header");
+  const std::string header(bytes.get() + 16, static_cast<std::size_t>(len));
   auto ds = std::make_shared<Dataset>();
   std::size_t total = 0;
   std::vector<std::tuple<std::string, std::size_t, std::size_t>> seqs;
@@ -171,21 +202,26 @@ std::shared_ptr<const Dataset> Dataset::Read(std::istream& in, const std::string
     throw Error(path + ": num_trackers must be 3 or 4");
   if (!(ds->info_.fps >= 1 && ds->info_.fps <= 1000))
     throw Error(path + ": fps must be in [1, 1000]");
-  // The data must be in the file before any of it is allocated (a header can claim anything).
-  const auto file_bytes = static_cast<std::uint64_t>(stream_end - in.tellg());
-  if (total > file_bytes / sizeof(float) || (total == 0 && !seqs.empty()))
+  const std::size_t data_start = 16 + static_cast<std::size_t>(len);
+  const std::uint64_t file_floats = (size - data_start) / sizeof(float);
+  if (total > file_floats || (total == 0 && !seqs.empty()))
     throw Error(path + ": truncated: the header promises " + std::to_string(total) +
-                " floats of data, the file holds " + std::to_string(file_bytes / sizeof(float)));
-  ds->blob_.resize(total);
-  if (!in.read(reinterpret_cast<char*>(ds->blob_.data()),
-               static_cast<std::streamsize>(total * sizeof(float))))
-    throw Error(path + ": truncated: the header promises " + std::to_string(total) +
-                " floats of data");
-  const auto bad =
-      std::find_if(ds->blob_.begin(), ds->blob_.end(), [](float v) { return !std::isfinite(v); });
-  if (bad != ds->blob_.end())
-    throw Error(path + ": value " + std::to_string(bad - ds->blob_.begin()) +
-                " of the data is not finite");
+                " floats of data, the file holds " + std::to_string(file_floats));
+  // The floats in place (WriteDataset aligns them to 64 bytes), else an aligned copy.
+  const char* data = bytes.get() + data_start;
+  if (reinterpret_cast<std::uintptr_t>(data) % alignof(float) == 0) {
+    ds->data_ = reinterpret_cast<const float*>(data);
+    ds->storage_ = std::move(bytes);
+  } else {
+    auto copy = std::make_shared<std::vector<float>>(total);
+    std::memcpy(copy->data(), data, total * sizeof(float));
+    ds->data_ = copy->data();
+    ds->storage_ = std::shared_ptr<const void>(copy, copy->data());
+  }
+  const float* const data_end = ds->data_ + total;
+  const float* bad = std::find_if(ds->data_, data_end, [](float v) { return !std::isfinite(v); });
+  if (bad != data_end)
+    throw Error(path + ": value " + std::to_string(bad - ds->data_) + " of the data is not finite");
   const int D = ds->feature_dim();
   const std::size_t per_frame = FloatsPerFrame(D);
   std::size_t end_of_previous = 0;
@@ -200,7 +236,7 @@ std::shared_ptr<const Dataset> Dataset::Read(std::istream& in, const std::string
     SequenceView v;
     v.name = name;
     v.frames = frames;
-    const float* p = ds->blob_.data() + offset;
+    const float* p = ds->data_ + offset;
     const float** fields[] = {&v.features, &v.targets, &v.local_aa, &v.root, &v.positions, &v.head};
     const auto widths = ArrayWidths(D);
     for (std::size_t a = 0; a < widths.size(); ++a) {
@@ -234,12 +270,10 @@ void SplitSequences(std::size_t n, double val_fraction, std::uint64_t seed,
 
 WindowSampler::WindowSampler(std::shared_ptr<const Dataset> data,
                              std::vector<std::size_t> sequences, SamplerOptions options)
-    : data_(std::move(data)),
-      sequences_(std::move(sequences)),
-      options_(options),
-      rng_(options.seed) {}
+    : data_(std::move(data)), sequences_(std::move(sequences)), options_(options) {}
 
-void WindowSampler::Sample(int batch, int window, float* features, float* targets) {
+void WindowSampler::Sample(std::uint64_t first, int batch, int window, float* features,
+                           float* targets) {
   if (window < 1) throw Error("WindowSampler: window must be at least 1 frame");
   const std::size_t T = static_cast<std::size_t>(window);
   // Cumulative window counts of the usable sequences.
@@ -259,20 +293,22 @@ void WindowSampler::Sample(int batch, int window, float* features, float* target
   const int D = data_->feature_dim();
   const int n = data_->info().num_trackers;
   for (int b = 0; b < batch; ++b) {
-    const SequenceView& s = (*data_)[seqs[pick(rng_)]];
-    const std::size_t start = std::uniform_int_distribution<std::size_t>(0, s.frames - T)(rng_);
+    std::mt19937_64 rng(WindowSeed(options_.seed, first + static_cast<std::uint64_t>(b)));
+    pick.reset();  // no state carried from the window before
+    const SequenceView& s = (*data_)[seqs[pick(rng)]];
+    const std::size_t start = std::uniform_int_distribution<std::size_t>(0, s.frames - T)(rng);
     float* x = features + static_cast<std::size_t>(b) * T * D;
     float* y = targets + static_cast<std::size_t>(b) * T * kTargetDim;
     std::copy_n(s.features + start * D, T * D, x);
     std::copy_n(s.targets + start * kTargetDim, T * kTargetDim, y);
-    if (options_.augment) Remake(s, start, T, x, y);
+    if (options_.augment) Remake(s, start, T, rng, x, y);
     if (options_.augment) {
-      const Mat3 yaw = AxisRotation(1, 2 * kPi * unit(rng_));
+      const Mat3 yaw = AxisRotation(1, 2 * kPi * unit(rng));
       const double m = options_.max_shift_m;
-      const Vec3 shift(m * (2 * unit(rng_) - 1), 0, m * (2 * unit(rng_) - 1));
+      const Vec3 shift(m * (2 * unit(rng) - 1), 0, m * (2 * unit(rng) - 1));
       TransformFeatures(x, T, n, yaw, shift);
       TransformTargets(y, T, yaw);
-      if (options_.mirror && unit(rng_) < 0.5) {
+      if (options_.mirror && unit(rng) < 0.5) {
         MirrorFeatures(x, T, n);
         MirrorTargets(y, T);
       }
@@ -283,10 +319,10 @@ void WindowSampler::Sample(int batch, int window, float* features, float* target
         for (int i = 0; i < n; ++i) {
           if (!IsLeafTracker(joints[static_cast<std::size_t>(i)])) continue;
           angles[static_cast<std::size_t>(i)] =
-              options_.max_twist_deg * kPi / 180 * (2 * unit(rng_) - 1);
+              options_.max_twist_deg * kPi / 180 * (2 * unit(rng) - 1);
           if (options_.max_twist_rate_dps > 0)
             rates[static_cast<std::size_t>(i)] =
-                options_.max_twist_rate_dps * per_frame * (2 * unit(rng_) - 1);
+                options_.max_twist_rate_dps * per_frame * (2 * unit(rng) - 1);
         }
         TwistLeafTrackers(x, y, T, n, angles.data(), rates.data());
       }
@@ -294,14 +330,14 @@ void WindowSampler::Sample(int batch, int window, float* features, float* target
   }
 }
 
-void WindowSampler::Remake(const SequenceView& s, std::size_t start, std::size_t T, float* x,
-                           float* y) {
+void WindowSampler::Remake(const SequenceView& s, std::size_t start, std::size_t T,
+                           std::mt19937_64& rng, float* x, float* y) {
   const SamplerOptions& o = options_;
   const bool speed = o.min_speed != 1 || o.max_speed != 1;
   const bool body = o.max_stature_m > 0 || o.max_limb_ratio > 0;
   if (!speed && !body && !o.device.any()) return;
   std::uniform_real_distribution<double> unit(0.0, 1.0);
-  const auto between = [&](double lo, double hi) { return lo + (hi - lo) * unit(rng_); };
+  const auto between = [&](double lo, double hi) { return lo + (hi - lo) * unit(rng); };
   const int n = data_->info().num_trackers;
   std::vector<TrackerPose> poses((T + 1) * static_cast<std::size_t>(n));
   if (speed || body) {
@@ -309,7 +345,7 @@ void WindowSampler::Remake(const SequenceView& s, std::size_t start, std::size_t
     const double fits = static_cast<double>(s.frames - 1) / static_cast<double>(T);
     const double v = std::min(speed ? between(o.min_speed, o.max_speed) : 1.0, fits);
     const double t0 = v + (static_cast<double>(s.frames - 1) - static_cast<double>(T) * v) *
-                              (speed ? unit(rng_) : 0.0);
+                              (speed ? unit(rng) : 0.0);
     BodyProportions p;
     if (o.max_stature_m > 0) p.stature = StatureFactor(between(o.min_stature_m, o.max_stature_m));
     if (o.max_limb_ratio > 0) {
@@ -323,20 +359,8 @@ void WindowSampler::Remake(const SequenceView& s, std::size_t start, std::size_t
   } else {
     PosesFromFeatures(s, n, start, T, poses.data());
   }
-  if (o.device.any()) PerturbTrackers(o.device, T, n, rng_, poses.data());
+  if (o.device.any()) PerturbTrackers(o.device, T, n, rng, poses.data());
   FeaturesFromPoses(poses.data(), T, n, x);
-}
-
-std::string WindowSampler::SaveState() const {
-  std::ostringstream s;
-  s << rng_;
-  return s.str();
-}
-
-void WindowSampler::LoadState(const std::string& state) {
-  std::istringstream s(state);
-  s >> rng_;
-  if (!s) throw Error("WindowSampler: bad saved state");
 }
 
 DatasetPart LoadDatasetPart(const std::string& spec, double val_fraction,

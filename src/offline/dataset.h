@@ -58,9 +58,11 @@ struct SequenceView {
 
 class Dataset {
  public:
-  // Reads the whole file in one go; throws ap::Error with the path on any inconsistency.
+  // Maps the file read-only (processes that load one file share its pages); throws ap::Error
+  // with the path on any inconsistency.
   static std::shared_ptr<const Dataset> Load(const std::string& path);
-  // The same from any stream positioned at the magic; `where` names it in error messages.
+  // The same from the rest of a stream (from the magic on), read into memory; `where` names it in
+  // error messages.
   static std::shared_ptr<const Dataset> Read(std::istream& in, const std::string& where);
 
   const DatasetInfo& info() const { return info_; }
@@ -70,8 +72,11 @@ class Dataset {
   std::size_t total_frames() const;
 
  private:
+  static std::shared_ptr<const Dataset> FromBytes(std::shared_ptr<const char> bytes,
+                                                  std::size_t size, const std::string& where);
   DatasetInfo info_;
-  std::vector<float> blob_;
+  std::shared_ptr<const void> storage_;  // the mapping or buffer the views point into
+  const float* data_ = nullptr;
   std::vector<SequenceView> views_;
 };
 
@@ -100,7 +105,7 @@ struct SamplerOptions {
   double max_limb_ratio = 0;
   // With augment: held offsets, noise and dropouts of the devices (PerturbTrackers).
   DeviceNoise device;
-  std::uint64_t seed = 1;
+  std::uint64_t seed = 1;  // window k draws from WindowSeed(seed, k)
 };
 
 // Random windows of consecutive frames from the chosen sequences; a sequence is drawn with
@@ -111,18 +116,16 @@ class WindowSampler : public WindowSource {
   WindowSampler(std::shared_ptr<const Dataset> data, std::vector<std::size_t> sequences,
                 SamplerOptions options);
   int feature_dim() const override { return data_->feature_dim(); }
-  void Sample(int batch, int window, float* features, float* targets) override;
-  std::string SaveState() const override;
-  void LoadState(const std::string& state) override;
+  void Sample(std::uint64_t first, int batch, int window, float* features, float* targets) override;
 
  private:
   // The speed, body and device augmentations: re-makes window x (features) and y (targets) of
-  // sequence s from frame `start`, T frames; nothing when they are off.
-  void Remake(const SequenceView& s, std::size_t start, std::size_t T, float* x, float* y);
+  // sequence s from frame `start`, T frames, drawing from `rng`; nothing when they are off.
+  void Remake(const SequenceView& s, std::size_t start, std::size_t T, std::mt19937_64& rng,
+              float* x, float* y);
   std::shared_ptr<const Dataset> data_;
   std::vector<std::size_t> sequences_;
   SamplerOptions options_;
-  std::mt19937_64 rng_;
 };
 
 // The sequences a dataset spec names: "PATH" (all of them) or "PATH#train" / "PATH#val" (the

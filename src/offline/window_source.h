@@ -3,7 +3,7 @@
 // Kept free of libtorch so data code and trainer meet at plain float arrays.
 #pragma once
 
-#include <string>
+#include <cstdint>
 
 namespace ap {
 
@@ -12,14 +12,28 @@ class WindowSource {
   virtual ~WindowSource() = default;
   // Tracker features per frame: 54 for head + two wrists, 72 with the pelvis tracker.
   virtual int feature_dim() const = 0;
-  // Fills `batch` random windows of `window` consecutive frames, row-major:
+  // Fills windows number `first` .. `first + batch - 1` of the source's endless stream of random
+  // windows of `window` consecutive frames, row-major:
   //   features[b][t][feature_dim()]  tracker features (avatarposer-facts.md layout)
   //   targets[b][t][132]             6D pelvis global orientation, then 21 x 6D local rotations
   // The frame the paper's model predicts is t = window - 1; the streaming variant uses all t.
-  virtual void Sample(int batch, int window, float* features, float* targets) = 0;
-  // The random state, so a resumed run continues with the same windows.
-  virtual std::string SaveState() const = 0;
-  virtual void LoadState(const std::string& state) = 0;
+  // Window k depends only on the source (its data, options and seed) and k, never on what was
+  // drawn before: data-parallel ranks each fill their own slice of a batch, and a resumed run
+  // (of any world size) draws the windows its iteration names.
+  virtual void Sample(std::uint64_t first, int batch, int window, float* features,
+                      float* targets) = 0;
 };
+
+// The seed of window k's random generator in a stream seeded by `seed` (SplitMix64 of both, so
+// neighbouring windows and seeds draw unrelated numbers).
+inline std::uint64_t WindowSeed(std::uint64_t seed, std::uint64_t k) {
+  const auto mix = [](std::uint64_t z) {
+    z += 0x9E3779B97F4A7C15ull;
+    z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ull;
+    z = (z ^ (z >> 27)) * 0x94D049BB133111EBull;
+    return z ^ (z >> 31);
+  };
+  return mix(mix(seed) ^ k);
+}
 
 }  // namespace ap

@@ -114,7 +114,7 @@ TEST(Augment, SamplerStatureRangeScalesTheTrackersNotTheTargets) {
     o.max_stature_m = 1.95;
     WindowSampler sampler(fx.data, {0}, o);
     std::vector<float> x(T * kD), y(T * kTargetDim);
-    sampler.Sample(1, T, x.data(), y.data());
+    sampler.Sample(0, 1, T, x.data(), y.data());
     // Find the window's start from the targets (joints 1..21 are unchanged by the yaw).
     std::size_t start = 0;
     for (; start + T <= fx.seq().frames; ++start)
@@ -159,7 +159,7 @@ TEST(Augment, SamplerSpeedRangeChangesTheTrackerSpeed) {
     o.max_speed = 2.0;
     WindowSampler sampler(data, {0}, o);
     std::vector<float> x(T * kD), y(T * kTargetDim);
-    sampler.Sample(1, T, x.data(), y.data());
+    sampler.Sample(0, 1, T, x.data(), y.data());
     const float* v0 = &x[15 * kN];
     const double speed = 100 * Vec3(v0[0], v0[1], v0[2]).norm();
     for (int t = 0; t < T; ++t)

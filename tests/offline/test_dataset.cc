@@ -162,14 +162,16 @@ TEST(Dataset, FailedWriteLeavesOldFileIntact) {
   EXPECT_THROW(WriteDataset("/nonexistent-dir/x.apds", {}, {broken}), Error);
 }
 
-TEST(Sampler, WindowsComeFromTheDataAndStateResumes) {
+// Window k of the stream is the same whoever draws it and whatever was drawn before: a batch
+// drawn in two slices (as two data-parallel ranks draw it) is the batch drawn whole.
+TEST(Sampler, WindowsComeFromTheDataAndDependOnlyOnTheirIndex) {
   const auto ds = Dataset::Load(WriteSmall("sampler.apds"));
   SamplerOptions o;
   o.augment = false;
   WindowSampler s(ds, {0, 1}, o);
   const int B = 8, T = 40;
   std::vector<float> x(B * T * 54), y(B * T * 132);
-  s.Sample(B, T, x.data(), y.data());
+  s.Sample(0, B, T, x.data(), y.data());
   for (int b = 0; b < B; ++b) {
     // Find the window in one of the sequences by its first frame's root x (0.01 f).
     bool found = false;
@@ -183,13 +185,16 @@ TEST(Sampler, WindowsComeFromTheDataAndStateResumes) {
     }
     EXPECT_TRUE(found) << "window " << b;
   }
-  const std::string state = s.SaveState();
   std::vector<float> x1(x.size()), y1(y.size()), x2(x.size()), y2(y.size());
-  s.Sample(B, T, x1.data(), y1.data());
-  s.LoadState(state);
-  s.Sample(B, T, x2.data(), y2.data());
-  EXPECT_EQ(x1, x2);
-  EXPECT_THROW(s.Sample(1, 60, x.data(), y.data()), Error);  // no sequence has 60 frames
+  WindowSampler other(ds, {0, 1}, o);
+  other.Sample(1000, 3, T, x2.data(), y2.data());  // draws from elsewhere first
+  other.Sample(B / 2, B - B / 2, T, x2.data() + (B / 2) * T * 54, y2.data() + (B / 2) * T * 132);
+  other.Sample(0, B / 2, T, x2.data(), y2.data());
+  EXPECT_EQ(x, x2);
+  EXPECT_EQ(y, y2);
+  s.Sample(B, B, T, x1.data(), y1.data());  // the next windows are others
+  EXPECT_NE(x, x1);
+  EXPECT_THROW(s.Sample(0, 1, 60, x.data(), y.data()), Error);  // no sequence has 60 frames
 }
 
 TEST(Sampler, AugmentationIsARigidYawAndShift) {
@@ -199,7 +204,7 @@ TEST(Sampler, AugmentationIsARigidYawAndShift) {
   WindowSampler s(ds, {0}, o);  // sequence 0 has 50 frames: 11 possible windows
   const int T = 40;
   std::vector<float> x(T * 54), y(T * 132);
-  s.Sample(1, T, x.data(), y.data());
+  s.Sample(0, 1, T, x.data(), y.data());
   // Rotation velocities are unchanged by a world yaw; the head's height too.
   const SequenceView& v = (*ds)[0];
   bool matched = false;
@@ -226,8 +231,8 @@ TEST(Sampler, TwistAugmentationTurnsOnlyTheLeafTrackers) {
   const int T = 40;
   std::vector<float> xa(T * 54), ya(T * 132), xb(T * 54), yb(T * 132);
   // The first window draws the same start, yaw and shift; then the twist draws follow.
-  a.Sample(1, T, xa.data(), ya.data());
-  b.Sample(1, T, xb.data(), yb.data());
+  a.Sample(0, 1, T, xa.data(), ya.data());
+  b.Sample(0, 1, T, xb.data(), yb.data());
   double turned = 0;
   for (int t = 0; t < T; ++t) {
     const float* p = &xa[t * 54];
@@ -264,8 +269,8 @@ TEST(Sampler, MirrorAugmentationMirrorsHalfTheWindows) {
     mirror.mirror = true;
     WindowSampler a(ds, {0}, plain), b(ds, {0}, mirror);
     std::vector<float> xa(T * 54), ya(T * 132), xb(T * 54), yb(T * 132);
-    a.Sample(1, T, xa.data(), ya.data());  // the same start, yaw and shift are drawn first
-    b.Sample(1, T, xb.data(), yb.data());
+    a.Sample(0, 1, T, xa.data(), ya.data());  // the same start, yaw and shift are drawn first
+    b.Sample(0, 1, T, xb.data(), yb.data());
     if (xa == xb && ya == yb) {
       ++plain_count;
       continue;
@@ -288,8 +293,8 @@ TEST(Sampler, TwistRateTurnsTheTrackersAcrossTheWindow) {
   WindowSampler a(ds, {0}, plain), b(ds, {0}, turning);
   const int T = 40;
   std::vector<float> xa(T * 54), ya(T * 132), xb(T * 54), yb(T * 132);
-  a.Sample(1, T, xa.data(), ya.data());
-  b.Sample(1, T, xb.data(), yb.data());
+  a.Sample(0, 1, T, xa.data(), ya.data());
+  b.Sample(0, 1, T, xb.data(), yb.data());
   const auto six = [](const float* x) {
     Vec6 d;
     for (int k = 0; k < 6; ++k) d[k] = x[k];

@@ -249,7 +249,7 @@ TEST(TrainModel, StreamingIsCausalAndPerFrame) {
 TEST(TrainModel, SyntheticFeaturesFollowTheLayout) {
   SyntheticWindowSource src(2, 50, 9);
   std::vector<float> f(4 * 54), t(4 * 132);
-  src.Sample(1, 4, f.data(), t.data());
+  src.Sample(0, 1, 4, f.data(), t.data());
   for (int fr = 0; fr < 4; ++fr) {
     const float* r = &f[fr * 54];
     for (int k = 0; k < 3; ++k) {  // unit columns of the global rotations

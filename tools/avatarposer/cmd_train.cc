@@ -1,10 +1,15 @@
 // avatarposer train / export: trains the AvatarPoser network from a JSON config
 // (docs/training.md) and exports checkpoints to safetensors (docs/weights-format.md).
+#include <unistd.h>
+
+#include <cstdlib>
 #include <iostream>
 #include <string>
 #include <vector>
 
 #include "command.h"
+#include "core/error.h"
+#include "offline/local_ranks.h"
 
 #ifdef AP_HAVE_TORCH
 #include "offline/train/trainer.h"
@@ -16,32 +21,63 @@ constexpr const char* kNotBuilt =
     "the trainer was not built (needs libtorch: scripts/install-deps.sh installs libtorch-dev; "
     "rebuild without -DAP_WITH_TORCH=OFF)";
 
+#ifdef AP_HAVE_TORCH
+// This program's own path, for the ranks of --nproc.
+std::string SelfPath() {
+  char buf[4096];
+  const ssize_t n = ::readlink("/proc/self/exe", buf, sizeof buf - 1);
+  if (n <= 0) throw ap::Error("--nproc: cannot find this program's path (/proc/self/exe)");
+  return std::string(buf, static_cast<std::size_t>(n));
+}
+#endif
+
 ap::tool::Registration train_reg(
     "train", "Train the AvatarPoser network from a JSON config", [](CLI::App& app) {
       auto config = std::make_shared<std::string>();
       auto sets = std::make_shared<std::vector<std::string>>();
+      auto nproc = std::make_shared<int>(1);
       app.add_option("--config", *config, "training config (configs/avatarposer-paper.json)")
           ->required();
       app.add_option("--set", *sets, "override a config value: section.key=value (repeatable)");
-      return [config, sets]() -> int {
+      app.add_option("--nproc", *nproc,
+                     "data-parallel processes on this machine (torchrun's environment; "
+                     "run.threads is per process, train.batch is that of all together)")
+          ->check(CLI::Range(1, 64));
+      return [config, sets, nproc]() -> int {
 #ifdef AP_HAVE_TORCH
+        if (*nproc > 1) {
+          if (std::getenv("RANK") != nullptr)
+            throw ap::Error(
+                "--nproc: this process is already a rank (RANK is set): launch "
+                "either with torchrun's variables or with --nproc, not both");
+          // Checked once here, so that a bad config fails before any rank starts.
+          ap::TrainConfig::FromFile(*config, *sets).Validate();
+          std::vector<std::string> args = {SelfPath(), "train", "--config", *config};
+          for (const std::string& s : *sets) args.insert(args.end(), {"--set", s});
+          return ap::RunLocalRanks(args, *nproc);
+        }
         ap::TuneMallocForTraining();
         const ap::TrainConfig cfg = ap::TrainConfig::FromFile(*config, *sets);
         std::unique_ptr<ap::WindowSource> train, val;
         ap::OpenWindowSources(cfg, &train, &val);
         ap::TrainSummary s;
         ap::RunTraining(cfg, *train, val.get(), &s);
+        if (s.rank != 0) return 0;  // rank 0 reports for the run
         std::cout << "trained iterations " << s.start_iteration << " -> " << s.iterations << ", "
                   << s.ms_per_step << " ms/step, " << s.windows_per_s << " windows/s, loss "
                   << s.first_loss << " -> " << s.last_loss;
         if (s.val_mpjpe_cm >= 0)
           std::cout << ", val MPJPE " << s.val_mpjpe_cm << " cm, MPJRE " << s.val_mpjre_deg
                     << " deg";
+        if (s.world_size > 1)
+          std::cout << ", world size " << s.world_size << ", all-reduce wait "
+                    << s.allreduce_wait_ms_per_step << " ms/step";
         std::cout << "\nmodel: " << cfg.run.out_dir << "/model.safetensors\n";
         return 0;
 #else
         (void)config;
         (void)sets;
+        (void)nproc;
         std::cerr << "avatarposer train: " << kNotBuilt << "\n";
         return 1;
 #endif

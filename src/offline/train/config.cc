@@ -59,7 +59,8 @@ json ToJsonObject(const TrainConfig& c) {
               {"log_every", c.run.log_every},
               {"resume", c.run.resume},
               {"progress", c.run.progress},
-              {"fast_gemm", c.run.fast_gemm}};
+              {"fast_gemm", c.run.fast_gemm},
+              {"timeout_s", c.run.timeout_s}};
   j["data"] = {{"train", c.data.train},
                {"val", c.data.val},
                {"split_seed", c.data.split_seed},
@@ -149,6 +150,7 @@ TrainConfig FromJsonObject(const json& j) {
   Get(j, "run", "resume", &c.run.resume);
   Get(j, "run", "progress", &c.run.progress);
   Get(j, "run", "fast_gemm", &c.run.fast_gemm);
+  Get(j, "run", "timeout_s", &c.run.timeout_s);
   Get(j, "data", "train", &c.data.train);
   Get(j, "data", "val", &c.data.val);
   Get(j, "data", "split_seed", &c.data.split_seed);
@@ -299,6 +301,7 @@ void TrainConfig::Validate() const {
   need(train.lr > 0 && train.lr_step >= 1 && train.lr_gamma > 0, "train.lr, lr_step, lr_gamma > 0");
   need(train.average_from >= -1, "train.average_from must be an iteration >= 0, or -1 (off)");
   need(run.threads >= 1, "run.threads must be >= 1");
+  need(run.timeout_s >= 1 && run.timeout_s <= 86400, "run.timeout_s must be in [1, 86400] s");
   need(data.twist_deg >= 0 && data.twist_deg <= 180, "data.twist_deg must be in [0, 180]");
   need(data.twist_rate_dps >= 0 && data.twist_rate_dps <= 1000,
        "data.twist_rate_dps must be in [0, 1000]");

@@ -1,7 +1,8 @@
 // Synthetic smooth motion and its tracker features; see synthetic_source.h.
 #include "offline/train/synthetic_source.h"
 
-#include <sstream>
+#include <random>
+#include <string>
 
 #include "core/error.h"
 #include "core/skeleton.h"
@@ -26,7 +27,7 @@ void TrackerFeatures(const Mat3* rot_prev, const Mat3* rot, const Vec3* pos_prev
 
 SyntheticWindowSource::SyntheticWindowSource(int sequences, int frames, std::uint64_t seed,
                                              bool pelvis)
-    : feature_dim_(pelvis ? 72 : 54), frames_(frames), rng_(seed ^ 0x9E3779B97F4A7C15ull) {
+    : feature_dim_(pelvis ? 72 : 54), frames_(frames), seed_(seed ^ 0x9E3779B97F4A7C15ull) {
   if (sequences < 1 || frames < 2)
     throw Error("synthetic source: needs at least 1 sequence of 2 frames");
   const Skeleton& skel = Smpl22();
@@ -93,7 +94,8 @@ SyntheticWindowSource::SyntheticWindowSource(int sequences, int frames, std::uin
   }
 }
 
-void SyntheticWindowSource::Sample(int batch, int window, float* features, float* targets) {
+void SyntheticWindowSource::Sample(std::uint64_t first, int batch, int window, float* features,
+                                   float* targets) {
   if (window < 1 || window > frames_ - 1)
     throw Error("synthetic source: window " + std::to_string(window) +
                 " does not fit sequences of " + std::to_string(frames_) + " frames");
@@ -101,22 +103,11 @@ void SyntheticWindowSource::Sample(int batch, int window, float* features, float
   std::uniform_int_distribution<int> start(1, frames_ - window);  // frame 0 has no velocity
   const std::size_t fd = static_cast<std::size_t>(feature_dim_);
   for (int b = 0; b < batch; ++b) {
-    const int s = seq(rng_), f0 = start(rng_);
+    std::mt19937_64 rng(WindowSeed(seed_, first + static_cast<std::uint64_t>(b)));
+    const int s = seq(rng), f0 = start(rng);
     std::copy_n(&features_[s][f0 * fd], window * fd, features + b * window * fd);
     std::copy_n(&targets_[s][f0 * 132], window * 132, targets + b * window * 132);
   }
-}
-
-std::string SyntheticWindowSource::SaveState() const {
-  std::ostringstream s;
-  s << rng_;
-  return s.str();
-}
-
-void SyntheticWindowSource::LoadState(const std::string& state) {
-  std::istringstream s(state);
-  s >> rng_;
-  if (!s) throw Error("synthetic source: bad saved state");
 }
 
 }  // namespace ap

@@ -4,8 +4,6 @@
 #pragma once
 
 #include <cstdint>
-#include <random>
-#include <string>
 #include <vector>
 
 #include "core/rotation.h"
@@ -24,14 +22,12 @@ class SyntheticWindowSource : public WindowSource {
   // `pelvis`: add the pelvis as a fourth tracker (72 features).
   SyntheticWindowSource(int sequences, int frames, std::uint64_t seed, bool pelvis = false);
   int feature_dim() const override { return feature_dim_; }
-  void Sample(int batch, int window, float* features, float* targets) override;
-  std::string SaveState() const override;
-  void LoadState(const std::string& state) override;
+  void Sample(std::uint64_t first, int batch, int window, float* features, float* targets) override;
 
  private:
   int feature_dim_ = 54, frames_ = 0;
   std::vector<std::vector<float>> features_, targets_;  // per sequence, [frame][dim]
-  std::mt19937_64 rng_;
+  std::uint64_t seed_ = 0;
 };
 
 }  // namespace ap

@@ -15,6 +15,7 @@
 
 #include "core/error.h"
 #include "core/skeleton.h"
+#include "offline/train/distributed.h"
 #include "offline/train/model.h"
 
 namespace ap {
@@ -24,6 +25,10 @@ namespace fs = std::filesystem;
 namespace {
 
 using Clock = std::chrono::steady_clock;
+
+// Gradient buckets of the data-parallel all-reduce: a few per model, so that the first starts
+// while the backward pass is still computing the others.
+constexpr std::size_t kBucketBytes = 4u << 20;
 
 double Seconds(Clock::time_point a, Clock::time_point b) {
   return std::chrono::duration<double>(b - a).count();
@@ -80,11 +85,13 @@ struct Batch {
   torch::Tensor features, targets;  // [B, T, F], [B, T, 132]
 };
 
-Batch SampleBatch(WindowSource& src, int batch, int window, torch::Device device) {
+// Windows first .. first + batch - 1 of the source's stream.
+Batch SampleBatch(WindowSource& src, std::uint64_t first, int batch, int window,
+                  torch::Device device) {
   const int F = src.feature_dim();
   torch::Tensor f = torch::empty({batch, window, F}, torch::kFloat);
   torch::Tensor t = torch::empty({batch, window, 132}, torch::kFloat);
-  src.Sample(batch, window, f.data_ptr<float>(), t.data_ptr<float>());
+  src.Sample(first, batch, window, f.data_ptr<float>(), t.data_ptr<float>());
   return {f.to(device), t.to(device)};
 }
 
@@ -128,7 +135,7 @@ ValMetrics Metrics(const torch::Tensor& pred, const torch::Tensor& target) {
 class Validator {
  public:
   Validator(WindowSource& val, int windows, int window, torch::Device device)
-      : data_(SampleBatch(val, windows, window, device)) {}
+      : data_(SampleBatch(val, 0, windows, window, device)) {}
   ValMetrics Run(AvatarPoserNet& model) {
     model->eval();
     std::vector<torch::Tensor> preds;
@@ -185,11 +192,14 @@ struct CheckpointState {
   long long iteration = 0;
   double wall_s = 0;
   long long averaged = 0;  // steps in the weight average (average.pt)
+  int world = 1;           // the world size that wrote it (for the record: any may resume)
 };
 
+// Writes a new folder beside `dir`, then swaps it in: an interrupted write leaves the last
+// checkpoint (as `dir`, or as dir.old between the two renames) loadable. The training windows
+// need no state: the iteration names them (WindowSource::Sample).
 void SaveCheckpoint(const fs::path& dir, const TrainConfig& cfg, AvatarPoserNet& model,
-                    torch::optim::Adam& opt, const WindowSource& src, CheckpointState st,
-                    WeightAverage* average) {
+                    torch::optim::Adam& opt, CheckpointState st, WeightAverage* average) {
   const fs::path tmp = dir.string() + ".tmp", old = dir.string() + ".old";
   fs::remove_all(tmp);
   fs::create_directories(tmp);
@@ -205,11 +215,12 @@ void SaveCheckpoint(const fs::path& dir, const TrainConfig& cfg, AvatarPoserNet&
     }
     torch::save(rng, (tmp / "rng.pt").string());
   }
-  WriteFile(tmp / "source_state.bin", src.SaveState());
   st.averaged = average ? average->count() : 0;
   if (st.averaged > 0) average->Save(tmp / "average.pt");
-  nlohmann::json j = {
-      {"iteration", st.iteration}, {"wall_s", st.wall_s}, {"averaged", st.averaged}};
+  nlohmann::json j = {{"iteration", st.iteration},
+                      {"wall_s", st.wall_s},
+                      {"averaged", st.averaged},
+                      {"world_size", st.world}};
   WriteFile(tmp / "state.json", j.dump(2));
   fs::remove_all(old);
   if (fs::exists(dir)) fs::rename(dir, old);
@@ -226,7 +237,7 @@ bool SameModel(const ModelConfig& a, const ModelConfig& b) {
 }
 
 CheckpointState LoadCheckpoint(const fs::path& dir, const TrainConfig& cfg, AvatarPoserNet& model,
-                               torch::optim::Adam& opt, WindowSource& src, torch::Device device,
+                               torch::optim::Adam& opt, torch::Device device,
                                WeightAverage* average) {
   const TrainConfig old = TrainConfig::FromFile((dir / "config.json").string());
   if (!SameModel(old.model, cfg.model))
@@ -242,7 +253,6 @@ CheckpointState LoadCheckpoint(const fs::path& dir, const TrainConfig& cfg, Avat
     std::lock_guard<std::mutex> lock(gen.mutex());
     gen.set_state(rng);
   }
-  src.LoadState(ReadFile(dir / "source_state.bin"));
   nlohmann::json j = nlohmann::json::parse(ReadFile(dir / "state.json"), nullptr, false);
   if (j.is_discarded() || !j.contains("iteration"))
     throw Error((dir / "state.json").string() + ": not a trainer state file");
@@ -287,6 +297,14 @@ class Progress {
   Clock::time_point last_ = Clock::now() - std::chrono::hours(1);
 };
 
+// The checkpoint to resume from: `dir`, or dir.old when a save was cut between its renames.
+fs::path ResumableCheckpoint(const fs::path& dir) {
+  if (fs::exists(dir / "state.json")) return dir;
+  const fs::path old = dir.string() + ".old";
+  if (fs::exists(old / "state.json")) return old;
+  return {};
+}
+
 }  // namespace
 
 int RunTraining(const TrainConfig& cfg, WindowSource& train, WindowSource* val,
@@ -302,7 +320,16 @@ int RunTraining(const TrainConfig& cfg, WindowSource& train, WindowSource* val,
   if (val && val->feature_dim() != cfg.model.input_dim)
     throw Error("config: the validation data has " + std::to_string(val->feature_dim()) +
                 " features per frame, the model expects " + std::to_string(cfg.model.input_dim));
+  const RankEnv env = RankEnvFromEnvironment();
+  const int B = cfg.train.batch, T = cfg.model.window, W = env.world;
+  if (B % W != 0)
+    throw Error("config: train.batch " + std::to_string(B) + " (the batch of all ranks together) " +
+                "is not divisible by the world size " + std::to_string(W));
+  const int local_batch = B / W;
+  const bool lead = env.rank == 0;  // writes the log, checkpoints and the model
   const torch::Device device = ResolveDevice(cfg.run.device);
+  std::unique_ptr<DataParallel> dp;
+  if (W > 1) dp = std::make_unique<DataParallel>(env, device, cfg.run.timeout_s);
   // Built before seeding, so that its initialisation draws nothing from the training's stream.
   std::unique_ptr<WeightAverage> average;
   if (cfg.train.average_from >= 0) average = std::make_unique<WeightAverage>(cfg.model, device);
@@ -322,8 +349,9 @@ int RunTraining(const TrainConfig& cfg, WindowSource& train, WindowSource* val,
   const fs::path ckpt = out / "checkpoint";
 
   CheckpointState st;
-  if (cfg.run.resume && fs::exists(ckpt / "state.json")) {
-    st = LoadCheckpoint(ckpt, cfg, model, opt, train, device, average.get());
+  const fs::path resume_from = cfg.run.resume ? ResumableCheckpoint(ckpt) : fs::path();
+  if (!resume_from.empty()) {
+    st = LoadCheckpoint(resume_from, cfg, model, opt, device, average.get());
   } else if (!cfg.train.init_from.empty()) {
     try {
       LoadSafetensors(model, cfg.train.init_from);
@@ -331,48 +359,73 @@ int RunTraining(const TrainConfig& cfg, WindowSource& train, WindowSource* val,
       throw Error("train.init_from: " + std::string(e.what()));
     }
   }
+  if (dp) {
+    // Every rank resumes at the same step and starts from rank 0's weights; their dropout masks
+    // differ (each rank its own generator, drawn from the seed, its rank and the step).
+    dp->CheckSame(st.iteration, "the iteration resumed from");
+    dp->CheckSame(st.averaged, "the number of steps in the weight average");
+    dp->Broadcast(model->parameters());
+    if (average && st.averaged > 0) dp->Broadcast(average->model()->parameters());
+    if (!lead)
+      torch::manual_seed(WindowSeed(static_cast<std::uint64_t>(cfg.run.seed) + env.rank,
+                                    static_cast<std::uint64_t>(st.iteration)));
+    dp->Attach(model->parameters(), kBucketBytes);
+  }
   // The model that is validated and exported: the weight average once it has begun.
   const auto result = [&]() -> AvatarPoserNet& {
     return average && average->count() > 0 ? average->model() : model;
   };
   const long long start = st.iteration, total = cfg.train.iterations;
   const long long params = model->ParameterCount();
-  if (cfg.run.progress)
+  if (cfg.run.progress && lead) {
     std::cerr << "avatarposer train: " << cfg.model.variant << " model, " << params
               << " parameters, device " << (device.is_cuda() ? "cuda" : "cpu") << ", "
               << cfg.run.threads << " threads, fast gemm "
               << (cfg.run.fast_gemm && FastGemmAvailable() ? "on" : "off") << ", iterations "
-              << start << " -> " << total << "\n";
+              << start << " -> " << total;
+    if (dp)
+      std::cerr << ", world size " << W << " (" << dp->backend() << "), " << local_batch
+                << " windows per rank";
+    std::cerr << "\n";
+  }
 
   std::unique_ptr<Validator> validator;
-  if (val)
+  if (val && lead)
     validator = std::make_unique<Validator>(*val, cfg.run.val_windows, cfg.model.window, device);
 
   const fs::path log_path = out / "log.csv";
-  const bool new_log = start == 0 || !fs::exists(log_path);
-  std::ofstream log(log_path, new_log ? std::ios::trunc : std::ios::app);
-  if (!log) throw Error(log_path.string() + ": cannot write the training log");
-  if (new_log)
-    log << "iteration,wall_s,loss,loss_ori,loss_rot,loss_fk,lr,val_mpjpe_cm,val_mpjre_deg\n";
+  std::ofstream log;
+  if (lead) {
+    const bool new_log = start == 0 || !fs::exists(log_path);
+    log.open(log_path, new_log ? std::ios::trunc : std::ios::app);
+    if (!log) throw Error(log_path.string() + ": cannot write the training log");
+    if (new_log)
+      log << "iteration,wall_s,loss,loss_ori,loss_rot,loss_fk,lr,val_mpjpe_cm,val_mpjre_deg,"
+             "world_size\n";
+  }
 
   TrainSummary sum;
   sum.start_iteration = static_cast<int>(start);
   sum.parameters = params;
-  Progress progress(cfg.run.progress, total);
+  sum.world_size = W;
+  sum.rank = env.rank;
+  Progress progress(cfg.run.progress && lead, total);
   const auto t_run = Clock::now();
   double step_s = 0;
   long long steps = 0, interval_n = 0;
   torch::Tensor acc = torch::zeros({4}, torch::TensorOptions().device(device));
   bool first_logged = false;
   double last_loss = NAN;
-  const int B = cfg.train.batch, T = cfg.model.window;
 
   for (long long it = start; it < total; ++it) {
     const auto t0 = Clock::now();
     const double lr = LearningRate(cfg.train, it);
     for (auto& group : opt.param_groups())
       static_cast<torch::optim::AdamOptions&>(group.options()).lr(lr);
-    Batch batch = SampleBatch(train, B, T, device);
+    // This rank's slice of the iteration's B windows.
+    const std::uint64_t first = static_cast<std::uint64_t>(it) * static_cast<std::uint64_t>(B) +
+                                static_cast<std::uint64_t>(env.rank) * local_batch;
+    Batch batch = SampleBatch(train, first, local_batch, T, device);
     AvatarPoserNetImpl::TrainOutput fwd = model->ForwardTrain(batch.features, batch.targets);
     torch::Tensor pred = fwd.pred, target = batch.targets;
     if (cfg.model.all_frames()) {
@@ -385,6 +438,7 @@ int RunTraining(const TrainConfig& cfg, WindowSource& train, WindowSource* val,
     if (fwd.kl.defined()) loss.total = loss.total + cfg.loss.w_kl * fwd.kl;
     opt.zero_grad();
     loss.total.backward();
+    if (dp) dp->FinishGradients();  // the mean over the ranks: the gradient of all B windows
     opt.step();
     if (average && it + 1 > cfg.train.average_from) average->Add(model);
     acc += torch::stack({loss.total, loss.ori, loss.rot, loss.fk}).detach();
@@ -393,11 +447,13 @@ int RunTraining(const TrainConfig& cfg, WindowSource& train, WindowSource* val,
     step_s += Seconds(t0, Clock::now());
 
     const long long done = it + 1;
-    const bool do_val = validator && (done % cfg.run.val_every == 0 || done == total);
-    const bool do_log = do_val || done % cfg.run.log_every == 0 || done == total;
+    // The same on every rank (a data-parallel log step averages the ranks' losses).
+    const bool val_step = val && (done % cfg.run.val_every == 0 || done == total);
+    const bool do_log = val_step || done % cfg.run.log_every == 0 || done == total;
     const double its = double(steps) / std::max(step_s, 1e-9);
     if (do_log) {
       torch::Tensor a = (acc / double(interval_n)).to(torch::kCPU);
+      if (dp) dp->Mean(&a);
       const float* m = a.data_ptr<float>();
       last_loss = m[0];
       if (!first_logged) {
@@ -406,7 +462,7 @@ int RunTraining(const TrainConfig& cfg, WindowSource& train, WindowSource* val,
       }
       sum.last_loss = m[0];
       std::string vp, vr;
-      if (do_val) {
+      if (validator && val_step) {
         const ValMetrics vm = validator->Run(result());
         sum.val_mpjpe_cm = vm.mpjpe_cm;
         sum.val_mpjre_deg = vm.mpjre_deg;
@@ -416,17 +472,19 @@ int RunTraining(const TrainConfig& cfg, WindowSource& train, WindowSource* val,
         vp = b1;
         vr = b2;
       }
-      const double wall = st.wall_s + Seconds(t_run, Clock::now());
-      char row[256];
-      std::snprintf(row, sizeof row, "%lld,%.3f,%.6f,%.6f,%.6f,%.6f,%.3g,", done, wall, m[0], m[1],
-                    m[2], m[3], lr);
-      log << row << vp << "," << vr << "\n" << std::flush;
+      if (lead) {
+        const double wall = st.wall_s + Seconds(t_run, Clock::now());
+        char row[256];
+        std::snprintf(row, sizeof row, "%lld,%.3f,%.6f,%.6f,%.6f,%.6f,%.3g,", done, wall, m[0],
+                      m[1], m[2], m[3], lr);
+        log << row << vp << "," << vr << "," << W << "\n" << std::flush;
+      }
       acc.zero_();
       interval_n = 0;
     }
-    if (done % cfg.run.checkpoint_every == 0 || done == total) {
-      CheckpointState now{done, st.wall_s + Seconds(t_run, Clock::now())};
-      SaveCheckpoint(ckpt, cfg, model, opt, train, now, average.get());
+    if (lead && (done % cfg.run.checkpoint_every == 0 || done == total)) {
+      CheckpointState now{done, st.wall_s + Seconds(t_run, Clock::now()), 0, W};
+      SaveCheckpoint(ckpt, cfg, model, opt, now, average.get());
     }
     progress.Update(done, last_loss, its, its * B, done == total);
   }
@@ -435,12 +493,15 @@ int RunTraining(const TrainConfig& cfg, WindowSource& train, WindowSource* val,
   if (steps > 0) {
     sum.ms_per_step = 1000.0 * step_s / double(steps);
     sum.windows_per_s = double(steps) * B / step_s;
+    if (dp) sum.allreduce_wait_ms_per_step = 1000.0 * dp->wait_seconds() / double(steps);
   }
-  if (start == total && !fs::exists(ckpt / "state.json"))
-    SaveCheckpoint(ckpt, cfg, model, opt, train, {total, st.wall_s}, average.get());
-  // A checkpoint past the target (a later stage's) is exported as it is, with its iteration.
-  ExportSafetensors(result(), cfg, std::max(start, total), (out / "model.safetensors").string(),
-                    false);
+  if (lead) {
+    if (start == total && resume_from.empty())
+      SaveCheckpoint(ckpt, cfg, model, opt, {total, st.wall_s, 0, W}, average.get());
+    // A checkpoint past the target (a later stage's) is exported as it is, with its iteration.
+    ExportSafetensors(result(), cfg, std::max(start, total), (out / "model.safetensors").string(),
+                      false);
+  }
   if (summary) *summary = sum;
   return 0;
 }

@@ -53,7 +53,7 @@ struct LossConfig {
 };
 
 struct OptimConfig {
-  int batch = 256;
+  int batch = 256;  // windows per step, of all data-parallel ranks together
   int iterations = 100000;
   double lr = 1e-4;
   int lr_step = 20000;  // lr *= lr_gamma every lr_step iterations ...
@@ -71,7 +71,7 @@ struct OptimConfig {
 
 struct RunConfig {
   int seed = 1;
-  int threads = 2;              // torch::set_num_threads
+  int threads = 2;              // torch::set_num_threads, per process
   std::string device = "auto";  // "auto" | "cpu" | "cuda"
   std::string out_dir = "runs/avatarposer";
   int val_every = 1000;
@@ -81,6 +81,9 @@ struct RunConfig {
   bool resume = true;     // continue from out_dir/checkpoint when it exists
   bool progress = true;   // the one-line progress bar on stderr
   bool fast_gemm = true;  // use oneDNN's sgemm (bundled with libtorch) on the CPU
+  // Data-parallel runs: a collective that waits longer than this for another rank (dead, hung
+  // or stopped) ends the run with an error.
+  double timeout_s = 300;
 };
 
 struct DataConfig {
@@ -138,8 +141,10 @@ struct TrainSummary {
   int start_iteration = 0, iterations = 0;
   double first_loss = 0, last_loss = 0;          // mean loss of the first / last logged interval
   double val_mpjpe_cm = -1, val_mpjre_deg = -1;  // last validation (-1: none)
-  double ms_per_step = 0, windows_per_s = 0;
+  double ms_per_step = 0, windows_per_s = 0;     // windows of all ranks together
   long long parameters = 0;
+  int world_size = 1, rank = 0;
+  double allreduce_wait_ms_per_step = 0;  // data-parallel: time blocked on the gradient sum
 };
 
 // Raises glibc malloc's mmap and trim thresholds (large tensors are reused instead of mapped
@@ -148,7 +153,10 @@ void TuneMallocForTraining();
 
 // Trains to cfg.train.iterations, resuming from cfg.run.out_dir/checkpoint when asked. Writes
 // out_dir/log.csv, checkpoints to out_dir/checkpoint and exports out_dir/model.safetensors.
-// Returns 0; throws ap::Error on bad configuration or data.
+// Data-parallel when torchrun's environment names several ranks (RANK, WORLD_SIZE, MASTER_ADDR,
+// MASTER_PORT; offline/train/distributed.h): each rank trains on its slice of every batch, the
+// gradients are averaged by c10d, and rank 0 alone writes. Returns 0; throws ap::Error on bad
+// configuration or data, or when another rank fails.
 int RunTraining(const TrainConfig& cfg, WindowSource& train, WindowSource* val,
                 TrainSummary* summary = nullptr);
 

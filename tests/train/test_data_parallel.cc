@@ -1,0 +1,291 @@
+// Data-parallel training (offline/train/distributed.h, `avatarposer train --nproc`): ranks over
+// Gloo on localhost give the run of one process on the same windows, resume on another world
+// size, and end with an error, not a hang, when a rank dies or stops.
+#include <fcntl.h>
+#include <signal.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <map>
+#include <sstream>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "core/safetensors.h"
+#include "offline/local_ranks.h"
+#include "offline/train/trainer.h"
+
+namespace {
+
+namespace fs = std::filesystem;
+using Clock = std::chrono::steady_clock;
+
+const std::string kTool = std::string(AP_BIN_DIR) + "/avatarposer";
+
+fs::path TempDir(const std::string& name) {
+  const fs::path p =
+      fs::temp_directory_path() / ("ap_ddp_" + std::to_string(::getpid()) + "_" + name);
+  fs::remove_all(p);
+  fs::create_directories(p);
+  return p;
+}
+
+std::string Slurp(const fs::path& p) {
+  std::ifstream in(p, std::ios::binary);
+  std::stringstream ss;
+  ss << in.rdbuf();
+  return ss.str();
+}
+
+// A small streaming model on synthetic data, without dropout (each rank draws its own masks, so
+// only a dropout-free run can equal one process's).
+fs::path WriteConfig(const fs::path& dir, int iterations, int batch) {
+  const fs::path p = dir / "config.json";
+  std::ofstream(p) << R"({"model": {"variant": "streaming", "d_model": 32, "layers": 2, "heads": 4,
+  "ff": 64, "stabilizer_hidden": 32, "decoder_hidden": 32, "window": 12, "dropout": 0},
+ "train": {"batch": )"
+                   << batch << R"(, "iterations": )" << iterations << R"(, "lr": 2e-3},
+ "run": {"threads": 1, "progress": false, "val_every": 1000, "val_windows": 64, "log_every": 1,
+  "checkpoint_every": 3, "timeout_s": 20},
+ "data": {"synthetic": true, "synthetic_sequences": 16, "synthetic_frames": 200}})";
+  return p;
+}
+
+// Starts the tool with `args` and extra environment variables; stdout and stderr to `log`.
+pid_t Spawn(const std::vector<std::string>& args, const std::map<std::string, std::string>& env,
+            const fs::path& log) {
+  const pid_t pid = ::fork();
+  if (pid == 0) {
+    for (const auto& [k, v] : env) ::setenv(k.c_str(), v.c_str(), 1);
+    const int fd = ::open(log.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
+    ::dup2(fd, 1);
+    ::dup2(fd, 2);
+    std::vector<char*> argv{const_cast<char*>(kTool.c_str())};
+    for (const std::string& a : args) argv.push_back(const_cast<char*>(a.c_str()));
+    argv.push_back(nullptr);
+    ::execv(kTool.c_str(), argv.data());
+    ::_exit(127);
+  }
+  return pid;
+}
+
+// The exit status of `pid` within `seconds`, or -1 (then the process is killed).
+int WaitFor(pid_t pid, double seconds) {
+  const auto end = Clock::now() + std::chrono::milliseconds(static_cast<long>(seconds * 1000));
+  while (Clock::now() < end) {
+    int status = 0;
+    if (::waitpid(pid, &status, WNOHANG) == pid) return status;
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  }
+  ::kill(pid, SIGKILL);
+  ::waitpid(pid, nullptr, 0);
+  return -1;
+}
+
+int Train(const std::vector<std::string>& args, const fs::path& log) {
+  return WaitFor(Spawn(args, {}, log), 300);
+}
+
+bool Succeeded(int status) { return status >= 0 && WIFEXITED(status) && WEXITSTATUS(status) == 0; }
+
+std::map<std::string, std::vector<float>> Weights(const fs::path& file) {
+  ap::SafeTensors st = ap::SafeTensors::Load(file.string());
+  std::map<std::string, std::vector<float>> m;
+  for (const std::string& n : st.Names()) m[n] = st.Floats(n);
+  return m;
+}
+
+double MaxDifference(const fs::path& a, const fs::path& b) {
+  auto wa = Weights(a), wb = Weights(b);
+  EXPECT_EQ(wa.size(), wb.size());
+  double worst = 0;
+  for (const auto& [name, v] : wa) {
+    const std::vector<float>& w = wb[name];
+    EXPECT_EQ(v.size(), w.size()) << name;
+    for (std::size_t i = 0; i < std::min(v.size(), w.size()); ++i)
+      worst = std::max(worst, static_cast<double>(std::abs(v[i] - w[i])));
+  }
+  return worst;
+}
+
+// Waits until the run's log has a row past the header.
+bool WaitForLogRow(const fs::path& log_csv, double seconds) {
+  const auto end = Clock::now() + std::chrono::milliseconds(static_cast<long>(seconds * 1000));
+  while (Clock::now() < end) {
+    const std::string s = Slurp(log_csv);
+    if (std::count(s.begin(), s.end(), '\n') >= 2) return true;
+    std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  }
+  return false;
+}
+
+// One step of 2 ranks x 16 windows moves every weight as one process's step on the same 32
+// windows does (the issue's bar: within 1e-5); the ranks really draw different halves (a run
+// whose ranks both drew the first half would be one process at batch 16, which differs).
+TEST(DataParallel, TwoRanksMatchOneProcessOnTheSameWindows) {
+  const fs::path dir = TempDir("match");
+  const std::string cfg32 = WriteConfig(dir, 1, 32).string();
+  const fs::path d16 = dir / "b16";
+  fs::create_directories(d16);
+  const std::string cfg16 = WriteConfig(d16, 1, 16).string();
+  ASSERT_TRUE(Succeeded(
+      Train({"train", "--config", cfg32, "--set", "run.out_dir=" + (dir / "one").string()},
+            dir / "one.log")))
+      << Slurp(dir / "one.log");
+  ASSERT_TRUE(Succeeded(Train({"train", "--config", cfg32, "--nproc", "2", "--set",
+                               "run.out_dir=" + (dir / "two").string()},
+                              dir / "two.log")))
+      << Slurp(dir / "two.log");
+  ASSERT_TRUE(Succeeded(
+      Train({"train", "--config", cfg16, "--set", "run.out_dir=" + (dir / "half").string()},
+            dir / "half.log")))
+      << Slurp(dir / "half.log");
+  const double same =
+      MaxDifference(dir / "one" / "model.safetensors", dir / "two" / "model.safetensors");
+  EXPECT_LE(same, 1e-5);
+  EXPECT_GT(MaxDifference(dir / "half" / "model.safetensors", dir / "two" / "model.safetensors"),
+            100 * same + 1e-5);
+  const std::string log = Slurp(dir / "two" / "log.csv");
+  EXPECT_NE(log.find("world_size"), std::string::npos) << log;
+  EXPECT_NE(log.find(",2\n"), std::string::npos) << log;  // the log says the world size
+  EXPECT_NE(Slurp(dir / "two.log").find("world size 2"), std::string::npos);
+  fs::remove_all(dir);
+}
+
+// 3 steps on 2 ranks, then the other 3 on 1 process from the checkpoint: the run of 6 steps on
+// 2 ranks without a stop (same effective batch, the same windows).
+TEST(DataParallel, ResumeOnAnotherWorldSizeContinuesTheRun) {
+  const fs::path dir = TempDir("resume");
+  const std::string cfg = WriteConfig(dir, 6, 32).string();
+  ASSERT_TRUE(Succeeded(Train({"train", "--config", cfg, "--nproc", "2", "--set",
+                               "run.out_dir=" + (dir / "whole").string()},
+                              dir / "whole.log")))
+      << Slurp(dir / "whole.log");
+  const std::string split = "run.out_dir=" + (dir / "split").string();
+  ASSERT_TRUE(Succeeded(Train(
+      {"train", "--config", cfg, "--nproc", "2", "--set", split, "--set", "train.iterations=3"},
+      dir / "first.log")))
+      << Slurp(dir / "first.log");
+  EXPECT_NE(Slurp(dir / "split" / "checkpoint" / "state.json").find("\"world_size\": 2"),
+            std::string::npos);
+  ASSERT_TRUE(Succeeded(Train({"train", "--config", cfg, "--set", split}, dir / "second.log")))
+      << Slurp(dir / "second.log");
+  EXPECT_NE(Slurp(dir / "second.log").find("trained iterations 3 -> 6"), std::string::npos)
+      << Slurp(dir / "second.log");
+  EXPECT_LE(MaxDifference(dir / "whole" / "model.safetensors", dir / "split" / "model.safetensors"),
+            1e-5);
+  fs::remove_all(dir);
+}
+
+// Rank 1 of a long run is killed (SIGKILL) or stopped (SIGSTOP, a hang): rank 0 exits with an
+// error naming the failed collective, within run.timeout_s (20 s) and a margin, and the last
+// checkpoint still exports.
+void RankFailure(int sig) {
+  const fs::path dir = TempDir(sig == SIGKILL ? "killed" : "stopped");
+  const std::string cfg = WriteConfig(dir, 1000000, 32).string();
+  const std::string out = "run.out_dir=" + (dir / "run").string();
+  const std::map<std::string, std::string> env = {
+      {"WORLD_SIZE", "2"},
+      {"MASTER_ADDR", "127.0.0.1"},
+      {"MASTER_PORT", std::to_string(ap::FreeLoopbackPort())}};
+  auto with_rank = [&](int r) {
+    auto e = env;
+    e["RANK"] = std::to_string(r);
+    return e;
+  };
+  const pid_t r0 = Spawn({"train", "--config", cfg, "--set", out}, with_rank(0), dir / "r0.log");
+  const pid_t r1 = Spawn({"train", "--config", cfg, "--set", out}, with_rank(1), dir / "r1.log");
+  ASSERT_TRUE(WaitForLogRow(dir / "run" / "log.csv", 120)) << Slurp(dir / "r0.log");
+  std::this_thread::sleep_for(std::chrono::milliseconds(300));  // past a checkpoint (every 3)
+  ::kill(r1, sig);
+  const auto t0 = Clock::now();
+  const int status = WaitFor(r0, 60);
+  const double took = std::chrono::duration<double>(Clock::now() - t0).count();
+  ::kill(r1, SIGKILL);
+  ::waitpid(r1, nullptr, 0);
+  ASSERT_NE(status, -1) << "rank 0 still ran 60 s after rank 1 failed: " << Slurp(dir / "r0.log");
+  EXPECT_TRUE(WIFEXITED(status) && WEXITSTATUS(status) == 1) << Slurp(dir / "r0.log");
+  const std::string err = Slurp(dir / "r0.log");
+  EXPECT_NE(err.find("rank 0 of 2"), std::string::npos) << err;
+  EXPECT_NE(err.find("failed (a rank died, hung"), std::string::npos) << err;
+  EXPECT_LT(took, 20 + 15) << err;
+  const fs::path exported = dir / "last.safetensors";
+  EXPECT_TRUE(Succeeded(Train(
+      {"export", "--checkpoint", (dir / "run" / "checkpoint").string(), "--out", exported.string()},
+      dir / "export.log")))
+      << Slurp(dir / "export.log");
+  EXPECT_TRUE(fs::exists(exported));
+  fs::remove_all(dir);
+}
+
+TEST(DataParallel, AKilledRankEndsTheRunWithAnError) { RankFailure(SIGKILL); }
+TEST(DataParallel, AStoppedRankEndsTheRunWithinTheTimeout) { RankFailure(SIGSTOP); }
+
+// --nproc: when one rank fails, the launcher names it, stops the others and fails.
+TEST(DataParallel, TheLauncherStopsTheRunWhenARankFails) {
+  const fs::path dir = TempDir("launcher");
+  const std::string cfg = WriteConfig(dir, 1000000, 32).string();
+  const pid_t launcher = Spawn(
+      {"train", "--config", cfg, "--nproc", "2", "--set", "run.out_dir=" + (dir / "run").string()},
+      {}, dir / "launcher.log");
+  ASSERT_TRUE(WaitForLogRow(dir / "run" / "log.csv", 120)) << Slurp(dir / "launcher.log");
+  // Rank 1: the launcher's child whose environment says RANK=1.
+  pid_t rank1 = -1;
+  for (const auto& e : fs::directory_iterator("/proc")) {
+    const std::string name = e.path().filename().string();
+    if (name.find_first_not_of("0123456789") != std::string::npos) continue;
+    const std::string stat = Slurp(e.path() / "stat");
+    const auto close = stat.rfind(')');
+    if (close == std::string::npos) continue;
+    std::istringstream rest(stat.substr(close + 2));
+    char state = 0;
+    int ppid = 0;
+    rest >> state >> ppid;
+    if (ppid != launcher) continue;
+    const std::string environ = Slurp(e.path() / "environ");
+    if (environ.find(std::string("RANK=1") + '\0') != std::string::npos &&
+        environ.find(std::string("LOCAL_RANK=1") + '\0') != std::string::npos)
+      rank1 = std::stoi(name);
+  }
+  ASSERT_GT(rank1, 0);
+  ::kill(rank1, SIGKILL);
+  const int status = WaitFor(launcher, 60);
+  ASSERT_NE(status, -1) << Slurp(dir / "launcher.log");
+  EXPECT_TRUE(WIFEXITED(status) && WEXITSTATUS(status) == 1);
+  EXPECT_NE(Slurp(dir / "launcher.log").find("rank 1 was killed by signal 9"), std::string::npos)
+      << Slurp(dir / "launcher.log");
+  fs::remove_all(dir);
+}
+
+// Misuse: a batch the ranks cannot share, half of torchrun's variables, --nproc inside a rank.
+TEST(DataParallel, MisuseIsAClearError) {
+  const fs::path dir = TempDir("misuse");
+  const std::string cfg = WriteConfig(dir, 1, 32).string();
+  const std::string out = "run.out_dir=" + (dir / "run").string();
+  EXPECT_FALSE(Succeeded(
+      Train({"train", "--config", cfg, "--nproc", "3", "--set", out}, dir / "three.log")));
+  EXPECT_NE(Slurp(dir / "three.log").find("not divisible by the world size 3"), std::string::npos)
+      << Slurp(dir / "three.log");
+  EXPECT_FALSE(Succeeded(WaitFor(
+      Spawn({"train", "--config", cfg, "--set", out}, {{"RANK", "0"}}, dir / "half.log"), 60)));
+  EXPECT_NE(Slurp(dir / "half.log").find("RANK and WORLD_SIZE must be set together"),
+            std::string::npos)
+      << Slurp(dir / "half.log");
+  EXPECT_FALSE(Succeeded(WaitFor(Spawn({"train", "--config", cfg, "--nproc", "2", "--set", out},
+                                       {{"RANK", "0"}, {"WORLD_SIZE", "2"}}, dir / "nested.log"),
+                                 60)));
+  EXPECT_NE(Slurp(dir / "nested.log").find("already a rank"), std::string::npos)
+      << Slurp(dir / "nested.log");
+  fs::remove_all(dir);
+}
+
+}  // namespace

@@ -6,7 +6,9 @@
 #     closing summary of the rates and ratios;
 #  2. the IK solvers (time per frame, wrist error);
 #  3. training throughput of both variants with libtorch's and oneDNN's sgemm rates;
-#  4. the whole pipeline (features, network, FK, IK) per frame on a real take.
+#  4. the whole pipeline (features, network, FK, IK) per frame on a real take;
+#  5. data-parallel training: 1 process x 2 threads against 2 processes x 1 thread
+#     (scripts/bench-data-parallel.sh).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 BIN=${BIN:-build/bin}
@@ -28,4 +30,9 @@ if [ -f "$MODEL" ]; then
   echo "== 4. whole pipeline on a real take (assimp-testmodels 01_01.bvh)"
   taskset -c 0 "$BIN/avatarposer" run --model "$MODEL" --input /usr/share/assimp/models/BVH/01_01.bvh \
     --out "$(mktemp -d)/bench.bvh"
+fi
+if [ -x "$BIN/bench_train" ]; then
+  echo
+  echo "== 5. data-parallel training, 1 process x 2 threads vs 2 processes x 1 thread"
+  BIN="$BIN" bash scripts/bench-data-parallel.sh
 fi

@@ -72,6 +72,9 @@ ap::tool::Registration train_reg(
         if (s.world_size > 1)
           std::cout << ", world size " << s.world_size << ", all-reduce wait "
                     << s.allreduce_wait_ms_per_step << " ms/step";
+        if (s.peak_rss_mb >= 0)
+          std::cout << ", rank 0 peak RSS " << static_cast<long>(s.peak_rss_mb) << " MB, PSS "
+                    << static_cast<long>(s.pss_mb) << " MB";
         std::cout << "\nmodel: " << cfg.run.out_dir << "/model.safetensors\n";
         return 0;
 #else

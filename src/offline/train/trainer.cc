@@ -7,6 +7,7 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <iostream>
@@ -297,6 +298,16 @@ class Progress {
   Clock::time_point last_ = Clock::now() - std::chrono::hours(1);
 };
 
+// A "Key:   123 kB" line's value of a /proc file, in MB; -1 when absent.
+double ProcKilobytes(const char* file, const char* key) {
+  std::ifstream in(file);
+  std::string line;
+  const std::string k = std::string(key) + ":";
+  while (std::getline(in, line))
+    if (line.rfind(k, 0) == 0) return std::atof(line.c_str() + k.size()) / 1024.0;
+  return -1;
+}
+
 // The checkpoint to resume from: `dir`, or dir.old when a save was cut between its renames.
 fs::path ResumableCheckpoint(const fs::path& dir) {
   if (fs::exists(dir / "state.json")) return dir;
@@ -502,6 +513,8 @@ int RunTraining(const TrainConfig& cfg, WindowSource& train, WindowSource* val,
     ExportSafetensors(result(), cfg, std::max(start, total), (out / "model.safetensors").string(),
                       false);
   }
+  sum.peak_rss_mb = ProcKilobytes("/proc/self/status", "VmHWM");
+  sum.pss_mb = ProcKilobytes("/proc/self/smaps_rollup", "Pss");
   if (summary) *summary = sum;
   return 0;
 }

@@ -145,6 +145,9 @@ struct TrainSummary {
   long long parameters = 0;
   int world_size = 1, rank = 0;
   double allreduce_wait_ms_per_step = 0;  // data-parallel: time blocked on the gradient sum
+  // This process at the end (Linux; -1 elsewhere): its peak resident set (VmHWM), and its
+  // proportional set (Pss: pages shared with N processes, as the mapped dataset, count 1/N).
+  double peak_rss_mb = -1, pss_mb = -1;
 };
 
 // Raises glibc malloc's mmap and trim thresholds (large tensors are reused instead of mapped

@@ -47,7 +47,8 @@ typedef struct ap_options {
   double reset_gap_s;    /* 2.0, in (0, 60]: no input for longer, or a clock jumping back by more,
                             restarts the stream */
   int smoothing;         /* 1: the weights file's own output filter (less jitter); 0: none */
-  int floor;             /* 0; 1: feet kept at or above the floor at y = floor_y (leg IK) */
+  int floor;             /* 0; 1: feet kept at or above the floor at y = floor_y (leg IK);
+                            2: that, and feet held where they stand (no sliding) */
   double floor_y;        /* 0: the floor's height in the input frame (0 in an OpenXR STAGE) */
   int precision;         /* an ap_precision: AP_PRECISION_AUTO */
 } ap_options;

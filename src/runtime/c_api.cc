@@ -62,11 +62,13 @@ std::pair<ap::EngineOptions, ap::LoadOptions> Options(const ap_options* options,
   if (o.smoothing != 0 && o.smoothing != 1)
     throw ap::Error(who + ": smoothing must be 0 (none) or 1 (the model's own)");
   if (o.smoothing == 0) e.smoothing = ap::SmoothingParams{};
-  if (o.floor != 0 && o.floor != 1)
-    throw ap::Error(who + ": floor must be 0 (off) or 1 (feet kept above the floor)");
+  if (o.floor < 0 || o.floor > 2)
+    throw ap::Error(who +
+                    ": floor must be 0 (off), 1 (feet kept above the floor) or 2 (and planted)");
   if (!std::isfinite(o.floor_y) || std::abs(o.floor_y) > 100)
     throw ap::Error(who + ": floor_y must be a finite height within 100 m");
-  e.floor_ik = o.floor == 1;
+  e.floor_ik = o.floor >= 1;
+  e.foot_plant = o.floor == 2;
   e.floor_y = o.floor_y;
   ap::LoadOptions load;
   switch (o.precision) {

@@ -504,4 +504,66 @@ bool FloorIkJob::Run(double lifted[2]) const {
   return true;
 }
 
+bool FootPlantJob::Validate(std::string* why) const {
+  if (!state) return Fail(why, "state is null");
+  FloorIkJob floor;  // the same skeleton, pose and floor checks
+  floor.skeleton = skeleton;
+  floor.local_rotations = local_rotations;
+  floor.root_translation = root_translation;
+  floor.floor_y = floor_y;
+  if (!floor.Validate(why)) return false;
+  if (!(dt > 0 && dt <= 10)) return Fail(why, "dt must be in (0, 10] seconds");
+  for (double v : {contact_height, contact_speed, release_height, release_distance, ease_s})
+    if (!(v >= 0 && std::isfinite(v)))
+      return Fail(why, "the contact and release thresholds must be finite and >= 0");
+  if (release_height < contact_height)
+    return Fail(why, "release_height must be at least contact_height");
+  return true;
+}
+
+bool FootPlantJob::Run() const {
+  if (!Validate(nullptr)) return false;
+  const Skeleton& skel = *skeleton;
+  Mat3* L = local_rotations;
+  Pose pose;
+  Fk(skel, L, root_translation, &pose);
+  const auto horizontal = [](const Vec3& v) { return std::hypot(v.x(), v.z()); };
+  for (int side = 0; side < 2; ++side) {
+    FootPlantState::Foot& f = state->foot[side];
+    const ArmJoints leg{smpl::kPelvis, smpl::kLeftHip + side, smpl::kLeftKnee + side,
+                        smpl::kLeftAnkle + side};
+    const Vec3 ankle = pose.p[leg.wrist];
+    const double height = pose.p[smpl::kLeftFoot + side].y() - floor_y - kSmplFootContact;
+    const double speed = f.have_last ? horizontal(ankle - f.last_ankle) / dt : 1e300;
+    f.last_ankle = ankle;
+    f.have_last = true;
+    // Where the ankle is now: the anchor, or the pose's plus what is left of a release.
+    const double w = f.release_left_s > 0 && ease_s > 0 ? f.release_left_s / ease_s : 0.0;
+    const double eased = w * w * (3 - 2 * w);  // smoothstep from 1 at the release to 0
+    const Vec3 now = f.planted ? f.anchor : ankle + eased * f.release_offset;
+    // A leg that cannot reach its anchor any more lets go too (it would stretch straight).
+    const double reach = 0.999 * (skel.offsets[leg.elbow].norm() + skel.offsets[leg.wrist].norm());
+    if (f.planted && (height > release_height || horizontal(ankle - f.anchor) > release_distance ||
+                      (f.anchor - pose.p[leg.shoulder]).norm() > reach)) {
+      f.planted = false;
+      f.release_offset = f.anchor - ankle;
+      f.release_left_s = ease_s;
+    } else if (!f.planted && height < contact_height && speed < contact_speed) {
+      f.planted = true;
+      f.anchor = now;  // where the foot is, so planting never jumps
+      f.release_left_s = 0;
+    } else if (!f.planted) {
+      f.release_left_s = std::max(0.0, f.release_left_s - dt);
+    }
+    const Vec3 target = f.planted ? f.anchor : now;
+    if (!((target - ankle).norm() > 1e-9)) continue;
+    const Mat3 ankle_global = pose.R[leg.wrist];
+    SolveTwoBone(skel, leg, pose, target, 0.9999, Vec3::UnitX(), L);
+    Pose after;
+    Fk(skel, L, root_translation, &after);
+    L[leg.wrist] = after.R[leg.elbow].transpose() * ankle_global;  // the foot keeps its angle
+  }
+  return true;
+}
+
 }  // namespace ap

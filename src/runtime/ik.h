@@ -85,6 +85,43 @@ struct FloorIkJob {
   bool Run(double lifted[2] = nullptr) const;
 };
 
+// Foot planting (after FloorIkJob, one frame of a stream): a foot the pose puts on the floor and
+// nearly still is held where it landed, by the same two-bone leg solve, until the pose lifts it
+// or carries it away; it is then eased back onto the pose's foot. This removes the sliding of
+// feet that should stand ("foot skating"). The anchors live in a FootPlantState, one per stream,
+// carried from frame to frame (a new stream: a fresh state).
+struct FootPlantState {
+  struct Foot {
+    bool planted = false;
+    Vec3 anchor = Vec3::Zero();          // the ankle's world position while planted
+    Vec3 release_offset = Vec3::Zero();  // at the release: the held ankle minus the pose's
+    double release_left_s = 0;           // easing time left after a release
+    bool have_last = false;
+    Vec3 last_ankle = Vec3::Zero();  // the pose's ankle in the frame before (for its speed)
+  };
+  Foot foot[2];  // left, right
+};
+
+struct FootPlantJob {
+  const Skeleton* skeleton = nullptr;    // SMPL-22, or one with the same topology
+  Mat3* local_rotations = nullptr;       // in/out, 22 entries; only hips, knees, ankles change
+  Vec3 root_translation = Vec3::Zero();  // as ForwardKinematics takes it
+  double floor_y = 0.0;                  // the floor's height, metres
+  double dt = 1.0 / 60;                  // seconds since the stream's previous frame
+  FootPlantState* state = nullptr;       // in/out
+  // Contact: the foot joint within contact_height of its flat-on-the-floor height
+  // (kSmplFootContact above floor_y) while the pose's ankle moves horizontally slower than
+  // contact_speed. Release: the foot joint above release_height, the pose's ankle farther than
+  // release_distance (horizontally) from the anchor, or the anchor out of the leg's reach.
+  // The defaults trade foot skating against position error (docs/ik.md "Feet").
+  double contact_height = 0.03, contact_speed = 0.3;
+  double release_height = 0.06, release_distance = 0.1;
+  double ease_s = 0.15;  // seconds to ease a released foot back onto the pose's
+  bool Validate(std::string* why) const;
+  // Plants or eases the feet in place; false (nothing changed) when Validate fails.
+  bool Run() const;
+};
+
 // SMPL-22 arm joints; side 0 = left, 1 = right.
 struct ArmJoints {
   int collar, shoulder, elbow, wrist;

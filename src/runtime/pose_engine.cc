@@ -47,6 +47,7 @@ PoseEngine::PoseEngine(std::unique_ptr<FrameModel> model, EngineOptions options)
 void PoseEngine::Reset() {
   model_->Reset();
   smoother_.Reset();
+  plant_ = {};
   started_ = false;
   have_prev_tick_ = false;
   held_ = {};
@@ -214,6 +215,17 @@ void PoseEngine::CompleteTick(int k, const float* model_out) {
     floor.root_translation = b.root_translation;
     floor.floor_y = options_.floor_y;
     floor.Run();
+    if (options_.foot_plant) {
+      FootPlantJob plant;
+      plant.skeleton = &skel;
+      plant.local_rotations = b.local.data();
+      plant.root_translation = b.root_translation;
+      plant.floor_y = options_.floor_y;
+      plant.dt = 1.0 / options_.model_fps;
+      plant.state = &plant_;
+      plant.Run();
+      floor.Run();  // a held foot whose pose turns could put its toes through the floor
+    }
   }
   ForwardKinematics(skel, b.local.data(), &b.root_translation, 1, b.global.data(),
                     b.position.data());

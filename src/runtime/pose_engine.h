@@ -69,6 +69,9 @@ struct EngineOptions {
   // after calibration).
   bool floor_ik = false;
   double floor_y = 0.0;  // within +-kMaxTrackerDistance
+  // With floor_ik: also plant the feet while they stand (FootPlantJob: held where they landed
+  // until the pose lifts or carries them away), so they do not slide.
+  bool foot_plant = false;
   double ease_s = 0.25;  // a tracker that returns is blended in over this time
   // No input for longer than this restarts the stream, as does a clock that jumps back by more
   // than this (a restarted client; a smaller step back is dropped).
@@ -143,6 +146,7 @@ class PoseEngine {
   EngineOptions options_;
   SmoothingParams smoothing_;
   OutputSmoother smoother_;
+  FootPlantState plant_;
   EngineStats stats_;
   std::array<Held, 4> held_;
   bool started_ = false;

@@ -114,6 +114,10 @@ TEST(CApi, MisuseReturnsErrors) {
   ap_engine* raw = ap_engine_create(good.c_str(), &o, err, sizeof err);
   EXPECT_NE(raw, nullptr) << err;
   ap_engine_destroy(raw);
+  o.floor = 2;  // and planted feet
+  raw = ap_engine_create(good.c_str(), &o, err, sizeof err);
+  EXPECT_NE(raw, nullptr) << err;
+  ap_engine_destroy(raw);
   ap_engine* e = ap_engine_create(good.c_str(), nullptr, err, sizeof err);
   ASSERT_NE(e, nullptr);
   ap_tracker t[3];

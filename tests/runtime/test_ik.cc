@@ -679,5 +679,110 @@ TEST(ArmIk, MethodNamesRoundTrip) {
   EXPECT_EQ(out, IkMethod::kAdam);
 }
 
+// A standing body (knees a little bent, feet on the floor at y = 0) whose pose glides along +x
+// at `speed` m/s for `frames` frames at 60 Hz, through FootPlantJob: returns the left ankle per
+// frame (after the job), and the pose's own.
+struct Glide {
+  std::vector<Vec3> ankle, pose_ankle;
+  std::vector<bool> planted;
+};
+Glide GlideThroughPlant(double speed, int frames, double lift_at_frame = -1) {
+  std::vector<Mat3> rest(22, Mat3::Identity());
+  for (int side = 0; side < 2; ++side) {
+    rest[smpl::kLeftHip + side] = AxisRotation(0, -0.35);
+    rest[smpl::kLeftKnee + side] = AxisRotation(0, 0.7);
+    rest[smpl::kLeftAnkle + side] = AxisRotation(0, -0.35);
+  }
+  const Fk22 at_zero = RunFk(rest, Vec3::Zero());
+  const double drop = kSmplFootContact - at_zero.p[smpl::kLeftFoot].y();
+  FootPlantState state;
+  Glide g;
+  for (int f = 0; f < frames; ++f) {
+    std::vector<Mat3> L = rest;
+    Vec3 root(speed * f / 60.0, drop, 0);
+    if (lift_at_frame >= 0 && f >= lift_at_frame) root.y() += 0.2;  // the body jumps
+    FootPlantJob job;
+    job.skeleton = &Smpl22();
+    job.local_rotations = L.data();
+    job.root_translation = root;
+    job.state = &state;
+    EXPECT_TRUE(job.Run());
+    g.ankle.push_back(RunFk(L, root).p[smpl::kLeftAnkle]);
+    g.pose_ankle.push_back(RunFk(rest, root).p[smpl::kLeftAnkle]);
+    g.planted.push_back(state.foot[0].planted);
+  }
+  return g;
+}
+
+// A foot that slides slowly along the floor is held where it landed until the pose has carried
+// it release_distance away; then it comes back onto the pose's foot over ease_s, without a
+// jump, and lands again.
+TEST(FootPlant, HoldsASlidingFootAndEasesItBack) {
+  const double speed = 0.15;  // m/s: slower than contact_speed (0.3)
+  const Glide g = GlideThroughPlant(speed, 120);
+  ASSERT_FALSE(g.planted[0]);  // no speed is known in the first frame
+  ASSERT_TRUE(g.planted[1]);
+  int released = -1;
+  for (int f = 1; f < 120 && released < 0; ++f) {
+    if (!g.planted[f]) {
+      released = f;
+      break;
+    }
+    EXPECT_LT((g.ankle[f] - g.ankle[1]).norm(), 1e-6) << "frame " << f;  // it does not slide
+  }
+  // Released once the pose's ankle is 10 cm away: 0.1 / 0.15 * 60 = 40 frames after landing.
+  ASSERT_GT(released, 38);
+  ASSERT_LT(released, 44);
+  double worst_step = 0;
+  for (int f = 2; f < 120; ++f)
+    worst_step = std::max(worst_step, (g.ankle[f] - g.ankle[f - 1]).norm());
+  EXPECT_LT(worst_step, 0.03) << "the foot jumps";  // 10 cm eased over 9 frames
+  // A few frames after the release the foot is on the pose's foot, or planted again there.
+  bool replanted = false;
+  for (int f = released + 1; f < 120; ++f) replanted |= g.planted[f];
+  EXPECT_TRUE(replanted);
+}
+
+// A foot that moves fast (a step) or is off the floor is the pose's own, exactly.
+TEST(FootPlant, LeavesSteppingAndLiftedFeetAlone) {
+  const Glide fast = GlideThroughPlant(0.6, 30);
+  for (int f = 0; f < 30; ++f) {
+    EXPECT_FALSE(fast.planted[f]);
+    EXPECT_LT((fast.ankle[f] - fast.pose_ankle[f]).norm(), 1e-12);
+  }
+  // Planted, then the body jumps 20 cm: released at once, and eased back up to the pose.
+  const Glide jump = GlideThroughPlant(0.05, 60, 20);
+  EXPECT_TRUE(jump.planted[19]);
+  EXPECT_FALSE(jump.planted[20]);
+  EXPECT_LT((jump.ankle[59] - jump.pose_ankle[59]).norm(), 1e-9);
+}
+
+TEST(FootPlant, ValidateRejectsBadJobsWithAReason) {
+  std::vector<Mat3> L(22, Mat3::Identity());
+  FootPlantState state;
+  FootPlantJob job;
+  job.skeleton = &Smpl22();
+  job.local_rotations = L.data();
+  std::string why;
+  EXPECT_FALSE(job.Validate(&why));
+  EXPECT_NE(why.find("state is null"), std::string::npos) << why;
+  job.state = &state;
+  EXPECT_TRUE(job.Validate(&why)) << why;
+  job.dt = 0;
+  EXPECT_FALSE(job.Validate(&why));
+  EXPECT_NE(why.find("dt"), std::string::npos);
+  job.dt = 1.0 / 60;
+  job.release_height = 0.01;
+  EXPECT_FALSE(job.Validate(&why));
+  EXPECT_NE(why.find("release_height"), std::string::npos);
+  job.release_height = 0.06;
+  job.contact_speed = std::nan("");
+  EXPECT_FALSE(job.Validate(&why));
+  EXPECT_FALSE(job.Run());
+  job.contact_speed = 0.5;
+  job.floor_y = std::nan("");
+  EXPECT_FALSE(job.Validate(&why));
+}
+
 }  // namespace
 }  // namespace ap

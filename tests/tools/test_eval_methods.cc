@@ -155,6 +155,28 @@ TEST_F(EvalMethods, PrecisionsScoreAlikeAndASealedPrecisionIsTheDefault) {
   EXPECT_NE(r.err.find("--precision"), std::string::npos) << r.err;
 }
 
+// --floor plant: the shipped model's feet slide less on a real take than with --floor on, they
+// stay out of the floor, and a value it does not know is an error naming the flag.
+TEST_F(EvalMethods, PlantedFeetSlideLess) {
+  const std::string model = std::string(AP_SOURCE_DIR) + "/models/avatarposer.safetensors";
+  double skate[2] = {}, floor[2] = {};
+  const char* modes[2] = {"on", "plant"};
+  for (int k = 0; k < 2; ++k) {
+    const std::string json = Unique(std::string("floor_") + modes[k] + ".json");
+    const Result r = Tool("eval --model '" + model + "' --data '" + data_ + "' --ik on --floor " +
+                          modes[k] + " --json '" + json + "'");
+    ASSERT_EQ(r.status, 0) << r.err;
+    const auto j = nlohmann::json::parse(Slurp(json))["ik"];
+    skate[k] = j["foot_skate_cms"].get<double>();
+    floor[k] = j["floor_penetration_cm"].get<double>();
+  }
+  EXPECT_LT(skate[1], 0.95 * skate[0]) << skate[0] << " -> " << skate[1];
+  EXPECT_LT(floor[1], 0.01);
+  const Result r = Tool("eval --model '" + model + "' --data '" + data_ + "' --floor glue");
+  EXPECT_NE(r.status, 0);
+  EXPECT_NE(r.err.find("--floor must be on, plant or off"), std::string::npos) << r.err;
+}
+
 TEST_F(EvalMethods, TrainPartOfADatasetIsItsNonValidationTakes) {
   const std::string json = Unique("eval_train_part.json");
   const Result r =

@@ -284,7 +284,9 @@ TEST(TrainLoop, LossDropsOnSyntheticData) {
   std::string line;
   int rows = 0;
   std::getline(log, line);
-  EXPECT_EQ(line, "iteration,wall_s,loss,loss_ori,loss_rot,loss_fk,lr,val_mpjpe_cm,val_mpjre_deg");
+  EXPECT_EQ(
+      line,
+      "iteration,wall_s,loss,loss_ori,loss_rot,loss_fk,lr,val_mpjpe_cm,val_mpjre_deg,world_size");
   while (std::getline(log, line)) ++rows;
   EXPECT_EQ(rows, 15);
   fs::remove_all(dir);

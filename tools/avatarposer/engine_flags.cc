@@ -15,7 +15,9 @@ void EngineFlags::Add(CLI::App& app, const std::string& ik_help) {
       ->capture_default_str();
   app.add_option("--floor", floor,
                  "on: a foot the model puts below the floor (y = 0) is lifted onto it by a leg "
-                 "IK (with --ik on only: --ik off is the method's pose alone); off")
+                 "IK; plant: that, and a foot that stands is held where it landed until the "
+                 "pose lifts it (no sliding); off (with --ik on only: --ik off is the method's "
+                 "pose alone)")
       ->capture_default_str();
   app.add_option("--precision", precision,
                  "the network's matrix products: auto (the precision the weights file was "
@@ -45,9 +47,10 @@ EngineOptions EngineFlags::Options() const {
   } else if (ik != "on" && ik != "analytic") {
     throw Error("--ik must be on, off, adam or lm, not '" + ik + "'");
   }
-  if (floor != "on" && floor != "off")
-    throw Error("--floor must be on or off, not '" + floor + "'");
-  o.floor_ik = floor == "on" && o.ik;  // --ik off: the method's pose alone
+  if (floor != "on" && floor != "plant" && floor != "off")
+    throw Error("--floor must be on, plant or off, not '" + floor + "'");
+  o.floor_ik = floor != "off" && o.ik;  // --ik off: the method's pose alone
+  o.foot_plant = floor == "plant" && o.ik;
   if (smoothing != "model") {
     try {
       o.smoothing = ParseSmoothing(smoothing);

@@ -1,6 +1,7 @@
 // The engine flags shared by run, serve and eval: --ik (on = analytic, off, adam, lm),
 // --smoothing (model: the weights file's own output filter, off, or MIN_HZ,BETA[,D_CUTOFF_HZ])
-// --floor (on: the feet kept at or above the floor at y = 0, with --ik on; off) and --precision
+// --floor (on: the feet kept at or above the floor at y = 0, with --ik on; plant: also held
+// while they stand; off) and --precision
 // (the network's: auto, f32, bf16 or int8; docs/runtime.md "Precisions").
 #pragma once
 

@@ -5,7 +5,7 @@ file(GLOB AP_TOOL_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/avatarpo
 add_executable(avatarposer ${AP_TOOL_SOURCES})
 ap_target_defaults(avatarposer)
 set(AP_TOOL_LIBS ap_core nlohmann_json::nlohmann_json CLI11::CLI11)
-foreach(lib ap_runtime ap_offline ap_train ap_serve)
+foreach(lib ap_runtime ap_offline ap_serve)
   if(TARGET ${lib})
     list(APPEND AP_TOOL_LIBS ${lib})
   endif()
@@ -13,3 +13,11 @@ endforeach()
 target_link_libraries(avatarposer PRIVATE ${AP_TOOL_LIBS})
 target_compile_definitions(avatarposer PRIVATE
   AP_DEFAULT_MODEL="${PROJECT_SOURCE_DIR}/models/avatarposer.safetensors")
+# train and export run in avatarposer-train, the one binary that links libtorch; avatarposer's
+# own train and export hand over to it (cmd_train.cc), so no other command loads libtorch.
+if(TARGET ap_train)
+  add_executable(avatarposer-train avatarposer/main.cc avatarposer/cmd_train.cc)
+  ap_target_defaults(avatarposer-train)
+  target_link_libraries(avatarposer-train PRIVATE ap_train ap_offline ap_core CLI11::CLI11)
+  add_dependencies(avatarposer avatarposer-train)
+endif()

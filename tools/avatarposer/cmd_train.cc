@@ -1,8 +1,14 @@
 // avatarposer train / export: trains the AvatarPoser network from a JSON config
 // (docs/training.md) and exports checkpoints to safetensors (docs/weights-format.md).
+// Only the avatarposer-train binary links libtorch (about 290 shared libraries, which would cost
+// every other command most of a second and 150 MB at start): built into `avatarposer`, these two
+// commands parse their flags and then hand the same command to avatarposer-train beside it.
 #include <unistd.h>
 
+#include <cerrno>
 #include <cstdlib>
+#include <cstring>
+#include <filesystem>
 #include <iostream>
 #include <string>
 #include <vector>
@@ -21,13 +27,31 @@ constexpr const char* kNotBuilt =
     "the trainer was not built (needs libtorch: scripts/install-deps.sh installs libtorch-dev; "
     "rebuild without -DAP_WITH_TORCH=OFF)";
 
-#ifdef AP_HAVE_TORCH
-// This program's own path, for the ranks of --nproc.
+// This program's own path (for the ranks of --nproc, and to find avatarposer-train).
 std::string SelfPath() {
   char buf[4096];
   const ssize_t n = ::readlink("/proc/self/exe", buf, sizeof buf - 1);
-  if (n <= 0) throw ap::Error("--nproc: cannot find this program's path (/proc/self/exe)");
+  if (n <= 0) throw ap::Error("cannot find this program's path (/proc/self/exe)");
   return std::string(buf, static_cast<std::size_t>(n));
+}
+
+#ifndef AP_HAVE_TORCH
+// Replaces this process by avatarposer-train (beside this program) running `args`; returns 1
+// with the reason when it cannot.
+int HandOver(const std::string& command, const std::vector<std::string>& args) {
+  const std::string trainer =
+      (std::filesystem::path(SelfPath()).parent_path() / "avatarposer-train").string();
+  if (!std::filesystem::exists(trainer)) {
+    std::cerr << "avatarposer " << command << ": " << kNotBuilt << "\n";
+    return 1;
+  }
+  std::vector<char*> argv{const_cast<char*>(trainer.c_str())};
+  for (const std::string& a : args) argv.push_back(const_cast<char*>(a.c_str()));
+  argv.push_back(nullptr);
+  ::execv(trainer.c_str(), argv.data());
+  std::cerr << "avatarposer " << command << ": cannot run " << trainer << ": "
+            << std::strerror(errno) << "\n";
+  return 1;
 }
 #endif
 
@@ -78,11 +102,10 @@ ap::tool::Registration train_reg(
         std::cout << "\nmodel: " << cfg.run.out_dir << "/model.safetensors\n";
         return 0;
 #else
-        (void)config;
-        (void)sets;
-        (void)nproc;
-        std::cerr << "avatarposer train: " << kNotBuilt << "\n";
-        return 1;
+        std::vector<std::string> args = {"train", "--config", *config, "--nproc",
+                                         std::to_string(*nproc)};
+        for (const std::string& s : *sets) args.insert(args.end(), {"--set", s});
+        return HandOver("train", args);
 #endif
       };
     });
@@ -101,11 +124,9 @@ ap::tool::Registration export_reg(
         std::cout << "wrote " << *out << (*fp16 ? " (F16)" : " (F32)") << "\n";
         return 0;
 #else
-        (void)dir;
-        (void)out;
-        (void)fp16;
-        std::cerr << "avatarposer export: " << kNotBuilt << "\n";
-        return 1;
+        std::vector<std::string> args = {"export", "--checkpoint", *dir, "--out", *out};
+        if (*fp16) args.push_back("--fp16");
+        return HandOver("export", args);
 #endif
       };
     });

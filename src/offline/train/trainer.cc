@@ -338,7 +338,10 @@ int RunTraining(const TrainConfig& cfg, WindowSource& train, WindowSource* val,
                 "is not divisible by the world size " + std::to_string(W));
   const int local_batch = B / W;
   const bool lead = env.rank == 0;  // writes the log, checkpoints and the model
-  const torch::Device device = ResolveDevice(cfg.run.device);
+  torch::Device device = ResolveDevice(cfg.run.device);
+  if (device.is_cuda() && W > 1)  // one GPU per rank of a node, as torchrun's LOCAL_RANK says
+    device = torch::Device(
+        torch::kCUDA, static_cast<c10::DeviceIndex>(env.local_rank % torch::cuda::device_count()));
   std::unique_ptr<DataParallel> dp;
   if (W > 1) dp = std::make_unique<DataParallel>(env, device, cfg.run.timeout_s);
   // Built before seeding, so that its initialisation draws nothing from the training's stream.

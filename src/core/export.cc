@@ -75,7 +75,11 @@ NpzArchive MotionToAmass(const Motion& m, const AmassExportOptions& o) {
   npz["betas"] = NpyArray::FromDoubles({static_cast<std::size_t>(o.num_betas)},
                                        std::vector<double>(static_cast<std::size_t>(o.num_betas)));
   npz["gender"] = NpyArray::FromUnicode(o.gender);
-  npz["mocap_framerate"] = NpyArray::FromDoubles({}, {m.fps});
+  // A rate within 1e-4 of a whole number is that number: a BVH's Frame Time of 0.0083333 s is
+  // 120.00048 fps, which AMASS scripts that compare with 60 or 120 would refuse.
+  const double whole = std::round(m.fps);
+  const double fps = std::abs(m.fps - whole) <= 1e-4 * whole ? whole : m.fps;
+  npz["mocap_framerate"] = NpyArray::FromDoubles({}, {fps});
   return npz;
 }
 

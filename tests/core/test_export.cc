@@ -72,6 +72,13 @@ TEST(AmassExport, KnownValuesOfTheZUpConversion) {
   EXPECT_NEAR(t[2], 1.0 - j0.z(), 1e-12);
   EXPECT_EQ(npz.at("mocap_framerate").ToScalar(), 60.0);
   EXPECT_EQ(npz.at("mocap_framerate").ndim(), 0u);
+  // A BVH's rounded Frame Time (0.0083333 s: 120.00048 fps) is written as 120; a rate that is
+  // not nearly whole stays as it is.
+  Motion bvh_rate = m;
+  bvh_rate.fps = 1.0 / 0.0083333;
+  EXPECT_EQ(MotionToAmass(bvh_rate).at("mocap_framerate").ToScalar(), 120.0);
+  bvh_rate.fps = 29.97;
+  EXPECT_EQ(MotionToAmass(bvh_rate).at("mocap_framerate").ToScalar(), 29.97);
   EXPECT_EQ(npz.at("gender").descr(), "<U7");
   EXPECT_EQ(npz.at("betas").shape, std::vector<std::size_t>{16});
 }

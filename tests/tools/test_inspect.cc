@@ -212,6 +212,20 @@ TEST(Inspect, AFileSizeLimitIsAnErrorNotASignal) {
   fs::remove(err);
 }
 
+// An unknown flag is named, even when a required option is missing too ("run --bogus" once
+// answered "--input is required"); a missing required option alone is still named.
+TEST(Inspect, AnUnknownFlagIsNamedBeforeAMissingOption) {
+  RunResult r = Inspect("run --bogus");
+  EXPECT_EQ(r.status, 2);
+  EXPECT_NE(r.err.find("--bogus"), std::string::npos) << r.err;
+  r = Inspect("run");
+  EXPECT_EQ(r.status, 2);
+  EXPECT_NE(r.err.find("--input is required"), std::string::npos) << r.err;
+  r = Inspect("train --bogus 3");
+  EXPECT_EQ(r.status, 2);
+  EXPECT_NE(r.err.find("--bogus"), std::string::npos) << r.err;
+}
+
 TEST(Inspect, ErrorsAndHelp) {
   RunResult r = Inspect("inspect /nonexistent/x.bvh");
   EXPECT_EQ(r.status, 1);

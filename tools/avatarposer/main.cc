@@ -32,6 +32,14 @@ int main(int argc, char** argv) {
   }
   try {
     app.parse(argc, argv);
+  } catch (const CLI::RequiredError& e) {
+    // CLI11 checks required options before it looks for unknown ones: name an unknown argument
+    // first ("run --bogus" is about --bogus, not the missing --input).
+    for (CLI::App* sub : app.get_subcommands()) {
+      const std::vector<std::string> extra = sub->remaining();
+      if (!extra.empty()) return app.exit(CLI::ExtrasError(extra)) == 0 ? 0 : 2;
+    }
+    return app.exit(e) == 0 ? 0 : 2;
   } catch (const CLI::ParseError& e) {
     return app.exit(e) == 0 ? 0 : 2;
   }

@@ -40,12 +40,6 @@ if(AP_WITH_TORCH)
       message(FATAL_ERROR "avatarposer: gloo/algorithm.h not found: run scripts/install-deps.sh "
                           "(it installs libgloo-dev), or configure with -DAP_WITH_TORCH=OFF")
     endif()
-    # NCCL for CUDA ranks: needs a CUDA libtorch (a PyTorch wheel) and nccl.h on the include
-    # path; without it CUDA ranks all-reduce over Gloo.
-    option(AP_WITH_NCCL "data-parallel training over NCCL on CUDA devices" OFF)
-    if(AP_WITH_NCCL)
-      target_compile_definitions(ap_train PRIVATE AP_WITH_NCCL=1 USE_C10D_NCCL=1)
-    endif()
     message(STATUS "avatarposer: libtorch ${Torch_VERSION} found, building the trainer")
   elseif(NOT Torch_FOUND)
     # The trainer is part of the product: a build without it is asked for, never silent.

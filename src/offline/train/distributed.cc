@@ -3,7 +3,9 @@
 
 #include <torch/csrc/distributed/c10d/ProcessGroupGloo.hpp>
 #include <torch/csrc/distributed/c10d/TCPStore.hpp>
-#ifdef AP_WITH_NCCL
+// libtorch's own targets define USE_C10D_GLOO, and USE_C10D_NCCL where it was built with NCCL
+// (a CUDA build): the NCCL backend is there exactly when the libtorch has it.
+#ifdef USE_C10D_NCCL
 #include <torch/csrc/distributed/c10d/ProcessGroupNCCL.hpp>
 #endif
 
@@ -85,7 +87,7 @@ DataParallel::DataParallel(const RankEnv& env, torch::Device device, double time
     so.timeout = timeout;
     group_->store = c10::make_intrusive<c10d::TCPStore>(env.master_addr, so);
     if (device.is_cuda()) {
-#ifdef AP_WITH_NCCL
+#ifdef USE_C10D_NCCL
       auto opts = c10d::ProcessGroupNCCL::Options::create();
       opts->timeout = timeout;
       auto pg =

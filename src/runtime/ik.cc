@@ -506,12 +506,7 @@ bool FloorIkJob::Run(double lifted[2]) const {
 
 bool FootPlantJob::Validate(std::string* why) const {
   if (!state) return Fail(why, "state is null");
-  FloorIkJob floor;  // the same skeleton, pose and floor checks
-  floor.skeleton = skeleton;
-  floor.local_rotations = local_rotations;
-  floor.root_translation = root_translation;
-  floor.floor_y = floor_y;
-  if (!floor.Validate(why)) return false;
+  if (!legs.Validate(why)) return false;
   if (!(dt > 0 && dt <= 10)) return Fail(why, "dt must be in (0, 10] seconds");
   for (double v : {contact_height, contact_speed, release_height, release_distance, ease_s})
     if (!(v >= 0 && std::isfinite(v)))
@@ -523,8 +518,9 @@ bool FootPlantJob::Validate(std::string* why) const {
 
 bool FootPlantJob::Run() const {
   if (!Validate(nullptr)) return false;
-  const Skeleton& skel = *skeleton;
-  Mat3* L = local_rotations;
+  const Skeleton& skel = *legs.skeleton;
+  Mat3* L = legs.local_rotations;
+  const Vec3& root_translation = legs.root_translation;
   Pose pose;
   Fk(skel, L, root_translation, &pose);
   const auto horizontal = [](const Vec3& v) { return std::hypot(v.x(), v.z()); };
@@ -533,7 +529,7 @@ bool FootPlantJob::Run() const {
     const ArmJoints leg{smpl::kPelvis, smpl::kLeftHip + side, smpl::kLeftKnee + side,
                         smpl::kLeftAnkle + side};
     const Vec3 ankle = pose.p[leg.wrist];
-    const double height = pose.p[smpl::kLeftFoot + side].y() - floor_y - kSmplFootContact;
+    const double height = pose.p[smpl::kLeftFoot + side].y() - legs.floor_y - kSmplFootContact;
     const double speed = f.have_last ? horizontal(ankle - f.last_ankle) / dt : 1e300;
     f.last_ankle = ankle;
     f.have_last = true;

@@ -103,12 +103,11 @@ struct FootPlantState {
 };
 
 struct FootPlantJob {
-  const Skeleton* skeleton = nullptr;    // SMPL-22, or one with the same topology
-  Mat3* local_rotations = nullptr;       // in/out, 22 entries; only hips, knees, ankles change
-  Vec3 root_translation = Vec3::Zero();  // as ForwardKinematics takes it
-  double floor_y = 0.0;                  // the floor's height, metres
-  double dt = 1.0 / 60;                  // seconds since the stream's previous frame
-  FootPlantState* state = nullptr;       // in/out
+  // The skeleton, the pose (in/out: only hips, knees and ankles change), its root translation
+  // and the floor, as for the floor IK (whose minimum heights this job does not use).
+  FloorIkJob legs;
+  double dt = 1.0 / 60;             // seconds since the stream's previous frame
+  FootPlantState* state = nullptr;  // in/out
   // Contact: the foot joint within contact_height of its flat-on-the-floor height
   // (kSmplFootContact above floor_y) while the pose's ankle moves horizontally slower than
   // contact_speed. Release: the foot joint above release_height, the pose's ankle farther than

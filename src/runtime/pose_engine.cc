@@ -217,10 +217,7 @@ void PoseEngine::CompleteTick(int k, const float* model_out) {
     floor.Run();
     if (options_.foot_plant) {
       FootPlantJob plant;
-      plant.skeleton = &skel;
-      plant.local_rotations = b.local.data();
-      plant.root_translation = b.root_translation;
-      plant.floor_y = options_.floor_y;
+      plant.legs = floor;
       plant.dt = 1.0 / options_.model_fps;
       plant.state = &plant_;
       plant.Run();

@@ -702,9 +702,9 @@ Glide GlideThroughPlant(double speed, int frames, double lift_at_frame = -1) {
     Vec3 root(speed * f / 60.0, drop, 0);
     if (lift_at_frame >= 0 && f >= lift_at_frame) root.y() += 0.2;  // the body jumps
     FootPlantJob job;
-    job.skeleton = &Smpl22();
-    job.local_rotations = L.data();
-    job.root_translation = root;
+    job.legs.skeleton = &Smpl22();
+    job.legs.local_rotations = L.data();
+    job.legs.root_translation = root;
     job.state = &state;
     EXPECT_TRUE(job.Run());
     g.ankle.push_back(RunFk(L, root).p[smpl::kLeftAnkle]);
@@ -761,8 +761,8 @@ TEST(FootPlant, ValidateRejectsBadJobsWithAReason) {
   std::vector<Mat3> L(22, Mat3::Identity());
   FootPlantState state;
   FootPlantJob job;
-  job.skeleton = &Smpl22();
-  job.local_rotations = L.data();
+  job.legs.skeleton = &Smpl22();
+  job.legs.local_rotations = L.data();
   std::string why;
   EXPECT_FALSE(job.Validate(&why));
   EXPECT_NE(why.find("state is null"), std::string::npos) << why;
@@ -780,7 +780,7 @@ TEST(FootPlant, ValidateRejectsBadJobsWithAReason) {
   EXPECT_FALSE(job.Validate(&why));
   EXPECT_FALSE(job.Run());
   job.contact_speed = 0.5;
-  job.floor_y = std::nan("");
+  job.legs.floor_y = std::nan("");
   EXPECT_FALSE(job.Validate(&why));
 }
 

@@ -28,6 +28,20 @@ void OnSignal(int sig) { g_forward_signal = sig; }
 
 }  // namespace
 
+std::vector<std::string> EnvironmentWith(
+    const std::vector<std::pair<std::string, std::string>>& set) {
+  std::vector<std::string> env;
+  for (char** e = environ; e != nullptr && *e != nullptr; ++e) {
+    const std::string kv = *e;
+    const std::string key = kv.substr(0, kv.find('='));
+    bool replaced = false;
+    for (const auto& [k, v] : set) replaced |= k == key;
+    if (!replaced) env.push_back(kv);
+  }
+  for (const auto& [k, v] : set) env.push_back(k + "=" + v);
+  return env;
+}
+
 int FreeLoopbackPort() {
   const int fd = ::socket(AF_INET, SOCK_STREAM | SOCK_CLOEXEC, 0);
   if (fd < 0) throw Error(std::string("--nproc: cannot open a socket: ") + std::strerror(errno));
@@ -75,6 +89,16 @@ int RunLocalRanks(const std::vector<std::string>& args, int nproc, double grace_
 
   std::vector<pid_t> pids(static_cast<std::size_t>(nproc), -1);
   for (int r = 0; r < nproc; ++r) {
+    const std::string rank = std::to_string(r), world = std::to_string(nproc);
+    const std::vector<std::string> env = EnvironmentWith({{"RANK", rank},
+                                                          {"LOCAL_RANK", rank},
+                                                          {"WORLD_SIZE", world},
+                                                          {"LOCAL_WORLD_SIZE", world},
+                                                          {"MASTER_ADDR", "127.0.0.1"},
+                                                          {"MASTER_PORT", port}});
+    std::vector<char*> envp;
+    for (const std::string& e : env) envp.push_back(const_cast<char*>(e.c_str()));
+    envp.push_back(nullptr);
     const pid_t pid = ::fork();
     if (pid < 0) {
       std::cerr << "--nproc: cannot start rank " << r << ": " << std::strerror(errno) << "\n";
@@ -87,15 +111,9 @@ int RunLocalRanks(const std::vector<std::string>& args, int nproc, double grace_
     if (pid == 0) {
       sigaction(SIGINT, &old_int, nullptr);
       sigaction(SIGTERM, &old_term, nullptr);
-      const std::string rank = std::to_string(r), world = std::to_string(nproc);
-      ::setenv("RANK", rank.c_str(), 1);
-      ::setenv("LOCAL_RANK", rank.c_str(), 1);
-      ::setenv("WORLD_SIZE", world.c_str(), 1);
-      ::setenv("LOCAL_WORLD_SIZE", world.c_str(), 1);
-      ::setenv("MASTER_ADDR", "127.0.0.1", 1);
-      ::setenv("MASTER_PORT", port.c_str(), 1);
-      ::execv(argv[0], argv.data());
-      std::cerr << "--nproc: cannot run " << args[0] << ": " << std::strerror(errno) << "\n";
+      ::execve(argv[0], argv.data(), envp.data());
+      static const char kFailed[] = "--nproc: cannot run the rank's program\n";
+      (void)!::write(2, kFailed, sizeof kFailed - 1);
       ::_exit(127);
     }
     pids[static_cast<std::size_t>(r)] = pid;

@@ -3,6 +3,7 @@
 #pragma once
 
 #include <string>
+#include <utility>
 #include <vector>
 
 namespace ap {
@@ -14,6 +15,12 @@ namespace ap {
 // `grace_s`. A SIGINT or SIGTERM to this process is passed on to them. Returns 0 when every rank
 // succeeded, else 1 after printing which rank failed and how to stderr.
 int RunLocalRanks(const std::vector<std::string>& args, int nproc, double grace_s = 10);
+
+// This process's environment ("KEY=VALUE" strings) with the variables of `set` set (replacing
+// any with the same name): built before a fork, so that the child only has to execve it
+// (setenv after fork in a threaded process can deadlock on a lock held by another thread).
+std::vector<std::string> EnvironmentWith(
+    const std::vector<std::pair<std::string, std::string>>& set);
 
 // A TCP port on 127.0.0.1 that is free now (the kernel's pick for port 0): MASTER_PORT.
 int FreeLoopbackPort();

@@ -63,16 +63,20 @@ fs::path WriteConfig(const fs::path& dir, int iterations, int batch) {
 // Starts the tool with `args` and extra environment variables; stdout and stderr to `log`.
 pid_t Spawn(const std::vector<std::string>& args, const std::map<std::string, std::string>& env,
             const fs::path& log) {
+  const std::vector<std::string> environment =
+      ap::EnvironmentWith(std::vector<std::pair<std::string, std::string>>(env.begin(), env.end()));
+  std::vector<char*> envp;
+  for (const std::string& e : environment) envp.push_back(const_cast<char*>(e.c_str()));
+  envp.push_back(nullptr);
+  std::vector<char*> argv{const_cast<char*>(kTool.c_str())};
+  for (const std::string& a : args) argv.push_back(const_cast<char*>(a.c_str()));
+  argv.push_back(nullptr);
   const pid_t pid = ::fork();
   if (pid == 0) {
-    for (const auto& [k, v] : env) ::setenv(k.c_str(), v.c_str(), 1);
     const int fd = ::open(log.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
     ::dup2(fd, 1);
     ::dup2(fd, 2);
-    std::vector<char*> argv{const_cast<char*>(kTool.c_str())};
-    for (const std::string& a : args) argv.push_back(const_cast<char*>(a.c_str()));
-    argv.push_back(nullptr);
-    ::execv(kTool.c_str(), argv.data());
+    ::execve(kTool.c_str(), argv.data(), envp.data());
     ::_exit(127);
   }
   return pid;

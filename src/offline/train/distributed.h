@@ -1,8 +1,8 @@
 // Data-parallel training over libtorch's c10d (docs/training.md "Several processes"): where a
 // process sits in a run (torchrun's environment), the process group (Gloo on the CPU; NCCL on
-// CUDA devices where libtorch was built with it, else Gloo) and the gradient all-reduce, bucketed and started from
-// autograd hooks while the backward pass is still running.
-// Internal to the trainer: this header includes <torch/torch.h>.
+// CUDA devices where libtorch was built with it, else Gloo) and the gradient all-reduce, bucketed
+// and started from autograd hooks while the backward pass is still running. Internal to the
+// trainer: this header includes <torch/torch.h>.
 #pragma once
 
 #include <torch/torch.h>

@@ -20,6 +20,7 @@
 #include <thread>
 #include <vector>
 
+#include "../motion_fixtures.h"
 #include "core/safetensors.h"
 #include "offline/local_ranks.h"
 #include "offline/train/trainer.h"
@@ -30,14 +31,6 @@ namespace fs = std::filesystem;
 using Clock = std::chrono::steady_clock;
 
 const std::string kTool = std::string(AP_BIN_DIR) + "/avatarposer";
-
-fs::path TempDir(const std::string& name) {
-  const fs::path p =
-      fs::temp_directory_path() / ("ap_ddp_" + std::to_string(::getpid()) + "_" + name);
-  fs::remove_all(p);
-  fs::create_directories(p);
-  return p;
-}
 
 std::string Slurp(const fs::path& p) {
   std::ifstream in(p, std::ios::binary);
@@ -136,7 +129,8 @@ bool WaitForLogRow(const fs::path& log_csv, double seconds) {
 // windows does (the bar: within 1e-5); the ranks really draw different halves (a run
 // whose ranks both drew the first half would be one process at batch 16, which differs).
 TEST(DataParallel, TwoRanksMatchOneProcessOnTheSameWindows) {
-  const fs::path dir = TempDir("match");
+  const ap::test::TempDir tmp("ap_ddp_match");
+  const fs::path dir = tmp.path();
   const std::string cfg32 = WriteConfig(dir, 1, 32).string();
   const fs::path d16 = dir / "b16";
   fs::create_directories(d16);
@@ -162,13 +156,13 @@ TEST(DataParallel, TwoRanksMatchOneProcessOnTheSameWindows) {
   EXPECT_NE(log.find("world_size"), std::string::npos) << log;
   EXPECT_NE(log.find(",2\n"), std::string::npos) << log;  // the log says the world size
   EXPECT_NE(Slurp(dir / "two.log").find("world size 2"), std::string::npos);
-  fs::remove_all(dir);
 }
 
 // 3 steps on 2 ranks, then the other 3 on 1 process from the checkpoint: the run of 6 steps on
 // 2 ranks without a stop (same effective batch, the same windows).
 TEST(DataParallel, ResumeOnAnotherWorldSizeContinuesTheRun) {
-  const fs::path dir = TempDir("resume");
+  const ap::test::TempDir tmp("ap_ddp_resume");
+  const fs::path dir = tmp.path();
   const std::string cfg = WriteConfig(dir, 6, 32).string();
   ASSERT_TRUE(Succeeded(Train({"train", "--config", cfg, "--nproc", "2", "--set",
                                "run.out_dir=" + (dir / "whole").string()},
@@ -187,14 +181,14 @@ TEST(DataParallel, ResumeOnAnotherWorldSizeContinuesTheRun) {
       << Slurp(dir / "second.log");
   EXPECT_LE(MaxDifference(dir / "whole" / "model.safetensors", dir / "split" / "model.safetensors"),
             1e-5);
-  fs::remove_all(dir);
 }
 
 // Rank 1 of a long run is killed (SIGKILL) or stopped (SIGSTOP, a hang): rank 0 exits with an
 // error naming the failed collective, within run.timeout_s (20 s) and a margin, and the last
 // checkpoint still exports.
 void RankFailure(int sig) {
-  const fs::path dir = TempDir(sig == SIGKILL ? "killed" : "stopped");
+  const ap::test::TempDir tmp(sig == SIGKILL ? "ap_ddp_killed" : "ap_ddp_stopped");
+  const fs::path dir = tmp.path();
   const std::string cfg = WriteConfig(dir, 1000000, 32).string();
   const std::string out = "run.out_dir=" + (dir / "run").string();
   const std::map<std::string, std::string> env = {
@@ -228,7 +222,6 @@ void RankFailure(int sig) {
       dir / "export.log")))
       << Slurp(dir / "export.log");
   EXPECT_TRUE(fs::exists(exported));
-  fs::remove_all(dir);
 }
 
 TEST(DataParallel, AKilledRankEndsTheRunWithAnError) { RankFailure(SIGKILL); }
@@ -236,7 +229,8 @@ TEST(DataParallel, AStoppedRankEndsTheRunWithinTheTimeout) { RankFailure(SIGSTOP
 
 // --nproc: when one rank fails, the launcher names it, stops the others and fails.
 TEST(DataParallel, TheLauncherStopsTheRunWhenARankFails) {
-  const fs::path dir = TempDir("launcher");
+  const ap::test::TempDir tmp("ap_ddp_launcher");
+  const fs::path dir = tmp.path();
   const std::string cfg = WriteConfig(dir, 1000000, 32).string();
   const pid_t launcher = Spawn(
       {"train", "--config", cfg, "--nproc", "2", "--set", "run.out_dir=" + (dir / "run").string()},
@@ -267,12 +261,12 @@ TEST(DataParallel, TheLauncherStopsTheRunWhenARankFails) {
   EXPECT_TRUE(WIFEXITED(status) && WEXITSTATUS(status) == 1);
   EXPECT_NE(Slurp(dir / "launcher.log").find("rank 1 was killed by signal 9"), std::string::npos)
       << Slurp(dir / "launcher.log");
-  fs::remove_all(dir);
 }
 
 // Misuse: a batch the ranks cannot share, half of torchrun's variables, --nproc inside a rank.
 TEST(DataParallel, MisuseIsAClearError) {
-  const fs::path dir = TempDir("misuse");
+  const ap::test::TempDir tmp("ap_ddp_misuse");
+  const fs::path dir = tmp.path();
   const std::string cfg = WriteConfig(dir, 1, 32).string();
   const std::string out = "run.out_dir=" + (dir / "run").string();
   EXPECT_FALSE(Succeeded(
@@ -289,7 +283,6 @@ TEST(DataParallel, MisuseIsAClearError) {
                                  60)));
   EXPECT_NE(Slurp(dir / "nested.log").find("already a rank"), std::string::npos)
       << Slurp(dir / "nested.log");
-  fs::remove_all(dir);
 }
 
 }  // namespace

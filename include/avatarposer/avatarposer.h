@@ -5,8 +5,14 @@
  * leaves a message in ap_engine_last_error (or in the create call's error buffer).
  *
  * Coordinates: metres, right-handed, +Y up (OpenXR's stage space). Quaternions are (w, x, y, z).
- * Trackers, in order: head, left wrist, right wrist (then pelvis for a four-input model): the
- * poses of those joints, not of the devices (see the calibration options of the tools). */
+ * Trackers, in order: head, left wrist, right wrist (then pelvis for a four-input model). Without
+ * a calibration they are the poses of those joints, of an SMPL-sized body; with one
+ * (ap_engine_set_calibration, or a T-pose capture: ap_engine_begin_tpose) they are the poses of
+ * the devices (headset, controllers) of a user of any size.
+ *
+ * Threads: one thread at a time per ap_engine (or ap_multi); different handles are independent
+ * and may be used on different threads at once. ap_options_default, ap_calibration_*,
+ * ap_joint_name and ap_joint_parent are safe from any thread. */
 #ifndef AVATARPOSER_H_
 #define AVATARPOSER_H_
 
@@ -16,7 +22,9 @@
 extern "C" {
 #endif
 
-#define AP_API_VERSION 3 /* 2: ap_options.smoothing; 3: ap_options.precision, ap_multi */
+/* 2: ap_options.smoothing; 3: ap_options.precision, ap_multi; 4: struct_size fields,
+ * ap_calibration, T-pose capture */
+#define AP_API_VERSION 4
 #define AP_NUM_JOINTS 22
 
 typedef struct ap_engine ap_engine;
@@ -39,7 +47,10 @@ typedef enum ap_precision {
   AP_PRECISION_INT8 = 3
 } ap_precision;
 
+/* Structs that may grow start with struct_size: set it to sizeof the struct (the *_default calls
+ * do), so that a library newer than the caller reads only the fields the caller knows. */
 typedef struct ap_options {
+  size_t struct_size;    /* sizeof(ap_options) */
   double model_fps;      /* 60, in [1, 1000] */
   ap_ik ik;              /* AP_IK_ANALYTIC */
   int ik_wrist_rotation; /* 0; 1: the hands take the tracked wrist orientations */
@@ -65,6 +76,31 @@ typedef struct ap_pose {
 /* Fills the defaults above. */
 void ap_options_default(ap_options* options);
 
+/* How the trackers relate to the user's body. Per tracker (head, left, right, pelvis): joint
+ * rotation = device rotation * device_rotation, joint position = device position + joint
+ * rotation * device_offset. The user's size scales the input to SMPL's about the floor
+ * (ap_options.floor_y) and the body back; the arms are stretched to meet SMPL's span. */
+typedef struct ap_calibration {
+  size_t struct_size;          /* sizeof(ap_calibration) */
+  double head_height;          /* the head joint's height above the floor, m; 0: unknown (the
+                                  user is SMPL-sized: 1.50 m); else in [0.3, 3] */
+  double wrist_span;           /* wrist joint to wrist joint in a T-pose, m; 0: the arms scale with
+                                  the height; else in [0.2, 3.5] */
+  float device_rotation[4][4]; /* w, x, y, z */
+  float device_offset[4][3];   /* in the joint's frame, metres, each under 1 m */
+} ap_calibration;
+
+/* None: identity rotations, zero offsets, size unknown (the trackers are the joints). */
+void ap_calibration_default(ap_calibration* calibration);
+/* The devices' estimated offsets (docs/serve.md): the head joint 7 cm below and 9 cm behind an
+ * OpenXR view pose, the wrists 10 cm from an OpenXR grip pose (/input/grip/pose) towards the
+ * elbow, the grip's axes turned onto the wrist's; size unknown. */
+void ap_calibration_xr_devices(ap_calibration* calibration);
+/* Sets the size from a standing height and a fingertip-to-fingertip arm span (0: unknown).
+ * Returns 0, or -1 (nothing changed) for a height outside (0.5, 3) m or a span outside
+ * (0.5, 3.5) m. */
+int ap_calibration_set_stature(ap_calibration* calibration, double stature_m, double arm_span_m);
+
 /* Loads a weights file; NULL on failure, with the reason in error[0..error_size). options may
  * be NULL for the defaults. */
 ap_engine* ap_engine_create(const char* weights_path, const ap_options* options, char* error,
@@ -88,6 +124,29 @@ void ap_engine_reset(ap_engine* engine);
 /* The message of the last failed call on this engine ("" when none). */
 const char* ap_engine_last_error(const ap_engine* engine);
 
+/* Uses calibration from now on (NULL: none) and restarts the stream. Returns 0, or -1 for values
+ * out of range (see ap_engine_last_error). */
+int ap_engine_set_calibration(ap_engine* engine, const ap_calibration* calibration);
+/* The calibration in use (a T-pose capture's result included). Returns 0, or -1 for NULL
+ * arguments or a struct_size this library does not know. */
+int ap_engine_get_calibration(const ap_engine* engine, ap_calibration* calibration);
+
+/* T-pose capture: the frames pushed over the next `seconds` (by their timestamps) are taken
+ * while the user stands upright, arms straight out to the sides, palms down; they produce no
+ * bodies. Then the device rotations and the user's size are measured from them, starting from
+ * the calibration in use, and the stream restarts. Returns 0, or -1 for seconds outside
+ * (0, 60]. */
+int ap_engine_begin_tpose(ap_engine* engine, double seconds);
+typedef enum ap_tpose_state {
+  AP_TPOSE_NONE = 0,      /* no capture started */
+  AP_TPOSE_CAPTURING = 1, /* frames are being taken */
+  AP_TPOSE_DONE = 2,      /* the calibration is measured and in use */
+  AP_TPOSE_FAILED = 3     /* not a usable T-pose: the calibration was kept */
+} ap_tpose_state;
+/* The capture's state; *message (may be NULL) gets what was measured, or why it failed. The
+ * message stays valid until the next call on this engine. */
+ap_tpose_state ap_engine_tpose_state(const ap_engine* engine, const char** message);
+
 /* Many users on one model (a server animating a crowd): each user has an engine of its own
  * (resampling, lost tracking, filter, IK), and the network steps of all users with a frame due
  * run together, one matrix product per layer. Each user's bodies are those an ap_engine of its
@@ -109,6 +168,12 @@ int ap_multi_push(ap_multi* multi, int count, const int* users, const double* ti
 int ap_multi_get_pose(const ap_multi* multi, int user, ap_pose* pose);
 void ap_multi_reset_user(ap_multi* multi, int user);
 const char* ap_multi_last_error(const ap_multi* multi);
+/* A user's calibration and T-pose capture, as the ap_engine calls above; -1 (and AP_TPOSE_NONE)
+ * also for a user out of range. */
+int ap_multi_set_calibration(ap_multi* multi, int user, const ap_calibration* calibration);
+int ap_multi_get_calibration(const ap_multi* multi, int user, ap_calibration* calibration);
+int ap_multi_begin_tpose(ap_multi* multi, int user, double seconds);
+ap_tpose_state ap_multi_tpose_state(const ap_multi* multi, int user, const char** message);
 
 /* SMPL-22 joint name of index 0..21 ("pelvis", ..., "right_wrist"), NULL outside. */
 const char* ap_joint_name(int index);

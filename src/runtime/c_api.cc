@@ -4,12 +4,14 @@
 #include <cmath>
 #include <cstring>
 #include <memory>
+#include <optional>
 #include <string>
 #include <utility>
 #include <vector>
 
 #include "core/error.h"
 #include "core/skeleton.h"
+#include "runtime/calibration.h"
 #include "runtime/engine_group.h"
 #include "runtime/network_model.h"
 
@@ -38,13 +40,24 @@ void Store(const ap::Quat& q, float* out) {
   out[3] = static_cast<float>(q.z());
 }
 
+// A caller's struct that starts with struct_size: checked, copied. (API 4 is the first with the
+// field, so its size is the only one known; a later API also takes the older sizes.)
+template <typename T>
+T Sized(const T& in, const std::string& who, const char* type) {
+  if (in.struct_size != sizeof(T))
+    throw ap::Error(who + ": " + type + ".struct_size is " + std::to_string(in.struct_size) +
+                    ", not sizeof(" + type + ") = " + std::to_string(sizeof(T)) + " (API version " +
+                    std::to_string(AP_API_VERSION) + "): fill it with " + type + "_default first");
+  return in;
+}
+
 // The engine and load options of ap_options (defaults for NULL); throws ap::Error naming the
 // field that is wrong, prefixed by `who`.
 std::pair<ap::EngineOptions, ap::LoadOptions> Options(const ap_options* options,
                                                       const std::string& who) {
   ap_options o;
   ap_options_default(&o);
-  if (options) o = *options;
+  if (options) o = Sized(*options, who, "ap_options");
   ap::EngineOptions e;
   e.model_fps = o.model_fps;
   e.ik = o.ik != AP_IK_OFF;
@@ -116,6 +129,86 @@ ap::TrackerFrame Frame(double time_s, const ap_tracker* trackers, int num_tracke
   return f;
 }
 
+std::optional<ap::Calibration> FromC(const ap_calibration* c, const std::string& who) {
+  if (!c) return std::nullopt;
+  const ap_calibration in = Sized(*c, who, "ap_calibration");
+  if (!(in.head_height >= 0) || !(in.wrist_span >= 0))
+    throw ap::Error(who + ": head_height and wrist_span must be 0 (unknown) or positive");
+  ap::Calibration k = ap::Calibration::JointPoses();
+  k.user.head_height = in.head_height;
+  k.user.wrist_span = in.wrist_span;
+  for (std::size_t i = 0; i < 4; ++i) {
+    const float* q = in.device_rotation[i];
+    k.devices[i].rotation = ap::Quat(q[0], q[1], q[2], q[3]);
+    const float* o = in.device_offset[i];
+    k.devices[i].offset = ap::Vec3(o[0], o[1], o[2]);
+  }
+  try {
+    k.Validate();
+  } catch (const ap::Error& e) {
+    throw ap::Error(who + ": " + e.what());
+  }
+  return k;
+}
+
+void ToC(const ap::Calibration& k, ap_calibration* c) {
+  c->struct_size = sizeof(ap_calibration);
+  c->head_height = std::max(0.0, k.user.head_height);
+  c->wrist_span = std::max(0.0, k.user.wrist_span);
+  for (std::size_t i = 0; i < 4; ++i) {
+    Store(k.devices[i].rotation.normalized(), c->device_rotation[i]);
+    for (int a = 0; a < 3; ++a) c->device_offset[i][a] = static_cast<float>(k.devices[i].offset[a]);
+  }
+}
+
+int SetCalibration(ap::PoseEngine& e, const ap_calibration* c, std::string* error,
+                   const char* who) {
+  try {
+    e.SetCalibration(FromC(c, who));
+    error->clear();
+    return 0;
+  } catch (const std::exception& ex) {
+    *error = ex.what();
+    return -1;
+  }
+}
+
+int GetCalibration(const ap::PoseEngine& e, ap_calibration* c) {
+  if (!c || c->struct_size != sizeof(ap_calibration)) return -1;
+  ToC(e.calibration() ? *e.calibration() : ap::Calibration::JointPoses(), c);
+  return 0;
+}
+
+int BeginTPose(ap::PoseEngine& e, double seconds, std::string* error) {
+  try {
+    e.BeginTPoseCapture(seconds);
+    error->clear();
+    return 0;
+  } catch (const std::exception& ex) {
+    *error = ex.what();
+    return -1;
+  }
+}
+
+ap_tpose_state TPoseState(const ap::PoseEngine& e, const char** message) {
+  if (message) *message = e.tpose().message.c_str();
+  switch (e.tpose().state) {
+    case ap::PoseEngine::TPoseState::kCapturing:
+      return AP_TPOSE_CAPTURING;
+    case ap::PoseEngine::TPoseState::kDone:
+      return AP_TPOSE_DONE;
+    case ap::PoseEngine::TPoseState::kFailed:
+      return AP_TPOSE_FAILED;
+    case ap::PoseEngine::TPoseState::kNone:
+      break;
+  }
+  return AP_TPOSE_NONE;
+}
+
+bool HasUser(const ap_multi* multi, int user) {
+  return multi && user >= 0 && user < multi->group->max_users();
+}
+
 void StorePose(const ap::BodyPose& b, ap_pose* pose) {
   pose->time = b.time;
   for (int j = 0; j < AP_NUM_JOINTS; ++j) {
@@ -133,6 +226,7 @@ extern "C" {
 void ap_options_default(ap_options* o) {
   if (!o) return;
   const ap::EngineOptions d;
+  o->struct_size = sizeof(ap_options);
   o->model_fps = d.model_fps;
   o->ik = AP_IK_ANALYTIC;
   o->ik_wrist_rotation = 0;
@@ -191,6 +285,48 @@ const char* ap_engine_last_error(const ap_engine* engine) {
   return engine ? engine->error.c_str() : "no engine";
 }
 
+int ap_engine_set_calibration(ap_engine* engine, const ap_calibration* calibration) {
+  if (!engine) return -1;
+  return SetCalibration(*engine->engine, calibration, &engine->error, "ap_engine_set_calibration");
+}
+
+int ap_engine_get_calibration(const ap_engine* engine, ap_calibration* calibration) {
+  return engine ? GetCalibration(*engine->engine, calibration) : -1;
+}
+
+int ap_engine_begin_tpose(ap_engine* engine, double seconds) {
+  return engine ? BeginTPose(*engine->engine, seconds, &engine->error) : -1;
+}
+
+ap_tpose_state ap_engine_tpose_state(const ap_engine* engine, const char** message) {
+  if (!engine) {
+    if (message) *message = "no engine";
+    return AP_TPOSE_NONE;
+  }
+  return TPoseState(*engine->engine, message);
+}
+
+void ap_calibration_default(ap_calibration* c) {
+  if (c) ToC(ap::Calibration::JointPoses(), c);
+}
+
+void ap_calibration_xr_devices(ap_calibration* c) {
+  if (c) ToC(ap::Calibration{}, c);
+}
+
+int ap_calibration_set_stature(ap_calibration* c, double stature_m, double arm_span_m) {
+  if (!c) return -1;
+  try {
+    if (arm_span_m < 0) return -1;
+    const ap::BodySize s = ap::UserSizeFromStature(stature_m, arm_span_m);
+    c->head_height = s.head_height;
+    c->wrist_span = std::max(0.0, s.wrist_span);
+    return 0;
+  } catch (const std::exception&) {
+    return -1;
+  }
+}
+
 ap_multi* ap_multi_create(const char* weights_path, const ap_options* options, int max_users,
                           char* error, size_t error_size) {
   return Create("ap_multi_create", error, error_size, [&] {
@@ -237,7 +373,7 @@ int ap_multi_push(ap_multi* multi, int count, const int* users, const double* ti
 }
 
 int ap_multi_get_pose(const ap_multi* multi, int user, ap_pose* pose) {
-  if (!multi || !pose || user < 0 || user >= multi->group->max_users()) return -1;
+  if (!HasUser(multi, user) || !pose) return -1;
   const ap::PoseEngine& e = multi->group->engine(user);
   if (!e.has_pose()) return -1;
   StorePose(e.pose(), pose);
@@ -245,11 +381,34 @@ int ap_multi_get_pose(const ap_multi* multi, int user, ap_pose* pose) {
 }
 
 void ap_multi_reset_user(ap_multi* multi, int user) {
-  if (multi && user >= 0 && user < multi->group->max_users()) multi->group->Reset(user);
+  if (HasUser(multi, user)) multi->group->Reset(user);
 }
 
 const char* ap_multi_last_error(const ap_multi* multi) {
   return multi ? multi->error.c_str() : "no ap_multi";
+}
+
+int ap_multi_set_calibration(ap_multi* multi, int user, const ap_calibration* calibration) {
+  if (!HasUser(multi, user)) return -1;
+  return SetCalibration(multi->group->engine(user), calibration, &multi->error,
+                        "ap_multi_set_calibration");
+}
+
+int ap_multi_get_calibration(const ap_multi* multi, int user, ap_calibration* calibration) {
+  return HasUser(multi, user) ? GetCalibration(multi->group->engine(user), calibration) : -1;
+}
+
+int ap_multi_begin_tpose(ap_multi* multi, int user, double seconds) {
+  if (!HasUser(multi, user)) return -1;
+  return BeginTPose(multi->group->engine(user), seconds, &multi->error);
+}
+
+ap_tpose_state ap_multi_tpose_state(const ap_multi* multi, int user, const char** message) {
+  if (!HasUser(multi, user)) {
+    if (message) *message = "no such user";
+    return AP_TPOSE_NONE;
+  }
+  return TPoseState(multi->group->engine(user), message);
 }
 
 const char* ap_joint_name(int index) {

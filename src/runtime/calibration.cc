@@ -65,6 +65,31 @@ std::array<DeviceToJoint, 4> Calibration::DefaultDevices() {
   return d;
 }
 
+Calibration Calibration::JointPoses() {
+  Calibration c;
+  c.devices = {};
+  return c;
+}
+
+void Calibration::Validate() const {
+  const auto fail = [](const std::string& what) { throw Error("calibration: " + what); };
+  if (!std::isfinite(user.head_height) || !std::isfinite(user.wrist_span))
+    fail("the user's size is not finite");
+  if (user.head_height > 0 && !(user.head_height >= 0.3 && user.head_height <= 3.0))
+    fail("a head height of " + std::to_string(user.head_height) + " m is not in [0.3, 3]");
+  if (user.wrist_span > 0 && !(user.wrist_span >= 0.2 && user.wrist_span <= 3.5))
+    fail("a wrist span of " + std::to_string(user.wrist_span) + " m is not in [0.2, 3.5]");
+  if (!(std::abs(floor_height) <= 100)) fail("the floor height must be finite, within 100 m");
+  const char* names[4] = {"head", "left", "right", "pelvis"};
+  for (int i = 0; i < 4; ++i) {
+    const DeviceToJoint& d = devices[static_cast<std::size_t>(i)];
+    if (!d.rotation.coeffs().allFinite() || d.rotation.norm() < 1e-6)
+      fail(std::string("the ") + names[i] + " device's rotation is zero or not finite");
+    if (!d.offset.allFinite() || d.offset.norm() > 1)
+      fail(std::string("the ") + names[i] + " device's offset is not finite or over 1 m");
+  }
+}
+
 double Calibration::BodyScale() const {
   if (user.head_height <= 0) return 1.0;
   return user.head_height / Smpl22Size().head_height;
@@ -181,6 +206,13 @@ void CalibrateOrientationsFromTPose(const std::vector<TrackerFrame>& device_fram
   }
 }
 
+void CalibrateFromTPoseCapture(const std::vector<TrackerFrame>& device_frames, Calibration* cal) {
+  Calibration c = *cal;
+  CalibrateOrientationsFromTPose(device_frames, &c);
+  CalibrateFromTPose(device_frames, &c);
+  *cal = c;
+}
+
 namespace {
 
 using nlohmann::json;
@@ -272,6 +304,11 @@ Calibration ParseCalibration(const std::string& text, const std::string& where) 
       if (e.contains("rotation_wxyz"))
         c.devices[i].rotation = QuaternionWxyz(e["rotation_wxyz"], w, "rotation_wxyz");
     }
+  }
+  try {
+    c.Validate();
+  } catch (const Error& e) {
+    throw Error(where + ": " + e.what());
   }
   return c;
 }

@@ -10,7 +10,7 @@
 #include <vector>
 
 #include "core/rotation.h"
-#include "runtime/pose_engine.h"
+#include "runtime/tracking.h"
 
 namespace ap {
 
@@ -46,7 +46,14 @@ struct Calibration {
   // frame; wrists: 0.10 m from the grip towards the elbow, with the grip's axes (OpenXR
   // /input/grip/pose) turned onto SMPL's wrist axes; pelvis: none. All estimates (docs/serve.md).
   static std::array<DeviceToJoint, 4> DefaultDevices();
+  // No device offsets and an SMPL-sized user: the trackers already are the joints' poses (what
+  // the pose engine assumes without a calibration; a T-pose capture then starts from this).
+  static Calibration JointPoses();
 
+  // Throws ap::Error saying which value is wrong: non-finite numbers, a zero device rotation, an
+  // offset over 1 m, a head height outside [0.3, 3] m or a wrist span outside [0.2, 3.5] m
+  // (<= 0: unknown), a floor beyond 100 m.
+  void Validate() const;
   // User size / SMPL size (1 when the user's size is unknown).
   double BodyScale() const;
   // Extra factor on the wrists' distance from the shoulders, so the user's span meets SMPL's
@@ -82,6 +89,11 @@ void CalibrateFromTPose(const std::vector<TrackerFrame>& device_frames, Calibrat
 // instead of assuming the default hold. Same frame rules and errors as CalibrateFromTPose.
 void CalibrateOrientationsFromTPose(const std::vector<TrackerFrame>& device_frames,
                                     Calibration* cal);
+
+// Both T-pose measurements, as the pose engine's capture runs them: the device rotations
+// (CalibrateOrientationsFromTPose), then the size through them (CalibrateFromTPose). On failure
+// (ap::Error) *cal is left as it was.
+void CalibrateFromTPoseCapture(const std::vector<TrackerFrame>& device_frames, Calibration* cal);
 
 // Reads a calibration JSON file (configs/calibration.json documents every key); keys it does
 // not know (other than "_comment"-style keys starting with '_') are errors.

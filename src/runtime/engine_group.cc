@@ -48,6 +48,11 @@ const PoseEngine& EngineGroup::engine(int user) const {
   return *engines_[static_cast<std::size_t>(user)];
 }
 
+PoseEngine& EngineGroup::engine(int user) {
+  CheckUser(user);
+  return *engines_[static_cast<std::size_t>(user)];
+}
+
 void EngineGroup::Reset(int user) {
   CheckUser(user);
   engines_[static_cast<std::size_t>(user)]->Reset();

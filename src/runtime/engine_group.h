@@ -27,6 +27,9 @@ class EngineGroup {
   // user out of range or named twice.
   int Push(const int* users, const TrackerFrame* frames, int n);
   const PoseEngine& engine(int user) const;
+  // For a user's calibration and T-pose capture (PoseEngine::SetCalibration,
+  // BeginTPoseCapture); frames go through Push, so that they are batched.
+  PoseEngine& engine(int user);
   // The user left (or starts over): its next frame starts a new stream.
   void Reset(int user);
 

@@ -24,6 +24,13 @@ const FrameModel& Checked(const std::unique_ptr<FrameModel>& model) {
   if (!model) throw Error("PoseEngine: no model");
   return *model;
 }
+// A sample the engine can use: tracked, finite, within kMaxTrackerDistance, a rotation of some
+// length (*norm: that length).
+bool Usable(const TrackerSample& s, double* norm) {
+  *norm = s.rotation.coeffs().stableNorm();  // no overflow for huge coefficients
+  return s.valid && Finite(s.position) && s.position.cwiseAbs().maxCoeff() <= kMaxTrackerDistance &&
+         s.rotation.coeffs().allFinite() && *norm > 1e-6 && std::isfinite(*norm);
+}
 }  // namespace
 
 PoseEngine::PoseEngine(std::unique_ptr<FrameModel> model, EngineOptions options)
@@ -42,6 +49,59 @@ PoseEngine::PoseEngine(std::unique_ptr<FrameModel> model, EngineOptions options)
                 std::to_string(options_.floor_y));
   const int n = model_->num_trackers();
   if (n != 3 && n != 4) throw Error("PoseEngine: the model must take 3 or 4 trackers");
+  UseCalibration(options_.calibration);
+}
+
+void PoseEngine::UseCalibration(const std::optional<Calibration>& calibration) {
+  if (calibration) calibration->Validate();
+  calibration_ = calibration;
+  if (calibration_) calibration_->floor_height = options_.floor_y;
+  options_.calibration = calibration_;
+  model_floor_y_ = calibration_ ? 0.0 : options_.floor_y;  // JointsToModel puts it at 0
+}
+
+void PoseEngine::SetCalibration(const std::optional<Calibration>& calibration) {
+  UseCalibration(calibration);
+  Reset();
+}
+
+void PoseEngine::BeginTPoseCapture(double seconds) {
+  if (!(seconds > 0 && seconds <= 60))
+    throw Error("PoseEngine: a T-pose capture lasts (0, 60] seconds, got " +
+                std::to_string(seconds));
+  tpose_ = {TPoseState::kCapturing, 0, ""};
+  tpose_seconds_ = seconds;
+  tpose_frames_.clear();
+}
+
+bool PoseEngine::CaptureTPose(const TrackerFrame& frame) {
+  if (tpose_frames_.empty() || frame.time - tpose_frames_.front().time < tpose_seconds_) {
+    TrackerFrame f = frame;
+    double norm = 0;
+    for (TrackerSample& s : f.trackers) s.valid = Usable(s, &norm);
+    tpose_frames_.push_back(f);
+    tpose_.frames = static_cast<int>(tpose_frames_.size());
+    return true;
+  }
+  Calibration c = calibration_ ? *calibration_ : Calibration::JointPoses();
+  c.floor_height = options_.floor_y;
+  try {
+    CalibrateFromTPoseCapture(tpose_frames_, &c);
+    SetCalibration(c);
+    tpose_.state = TPoseState::kDone;
+    tpose_.message = "T-pose calibration from " + std::to_string(tpose_frames_.size()) +
+                     " frames: head joint " + std::to_string(c.user.head_height) +
+                     " m above the floor, wrists " + std::to_string(c.user.wrist_span) +
+                     " m apart -> body scale " + std::to_string(c.BodyScale()) + ", arm factor " +
+                     std::to_string(c.ArmFactor()) +
+                     "; device rotations measured (palms down = identity wrists)";
+  } catch (const Error& e) {
+    tpose_.state = TPoseState::kFailed;
+    tpose_.message = e.what();
+    Reset();
+  }
+  tpose_frames_.clear();
+  return false;
 }
 
 void PoseEngine::Reset() {
@@ -58,12 +118,16 @@ void PoseEngine::Sanitize(TrackerFrame* frame) {
   const int n = model_->num_trackers();
   for (int i = 0; i < n; ++i) {
     TrackerSample& s = frame->trackers[i];
-    const double norm = s.rotation.coeffs().stableNorm();  // no overflow for huge coefficients
-    bool ok = s.valid && Finite(s.position) &&
-              s.position.cwiseAbs().maxCoeff() <= kMaxTrackerDistance &&
-              s.rotation.coeffs().allFinite() && norm > 1e-6 && std::isfinite(norm);
-    if (ok && std::abs(norm - 1.0) > 1e-3) ++stats_.renormalised;
-    if (ok) s.rotation.coeffs() /= norm;
+    double norm = 0;
+    s.valid = Usable(s, &norm);
+    if (s.valid && std::abs(norm - 1.0) > 1e-3) ++stats_.renormalised;
+    if (s.valid) s.rotation.coeffs() /= norm;
+  }
+  // Device poses of the user -> joint poses of an SMPL-sized body (the usable samples).
+  if (calibration_) *frame = calibration_->Apply(*frame);
+  for (int i = 0; i < n; ++i) {
+    TrackerSample& s = frame->trackers[i];
+    const bool ok = s.valid;
     Held& h = held_[i];
     if (!ok) {
       ++stats_.invalid_samples;
@@ -122,6 +186,11 @@ int PoseEngine::BeginPush(const TrackerFrame& in) {
     const auto held = held_;
     Reset();
     held_ = held;  // keep the last known poses for trackers that are still lost
+  }
+  if (tpose_.state == TPoseState::kCapturing && CaptureTPose(in)) {
+    started_ = true;  // the capture keeps the time order
+    last_in_.time = in.time;
+    return 0;
   }
   TrackerFrame frame = in;
   Sanitize(&frame);
@@ -213,7 +282,7 @@ void PoseEngine::CompleteTick(int k, const float* model_out) {
     floor.skeleton = &skel;
     floor.local_rotations = b.local.data();
     floor.root_translation = b.root_translation;
-    floor.floor_y = options_.floor_y;
+    floor.floor_y = model_floor_y_;
     floor.Run();
     if (options_.foot_plant) {
       FootPlantJob plant;
@@ -226,6 +295,7 @@ void PoseEngine::CompleteTick(int k, const float* model_out) {
   }
   ForwardKinematics(skel, b.local.data(), &b.root_translation, 1, b.global.data(),
                     b.position.data());
+  if (calibration_) b = calibration_->ToUser(b);
   ++stats_.model_frames;
   produced_.push_back(b);
 }

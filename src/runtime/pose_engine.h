@@ -1,23 +1,26 @@
-// The real-time pose pipeline of the paper: raw tracker poses at any rate -> resampled to the
-// model rate -> tracker features (runtime/features.h, the same code as dataset preparation) ->
-// a per-frame pose model (the network, or a baseline) -> output filter -> FK -> global translation
-// from the tracked head -> arm IK onto the tracked wrists. Bad input is handled, never crashed on:
-// non-finite or zero quaternions, non-finite positions or ones beyond kMaxTrackerDistance (the
-// tracker counts as lost), non-unit
-// quaternions (normalised), timestamps that go backwards (dropped) or are not finite or too
-// large (dropped), lost tracking (the last pose is held, then eased back when tracking
-// returns), long gaps and clock jumps either way (the stream restarts).
+// The real-time pose pipeline of the paper: raw tracker poses at any rate -> calibration (device
+// to joint, the user's size to SMPL's) -> resampled to the model rate -> tracker features
+// (runtime/features.h, the same code as dataset preparation) -> a per-frame pose model (the
+// network, or a baseline) -> output filter -> FK -> global translation from the tracked head ->
+// arm IK onto the tracked wrists -> back to the user's size. Bad input is handled, never crashed
+// on: non-finite or zero quaternions, non-finite positions or ones beyond kMaxTrackerDistance (the
+// tracker counts as lost), non-unit quaternions (normalised), timestamps that go backwards
+// (dropped) or are not finite or too large (dropped), lost tracking (the last pose is held, then
+// eased back when tracking returns), long gaps and clock jumps either way (the stream restarts).
 #pragma once
 
 #include <array>
 #include <memory>
 #include <optional>
+#include <string>
 #include <vector>
 
 #include "core/rotation.h"
+#include "runtime/calibration.h"
 #include "runtime/features.h"
 #include "runtime/ik.h"
 #include "runtime/smoothing.h"
+#include "runtime/tracking.h"
 
 namespace ap {
 
@@ -38,27 +41,6 @@ class FrameModel {
   virtual void Push(const float* features, float* out132) = 0;
 };
 
-struct TrackerSample {
-  Vec3 position = Vec3::Zero();  // world, metres, +Y up
-  Quat rotation = Quat::Identity();
-  bool valid = true;  // false: the device lost tracking this frame
-};
-
-// Trackers in order: head, left wrist, right wrist (then pelvis for the four-input model).
-struct TrackerFrame {
-  double time = 0.0;  // seconds, increasing
-  std::array<TrackerSample, 4> trackers;
-};
-
-struct BodyPose {
-  double time = 0.0;
-  std::array<Mat3, 22> local;            // local rotations (local[0]: pelvis global orientation)
-  std::array<Mat3, 22> global;           // global rotations
-  std::array<Vec3, 22> position;         // joint world positions
-  Vec3 root_translation = Vec3::Zero();  // as ForwardKinematics takes it
-  bool tracking = true;                  // false while any tracker is held (lost) or easing back
-};
-
 struct EngineOptions {
   double model_fps = 60.0;
   bool ik = true;
@@ -68,7 +50,7 @@ struct EngineOptions {
   // default: it needs the floor's height in the input frame (0 for an OpenXR STAGE space, or
   // after calibration).
   bool floor_ik = false;
-  double floor_y = 0.0;  // within +-kMaxTrackerDistance
+  double floor_y = 0.0;  // the floor's height in the input frame, within +-kMaxTrackerDistance
   // With floor_ik: also plant the feet while they stand (FootPlantJob: held where they landed
   // until the pose lifts or carries them away), so they do not slide.
   bool foot_plant = false;
@@ -78,6 +60,11 @@ struct EngineOptions {
   double reset_gap_s = 2.0;
   // The output filter (runtime/smoothing.h); unset: the model's own (FrameModel::smoothing()).
   std::optional<SmoothingParams> smoothing;
+  // How the trackers relate to the body (runtime/calibration.h). Unset: they are the joints'
+  // poses of an SMPL-sized user. Set: they are device poses (headset, controllers) of a user of
+  // the calibration's size; the engine turns them into the joints', scales them to SMPL's size
+  // about the floor, and scales each body back to the user's. Its floor_height is floor_y.
+  std::optional<Calibration> calibration;
 };
 
 // The farthest a tracker can be from the origin, metres, on any axis: samples beyond it (a
@@ -115,6 +102,25 @@ class PoseEngine {
   const SmoothingParams& smoothing() const { return smoothing_; }
   void Reset();
 
+  // The calibration in use (EngineOptions::calibration; nullopt: joint poses, SMPL size).
+  const std::optional<Calibration>& calibration() const { return calibration_; }
+  // Replaces it (floor_height becomes floor_y) and restarts the stream.
+  void SetCalibration(const std::optional<Calibration>& calibration);
+  // Starts a T-pose capture: input frames over the next `seconds` (by their timestamps) are
+  // captured while the user stands in a T-pose, palms down, and produce no bodies; then
+  // CalibrateFromTPoseCapture measures the device rotations and the user's size from them,
+  // starting from the calibration in use (or Calibration::JointPoses()), and the stream
+  // restarts. A failed capture keeps the calibration as it was (tpose() says why). Throws
+  // ap::Error for seconds outside (0, 60].
+  void BeginTPoseCapture(double seconds);
+  enum class TPoseState { kNone, kCapturing, kDone, kFailed };
+  struct TPose {
+    TPoseState state = TPoseState::kNone;
+    int frames = 0;       // frames captured (so far)
+    std::string message;  // what the last capture measured, or why it failed
+  };
+  const TPose& tpose() const { return tpose_; }
+
   // Push in two halves, for batching many engines' models (EngineGroup): BeginPush does all of
   // Push up to the model and returns the model frames due; for k = 0, 1, ... in order, the
   // caller runs this engine's model on PendingFeatures(k) and hands its outputs to
@@ -139,11 +145,19 @@ class PoseEngine {
     bool tracking = true;
     float features[18 * 4] = {};
   };
+  void UseCalibration(const std::optional<Calibration>& calibration);
   void Sanitize(TrackerFrame* frame);
+  // Takes a frame into the T-pose capture; true while it goes on (the frame is used up).
+  bool CaptureTPose(const TrackerFrame& frame);
   void BeginTick(double t, const std::array<TrackerSample, 4>& trackers);
 
   std::unique_ptr<FrameModel> model_;
   EngineOptions options_;
+  std::optional<Calibration> calibration_;
+  double model_floor_y_ = 0;  // the floor in the model's frame (after the calibration)
+  TPose tpose_;
+  double tpose_seconds_ = 0;
+  std::vector<TrackerFrame> tpose_frames_;
   SmoothingParams smoothing_;
   OutputSmoother smoother_;
   FootPlantState plant_;

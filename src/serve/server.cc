@@ -166,6 +166,8 @@ int OnUnknown(const char* path, const char* types, lo_arg**, int, lo_message, vo
 Server::Server(std::unique_ptr<PoseEngine> engine, ServeOptions options)
     : engine_(std::move(engine)), options_(std::move(options)) {
   if (!engine_) throw Error("serve: no pose engine");
+  if (!engine_->calibration()) engine_->SetCalibration(Calibration{});
+  if (options_.tpose_s > 0) engine_->BeginTPoseCapture(options_.tpose_s);
   impl_ = std::make_unique<Impl>(options_.in);
   // JSON lines and OSC: plain UDP sockets on listen_host (127.0.0.1 unless the user names one).
   json_fd_ = BindUdp(options_.listen_host, options_.json_port, "JSON lines", &json_port_);
@@ -253,37 +255,23 @@ bool Server::HandleFrame(TrackerFrame devices, bool has_time, Clock::time_point 
   } else {
     ++stats_.json_frames;
   }
-  if (options_.tpose_s > 0 && !tpose_done_) {
-    if (tpose_.empty() || devices.time - tpose_.front().time < options_.tpose_s) {
-      if (tpose_.empty())
-        Log("serve: T-pose capture for " + Fixed(options_.tpose_s, 1) +
-            " s: stand upright, arms straight out to the sides, palms down");
-      tpose_.push_back(devices);
-      return false;
-    }
-    tpose_done_ = true;
-    Calibration& c = options_.calibration;
-    try {
-      CalibrateFromTPose(tpose_, &c);
-      CalibrateOrientationsFromTPose(tpose_, &c);
-      Log("serve: T-pose calibration from " + std::to_string(tpose_.size()) +
-          " frames: head joint " + Fixed(c.user.head_height, 3) + " m above the floor, wrists " +
-          Fixed(c.user.wrist_span, 3) + " m apart -> body scale " + Fixed(c.BodyScale(), 3) +
-          ", arm factor " + Fixed(c.ArmFactor(), 3) +
-          "; headset and controller rotations measured (palms down = identity wrists)");
-    } catch (const Error& e) {
-      Log(std::string("serve: T-pose calibration failed, keeping the previous size: ") + e.what());
-    }
-    tpose_.clear();
-  }
+  using TPoseState = PoseEngine::TPoseState;
+  const bool capturing = engine_->tpose().state == TPoseState::kCapturing;
+  if (capturing && engine_->tpose().frames == 0)
+    Log("serve: T-pose capture for " + Fixed(options_.tpose_s, 1) +
+        " s: stand upright, arms straight out to the sides, palms down");
   const auto dropped = [&] {
     return engine_->stats().dropped_backwards + engine_->stats().dropped_bad_time;
   };
   const long dropped_before = dropped();
-  const int produced = engine_->Push(options_.calibration.Apply(devices));
+  const int produced = engine_->Push(devices);
   if (dropped() > dropped_before) ++stats_.engine_dropped;
+  if (capturing && engine_->tpose().state == TPoseState::kDone)
+    Log("serve: " + engine_->tpose().message);
+  if (capturing && engine_->tpose().state == TPoseState::kFailed)
+    Log("serve: T-pose calibration failed, keeping the previous size: " + engine_->tpose().message);
   if (produced == 0) return false;
-  const BodyPose body = options_.calibration.ToUser(engine_->produced().back());
+  const BodyPose& body = engine_->produced().back();
   if (impl_->vrchat)
     stats_.vrchat_messages +=
         impl_->vrchat->Send(VrchatMessages(body, options_.out, options_.vrchat_head), false);
@@ -404,7 +392,7 @@ void Server::StatusLine(bool final) {
 }
 
 const ServeStats& Server::Run(const std::atomic<bool>* stop) {
-  const Calibration& c = options_.calibration;
+  const Calibration& c = calibration();
   Log("serve: listening for JSON lines on udp " + options_.listen_host + ":" +
       std::to_string(json_port_) +
       (osc_port_ >= 0 ? ", OSC on udp " + options_.listen_host + ":" + std::to_string(osc_port_)

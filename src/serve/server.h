@@ -26,10 +26,9 @@ struct ServeOptions {
   bool vrchat_head = true;                // also send /tracking/trackers/head/*
   Coords in = Coords::kOpenXr;
   Coords out = Coords::kUnity;  // VRChat and VMC receivers expect Unity's convention
-  Calibration calibration;
-  // > 0: the first this many seconds of input (by frame time) are a T-pose capture: nothing is
-  // sent, then CalibrateFromTPose sets the user's size (a failed capture is logged and the
-  // calibration kept as it was).
+  // > 0: the first this many seconds of input (by frame time) are a T-pose capture
+  // (PoseEngine::BeginTPoseCapture): nothing is sent, then the user's size and device rotations
+  // are measured (a failed capture is logged and the calibration kept as it was).
   double tpose_s = 0;
   double duration_s = 0;     // stop after this long (0: no limit)
   long max_frames = 0;       // stop after this many input frames (0: no limit)
@@ -54,6 +53,8 @@ class Server {
  public:
   using Clock = std::chrono::steady_clock;
   // Opens the sockets and output addresses; throws ap::Error (a port in use, a bad address).
+  // serve's input is device poses: the engine's calibration (EngineOptions::calibration) turns
+  // them into the joints'; an engine without one gets Calibration{} (the default devices).
   Server(std::unique_ptr<PoseEngine> engine, ServeOptions options);
   ~Server();
   Server(const Server&) = delete;
@@ -65,7 +66,7 @@ class Server {
   const ServeStats& Run(const std::atomic<bool>* stop = nullptr);
   const ServeStats& stats() const { return stats_; }
   PoseEngine& engine() { return *engine_; }
-  const Calibration& calibration() const { return options_.calibration; }
+  const Calibration& calibration() const { return *engine_->calibration(); }
 
   // One input frame (device poses in the project frame), received at `received`; used by the
   // socket handlers and by tests. Returns true when a pose was sent for it.
@@ -92,8 +93,6 @@ class Server {
   int json_fd_ = -1, json_port_ = 0, osc_fd_ = -1, osc_port_ = -1;
   Clock::time_point start_;
   long frames_in_ = 0;
-  std::vector<TrackerFrame> tpose_;  // the T-pose capture so far
-  bool tpose_done_ = false;
   // Status window since the last status line.
   long window_frames_ = 0, window_poses_ = 0;
   double window_latency_sum_ = 0, window_latency_max_ = 0;

@@ -136,5 +136,94 @@ TEST(CApi, MisuseReturnsErrors) {
   ap_engine_destroy(nullptr);
 }
 
+TEST(CApi, OptionsOfAnotherSizeAreRefused) {
+  char err[256];
+  ap_options o;
+  ap_options_default(&o);
+  EXPECT_EQ(o.struct_size, sizeof(ap_options));
+  o.struct_size = 12;
+  EXPECT_EQ(ap_engine_create(SmallModel().c_str(), &o, err, sizeof err), nullptr);
+  EXPECT_NE(std::string(err).find("ap_options.struct_size is 12"), std::string::npos) << err;
+  EXPECT_EQ(ap_multi_create(SmallModel().c_str(), &o, 2, err, sizeof err), nullptr);
+  EXPECT_NE(std::string(err).find("ap_options_default"), std::string::npos) << err;
+}
+
+// Calibration through the C API: the values go in and come back, a bad one is refused, and a
+// T-pose capture measures the user (here: joint poses of a body whose head is 1.5 m high).
+TEST(CApi, CalibrationAndTPoseCapture) {
+  char err[256];
+  ap_engine* e = ap_engine_create(SmallModel().c_str(), nullptr, err, sizeof err);
+  ASSERT_NE(e, nullptr) << err;
+  ap_calibration c;
+  ap_calibration_default(&c);
+  EXPECT_EQ(c.struct_size, sizeof(ap_calibration));
+  EXPECT_EQ(c.head_height, 0);
+  EXPECT_EQ(c.device_rotation[1][0], 1.0f);
+  EXPECT_EQ(ap_calibration_set_stature(&c, 0.2, 0), -1);
+  EXPECT_EQ(c.head_height, 0);  // unchanged
+  ASSERT_EQ(ap_calibration_set_stature(&c, 1.8, 0), 0);
+  EXPECT_NEAR(c.head_height, 0.936 * 1.8 - 0.07, 1e-12);
+  EXPECT_EQ(c.wrist_span, 0);
+  ap_calibration xr;
+  ap_calibration_xr_devices(&xr);
+  EXPECT_NEAR(xr.device_offset[0][1], -0.07f, 1e-7f);
+  EXPECT_NEAR(xr.device_offset[0][2], -0.09f, 1e-7f);
+  EXPECT_NEAR(xr.device_offset[1][0], -0.10f, 1e-7f);
+
+  ap_calibration bad = xr;
+  bad.device_offset[1][0] = 5;
+  EXPECT_EQ(ap_engine_set_calibration(e, &bad), -1);
+  EXPECT_NE(std::string(ap_engine_last_error(e)).find("left device's offset"), std::string::npos)
+      << ap_engine_last_error(e);
+  bad = xr;
+  bad.head_height = -1;
+  EXPECT_EQ(ap_engine_set_calibration(e, &bad), -1);
+  bad = xr;
+  bad.struct_size = 8;
+  EXPECT_EQ(ap_engine_set_calibration(e, &bad), -1);
+  EXPECT_NE(std::string(ap_engine_last_error(e)).find("ap_calibration.struct_size"),
+            std::string::npos);
+  xr.head_height = 1.65;
+  ASSERT_EQ(ap_engine_set_calibration(e, &xr), 0) << ap_engine_last_error(e);
+  ap_calibration got;
+  got.struct_size = 3;
+  EXPECT_EQ(ap_engine_get_calibration(e, &got), -1);
+  got.struct_size = sizeof got;
+  ASSERT_EQ(ap_engine_get_calibration(e, &got), 0);
+  EXPECT_EQ(got.head_height, 1.65);
+  for (int i = 0; i < 4; ++i)
+    for (int k = 0; k < 3; ++k) EXPECT_NEAR(got.device_offset[i][k], xr.device_offset[i][k], 1e-7f);
+  ASSERT_EQ(ap_engine_set_calibration(e, nullptr), 0);  // none again
+  ASSERT_EQ(ap_engine_get_calibration(e, &got), 0);
+  EXPECT_EQ(got.head_height, 0);
+  EXPECT_EQ(got.device_offset[0][1], 0.0f);
+
+  const char* message = nullptr;
+  EXPECT_EQ(ap_engine_tpose_state(e, &message), AP_TPOSE_NONE);
+  EXPECT_EQ(ap_engine_begin_tpose(e, 0), -1);
+  EXPECT_NE(std::string(ap_engine_last_error(e)).find("(0, 60]"), std::string::npos);
+  ASSERT_EQ(ap_engine_begin_tpose(e, 0.1), 0);
+  ap_tracker t[3];
+  RestTrackers(t, 0);  // head 1.5 m above the floor, arms out, palms down
+  int produced = 0;
+  for (int k = 0; k < 6; ++k) produced += ap_engine_push(e, k / 60.0, t, 3);
+  EXPECT_EQ(produced, 0);
+  EXPECT_EQ(ap_engine_tpose_state(e, nullptr), AP_TPOSE_CAPTURING);
+  EXPECT_EQ(ap_engine_push(e, 0.1, t, 3), 1);
+  ASSERT_EQ(ap_engine_tpose_state(e, &message), AP_TPOSE_DONE) << message;
+  EXPECT_NE(std::string(message).find("T-pose calibration from 6 frames"), std::string::npos)
+      << message;
+  ASSERT_EQ(ap_engine_get_calibration(e, &got), 0);
+  EXPECT_NEAR(got.head_height, 1.5, 1e-6);
+  EXPECT_NEAR(got.wrist_span, std::hypot(1.36, 0.01), 1e-6);
+  ap_pose pose;
+  ASSERT_EQ(ap_engine_get_pose(e, &pose), 0);
+  EXPECT_NEAR(pose.position[15][1], 1.5f, 1e-5f);  // the body at the user's size
+  EXPECT_EQ(ap_engine_set_calibration(nullptr, &xr), -1);
+  EXPECT_EQ(ap_engine_tpose_state(nullptr, &message), AP_TPOSE_NONE);
+  EXPECT_STREQ(message, "no engine");
+  ap_engine_destroy(e);
+}
+
 }  // namespace
 }  // namespace ap

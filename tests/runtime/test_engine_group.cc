@@ -10,6 +10,7 @@
 #include "avatarposer/avatarposer.h"
 #include "core/error.h"
 #include "network_fixture.h"
+#include "runtime/calibration.h"
 #include "runtime/engine_group.h"
 #include "runtime/network_model.h"
 
@@ -155,6 +156,56 @@ TEST(CApiMulti, PushesManyUsersAndMatchesSingleEngines) {
     for (int j = 0; j < AP_NUM_JOINTS; ++j)
       for (int c = 0; c < 3; ++c) EXPECT_EQ(pm.position[j][c], pe.position[j][c]) << u << " " << j;
   }
+  // Each user has a calibration of its own: user 1 at 1.2 x SMPL's size gives the body of an
+  // engine with that calibration, user 0 keeps none.
+  ap_calibration cal;
+  ap_calibration_default(&cal);
+  cal.head_height = 1.2 * Smpl22Size().head_height;
+  ASSERT_EQ(ap_multi_set_calibration(m, 1, &cal), 0) << ap_multi_last_error(m);
+  ASSERT_EQ(ap_engine_set_calibration(e[1], &cal), 0);
+  ap_calibration got;
+  got.struct_size = sizeof got;
+  ASSERT_EQ(ap_multi_get_calibration(m, 0, &got), 0);
+  EXPECT_EQ(got.head_height, 0);
+  ASSERT_EQ(ap_multi_get_calibration(m, 1, &got), 0);
+  EXPECT_EQ(got.head_height, cal.head_height);
+  for (int k = 0; k < 30; ++k) {
+    const int users[2] = {0, 1};
+    ap_tracker t[6];
+    double times[2];
+    for (int i = 0; i < 2; ++i) {
+      const TrackerFrame f = UserFrame(0, 2.0 + k / 60.0);
+      times[i] = f.time;
+      for (int j = 0; j < 3; ++j) {
+        ap_tracker& a = t[3 * i + j];
+        for (int c = 0; c < 3; ++c) a.position[c] = static_cast<float>(f.trackers[j].position[c]);
+        const Quat& q = f.trackers[j].rotation;
+        a.rotation[0] = static_cast<float>(q.w());
+        a.rotation[1] = static_cast<float>(q.x());
+        a.rotation[2] = static_cast<float>(q.y());
+        a.rotation[3] = static_cast<float>(q.z());
+        a.valid = 1;
+      }
+    }
+    ASSERT_GE(ap_multi_push(m, 2, users, times, t, 3), 0) << ap_multi_last_error(m);
+    for (int i = 0; i < 2; ++i) ap_engine_push(e[users[i]], times[i], t + 3 * i, 3);
+  }
+  ap_pose p1;
+  ASSERT_EQ(ap_multi_get_pose(m, 0, &pm), 0);
+  ASSERT_EQ(ap_multi_get_pose(m, 1, &p1), 0);
+  ASSERT_EQ(ap_engine_get_pose(e[1], &pe), 0);
+  for (int j = 0; j < AP_NUM_JOINTS; ++j)
+    for (int c = 0; c < 3; ++c) EXPECT_EQ(p1.position[j][c], pe.position[j][c]) << j;
+  EXPECT_GT(std::abs(p1.position[10][1] - pm.position[10][1]), 0.01);  // scaled about the floor
+  EXPECT_EQ(ap_multi_begin_tpose(m, 2, 0.5), 0);
+  EXPECT_EQ(ap_multi_tpose_state(m, 2, nullptr), AP_TPOSE_CAPTURING);
+  EXPECT_EQ(ap_multi_begin_tpose(m, 3, 0.5), -1);
+  const char* message = nullptr;
+  EXPECT_EQ(ap_multi_tpose_state(m, 7, &message), AP_TPOSE_NONE);
+  EXPECT_STREQ(message, "no such user");
+  EXPECT_EQ(ap_multi_set_calibration(m, -1, &cal), -1);
+  EXPECT_EQ(ap_multi_get_calibration(m, 5, &got), -1);
+
   // Misuse: an error, not a crash.
   const int bad[2] = {0, 0};
   const double times[2] = {10, 10};

@@ -8,6 +8,7 @@
 
 #include "core/error.h"
 #include "core/skeleton.h"
+#include "runtime/calibration.h"
 #include "runtime/features.h"
 #include "runtime/pose_engine.h"
 
@@ -272,6 +273,124 @@ TEST(PoseEngine, ResetRestartsTheFilter) {
   e.Reset();
   e.Push(RestTrackers(1.0));
   EXPECT_NEAR(HipAngle(e), 0.3, 1e-6);
+}
+
+// Device poses of a user 1.15 x SMPL's size standing on a floor at y = 0.3, holding the devices
+// as Calibration{} assumes (its default offsets undone), arms moving (or still in a T-pose).
+TrackerFrame UserDevices(double t, const Calibration& c, bool moving = true) {
+  const auto rest = Smpl22().RestPositions();
+  const double feet = std::min(rest[10].y(), rest[11].y());
+  TrackerFrame f;
+  f.time = t;
+  const int joints[3] = {15, 20, 21};
+  for (int i = 0; i < 3; ++i) {
+    Vec3 joint = (rest[joints[i]] - Vec3(0, feet, 0)) * 1.15 + Vec3(0, 0.3, 0);
+    if (i > 0 && moving) joint += Vec3(0, 0.1 * std::sin(3 * t), 0.15 * std::sin(2 * t + i));
+    const Quat q = c.devices[i].rotation.conjugate();
+    f.trackers[i].rotation = q;
+    f.trackers[i].position = joint - (q * c.devices[i].rotation) * c.devices[i].offset;
+  }
+  return f;
+}
+
+// The calibration in the engine is the calibration around an uncalibrated engine: device poses
+// -> Calibration::Apply -> an engine of SMPL size with its floor at 0 -> ToUser, floor IK too.
+TEST(PoseEngine, ACalibrationMapsDevicesInAndTheBodyBack) {
+  Calibration c;
+  c.user.head_height = 1.15 * Smpl22Size().head_height;
+  c.user.wrist_span = 1.10 * Smpl22Size().wrist_span;  // arms a little short for the height
+  EngineOptions with;
+  with.floor_ik = true;
+  with.floor_y = 0.3;
+  with.calibration = c;
+  EngineOptions without;
+  without.floor_ik = true;
+  PoseEngine a(std::make_unique<RestModel>(), with), b(std::make_unique<RestModel>(), without);
+  ASSERT_TRUE(a.calibration());
+  EXPECT_EQ(a.calibration()->floor_height, 0.3);  // the engine's floor
+  Calibration on_floor = c;
+  on_floor.floor_height = 0.3;
+  for (int k = 0; k < 30; ++k) {
+    const TrackerFrame f = UserDevices(k / 60.0, c);
+    ASSERT_EQ(a.Push(f), 1);
+    ASSERT_EQ(b.Push(on_floor.Apply(f)), 1);
+    const BodyPose want = on_floor.ToUser(b.pose());
+    for (int j = 0; j < 22; ++j) {
+      EXPECT_LT((a.pose().position[j] - want.position[j]).norm(), 1e-9) << k << " " << j;
+      EXPECT_LT((a.pose().local[j] - want.local[j]).norm(), 1e-9) << k << " " << j;
+    }
+  }
+  // The tracked head joint is where the body's head is, at the user's size.
+  const TrackerFrame last = c.DevicesToJoints(UserDevices(29 / 60.0, c));
+  EXPECT_LT((a.pose().position[15] - last.trackers[0].position).norm(), 1e-9);
+  // Lost samples are held in the model's frame, not re-calibrated.
+  TrackerFrame lost = UserDevices(30 / 60.0, c);
+  lost.trackers[1].valid = false;
+  ASSERT_EQ(a.Push(lost), 1);
+  EXPECT_FALSE(a.pose().tracking);
+  for (const Vec3& p : a.pose().position) EXPECT_TRUE(p.allFinite());
+  // Replacing it restarts the stream; a bad one is refused and changes nothing.
+  Calibration bad = c;
+  bad.devices[1].offset = Vec3(2, 0, 0);
+  EXPECT_THROW(a.SetCalibration(bad), Error);
+  bad = c;
+  bad.user.head_height = std::nan("");
+  EXPECT_THROW(a.SetCalibration(bad), Error);
+  EXPECT_NEAR(a.calibration()->BodyScale(), 1.15, 1e-12);
+  a.SetCalibration(std::nullopt);
+  EXPECT_FALSE(a.calibration());
+}
+
+TEST(PoseEngine, TPoseCaptureMeasuresTheUserThenRestarts) {
+  const Calibration devices;  // how the user holds them
+  EngineOptions o;
+  o.floor_y = 0.3;
+  o.calibration = devices;
+  PoseEngine e(std::make_unique<RestModel>(), o);
+  EXPECT_EQ(e.tpose().state, PoseEngine::TPoseState::kNone);
+  EXPECT_THROW(e.BeginTPoseCapture(0), Error);
+  EXPECT_THROW(e.BeginTPoseCapture(61), Error);
+  e.BeginTPoseCapture(0.1);
+  int produced = 0, k = 0;
+  for (; k < 6; ++k) {  // 0 .. 5/60 s: inside the capture (the arms are still in the T-pose)
+    TrackerFrame f = UserDevices(0, devices, false);
+    f.time = k / 60.0;
+    produced += e.Push(f);
+  }
+  EXPECT_EQ(produced, 0);
+  EXPECT_EQ(e.tpose().state, PoseEngine::TPoseState::kCapturing);
+  EXPECT_EQ(e.tpose().frames, 6);
+  TrackerFrame f = UserDevices(0, devices, false);
+  f.time = k / 60.0;
+  EXPECT_EQ(e.Push(f), 1);  // the capture ends; this frame starts the new stream
+  ASSERT_EQ(e.tpose().state, PoseEngine::TPoseState::kDone) << e.tpose().message;
+  EXPECT_NE(e.tpose().message.find("from 6 frames"), std::string::npos) << e.tpose().message;
+  EXPECT_NEAR(e.calibration()->BodyScale(), 1.15, 1e-9);
+  EXPECT_NEAR(e.calibration()->ArmFactor(), 1.0, 1e-6);  // the measured yaw: 1e-7
+  const TrackerFrame joints = e.calibration()->DevicesToJoints(f);
+  EXPECT_LT((e.pose().position[15] - joints.trackers[0].position).norm(), 1e-9);
+
+  // A capture without both hands fails and keeps the calibration it had.
+  e.BeginTPoseCapture(0.05);
+  for (int i = 0; i < 5; ++i) {
+    TrackerFrame g = UserDevices(0, devices, false);
+    g.time = 1 + i / 60.0;
+    g.trackers[2].valid = false;
+    EXPECT_EQ(e.Push(g), i < 3 ? 0 : 1) << i;
+  }
+  EXPECT_EQ(e.tpose().state, PoseEngine::TPoseState::kFailed);
+  EXPECT_NE(e.tpose().message.find("no frame with the head and both hands"), std::string::npos)
+      << e.tpose().message;
+  EXPECT_NEAR(e.calibration()->BodyScale(), 1.15, 1e-9);
+
+  // Without a calibration the capture starts from the joint poses' (no device offsets).
+  PoseEngine plain(std::make_unique<RestModel>());
+  plain.BeginTPoseCapture(0.02);
+  for (int i = 0; i < 3; ++i) plain.Push(RestTrackers(i / 60.0, Vec3(0, 1.3, 0)));
+  ASSERT_EQ(plain.tpose().state, PoseEngine::TPoseState::kDone) << plain.tpose().message;
+  EXPECT_NEAR(plain.calibration()->BodyScale(),
+              (Smpl22().RestPositions()[15].y() + 1.3) / Smpl22Size().head_height, 1e-9);
+  EXPECT_EQ(plain.calibration()->devices[1].offset, Vec3::Zero());
 }
 
 TEST(PoseEngine, RejectsABadSetup) {

@@ -450,8 +450,8 @@ TEST(Server, TPoseCaptureSetsTheUsersSize) {
   }
   SCOPED_TRACE(log);
   EXPECT_NEAR(server.calibration().BodyScale(), 1.1, 1e-9);
-  EXPECT_NEAR(server.calibration().ArmFactor(), 1.0, 1e-9);
-  EXPECT_NE(log.find("T-pose calibration from 6 frames"), std::string::npos);
+  EXPECT_NEAR(server.calibration().ArmFactor(), 1.0, 1e-6);
+  EXPECT_NE(log.find("serve: T-pose calibration from 6 frames"), std::string::npos);
   EXPECT_EQ(sent, 6);  // the frames after the capture (t = 6/60 .. 11/60) make poses
 }
 

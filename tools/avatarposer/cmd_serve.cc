@@ -64,7 +64,9 @@ ap::tool::Registration reg(
       app.add_option("--arm-span", a->arm_span, "user's fingertip arm span in m")
           ->check(ap::tool::FiniteRange(0.5, 3.0));
       app.add_option("--tpose", a->tpose,
-                     "treat the first S seconds of input as a T-pose capture (sets the size)");
+                     "treat the first S seconds of input as a T-pose capture (measures the "
+                     "size and how the devices are held)")
+          ->check(ap::tool::FiniteRange(0, 60));
       a->engine.Add(app);
       app.add_option("--duration", a->duration, "stop after S seconds (0: run until Ctrl-C)");
       app.add_option("--max-frames", a->max_frames, "stop after N input frames");
@@ -90,9 +92,10 @@ ap::tool::Registration reg(
         o.vrchat_head = !a->no_head;
         o.in = ap::serve::ParseCoords(a->coords);
         o.out = ap::serve::ParseCoords(a->out_coords);
-        if (!a->calibration.empty()) o.calibration = ap::LoadCalibration(a->calibration);
+        ap::Calibration cal;  // the default devices, size unknown
+        if (!a->calibration.empty()) cal = ap::LoadCalibration(a->calibration);
         if (a->stature > 0) {
-          o.calibration.user = ap::UserSizeFromStature(a->stature, a->arm_span);
+          cal.user = ap::UserSizeFromStature(a->stature, a->arm_span);
         } else if (a->arm_span > 0) {
           throw ap::Error("--arm-span needs --height");
         }
@@ -101,7 +104,9 @@ ap::tool::Registration reg(
         o.max_frames = a->max_frames;
         o.log_every_s = a->log_every;
         o.log_frames = a->log_frames;
-        const ap::EngineOptions eo = a->engine.Options();
+        ap::EngineOptions eo = a->engine.Options();
+        eo.floor_y = cal.floor_height;
+        eo.calibration = cal;
         std::unique_ptr<ap::PoseEngine> engine;
         if (a->stand_in) {
           std::fprintf(stderr, "serve: using the rest-pose stand-in model (--stand-in-model)\n");

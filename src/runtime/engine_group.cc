@@ -18,11 +18,11 @@ int CheckedUsers(int max_users) {
 }  // namespace
 
 EngineGroup::EngineGroup(const PoseNetwork& net, int max_users, const EngineOptions& options)
-    : net_(net), batch_(net, CheckedUsers(max_users)) {
+    : net_(net), batch_(std::in_place, net, CheckedUsers(max_users)) {
   const std::size_t n = static_cast<std::size_t>(max_users);
   engines_.reserve(n);
   for (std::size_t u = 0; u < n; ++u) {
-    auto model = std::make_unique<NetworkFrameModel>(net_);
+    auto model = std::make_unique<NetworkFrameModel>(*net_);
     models_.push_back(model.get());
     engines_.push_back(std::make_unique<PoseEngine>(std::move(model), options));
   }
@@ -32,7 +32,15 @@ EngineGroup::EngineGroup(const PoseNetwork& net, int max_users, const EngineOpti
   in_.resize(n);
   out_.resize(n);
   who_.resize(n);
-  outputs_.resize(n * static_cast<std::size_t>(net_.output_dim()));
+  outputs_.resize(n * static_cast<std::size_t>(net_->output_dim()));
+}
+
+EngineGroup::EngineGroup(std::vector<std::unique_ptr<PoseEngine>> engines)
+    : engines_(std::move(engines)) {
+  CheckedUsers(static_cast<int>(engines_.size()));
+  for (const auto& e : engines_)
+    if (!e) throw Error("EngineGroup: a null engine");
+  seen_.resize(engines_.size());
 }
 
 EngineGroup::~EngineGroup() = default;
@@ -71,6 +79,12 @@ int EngineGroup::Push(const int* users, const TrackerFrame* frames, int n) {
     if (s) throw Error("EngineGroup::Push: user " + std::to_string(users[i]) + " is named twice");
     s = 1;
   }
+  if (!batch_) {
+    int total = 0;
+    for (int i = 0; i < n; ++i)
+      total += engines_[static_cast<std::size_t>(users[i])]->Push(frames[i]);
+    return total;
+  }
   // Everything before the network, per user; then round r runs the r-th due model frame of
   // every user that has one, all in one batched step, and finishes those frames.
   int rounds = 0, total = 0;
@@ -80,7 +94,7 @@ int EngineGroup::Push(const int* users, const TrackerFrame* frames, int n) {
     rounds = std::max(rounds, due_[static_cast<std::size_t>(i)]);
     total += due_[static_cast<std::size_t>(i)];
   }
-  const std::size_t dim = static_cast<std::size_t>(net_.output_dim());
+  const std::size_t dim = static_cast<std::size_t>(net_->output_dim());
   for (int r = 0; r < rounds; ++r) {
     int m = 0;
     for (int i = 0; i < n; ++i) {
@@ -92,7 +106,7 @@ int EngineGroup::Push(const int* users, const TrackerFrame* frames, int n) {
       who_[k] = users[i];
       ++m;
     }
-    batch_.Push(streams_.data(), in_.data(), out_.data(), m);
+    batch_->Push(streams_.data(), in_.data(), out_.data(), m);
     for (int k = 0; k < m; ++k)
       engines_[static_cast<std::size_t>(who_[static_cast<std::size_t>(k)])]->CompleteTick(
           r, out_[static_cast<std::size_t>(k)]);

@@ -5,6 +5,7 @@
 #pragma once
 
 #include <memory>
+#include <optional>
 #include <vector>
 
 #include "runtime/network.h"
@@ -18,6 +19,9 @@ class EngineGroup {
  public:
   // Throws ap::Error for max_users outside 1..65536 or options a PoseEngine refuses.
   EngineGroup(const PoseNetwork& net, int max_users, const EngineOptions& options = {});
+  // Users on engines of any model (a baseline, a test's model): the same interface, each user
+  // pushed on its own (no batching). Throws ap::Error for no engines or a null one.
+  explicit EngineGroup(std::vector<std::unique_ptr<PoseEngine>> engines);
   ~EngineGroup();
   int max_users() const { return static_cast<int>(engines_.size()); }
   int num_trackers() const { return engines_.front()->num_trackers(); }
@@ -35,10 +39,10 @@ class EngineGroup {
 
  private:
   void CheckUser(int user) const;
-  PoseNetwork net_;
+  std::optional<PoseNetwork> net_;  // unset: the engines are pushed one by one
   std::vector<std::unique_ptr<PoseEngine>> engines_;
   std::vector<NetworkFrameModel*> models_;
-  PoseNetwork::StreamBatch batch_;
+  std::optional<PoseNetwork::StreamBatch> batch_;
   // Per-call buffers, sized once.
   std::vector<int> due_;
   std::vector<char> seen_;

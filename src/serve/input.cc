@@ -74,6 +74,12 @@ std::string CheckSample(const std::string& name, const Vec3& p, const Quat& q) {
   return "";
 }
 
+std::string CheckUser(const std::string& user) {
+  bool printable = !user.empty() && user.size() <= 64;
+  for (const char c : user) printable = printable && c >= 0x20 && c <= 0x7e;
+  return printable ? "" : "a user name must be 1 to 64 printable ASCII characters";
+}
+
 std::string CheckTime(double t) {
   if (!std::isfinite(t) || std::abs(t) > kMaxEngineTime)
     return "the time " + Short(t) + " s is not finite or beyond +-1e10 s";
@@ -98,6 +104,11 @@ ParsedFrame ParseJsonFrame(const std::string& line, Coords coords) {
     if (const std::string bad = CheckTime(out.frame.time); !bad.empty())
       throw Error("\"t\": " + bad);
     out.has_time = true;
+  }
+  if (auto u = j.find("user"); u != j.end()) {
+    if (!u->is_string()) throw Error("\"user\" must be a string");
+    out.user = u->get<std::string>();
+    if (const std::string bad = CheckUser(out.user); !bad.empty()) throw Error("\"user\": " + bad);
   }
   for (int i = 0; i < 4; ++i) {
     auto it = j.find(kTrackerNames[i]);

@@ -57,7 +57,8 @@ class OscSender {
   OscSender& operator=(const OscSender&) = delete;
   // Returns the number of messages sent; failures are counted in errors().
   int Send(const std::vector<OscMessage>& messages, bool bundle, int max_bundle_bytes = 1400);
-  long errors() const { return errors_; }
+  long errors() const { return errors_; }  // since construction or ClearErrors
+  void ClearErrors() { errors_ = 0; }
   const std::string& last_error() const { return last_error_; }
   std::string url() const;
 

@@ -14,6 +14,7 @@
 #include <cmath>
 #include <cstdio>
 #include <cstring>
+#include <map>
 #include <numeric>
 
 #include "core/error.h"
@@ -90,14 +91,42 @@ int BindUdp(const std::string& host, int port, const std::string& what, int* bou
 
 }  // namespace
 
+struct Server::User {
+  std::string name;
+  bool present = false, queued = false;
+  Clock::time_point last_seen;
+  sockaddr_in from{};
+  bool has_from = false;
+  std::unique_ptr<OscSender> vrchat, vmc;  // to its own address, for "sender" targets
+};
+
 struct Server::Impl {
-  explicit Impl(Coords in) : assembler(in) {}
+  explicit Impl(Coords in) : coords(in) {}
+  Coords coords;
   lo_server osc = nullptr;
-  OscFrameAssembler assembler;
-  std::unique_ptr<OscSender> vrchat, vmc;
+  std::map<std::string, OscFrameAssembler> assemblers;  // per user, while a frame is open
+  // An output target: a fixed address (every user's bodies go there), or each user's sender.
+  struct Target {
+    std::unique_ptr<OscSender> fixed;
+    bool to_sender = false;
+    int port = 0;
+  } vrchat, vmc;
   std::string lo_error;
-  long bad_logged = 0, send_errors_logged = 0;
-  std::pair<Server*, OscFrameAssembler*> handler_data;  // the liblo handlers' user data
+  long bad_logged = 0, send_errors_logged = 0, refused_logged = 0;
+  std::vector<User> users;  // one per place of the group
+  std::map<std::string, int> place_of;
+  struct Queued {
+    int place;
+    TrackerFrame frame;
+    Clock::time_point received;
+    const char* source;
+    long dropped_before;
+    bool capturing;
+  };
+  std::vector<Queued> queue;
+  std::vector<int> batch_users;
+  std::vector<TrackerFrame> batch_frames;
+  const sockaddr_in* from = nullptr;  // the address of the OSC datagram being dispatched
 };
 
 namespace {
@@ -116,59 +145,78 @@ double ArgDouble(const lo_arg* a) {
 }
 std::string ArgString(const lo_arg* a) { return reinterpret_cast<const char*>(a); }
 
-int OnTracker(const char*, const char*, lo_arg** argv, int, lo_message, void* user) {
-  auto* s = static_cast<std::pair<Server*, OscFrameAssembler*>*>(user);
-  const std::string name = ArgString(argv[0]);
-  const Vec3 p(ArgFloat(argv[1]), ArgFloat(argv[2]), ArgFloat(argv[3]));
-  const Quat q(ArgFloat(argv[4]), ArgFloat(argv[5]), ArgFloat(argv[6]), ArgFloat(argv[7]));
-  if (const std::string bad = CheckSample(name, p, q); !bad.empty()) {
-    s->first->BadMessage("OSC /avatarposer/tracker: " + bad);
-    return 0;
-  }
-  if (!s->second->Tracker(name, p, q))
-    s->first->BadMessage("OSC /avatarposer/tracker: unknown tracker '" + name +
-                         "' (head, left, right or pelvis)");
+// The handlers take the user first when the type tag starts with two strings (",ss...").
+int OnTracker(const char*, const char* types, lo_arg** argv, int, lo_message, void* data) {
+  const int o = types[1] == 's' ? 1 : 0;
+  const Vec3 p(ArgFloat(argv[o + 1]), ArgFloat(argv[o + 2]), ArgFloat(argv[o + 3]));
+  const Quat q(ArgFloat(argv[o + 4]), ArgFloat(argv[o + 5]), ArgFloat(argv[o + 6]),
+               ArgFloat(argv[o + 7]));
+  static_cast<Server*>(data)->OscTracker(o ? ArgString(argv[0]) : "", ArgString(argv[o]), p, q);
   return 0;
 }
 
-int OnLost(const char*, const char*, lo_arg** argv, int, lo_message, void* user) {
-  auto* s = static_cast<std::pair<Server*, OscFrameAssembler*>*>(user);
-  const std::string name = ArgString(argv[0]);
-  if (!s->second->Lost(name))
-    s->first->BadMessage("OSC /avatarposer/lost: unknown tracker '" + name + "'");
+int OnLost(const char*, const char*, lo_arg** argv, int argc, lo_message, void* data) {
+  static_cast<Server*>(data)->OscLost(argc == 2 ? ArgString(argv[0]) : "",
+                                      ArgString(argv[argc - 1]));
   return 0;
 }
 
-int OnFrame(const char*, const char* types, lo_arg** argv, int argc, lo_message, void* user) {
-  const auto received = Server::Clock::now();
-  auto* s = static_cast<std::pair<Server*, OscFrameAssembler*>*>(user);
-  const bool has_time = argc == 1 && types[0] == 'd';
-  const double t = has_time ? ArgDouble(argv[0]) : 0.0;
-  if (const std::string bad = has_time ? CheckTime(t) : ""; !bad.empty()) {
-    s->second->Close(0);
-    s->first->BadMessage("OSC /avatarposer/frame: " + bad);
-    return 0;
-  }
-  s->first->HandleFrame(s->second->Close(t), has_time, received, "osc");
+int OnFrame(const char*, const char* types, lo_arg** argv, int argc, lo_message, void* data) {
+  const bool named = argc >= 1 && types[0] == 's';
+  const bool has_time = argc == (named ? 2 : 1) && types[argc - 1] == 'd';
+  static_cast<Server*>(data)->OscFrame(named ? ArgString(argv[0]) : "", has_time,
+                                       has_time ? ArgDouble(argv[argc - 1]) : 0.0);
   return 0;
 }
 
-int OnUnknown(const char* path, const char* types, lo_arg**, int, lo_message, void* user) {
-  auto* s = static_cast<std::pair<Server*, OscFrameAssembler*>*>(user);
-  s->first->BadMessage(std::string("OSC ") + path + " ," + (types ? types : "") +
-                       ": not an avatarposer message (/avatarposer/tracker ,sfffffff, "
-                       "/avatarposer/lost ,s, /avatarposer/frame ,d)");
+int OnUnknown(const char* path, const char* types, lo_arg**, int, lo_message, void* data) {
+  static_cast<Server*>(data)->BadMessage(
+      std::string("OSC ") + path + " ," + (types ? types : "") +
+      ": not an avatarposer message (/avatarposer/tracker ,[s]sfffffff, /avatarposer/lost "
+      ",[s]s, /avatarposer/frame ,[s]d; the leading s: a user)");
   return 0;
+}
+
+std::string Label(const std::string& user) { return user.empty() ? "(unnamed)" : "'" + user + "'"; }
+
+std::string AddressText(const sockaddr_in& a) {
+  char ip[INET_ADDRSTRLEN] = "?";
+  inet_ntop(AF_INET, &a.sin_addr, ip, sizeof ip);
+  return std::string(ip) + ":" + std::to_string(ntohs(a.sin_port));
+}
+
+std::unique_ptr<EngineGroup> OneUser(std::unique_ptr<PoseEngine> engine) {
+  if (!engine) throw Error("serve: no pose engine");
+  std::vector<std::unique_ptr<PoseEngine>> v;
+  v.push_back(std::move(engine));
+  return std::make_unique<EngineGroup>(std::move(v));
 }
 
 }  // namespace
 
 Server::Server(std::unique_ptr<PoseEngine> engine, ServeOptions options)
-    : engine_(std::move(engine)), options_(std::move(options)) {
-  if (!engine_) throw Error("serve: no pose engine");
-  if (!engine_->calibration()) engine_->SetCalibration(Calibration{});
-  if (options_.tpose_s > 0) engine_->BeginTPoseCapture(options_.tpose_s);
+    : Server(OneUser(std::move(engine)), std::move(options)) {}
+
+Server::Server(std::unique_ptr<EngineGroup> users, ServeOptions options)
+    : group_(std::move(users)), options_(std::move(options)) {
+  if (!group_) throw Error("serve: no pose engines");
+  const std::optional<Calibration>& first = group_->engine(0).calibration();
+  calibration_ = first ? *first : Calibration{};
+  if (options_.tpose_s < 0 || options_.tpose_s > 60)
+    throw Error("serve: a T-pose capture lasts (0, 60] seconds");
+  if (!(options_.user_timeout_s > 0)) throw Error("serve: the user timeout must be positive");
   impl_ = std::make_unique<Impl>(options_.in);
+  impl_->users.resize(static_cast<std::size_t>(group_->max_users()));
+  // The outputs first: a bad address is refused before any socket is opened.
+  const auto target = [](const std::string& spec, Impl::Target* t) {
+    if (spec.empty()) return;
+    std::string host;
+    ParseHostPort(spec, &host, &t->port);
+    t->to_sender = host == "sender";
+    if (!t->to_sender) t->fixed = std::make_unique<OscSender>(host, t->port);
+  };
+  target(options_.vrchat, &impl_->vrchat);
+  target(options_.vmc, &impl_->vmc);
   // JSON lines and OSC: plain UDP sockets on listen_host (127.0.0.1 unless the user names one).
   json_fd_ = BindUdp(options_.listen_host, options_.json_port, "JSON lines", &json_port_);
   if (options_.osc_port >= 0) {
@@ -199,23 +247,14 @@ Server::Server(std::unique_ptr<PoseEngine> engine, ServeOptions options)
       close(osc_fd_);
       throw Error("serve: cannot start liblo's OSC decoder: " + impl_->lo_error);
     }
-    impl_->handler_data = {this, &impl_->assembler};
-    void* data = &impl_->handler_data;
-    lo_server_add_method(impl_->osc, "/avatarposer/tracker", "sfffffff", OnTracker, data);
-    lo_server_add_method(impl_->osc, "/avatarposer/lost", "s", OnLost, data);
-    lo_server_add_method(impl_->osc, "/avatarposer/frame", "d", OnFrame, data);
-    lo_server_add_method(impl_->osc, "/avatarposer/frame", "", OnFrame, data);
+    void* data = this;
+    for (const char* types : {"sfffffff", "ssfffffff"})
+      lo_server_add_method(impl_->osc, "/avatarposer/tracker", types, OnTracker, data);
+    for (const char* types : {"s", "ss"})
+      lo_server_add_method(impl_->osc, "/avatarposer/lost", types, OnLost, data);
+    for (const char* types : {"d", "", "sd", "s"})
+      lo_server_add_method(impl_->osc, "/avatarposer/frame", types, OnFrame, data);
     lo_server_add_method(impl_->osc, nullptr, nullptr, OnUnknown, data);
-  }
-  std::string host;
-  int p = 0;
-  if (!options_.vrchat.empty()) {
-    ParseHostPort(options_.vrchat, &host, &p);
-    impl_->vrchat = std::make_unique<OscSender>(host, p);
-  }
-  if (!options_.vmc.empty()) {
-    ParseHostPort(options_.vmc, &host, &p);
-    impl_->vmc = std::make_unique<OscSender>(host, p);
   }
   start_ = window_start_ = Clock::now();
 }
@@ -245,8 +284,84 @@ void Server::BadMessage(const std::string& what) {
   }
 }
 
+const PoseEngine* Server::engine(const std::string& user) const {
+  const auto it = impl_->place_of.find(user);
+  return it == impl_->place_of.end() ? nullptr : &group_->engine(it->second);
+}
+
+int Server::num_users() const { return static_cast<int>(impl_->place_of.size()); }
+
+int Server::Place(const std::string& user, Clock::time_point now, const sockaddr_in* from) {
+  if (const auto it = impl_->place_of.find(user); it != impl_->place_of.end()) {
+    User& u = impl_->users[static_cast<std::size_t>(it->second)];
+    u.last_seen = now;
+    const bool moved = from && (!u.has_from || u.from.sin_addr.s_addr != from->sin_addr.s_addr);
+    if (from) u.from = *from;
+    u.has_from = u.has_from || from;
+    if (moved) {  // "sender" outputs follow the user's address
+      const std::string ip = AddressText(u.from).substr(0, AddressText(u.from).rfind(':'));
+      if (impl_->vrchat.to_sender) u.vrchat = std::make_unique<OscSender>(ip, impl_->vrchat.port);
+      if (impl_->vmc.to_sender) u.vmc = std::make_unique<OscSender>(ip, impl_->vmc.port);
+    }
+    return it->second;
+  }
+  ExpireUsers(now);
+  int place = -1;
+  for (std::size_t p = 0; p < impl_->users.size() && place < 0; ++p)
+    if (!impl_->users[p].present) place = static_cast<int>(p);
+  if (place < 0) {
+    if (impl_->refused_logged++ < 5)
+      Log("serve: user " + Label(user) + " refused: all " + std::to_string(group_->max_users()) +
+          " places are taken (--max-users)");
+    return -1;
+  }
+  User& u = impl_->users[static_cast<std::size_t>(place)];
+  u = User{};
+  u.name = user;
+  u.present = true;
+  impl_->place_of[user] = place;
+  PoseEngine& e = group_->engine(place);
+  e.SetCalibration(calibration_);  // a new stream, at the size of the flags or the file
+  if (options_.tpose_s > 0) e.BeginTPoseCapture(options_.tpose_s);
+  ++stats_.users_joined;
+  Log("serve: user " + Label(user) + " joined" + (from ? " from " + AddressText(*from) : "") +
+      " (" + std::to_string(num_users()) + " of " + std::to_string(group_->max_users()) + ")" +
+      (options_.tpose_s > 0 ? "; T-pose capture for " + Fixed(options_.tpose_s, 1) +
+                                  " s: stand upright, arms straight out to the sides, palms down"
+                            : ""));
+  Place(user, now, from);  // address and outputs
+  return place;
+}
+
+void Server::Leave(int place, const char* why) {
+  User& u = impl_->users[static_cast<std::size_t>(place)];
+  Log("serve: user " + Label(u.name) + " left (" + why + ")");
+  impl_->place_of.erase(u.name);
+  impl_->assemblers.erase(u.name);
+  group_->Reset(place);
+  u = User{};
+  ++stats_.users_left;
+}
+
+void Server::ExpireUsers(Clock::time_point now) {
+  const auto timeout = std::chrono::duration<double>(options_.user_timeout_s);
+  for (std::size_t p = 0; p < impl_->users.size(); ++p) {
+    const User& u = impl_->users[p];
+    if (u.present && !u.queued && now - u.last_seen > timeout)
+      Leave(static_cast<int>(p),
+            ("no frames for " + Fixed(options_.user_timeout_s, 0) + " s").c_str());
+  }
+}
+
 bool Server::HandleFrame(TrackerFrame devices, bool has_time, Clock::time_point received,
-                         const char* source) {
+                         const char* source, const std::string& user, const sockaddr_in* from) {
+  Flush();
+  Queue(user, devices, has_time, received, source, from);
+  return Flush() > 0;
+}
+
+void Server::Queue(const std::string& user, TrackerFrame devices, bool has_time,
+                   Clock::time_point received, const char* source, const sockaddr_in* from) {
   if (!has_time) devices.time = std::chrono::duration<double>(received - start_).count();
   ++frames_in_;
   ++window_frames_;
@@ -255,72 +370,146 @@ bool Server::HandleFrame(TrackerFrame devices, bool has_time, Clock::time_point 
   } else {
     ++stats_.json_frames;
   }
-  using TPoseState = PoseEngine::TPoseState;
-  const bool capturing = engine_->tpose().state == TPoseState::kCapturing;
-  if (capturing && engine_->tpose().frames == 0)
-    Log("serve: T-pose capture for " + Fixed(options_.tpose_s, 1) +
-        " s: stand upright, arms straight out to the sides, palms down");
-  const auto dropped = [&] {
-    return engine_->stats().dropped_backwards + engine_->stats().dropped_bad_time;
-  };
-  const long dropped_before = dropped();
-  const int produced = engine_->Push(devices);
-  if (dropped() > dropped_before) ++stats_.engine_dropped;
-  if (capturing && engine_->tpose().state == TPoseState::kDone)
-    Log("serve: " + engine_->tpose().message);
-  if (capturing && engine_->tpose().state == TPoseState::kFailed)
-    Log("serve: T-pose calibration failed, keeping the previous size: " + engine_->tpose().message);
-  if (produced == 0) return false;
-  const BodyPose& body = engine_->produced().back();
-  if (impl_->vrchat)
-    stats_.vrchat_messages +=
-        impl_->vrchat->Send(VrchatMessages(body, options_.out, options_.vrchat_head), false);
-  if (impl_->vmc)
-    stats_.vmc_messages += impl_->vmc->Send(VmcMessages(body, options_.out, body.time), true);
-  const double us = std::chrono::duration<double, std::micro>(Clock::now() - received).count();
-  const long errors =
-      (impl_->vrchat ? impl_->vrchat->errors() : 0) + (impl_->vmc ? impl_->vmc->errors() : 0);
-  if (errors > stats_.send_errors && impl_->send_errors_logged < 5) {
-    const std::string e = impl_->vrchat && impl_->vrchat->errors() ? impl_->vrchat->last_error()
-                                                                   : impl_->vmc->last_error();
-    Log("serve: send failed: " + e);
-    ++impl_->send_errors_logged;
+  const int place = Place(user, received, from);
+  if (place < 0) {
+    ++stats_.frames_refused;
+    return;
   }
-  stats_.send_errors = errors;
+  if (impl_->users[static_cast<std::size_t>(place)].queued) Flush();  // one frame per user
+  impl_->users[static_cast<std::size_t>(place)].queued = true;
+  const EngineStats& st = group_->engine(place).stats();
+  impl_->queue.push_back(
+      {place, devices, received, source, st.dropped_backwards + st.dropped_bad_time,
+       group_->engine(place).tpose().state == PoseEngine::TPoseState::kCapturing});
+}
+
+int Server::Flush() {
+  auto& q = impl_->queue;
+  if (q.empty()) return 0;
+  impl_->batch_users.clear();
+  impl_->batch_frames.clear();
+  for (const Impl::Queued& f : q) {
+    impl_->batch_users.push_back(f.place);
+    impl_->batch_frames.push_back(f.frame);
+  }
+  group_->Push(impl_->batch_users.data(), impl_->batch_frames.data(), static_cast<int>(q.size()));
+  int sent = 0;
+  for (const Impl::Queued& f : q) {
+    User& u = impl_->users[static_cast<std::size_t>(f.place)];
+    u.queued = false;
+    const PoseEngine& e = group_->engine(f.place);
+    if (e.stats().dropped_backwards + e.stats().dropped_bad_time > f.dropped_before)
+      ++stats_.engine_dropped;
+    const PoseEngine::TPoseState state = e.tpose().state;
+    if (f.capturing && state == PoseEngine::TPoseState::kDone)
+      Log("serve: user " + Label(u.name) + ": " + e.tpose().message);
+    if (f.capturing && state == PoseEngine::TPoseState::kFailed)
+      Log("serve: user " + Label(u.name) +
+          ": T-pose calibration failed, keeping the previous size: " + e.tpose().message);
+    if (e.produced().empty()) continue;
+    Send(f.place, e.produced().back(), f.received, f.source);
+    ++sent;
+  }
+  q.clear();
+  return sent;
+}
+
+void Server::Send(int place, const BodyPose& body, Clock::time_point received, const char* source) {
+  User& u = impl_->users[static_cast<std::size_t>(place)];
+  OscSender* vrchat = impl_->vrchat.fixed ? impl_->vrchat.fixed.get() : u.vrchat.get();
+  OscSender* vmc = impl_->vmc.fixed ? impl_->vmc.fixed.get() : u.vmc.get();
+  if (vrchat)
+    stats_.vrchat_messages +=
+        vrchat->Send(VrchatMessages(body, options_.out, options_.vrchat_head), false);
+  if (vmc) stats_.vmc_messages += vmc->Send(VmcMessages(body, options_.out, body.time), true);
+  const double us = std::chrono::duration<double, std::micro>(Clock::now() - received).count();
+  for (OscSender* s : {vrchat, vmc}) {
+    if (!s || s->errors() == 0) continue;
+    stats_.send_errors += s->errors();
+    if (impl_->send_errors_logged++ < 5) Log("serve: send failed: " + s->last_error());
+    s->ClearErrors();
+  }
   ++stats_.poses_sent;
   ++window_poses_;
   if (stats_.latency_us.size() < 1000000) stats_.latency_us.push_back(static_cast<float>(us));
   window_latency_sum_ += us;
   window_latency_max_ = std::max(window_latency_max_, us);
   if (options_.log_frames)
-    Log("serve: pose " + std::to_string(stats_.poses_sent) + " (" + source + " frame " +
-        std::to_string(frames_in_) + ", t=" + Fixed(body.time, 3) + " s" +
+    Log("serve: pose " + std::to_string(stats_.poses_sent) + " (user " + Label(u.name) + ", " +
+        source + " frame " + std::to_string(frames_in_) + ", t=" + Fixed(body.time, 3) + " s" +
         (body.tracking ? "" : ", tracking lost") + "): recv->send " + Fixed(us, 1) + " us");
-  return true;
 }
 
+void Server::OscTracker(const std::string& user, const std::string& name, const Vec3& p,
+                        const Quat& q) {
+  if (const std::string bad = user.empty() ? "" : CheckUser(user); !bad.empty())
+    return BadMessage("OSC /avatarposer/tracker: " + bad);
+  if (const std::string bad = CheckSample(name, p, q); !bad.empty())
+    return BadMessage("OSC /avatarposer/tracker: " + bad);
+  auto it = impl_->assemblers.find(user);
+  if (it == impl_->assemblers.end()) {
+    if (impl_->assemblers.size() >= 2 * impl_->users.size() + 1)
+      return BadMessage("OSC /avatarposer/tracker: too many users' frames open at once");
+    it = impl_->assemblers.emplace(user, OscFrameAssembler(impl_->coords)).first;
+  }
+  if (!it->second.Tracker(name, p, q))
+    BadMessage("OSC /avatarposer/tracker: unknown tracker '" + name +
+               "' (head, left, right or pelvis)");
+}
+
+void Server::OscLost(const std::string& user, const std::string& name) {
+  if (TrackerIndex(name) < 0)
+    return BadMessage("OSC /avatarposer/lost: unknown tracker '" + name + "'");
+  if (const auto it = impl_->assemblers.find(user); it != impl_->assemblers.end())
+    it->second.Lost(name);  // a frame not yet open has every tracker lost already
+}
+
+void Server::OscFrame(const std::string& user, bool has_time, double t) {
+  const auto received = Clock::now();
+  const auto it = impl_->assemblers.find(user);
+  TrackerFrame f = it != impl_->assemblers.end() ? it->second.Close(t)
+                                                 : OscFrameAssembler(impl_->coords).Close(t);
+  if (it != impl_->assemblers.end()) impl_->assemblers.erase(it);
+  if (const std::string bad = user.empty() ? "" : CheckUser(user); !bad.empty())
+    return BadMessage("OSC /avatarposer/frame: " + bad);
+  if (const std::string bad = has_time ? CheckTime(t) : ""; !bad.empty())
+    return BadMessage("OSC /avatarposer/frame: " + bad);
+  Queue(user, f, has_time, received, "osc", impl_->from);
+}
+
+// The socket readers queue what every waiting datagram holds; Run flushes it as one batch.
 void Server::ReadOsc() {
   char buf[65536];
   for (;;) {
     if (options_.max_frames > 0 && frames_in_ >= options_.max_frames) return;
-    const ssize_t n = recv(osc_fd_, buf, sizeof buf, 0);
+    sockaddr_in from{};
+    socklen_t len = sizeof from;
+    const ssize_t n =
+        recvfrom(osc_fd_, buf, sizeof buf, 0, reinterpret_cast<sockaddr*>(&from), &len);
     if (n < 0) {
       if (errno == EINTR) continue;
       if (errno != EAGAIN && errno != EWOULDBLOCK)
         BadMessage(std::string("OSC: recv: ") + std::strerror(errno));
       return;
     }
-    HandleOscDatagram(buf, static_cast<std::size_t>(n));
+    QueueOscDatagram(buf, static_cast<std::size_t>(n), &from);
   }
 }
 
-void Server::HandleOscDatagram(char* data, std::size_t size) {
+void Server::HandleOscDatagram(char* data, std::size_t size, const sockaddr_in* from) {
+  QueueOscDatagram(data, size, from);
+  Flush();
+}
+
+void Server::QueueOscDatagram(char* data, std::size_t size, const sockaddr_in* from) {
   if (!impl_->osc) return BadMessage("OSC: this server has no OSC input");
   impl_->lo_error.clear();
+  impl_->from = from;
   std::string* const outer = g_lo_error;
   g_lo_error = &impl_->lo_error;
   const int used = lo_server_dispatch_data(impl_->osc, data, size);
   g_lo_error = outer;
+  impl_->from = nullptr;
   if (used < 0 || !impl_->lo_error.empty())
     BadMessage("OSC: " +
                (impl_->lo_error.empty() ? std::string("not a valid OSC packet") : impl_->lo_error) +
@@ -330,18 +519,28 @@ void Server::HandleOscDatagram(char* data, std::size_t size) {
 void Server::ReadJson() {
   char buf[65536];
   for (;;) {
-    const ssize_t n = recv(json_fd_, buf, sizeof buf, 0);
+    sockaddr_in from{};
+    socklen_t len = sizeof from;
+    const ssize_t n =
+        recvfrom(json_fd_, buf, sizeof buf, 0, reinterpret_cast<sockaddr*>(&from), &len);
     if (n < 0) {
       if (errno != EAGAIN && errno != EWOULDBLOCK && errno != EINTR)
         BadMessage(std::string("JSON socket: ") + std::strerror(errno));
       return;
     }
-    HandleJsonDatagram(buf, static_cast<std::size_t>(n), Clock::now());
+    QueueJsonDatagram(buf, static_cast<std::size_t>(n), Clock::now(), &from);
     if (options_.max_frames > 0 && frames_in_ >= options_.max_frames) return;
   }
 }
 
-void Server::HandleJsonDatagram(const char* data, std::size_t size, Clock::time_point received) {
+void Server::HandleJsonDatagram(const char* data, std::size_t size, Clock::time_point received,
+                                const sockaddr_in* from) {
+  QueueJsonDatagram(data, size, received, from);
+  Flush();
+}
+
+void Server::QueueJsonDatagram(const char* data, std::size_t size, Clock::time_point received,
+                               const sockaddr_in* from) {
   std::size_t start = 0;
   while (start < size) {
     std::size_t end = start;
@@ -352,7 +551,7 @@ void Server::HandleJsonDatagram(const char* data, std::size_t size, Clock::time_
     if (first == std::string::npos) continue;
     try {
       ParsedFrame f = ParseJsonFrame(line, options_.in);
-      HandleFrame(f.frame, f.has_time, received, "json");
+      Queue(f.user, f.frame, f.has_time, received, "json", from);
     } catch (const Error& e) {
       BadMessage(std::string("JSON line: ") + e.what());
     }
@@ -371,7 +570,9 @@ void Server::StatusLine(bool final) {
       std::to_string(stats_.engine_dropped) + "), sent " + std::to_string(stats_.poses_sent) +
       " poses (" + std::to_string(stats_.vrchat_messages) + " VRChat + " +
       std::to_string(stats_.vmc_messages) + " VMC messages, " + std::to_string(stats_.send_errors) +
-      " send errors)";
+      " send errors); users " + std::to_string(num_users()) + " (joined " +
+      std::to_string(stats_.users_joined) + ", left " + std::to_string(stats_.users_left) +
+      ", frames refused " + std::to_string(stats_.frames_refused) + ")";
   if (final) {
     if (stats_.poses_sent > 0)
       s += "; recv->send latency over " + std::to_string(stats_.latency_us.size()) +
@@ -392,7 +593,7 @@ void Server::StatusLine(bool final) {
 }
 
 const ServeStats& Server::Run(const std::atomic<bool>* stop) {
-  const Calibration& c = calibration();
+  const Calibration& c = calibration_;
   Log("serve: listening for JSON lines on udp " + options_.listen_host + ":" +
       std::to_string(json_port_) +
       (osc_port_ >= 0 ? ", OSC on udp " + options_.listen_host + ":" + std::to_string(osc_port_)
@@ -400,14 +601,16 @@ const ServeStats& Server::Run(const std::atomic<bool>* stop) {
       "; input coords " + CoordsName(options_.in) + "; sending VRChat OSC to " +
       (options_.vrchat.empty() ? "nowhere" : options_.vrchat) + ", VMC to " +
       (options_.vmc.empty() ? "nowhere" : options_.vmc) + " (" + CoordsName(options_.out) +
-      " coords); " + std::to_string(engine_->num_trackers()) + "-tracker model at " +
-      Fixed(engine_->options().model_fps, 0) + " Hz; body scale " + Fixed(c.BodyScale(), 3) +
-      ", arm factor " + Fixed(c.ArmFactor(), 3));
+      " coords); " + std::to_string(group_->num_trackers()) + "-tracker model at " +
+      Fixed(group_->engine(0).options().model_fps, 0) + " Hz for up to " +
+      std::to_string(group_->max_users()) + (group_->max_users() == 1 ? " user" : " users") +
+      "; body scale " + Fixed(c.BodyScale(), 3) + ", arm factor " + Fixed(c.ArmFactor(), 3));
   start_ = window_start_ = Clock::now();
   auto next_status = start_ + std::chrono::duration_cast<Clock::duration>(
                                   std::chrono::duration<double>(options_.log_every_s));
   const auto deadline = start_ + std::chrono::duration_cast<Clock::duration>(
                                      std::chrono::duration<double>(options_.duration_s));
+  auto next_expiry = start_;
   g_lo_error = &impl_->lo_error;
   for (;;) {
     if (stop && stop->load()) break;
@@ -436,8 +639,11 @@ const ServeStats& Server::Run(const std::atomic<bool>* stop) {
       throw Error(std::string("serve: poll: ") + std::strerror(errno));
     }
     if (fds[0].revents & POLLIN) ReadJson();
-    if (nfds == 2 && (fds[1].revents & POLLIN)) {
-      ReadOsc();
+    if (nfds == 2 && (fds[1].revents & POLLIN)) ReadOsc();
+    Flush();  // every user's frame that arrived: one batch
+    if (Clock::now() >= next_expiry) {
+      ExpireUsers(Clock::now());
+      next_expiry = Clock::now() + std::chrono::seconds(1);
     }
   }
   g_lo_error = nullptr;

@@ -1,7 +1,9 @@
 // `avatarposer serve`'s loop: tracker frames in over UDP (JSON lines on one port, OSC with
-// liblo's server on another), through calibration and a PoseEngine, out as VRChat OSC trackers
-// and VMC bones (liblo). One thread, poll() on both sockets; bounded by a duration, a frame
-// count or a stop flag. Logs received/sent counts and receive->send latency (docs/serve.md).
+// liblo's server on another), through each user's pose engine (calibration, network, IK), out as
+// VRChat OSC trackers and VMC bones (liblo). Several users (named in the input) share one
+// EngineGroup: the frames that arrive together run through the network as one batch. One
+// thread, poll() on both sockets; bounded by a duration, a frame count or a stop flag. Logs
+// received/sent counts and receive->send latency (docs/serve.md).
 #pragma once
 
 #include <atomic>
@@ -12,8 +14,11 @@
 #include <vector>
 
 #include "runtime/calibration.h"
+#include "runtime/engine_group.h"
 #include "runtime/pose_engine.h"
 #include "serve/coords.h"
+
+struct sockaddr_in;
 
 namespace ap::serve {
 
@@ -21,15 +26,20 @@ struct ServeOptions {
   std::string listen_host = "127.0.0.1";  // the JSON and OSC sockets' address
   int json_port = 9100;                   // 0: any free port (see Server::json_port())
   int osc_port = 9101;                    // 0: any free port; -1: no OSC input
-  std::string vrchat = "127.0.0.1:9000";  // HOST:PORT, empty: no VRChat output
-  std::string vmc = "127.0.0.1:39539";    // HOST:PORT, empty: no VMC output
-  bool vrchat_head = true;                // also send /tracking/trackers/head/*
+  // HOST:PORT, empty: none. The host "sender" means the address each user's frames come from
+  // (each user's body goes back to its own machine); any other host gets every user's bodies.
+  std::string vrchat = "127.0.0.1:9000";
+  std::string vmc = "127.0.0.1:39539";
+  bool vrchat_head = true;  // also send /tracking/trackers/head/*
   Coords in = Coords::kOpenXr;
   Coords out = Coords::kUnity;  // VRChat and VMC receivers expect Unity's convention
   // > 0: the first this many seconds of input (by frame time) are a T-pose capture
   // (PoseEngine::BeginTPoseCapture): nothing is sent, then the user's size and device rotations
   // are measured (a failed capture is logged and the calibration kept as it was).
   double tpose_s = 0;
+  // A user who sends nothing for this long leaves (its place is freed; sending again rejoins,
+  // with a new stream, and a new T-pose capture with tpose_s).
+  double user_timeout_s = 10;
   double duration_s = 0;     // stop after this long (0: no limit)
   long max_frames = 0;       // stop after this many input frames (0: no limit)
   double log_every_s = 5.0;  // a status line this often (0: none)
@@ -43,6 +53,8 @@ struct ServeStats {
   long engine_dropped = 0;  // frames the engine dropped (time not increasing, or out of range)
   long poses_sent = 0;      // poses sent (one per input frame that made one)
   long vrchat_messages = 0, vmc_messages = 0, send_errors = 0;
+  long users_joined = 0, users_left = 0;
+  long frames_refused = 0;        // frames of users who found every place taken
   std::vector<float> latency_us;  // receive -> send, one per pose sent (the first 1e6)
   double LatencyMean() const;
   double LatencyMax() const;
@@ -53,8 +65,11 @@ class Server {
  public:
   using Clock = std::chrono::steady_clock;
   // Opens the sockets and output addresses; throws ap::Error (a port in use, a bad address).
-  // serve's input is device poses: the engine's calibration (EngineOptions::calibration) turns
-  // them into the joints'; an engine without one gets Calibration{} (the default devices).
+  // Each user has one of the group's engines (group->max_users() users at once). serve's input
+  // is device poses: engine 0's calibration (EngineOptions::calibration) is every user's when it
+  // joins; an engine without one gets Calibration{} (the default devices).
+  Server(std::unique_ptr<EngineGroup> users, ServeOptions options);
+  // One user's engine (any model), for tests and single-user tools.
   Server(std::unique_ptr<PoseEngine> engine, ServeOptions options);
   ~Server();
   Server(const Server&) = delete;
@@ -65,29 +80,53 @@ class Server {
   // Runs until the duration or frame count is reached or *stop turns true.
   const ServeStats& Run(const std::atomic<bool>* stop = nullptr);
   const ServeStats& stats() const { return stats_; }
-  PoseEngine& engine() { return *engine_; }
-  const Calibration& calibration() const { return *engine_->calibration(); }
+  // The engine of a user present now (nullptr for one who is not).
+  const PoseEngine* engine(const std::string& user = "") const;
+  int num_users() const;  // users present now
 
-  // One input frame (device poses in the project frame), received at `received`; used by the
-  // socket handlers and by tests. Returns true when a pose was sent for it.
+  // One input frame of `user` (device poses in the project frame), received at `received` from
+  // `from` (nullptr: unknown); used by the socket handlers and by tests. Returns true when a
+  // pose was sent for it.
   bool HandleFrame(TrackerFrame devices, bool has_time, Clock::time_point received,
-                   const char* source);
+                   const char* source, const std::string& user = "",
+                   const sockaddr_in* from = nullptr);
   void BadMessage(const std::string& what);
   // One received datagram: JSON lines (several per datagram) or an OSC packet (a message or a
-  // bundle; liblo decodes it in place). What they hold goes through HandleFrame; what is wrong,
-  // through BadMessage.
-  void HandleJsonDatagram(const char* data, std::size_t size, Clock::time_point received);
-  void HandleOscDatagram(char* data, std::size_t size);
+  // bundle; liblo decodes it in place). The frames they hold are pushed together, as one batch;
+  // what is wrong goes through BadMessage.
+  void HandleJsonDatagram(const char* data, std::size_t size, Clock::time_point received,
+                          const sockaddr_in* from = nullptr);
+  void HandleOscDatagram(char* data, std::size_t size, const sockaddr_in* from = nullptr);
+
+  // The OSC handlers' entry points (liblo calls them while a datagram is dispatched).
+  void OscTracker(const std::string& user, const std::string& name, const Vec3& p, const Quat& q);
+  void OscLost(const std::string& user, const std::string& name);
+  void OscFrame(const std::string& user, bool has_time, double t);
 
  private:
   struct Impl;
+  struct User;
+  // Queues a frame for the next Flush (flushing first when the user already has one queued).
+  void Queue(const std::string& user, TrackerFrame devices, bool has_time,
+             Clock::time_point received, const char* source, const sockaddr_in* from);
+  // Pushes the queued frames, one batch, and sends the bodies; returns the poses sent.
+  int Flush();
+  // The user's place, joining when new (-1 when every place is taken).
+  int Place(const std::string& user, Clock::time_point now, const sockaddr_in* from);
+  void Leave(int place, const char* why);
+  void ExpireUsers(Clock::time_point now);
+  void Send(int place, const BodyPose& body, Clock::time_point received, const char* source);
+  void QueueJsonDatagram(const char* data, std::size_t size, Clock::time_point received,
+                         const sockaddr_in* from);
+  void QueueOscDatagram(char* data, std::size_t size, const sockaddr_in* from);
   void ReadJson();
   void ReadOsc();
   void StatusLine(bool final);
   void Log(const std::string& s) const;
 
-  std::unique_ptr<PoseEngine> engine_;
+  std::unique_ptr<EngineGroup> group_;
   ServeOptions options_;
+  Calibration calibration_;  // every user's when it joins
   ServeStats stats_;
   std::unique_ptr<Impl> impl_;
   int json_fd_ = -1, json_port_ = 0, osc_fd_ = -1, osc_port_ = -1;

@@ -10,10 +10,15 @@
 #include <fstream>
 
 #include <cmath>
+#include <cstdlib>
 #include <map>
+#include <set>
 
+#include "../runtime/network_fixture.h"
 #include "core/error.h"
 #include "core/skeleton.h"
+#include "runtime/engine_group.h"
+#include "runtime/network_model.h"
 #include "serve/coords.h"
 #include "serve/input.h"
 #include "serve/osc_out.h"
@@ -449,10 +454,126 @@ TEST(Server, TPoseCaptureSetsTheUsersSize) {
     sent += server.HandleFrame(f, true, Server::Clock::now(), "json");
   }
   SCOPED_TRACE(log);
-  EXPECT_NEAR(server.calibration().BodyScale(), 1.1, 1e-9);
-  EXPECT_NEAR(server.calibration().ArmFactor(), 1.0, 1e-6);
-  EXPECT_NE(log.find("serve: T-pose calibration from 6 frames"), std::string::npos);
+  EXPECT_NEAR(server.engine()->calibration()->BodyScale(), 1.1, 1e-9);
+  EXPECT_NEAR(server.engine()->calibration()->ArmFactor(), 1.0, 1e-6);
+  EXPECT_NE(log.find("serve: user (unnamed): T-pose calibration from 6 frames"), std::string::npos);
   EXPECT_EQ(sent, 6);  // the frames after the capture (t = 6/60 .. 11/60) make poses
+}
+
+// A JSON frame of `user` (no "user" key when empty), standing at x, at time t.
+std::string UserLine(const std::string& user, double x, double t) {
+  char line[600];
+  std::snprintf(line, sizeof line,
+                "{\"v\":1,%s\"t\":%.17g,\"head\":{\"p\":[%g,1.6,0],\"q\":[1,0,0,0]},"
+                "\"left\":{\"p\":[%g,1.4,-0.1],\"q\":[1,0,0,0]},"
+                "\"right\":{\"p\":[%g,1.4,-0.1],\"q\":[1,0,0,0]}}\n",
+                user.empty() ? "" : ("\"user\":\"" + user + "\",").c_str(), t, x, x - 0.6, x + 0.6);
+  return line;
+}
+
+sockaddr_in Address(const char* ip) {
+  sockaddr_in a{};
+  a.sin_family = AF_INET;
+  inet_pton(AF_INET, ip, &a.sin_addr);
+  a.sin_port = htons(5555);
+  return a;
+}
+
+// Several users on one network: the frames of one datagram run as one batch and each user gets
+// the body an engine of its own gives; bodies go back to each user's address ("sender"); a user
+// beyond --max-users is refused, one who goes quiet leaves and frees its place; OSC names users.
+TEST(Server, SeveralUsersEachGetTheirOwnBodyBatched) {
+  NetworkConfig c = TinyConfig("streaming");
+  c.window = 8;
+  const std::string path = ::testing::TempDir() + "/ap_serve_users.safetensors";
+  WriteTensors(path, RandomTensors(c, 7), ConfigJson(c));
+  const PoseNetwork net = PoseNetwork::Load(path);
+  EngineOptions eo;
+  eo.calibration = Calibration{};
+  Receiver vmc;
+  std::string log;
+  ServeOptions o = LoopbackOptions(&log);
+  o.vmc = "sender:" + std::to_string(lo_server_get_port(vmc.server));
+  o.user_timeout_s = 5;
+  Server server(std::make_unique<EngineGroup>(net, 3, eo), o);
+  auto alone_a = std::make_unique<PoseEngine>(std::make_unique<NetworkFrameModel>(net), eo);
+  auto alone_b = std::make_unique<PoseEngine>(std::make_unique<NetworkFrameModel>(net), eo);
+  const sockaddr_in from_a = Address("127.0.0.1"), from_b = Address("127.0.0.2");
+  const auto t0 = Server::Clock::now();
+  for (int k = 0; k < 20; ++k) {
+    const double t = k / 60.0;
+    const std::string a = UserLine("alice", 0.0, t), b = UserLine("bob", 2.0, t);
+    // alice's datagram also carries an unnamed user's frame: three users in one batch.
+    const std::string both = a + UserLine("", -2.0, t);
+    server.HandleJsonDatagram(both.data(), both.size(), t0, &from_a);
+    server.HandleJsonDatagram(b.data(), b.size(), t0, &from_b);
+    alone_a->Push(ParseJsonFrame(a, Coords::kOpenXr).frame);
+    alone_b->Push(ParseJsonFrame(b, Coords::kOpenXr).frame);
+    while (lo_server_recv_noblock(vmc.server, 0) > 0) {  // keep the socket's buffer from filling
+    }
+  }
+  SCOPED_TRACE(log);
+  ASSERT_EQ(server.num_users(), 3);
+  ASSERT_NE(server.engine("alice"), nullptr);
+  ASSERT_EQ(server.engine("carol"), nullptr);
+  for (int j = 0; j < 22; ++j) {
+    EXPECT_EQ(server.engine("alice")->pose().position[j], alone_a->pose().position[j]) << j;
+    EXPECT_EQ(server.engine("bob")->pose().position[j], alone_b->pose().position[j]) << j;
+  }
+  EXPECT_GT(std::abs(server.engine("bob")->pose().position[0].x() -
+                     server.engine("alice")->pose().position[0].x()),
+            1.5);
+  EXPECT_EQ(server.stats().poses_sent, 60);
+  EXPECT_EQ(server.stats().users_joined, 3);
+  EXPECT_NE(log.find("user 'alice' joined from 127.0.0.1:5555 (1 of 3)"), std::string::npos);
+  // VMC went back to each sender: alice's and bob's bodies (both reach this loopback receiver),
+  // the unnamed user's too (it came from alice's address).
+  vmc.Drain();
+  int hips = 0;
+  std::set<int> xs;
+  for (const Receiver::Msg& m : vmc.got)
+    if (m.path == "/VMC/Ext/Bone/Pos" && m.str == "Hips") {
+      ++hips;
+      xs.insert(static_cast<int>(std::lround(-m.f[0])));  // Unity x is the project's -x
+    }
+  EXPECT_EQ(hips, 60);
+  EXPECT_EQ(xs, (std::set<int>{-2, 0, 2}));
+
+  // A fourth user finds every place taken.
+  const std::string d = UserLine("dave", 4.0, 1.0);
+  server.HandleJsonDatagram(d.data(), d.size(), t0, &from_b);
+  EXPECT_EQ(server.stats().frames_refused, 1);
+  EXPECT_NE(log.find("user 'dave' refused: all 3 places are taken"), std::string::npos);
+  // Six seconds later the others have gone quiet: they leave, dave joins.
+  server.HandleJsonDatagram(d.data(), d.size(), t0 + std::chrono::seconds(6), &from_b);
+  EXPECT_EQ(server.num_users(), 1);
+  EXPECT_EQ(server.stats().users_left, 3);
+  EXPECT_NE(log.find("user 'bob' left (no frames for 5 s)"), std::string::npos);
+  // OSC: the user's name first.
+  lo_bundle bundle = lo_bundle_new(LO_TT_IMMEDIATE);
+  const char* names[3] = {"head", "left", "right"};
+  const float xs_osc[3] = {0.0f, -0.6f, 0.6f};
+  for (int i = 0; i < 3; ++i) {
+    lo_message m = lo_message_new();
+    lo_message_add(m, "ssfffffff", "erin", names[i], xs_osc[i], 1.5f, 0.0f, 1.0f, 0.0f, 0.0f, 0.0f);
+    lo_bundle_add_message(bundle, "/avatarposer/tracker", m);
+  }
+  lo_message f = lo_message_new();
+  lo_message_add(f, "sd", "erin", 0.5);
+  lo_bundle_add_message(bundle, "/avatarposer/frame", f);
+  std::size_t size = 0;
+  void* bytes = lo_bundle_serialise(bundle, nullptr, &size);
+  server.HandleOscDatagram(static_cast<char*>(bytes), size, &from_a);
+  std::free(bytes);
+  lo_bundle_free_recursive(bundle);
+  ASSERT_NE(server.engine("erin"), nullptr);
+  EXPECT_TRUE(server.engine("erin")->has_pose());
+  EXPECT_TRUE(server.engine("erin")->pose().tracking);
+  // Bad names are bad messages.
+  const std::string bad = "{\"v\":1,\"user\":\"\\u0007\",\"head\":null}\n{\"v\":1,\"user\":3}\n";
+  const long before = server.stats().bad_messages;
+  server.HandleJsonDatagram(bad.data(), bad.size(), t0);
+  EXPECT_EQ(server.stats().bad_messages, before + 2);
 }
 
 TEST(Server, APortInUseIsAnError) {

@@ -10,7 +10,9 @@
 #include "core/error.h"
 #include "engine_flags.h"
 #include "runtime/calibration.h"
-#include "runtime/network_model.h"
+#include "runtime/engine_group.h"
+#include "runtime/network.h"
+#include "serve/osc_out.h"
 #include "serve/server.h"
 #include "serve/stand_in_model.h"
 
@@ -33,7 +35,8 @@ ap::tool::Registration reg(
                     vmc = "127.0.0.1:39539", coords = "openxr", out_coords = "unity", calibration;
         ap::tool::EngineFlags engine;
         int port = 9100, osc_port = 9101;
-        double duration = 0, log_every = 5, tpose = 0;
+        double duration = 0, log_every = 5, tpose = 0, user_timeout = 10;
+        int max_users = 16;
         long max_frames = 0;
         bool stand_in = false, log_frames = false, no_vrchat = false, no_vmc = false,
              no_head = false;
@@ -47,8 +50,12 @@ ap::tool::Registration reg(
       app.add_option("--listen", a->listen,
                      "address the JSON and OSC ports bind (0.0.0.0: every one)")
           ->capture_default_str();
-      app.add_option("--vrchat", a->vrchat, "VRChat OSC receiver HOST:PORT")->capture_default_str();
-      app.add_option("--vmc", a->vmc, "VMC protocol receiver HOST:PORT")->capture_default_str();
+      app.add_option("--vrchat", a->vrchat,
+                     "VRChat OSC receiver HOST:PORT (sender:PORT: each user's own address)")
+          ->capture_default_str();
+      app.add_option("--vmc", a->vmc,
+                     "VMC protocol receiver HOST:PORT (sender:PORT: each user's own address)")
+          ->capture_default_str();
       app.add_flag("--no-vrchat", a->no_vrchat, "send no VRChat OSC");
       app.add_flag("--no-vmc", a->no_vmc, "send no VMC");
       app.add_flag("--no-vrchat-head", a->no_head, "leave out /tracking/trackers/head/*");
@@ -67,6 +74,15 @@ ap::tool::Registration reg(
                      "treat the first S seconds of input as a T-pose capture (measures the "
                      "size and how the devices are held)")
           ->check(ap::tool::FiniteRange(0, 60));
+      app.add_option("--max-users", a->max_users,
+                     "users served at once (frames name theirs: \"user\" in JSON, a leading "
+                     "string in OSC); their network steps run as one batch")
+          ->capture_default_str()
+          ->check(CLI::Range(1, 4096));
+      app.add_option("--user-timeout", a->user_timeout,
+                     "a user who sends nothing for S seconds leaves, freeing its place")
+          ->capture_default_str()
+          ->check(ap::tool::FiniteRange(0.1, 86400));
       a->engine.Add(app);
       app.add_option("--duration", a->duration, "stop after S seconds (0: run until Ctrl-C)");
       app.add_option("--max-frames", a->max_frames, "stop after N input frames");
@@ -81,7 +97,8 @@ ap::tool::Registration reg(
           "  or OSC /avatarposer/tracker ,sfffffff + /avatarposer/frame ,d (docs/serve.md).\n"
           "Examples:\n"
           "  avatarposer serve --calibration configs/calibration.json --height 1.80\n"
-          "  avatarposer serve --coords unity --vrchat 192.168.1.20:9000 --no-vmc");
+          "  avatarposer serve --coords unity --vrchat 192.168.1.20:9000 --no-vmc\n"
+          "  avatarposer serve --listen 0.0.0.0 --vrchat sender:9000 --vmc sender:39539 --tpose 3");
       return [a] {
         ap::serve::ServeOptions o;
         o.listen_host = a->listen;
@@ -89,6 +106,11 @@ ap::tool::Registration reg(
         o.osc_port = a->osc_port;
         o.vrchat = a->no_vrchat ? "" : a->vrchat;
         o.vmc = a->no_vmc ? "" : a->vmc;
+        std::string host;  // the addresses are checked before the model is loaded
+        int port = 0;
+        if (!o.vrchat.empty()) ap::serve::ParseHostPort(o.vrchat, &host, &port);
+        if (!o.vmc.empty()) ap::serve::ParseHostPort(o.vmc, &host, &port);
+        o.user_timeout_s = a->user_timeout;
         o.vrchat_head = !a->no_head;
         o.in = ap::serve::ParseCoords(a->coords);
         o.out = ap::serve::ParseCoords(a->out_coords);
@@ -107,17 +129,21 @@ ap::tool::Registration reg(
         ap::EngineOptions eo = a->engine.Options();
         eo.floor_y = cal.floor_height;
         eo.calibration = cal;
-        std::unique_ptr<ap::PoseEngine> engine;
+        std::unique_ptr<ap::EngineGroup> users;
         if (a->stand_in) {
           std::fprintf(stderr, "serve: using the rest-pose stand-in model (--stand-in-model)\n");
-          engine = ap::serve::MakeStandInEngine(eo);
+          std::vector<std::unique_ptr<ap::PoseEngine>> engines;
+          for (int u = 0; u < a->max_users; ++u)
+            engines.push_back(ap::serve::MakeStandInEngine(eo));
+          users = std::make_unique<ap::EngineGroup>(std::move(engines));
         } else {
           if (!std::filesystem::exists(a->model))
             throw ap::Error(a->model + ": no such weights file (train one: avatarposer train)");
-          engine = ap::MakeNetworkEngine(a->model, eo, a->engine.Load());
+          users = std::make_unique<ap::EngineGroup>(
+              ap::PoseNetwork::Load(a->model, a->engine.Load()), a->max_users, eo);
           std::fprintf(stderr, "serve: model %s\n", a->model.c_str());
         }
-        ap::serve::Server server(std::move(engine), o);
+        ap::serve::Server server(std::move(users), o);
         g_stop.store(false);
         std::signal(SIGINT, OnSignal);
         std::signal(SIGTERM, OnSignal);

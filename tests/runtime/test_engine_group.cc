@@ -111,6 +111,19 @@ TEST(EngineGroup, RefusesMisuseAndPushesNothing) {
   EXPECT_NE(ErrorOf([&] { EngineGroup(net, 0); }).find("max_users 0"), std::string::npos);
 }
 
+// A frame's three trackers as the C API takes them.
+void CTrackers(const TrackerFrame& f, ap_tracker* t) {
+  for (int j = 0; j < 3; ++j) {
+    for (int c = 0; c < 3; ++c) t[j].position[c] = static_cast<float>(f.trackers[j].position[c]);
+    const Quat& q = f.trackers[j].rotation;
+    t[j].rotation[0] = static_cast<float>(q.w());
+    t[j].rotation[1] = static_cast<float>(q.x());
+    t[j].rotation[2] = static_cast<float>(q.y());
+    t[j].rotation[3] = static_cast<float>(q.z());
+    t[j].valid = f.trackers[j].valid;
+  }
+}
+
 TEST(CApiMulti, PushesManyUsersAndMatchesSingleEngines) {
   const std::string path = GroupModel();
   char err[256] = "x";
@@ -134,16 +147,7 @@ TEST(CApiMulti, PushesManyUsersAndMatchesSingleEngines) {
     for (int i = 0; i < 3; ++i) {
       const TrackerFrame f = UserFrame(users[i], k / 72.0);
       times[i] = f.time;
-      for (int j = 0; j < 3; ++j) {
-        ap_tracker& a = t[3 * i + j];
-        for (int c = 0; c < 3; ++c) a.position[c] = static_cast<float>(f.trackers[j].position[c]);
-        const Quat& q = f.trackers[j].rotation;
-        a.rotation[0] = static_cast<float>(q.w());
-        a.rotation[1] = static_cast<float>(q.x());
-        a.rotation[2] = static_cast<float>(q.y());
-        a.rotation[3] = static_cast<float>(q.z());
-        a.valid = f.trackers[j].valid;
-      }
+      CTrackers(f, t + 3 * i);
     }
     int want = 0;
     for (int i = 0; i < 3; ++i) want += ap_engine_push(e[users[i]], times[i], t + 3 * i, 3);
@@ -176,16 +180,7 @@ TEST(CApiMulti, PushesManyUsersAndMatchesSingleEngines) {
     for (int i = 0; i < 2; ++i) {
       const TrackerFrame f = UserFrame(0, 2.0 + k / 60.0);
       times[i] = f.time;
-      for (int j = 0; j < 3; ++j) {
-        ap_tracker& a = t[3 * i + j];
-        for (int c = 0; c < 3; ++c) a.position[c] = static_cast<float>(f.trackers[j].position[c]);
-        const Quat& q = f.trackers[j].rotation;
-        a.rotation[0] = static_cast<float>(q.w());
-        a.rotation[1] = static_cast<float>(q.x());
-        a.rotation[2] = static_cast<float>(q.y());
-        a.rotation[3] = static_cast<float>(q.z());
-        a.valid = 1;
-      }
+      CTrackers(f, t + 3 * i);
     }
     ASSERT_GE(ap_multi_push(m, 2, users, times, t, 3), 0) << ap_multi_last_error(m);
     for (int i = 0; i < 2; ++i) ap_engine_push(e[users[i]], times[i], t + 3 * i, 3);

@@ -1,5 +1,6 @@
 #!/usr/bin/env bash
-# Installs the Debian 12 packages the build, tests and demo need, skipping those present.
+# Installs the Debian 12 packages the build, tests and demo need, skipping those present, and the
+# npm glTF validator the tests run.
 # Usage: scripts/install-deps.sh [--no-torch]   (--no-torch skips the trainer's libtorch-dev and
 # libgloo-dev, the headers of libtorch's data-parallel Gloo backend)
 set -euo pipefail
@@ -7,7 +8,8 @@ pkgs=(cmake ninja-build g++ clang libclang-rt-14-dev libfuzzer-14-dev libeigen3-
   libpng-dev zlib1g-dev libcli11-dev nlohmann-json3-dev libgtest-dev libgmock-dev
   libbenchmark-dev assimp-testmodels xz-utils liblo-dev liblo-tools
   chromium nodejs libtorch-dev libgloo-dev)
-# npm only rebuilds the viewer bundle (viewer/build.sh); NodeSource's nodejs ships its own npm.
+# npm installs the glTF validator (below) and rebuilds the viewer bundle (viewer/build.sh);
+# NodeSource's nodejs ships its own npm.
 command -v npm >/dev/null 2>&1 || pkgs+=(npm)
 for a in "$@"; do
   case "$a" in
@@ -20,10 +22,18 @@ for p in "${pkgs[@]}"; do
   [ -n "$p" ] || continue
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
 done
-if [ ${#missing[@]} -eq 0 ]; then exit 0; fi
-echo "install-deps.sh: installing ${missing[*]}"
-SUDO=""
-[ "$(id -u)" -eq 0 ] || SUDO=sudo
-export DEBIAN_FRONTEND=noninteractive
-$SUDO apt-get update -qq
-$SUDO apt-get install -y -qq --no-install-recommends "${missing[@]}" >/dev/null
+if [ ${#missing[@]} -gt 0 ]; then
+  echo "install-deps.sh: installing ${missing[*]}"
+  SUDO=""
+  [ "$(id -u)" -eq 0 ] || SUDO=sudo
+  export DEBIAN_FRONTEND=noninteractive
+  $SUDO apt-get update -qq
+  $SUDO apt-get install -y -qq --no-install-recommends "${missing[@]}" >/dev/null
+fi
+# The Khronos glTF validator (npm gltf-validator, the version pinned in its package-lock.json)
+# that test_core runs on exported files, into tools/gltf-validate/node_modules (git-ignored).
+validator="$(cd "$(dirname "$0")/.." && pwd)/tools/gltf-validate"
+if [ ! -f "$validator/node_modules/gltf-validator/package.json" ]; then
+  echo "install-deps.sh: installing the glTF validator into $validator/node_modules"
+  (cd "$validator" && npm ci --no-audit --no-fund --loglevel=error)
+fi

@@ -1,6 +1,6 @@
-// Test helpers shared by the core and tool tests: a temporary folder, random SMPL-22 motions and
-// AMASS .npz archives written member by member (poses, trans, betas, gender, mocap_framerate,
-// dmpls, as AMASS distributes them), independently of the project's AMASS export.
+// Test helpers shared by the core and tool tests: a temporary folder, base64 decoding, random
+// SMPL-22 motions and AMASS .npz archives written member by member (poses, trans, betas, gender,
+// mocap_framerate, dmpls, as AMASS distributes them), independently of the project's AMASS export.
 #pragma once
 
 #include <unistd.h>
@@ -39,23 +39,20 @@ class TempDir {
   std::string path_;
 };
 
-// The bytes of a binary fuzz seed kept as base64 text (fuzz/seeds/npy/NAME.b64, decoded by
-// `make fuzz` too), written to `dir`/NAME; returns that path.
-inline std::string DecodedSeed(const std::string& name, const TempDir& dir) {
-  std::ifstream in(std::string(AP_SOURCE_DIR) + "/fuzz/seeds/npy/" + name + ".b64");
-  std::stringstream text;
-  text << in.rdbuf();
+// The bytes of base64 text (RFC 4648; characters outside the alphabet, such as newlines and '='
+// padding, are skipped).
+inline std::string DecodeBase64(const std::string& text) {
   std::string bytes;
   unsigned acc = 0;
   int bits = 0;
-  for (char c : text.str()) {
+  for (char c : text) {
     int v = -1;
     if (c >= 'A' && c <= 'Z') v = c - 'A';
     if (c >= 'a' && c <= 'z') v = c - 'a' + 26;
     if (c >= '0' && c <= '9') v = c - '0' + 52;
     if (c == '+') v = 62;
     if (c == '/') v = 63;
-    if (v < 0) continue;  // newlines, '=' padding
+    if (v < 0) continue;
     acc = (acc << 6) | static_cast<unsigned>(v);
     bits += 6;
     if (bits >= 8) {
@@ -63,8 +60,17 @@ inline std::string DecodedSeed(const std::string& name, const TempDir& dir) {
       bytes.push_back(static_cast<char>((acc >> bits) & 0xFF));
     }
   }
+  return bytes;
+}
+
+// The bytes of a binary fuzz seed kept as base64 text (fuzz/seeds/npy/NAME.b64, decoded by
+// `make fuzz` too), written to `dir`/NAME; returns that path.
+inline std::string DecodedSeed(const std::string& name, const TempDir& dir) {
+  std::ifstream in(std::string(AP_SOURCE_DIR) + "/fuzz/seeds/npy/" + name + ".b64");
+  std::stringstream text;
+  text << in.rdbuf();
   const std::string path = dir / name;
-  std::ofstream(path, std::ios::binary) << bytes;
+  std::ofstream(path, std::ios::binary) << DecodeBase64(text.str());
   return path;
 }
 

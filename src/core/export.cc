@@ -40,6 +40,11 @@ void CheckMotion(const Motion& m, const std::string& what) {
                   m.skeleton.names[i % J] + "' has a non-finite value");
 }
 
+double WholeFrameRate(double fps) {
+  const double whole = std::round(fps);
+  return std::abs(fps - whole) <= 1e-4 * whole ? whole : fps;
+}
+
 NpzArchive MotionToAmass(const Motion& m, const AmassExportOptions& o) {
   CheckMotion(m, "AMASS export");
   if (!IsSmpl22Skeleton(m.skeleton))
@@ -75,11 +80,7 @@ NpzArchive MotionToAmass(const Motion& m, const AmassExportOptions& o) {
   npz["betas"] = NpyArray::FromDoubles({static_cast<std::size_t>(o.num_betas)},
                                        std::vector<double>(static_cast<std::size_t>(o.num_betas)));
   npz["gender"] = NpyArray::FromUnicode(o.gender);
-  // A rate within 1e-4 of a whole number is that number: a BVH's Frame Time of 0.0083333 s is
-  // 120.00048 fps, which AMASS scripts that compare with 60 or 120 would refuse.
-  const double whole = std::round(m.fps);
-  const double fps = std::abs(m.fps - whole) <= 1e-4 * whole ? whole : m.fps;
-  npz["mocap_framerate"] = NpyArray::FromDoubles({}, {fps});
+  npz["mocap_framerate"] = NpyArray::FromDoubles({}, {WholeFrameRate(m.fps)});
   return npz;
 }
 
@@ -92,6 +93,28 @@ void WriteAmassNpz(const std::string& path, const Motion& smpl_motion,
     throw Error(path + ": " + e.what());
   }
   WriteNpz(path, npz, /*compress=*/true);
+}
+
+std::string Base64(const std::string& bytes) {
+  static const char* kAlphabet = "ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/";
+  std::string out;
+  out.reserve((bytes.size() + 2) / 3 * 4);
+  std::size_t i = 0;
+  for (; i + 2 < bytes.size(); i += 3) {
+    const unsigned v = (static_cast<unsigned char>(bytes[i]) << 16) |
+                       (static_cast<unsigned char>(bytes[i + 1]) << 8) |
+                       static_cast<unsigned char>(bytes[i + 2]);
+    for (int k = 3; k >= 0; --k) out.push_back(kAlphabet[(v >> (6 * k)) & 63]);
+  }
+  if (i < bytes.size()) {
+    unsigned v = static_cast<unsigned char>(bytes[i]) << 16;
+    if (i + 1 < bytes.size()) v |= static_cast<unsigned char>(bytes[i + 1]) << 8;
+    out.push_back(kAlphabet[(v >> 18) & 63]);
+    out.push_back(kAlphabet[(v >> 12) & 63]);
+    out.push_back(i + 1 < bytes.size() ? kAlphabet[(v >> 6) & 63] : '=');
+    out.push_back('=');
+  }
+  return out;
 }
 
 std::string FileExtension(const std::string& path) {

@@ -1,7 +1,7 @@
 // Motion export helpers shared by the glTF, NPZ and viewer-page writers and the convert / view
 // commands: an SMPL-22 motion as AMASS-style SMPL parameters (.npz: poses, trans, betas, gender,
 // mocap_framerate, Z-up, the inverse of LoadAmass), reading a motion by file extension, a motion
-// sanity check, and an atomic whole-file write.
+// sanity check, the frame rate the writers store (WholeFrameRate) and base64.
 #pragma once
 
 #include <string>
@@ -17,6 +17,11 @@ bool IsSmpl22Skeleton(const Skeleton& skeleton);
 // Throws ap::Error ("what: ...") unless the motion is well formed: a valid skeleton, fps > 0,
 // at least one frame, num_frames * J rotations and translations, every value finite.
 void CheckMotion(const Motion& motion, const std::string& what);
+
+// A rate within 1e-4 (relative) of a whole number is that number, any other stays as it is: a
+// BVH's Frame Time of 0.0083333 s is 120.00048 fps, which AMASS scripts that compare with 60 or
+// 120 would refuse and which no Blender scene (whole frames per second) can play.
+double WholeFrameRate(double fps);
 
 struct AmassExportOptions {
   // Columns of `poses`: 66 (root + 21 body joints), 72 (SMPL, 2 hand joints) or 156 (SMPL+H,
@@ -47,6 +52,9 @@ bool ReorderToSmpl22(const Motion& motion, Motion* out);
 // frame) by the file's extension. Throws ap::Error for other extensions and bad files.
 // bvh_scale multiplies BVH offsets and positions (0.01: centimetres to metres).
 Motion ReadMotionFile(const std::string& path, double fps_override = 0.0, double bvh_scale = 1.0);
+
+// Standard base64 (RFC 4648, '+' '/', '=' padding) of bytes: .gltf data: URIs, viewer pages.
+std::string Base64(const std::string& bytes);
 
 // Lower-case extension of a path with its dot (".bvh"), or "" when there is none.
 std::string FileExtension(const std::string& path);

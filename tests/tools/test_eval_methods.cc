@@ -94,23 +94,24 @@ TEST_F(EvalMethods, KnnWithTheTakeAsItsDatabaseFindsEveryFrame) {
 
 TEST_F(EvalMethods, MissingOrBadOptionsAreErrors) {
   const std::string d = " --data '" + data_ + "'";
+  // Usage (a missing or bad value): exit code 2.
   Result r = Tool("eval --method knn" + d);
-  EXPECT_EQ(r.status, 1);
+  EXPECT_EQ(r.status, 2);
   EXPECT_NE(r.err.find("--knn-data"), std::string::npos) << r.err;
   r = Tool("eval --method network" + d);
-  EXPECT_EQ(r.status, 1);
+  EXPECT_EQ(r.status, 2);
   EXPECT_NE(r.err.find("--model"), std::string::npos) << r.err;
   r = Tool("eval --method gru" + d);
-  EXPECT_EQ(r.status, 1);
+  EXPECT_EQ(r.status, 2);
   EXPECT_NE(r.err.find("--method must be"), std::string::npos) << r.err;
   r = Tool("eval --method knn --knn-k 0 --knn-data '" + data_ + "'" + d);
-  EXPECT_EQ(r.status, 1);
-  EXPECT_NE(r.err.find("k must be at least 1"), std::string::npos) << r.err;
+  EXPECT_EQ(r.status, 2);
+  EXPECT_NE(r.err.find("--knn-k: Value 0 not in range"), std::string::npos) << r.err;
   r = Tool("eval --method knn --knn-data '" + data_ + "#test'" + d);
   EXPECT_EQ(r.status, 1);
   EXPECT_NE(r.err.find("'train' or 'val'"), std::string::npos) << r.err;
   r = Tool("eval --method ik-only --smoothing 'neck=8,0'" + d);
-  EXPECT_EQ(r.status, 1);
+  EXPECT_EQ(r.status, 2);
   EXPECT_NE(r.err.find("--smoothing: smoothing 'neck=8,0': 'neck' is not a body part"),
             std::string::npos)
       << r.err;

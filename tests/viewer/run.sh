@@ -6,8 +6,9 @@
 # writes a viewer page of both with `avatarposer view`, and a .glb of both with `avatarposer
 # convert` viewed through three.js's GLTFLoader. Both pages run in headless Chromium (cdp.js)
 # in self-test mode; checks: no console errors, the animation loop advanced, frame count, the
-# page's mean MPJPE equals the one avatarposer computed, and the .glb page has 44 nodes, the
-# take's duration and the same MPJPE (three.js's animation of the .glb = our FK).
+# page's mean MPJPE equals the one avatarposer computed, and the .glb page has 48 nodes (22 + 22
+# gt_ joints, two armatures, two skinned bodies), the take's duration and the same MPJPE over the
+# 22 joints (three.js's animation of the .glb = our FK).
 # Screenshots: OUT_DIR/viewer.png and OUT_DIR/viewer-glb.png.
 set -euo pipefail
 BIN=${1:?usage: run.sh BIN_DIR OUT_DIR}
@@ -61,7 +62,7 @@ read -r _ _ f2 _ n2 _ j2 _ m2 _ _ k2 _ d2 <<<"$t2"
 [ "$j1" = 22 ] && [ "$j2" = 22 ] || fail "joints $j1 / $j2, want 22"
 [ "$f1" -gt 0 ] && [ "$f2" -gt 0 ] || fail "the animation did not advance (frames $f1, $f2)"
 [ "$n2" = "$frames" ] || fail "the .glb page has $n2 frames, want $frames"
-[ "$k2" = 44 ] || fail "the .glb has $k2 nodes, want 44 (22 + 22 gt_)"
+[ "$k2" = 48 ] || fail "the .glb has $k2 nodes, want 48 (22 + 22 gt_ joints, 2 armatures, 2 bodies)"
 awk -v m1="$m1" -v m2="$m2" -v cm="$cm" -v d="$d2" -v n="$frames" 'BEGIN {
   bad = 0
   if (!(m1 > 1)) { print "page MPJPE " m1 " mm: the perturbation should show"; bad = 1 }

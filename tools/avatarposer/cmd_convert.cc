@@ -1,8 +1,8 @@
 // `avatarposer convert`: converts a motion between formats, chosen by the output's extension.
-//   avatarposer convert IN.{bvh,npz} OUT.{bvh,glb,npz} [--fps F] [--gt GT.{bvh,npz}]
+//   avatarposer convert IN.{bvh,npz} OUT.{bvh,glb,gltf,npz} [--fps F] [--gt GT.{bvh,npz}]
 // IN is a BVH (an SMPL-22 one, as `retarget` and `run` write, for .npz output) or an AMASS .npz.
-// .glb: glTF 2.0 node hierarchy + animation (core/gltf.h), optionally with a "gt_" skeleton;
-// .npz: AMASS-style SMPL parameters (core/export.h); .bvh: BVH at any frame rate.
+// .glb / .gltf: glTF 2.0 skinned armature + animation (core/gltf.h), optionally with a "gt_"
+// skeleton; .npz: AMASS-style SMPL parameters (core/export.h); .bvh: BVH at any frame rate.
 #include <cmath>
 #include <cstdio>
 #include <memory>
@@ -30,13 +30,15 @@ struct Args {
 
 int Run(const Args& a) {
   const std::string ext = FileExtension(a.out);
-  if (ext != ".bvh" && ext != ".glb" && ext != ".npz") {
-    std::fprintf(stderr, "avatarposer convert: %s: unknown output type '%s' (.bvh, .glb, .npz)\n",
+  const bool gltf = ext == ".glb" || ext == ".gltf";
+  if (ext != ".bvh" && ext != ".npz" && !gltf) {
+    std::fprintf(stderr,
+                 "avatarposer convert: %s: unknown output type '%s' (.bvh, .glb, .gltf, .npz)\n",
                  a.out.c_str(), ext.c_str());
     return 2;
   }
-  if (!a.gt.empty() && ext != ".glb") {
-    std::fprintf(stderr, "avatarposer convert: --gt is for .glb output only\n");
+  if (!a.gt.empty() && !gltf) {
+    std::fprintf(stderr, "avatarposer convert: --gt is for .glb and .gltf output only\n");
     return 2;
   }
   Motion m = ReadMotionFile(a.in, a.in_fps, a.scale);
@@ -44,8 +46,8 @@ int Run(const Args& a) {
   if (a.fps > 0) m = Resample(m, a.fps);
   if (ext == ".bvh") {
     WriteBvh(a.out, m);
-  } else if (ext == ".glb") {
-    GlbOptions o;
+  } else if (gltf) {
+    GltfOptions o;
     Motion gt;
     if (!a.gt.empty()) {
       gt = ReadMotionFile(a.gt, a.in_fps, a.scale);
@@ -54,7 +56,7 @@ int Run(const Args& a) {
       if (a.gt_offset.size() == 3)
         o.second_offset = Vec3(a.gt_offset[0], a.gt_offset[1], a.gt_offset[2]);
     }
-    WriteGlb(a.out, m, o);
+    WriteGltf(a.out, m, o);
   } else {
     if (!IsSmpl22Skeleton(m.skeleton))
       throw Error(a.in +
@@ -72,12 +74,10 @@ int Run(const Args& a) {
 }
 
 Registration reg(
-    "convert", "Convert a motion (.bvh, AMASS .npz) to .bvh, .glb (glTF) or .npz (AMASS)",
+    "convert", "Convert a motion (.bvh, AMASS .npz) to .bvh, .glb / .gltf (glTF) or .npz (AMASS)",
     [](CLI::App& app) {
       auto a = std::make_shared<Args>();
-      app.add_option("input", a->in, "motion to read: .bvh or AMASS .npz")
-          ->required()
-          ->check(CLI::ExistingFile);
+      app.add_option("input", a->in, "motion to read: .bvh or AMASS .npz")->required();
       app.add_option("output", a->out, "file to write; its extension picks the format")->required();
       app.add_option("--fps", a->fps, "resample to this frame rate (slerp)")
           ->check(ap::tool::FiniteRange(1e-300, 1e300));
@@ -88,9 +88,8 @@ Registration reg(
       app.add_option("--scale", a->scale,
                      "metres per BVH unit (0.01 for centimetres; CMU-ASF takes: 0.0564)")
           ->check(ap::tool::FiniteRange(1e-300, 1e300));
-      app.add_option("--gt", a->gt, ".glb only: a second (ground-truth) motion, nodes gt_*")
-          ->check(CLI::ExistingFile);
-      app.add_option("--gt-offset", a->gt_offset, ".glb only: shift of the ground truth, x,y,z m")
+      app.add_option("--gt", a->gt, "glTF only: a second (ground-truth) motion, nodes gt_*");
+      app.add_option("--gt-offset", a->gt_offset, "glTF only: shift of the ground truth, x,y,z m")
           ->delimiter(',')
           ->expected(3);
       app.add_option("--pose-columns", a->pose_columns,
@@ -100,6 +99,7 @@ Registration reg(
           "Examples:\n"
           "  avatarposer retarget /usr/share/assimp/models/BVH/01_01.bvh take.bvh\n"
           "  avatarposer convert take.bvh take.glb\n"
+          "  avatarposer convert take.bvh take.gltf --gt truth.bvh --gt-offset 1,0,0\n"
           "  avatarposer convert take.bvh take.npz\n"
           "  avatarposer convert take.npz take-30.bvh --fps 30");
       return [a] { return Run(*a); };

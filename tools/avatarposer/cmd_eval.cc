@@ -29,7 +29,7 @@ struct Args {
 // The method's per-sequence model maker: one entry per method eval can score.
 ap::FrameModelFactory MakeMethod(const Args& a) {
   if (a.method == "network") {
-    if (a.model.empty()) throw ap::Error("--method network needs --model");
+    if (a.model.empty()) throw ap::tool::UsageError("--method network needs --model");
     auto net =
         std::make_shared<const ap::PoseNetwork>(ap::PoseNetwork::Load(a.model, a.engine.Load()));
     std::printf("network: %s, %s products (%s kernels)\n", a.model.c_str(),
@@ -39,7 +39,7 @@ ap::FrameModelFactory MakeMethod(const Args& a) {
   if (a.method == "ik-only") return [] { return std::make_unique<ap::ProceduralPoseModel>(); };
   if (a.method == "knn") {
     if (a.knn_data.empty())
-      throw ap::Error("--method knn needs --knn-data (e.g. TRAIN.apds#train)");
+      throw ap::tool::UsageError("--method knn needs --knn-data (e.g. TRAIN.apds#train)");
     ap::KnnOptions o;
     o.k = a.knn_k;
     auto db = ap::KnnDatabase::Load(a.knn_data, a.knn_stride);
@@ -48,7 +48,7 @@ ap::FrameModelFactory MakeMethod(const Args& a) {
                 a.knn_data.c_str(), a.knn_stride, o.k);
     return [db, o] { return std::make_unique<ap::KnnPoseModel>(db, o); };
   }
-  throw ap::Error("--method must be network, ik-only or knn, not '" + a.method + "'");
+  throw ap::tool::UsageError("--method must be network, ik-only or knn, not '" + a.method + "'");
 }
 
 // The passes of --ik (both: without and with the analytic IK), named as in the JSON ("no_ik",
@@ -62,7 +62,7 @@ std::vector<std::pair<std::string, ap::EngineOptions>> Passes(const ap::tool::En
     return {{"no_ik", no_ik}, {"ik", f.Options()}};
   }
   if (f.ik != "off" && f.ik != "on" && f.ik != "analytic" && f.ik != "adam" && f.ik != "lm")
-    throw ap::Error("--ik must be both, on, off, adam or lm, not '" + f.ik + "'");
+    throw ap::tool::UsageError("--ik must be both, on, off, adam or lm, not '" + f.ik + "'");
   const ap::EngineOptions o = f.Options();
   return {{o.ik ? "ik" : "no_ik", o}};
 }
@@ -79,9 +79,11 @@ ap::tool::Registration reg(
       app.add_option("--knn-data", a->knn_data,
                      "--method knn: the training set, e.g. data/prepared/p1-train.apds#train");
       app.add_option("--knn-k", a->knn_k, "--method knn: neighbours blended")
-          ->capture_default_str();
+          ->capture_default_str()
+          ->check(CLI::Range(1, 1000));
       app.add_option("--knn-stride", a->knn_stride, "--method knn: keep every N-th training frame")
-          ->capture_default_str();
+          ->capture_default_str()
+          ->check(CLI::Range(1, 1000000));
       app.add_option("--data", a->data,
                      "prepared test set (.apds, from avatarposer prepare); PATH#val scores the "
                      "trainer's validation takes of a training set (PATH#train its training takes)")

@@ -112,9 +112,9 @@ std::vector<View> ParseViews(const std::vector<std::string>& names) {
     else if (n == "top")
       views.push_back(View::kTop);
     else
-      throw Error("--views: unknown view '" + n + "' (front, side, top)");
+      throw ap::tool::UsageError("--views: unknown view '" + n + "' (front, side, top)");
   }
-  if (views.empty()) throw Error("--views: no views");
+  if (views.empty()) throw ap::tool::UsageError("--views: no views");
   return views;
 }
 
@@ -182,9 +182,9 @@ int Run(const Args& a) {
     std::vector<long> frames = a.frames.empty() ? std::vector<long>{0} : a.frames;
     for (long f : frames)
       if (f < 0 || static_cast<std::size_t>(f) >= m.num_frames)
-        throw Error("--frames: frame " + std::to_string(f) + " out of range 0.." +
-                    std::to_string(m.num_frames - 1));
-    if (frames.size() > 64) throw Error("--frames: at most 64 frames");
+        throw ap::tool::UsageError("--frames: frame " + std::to_string(f) + " out of range 0.." +
+                                   std::to_string(m.num_frames - 1));
+    if (frames.size() > 64) throw ap::tool::UsageError("--frames: at most 64 frames");
     for (std::size_t i = 0; i < frames.size(); ++i) {
       const std::size_t f = static_cast<std::size_t>(frames[i]);
       const Rgb color = a.overlay ? PaletteColor(static_cast<int>(i)) : PaletteColor(0);

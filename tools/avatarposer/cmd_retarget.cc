@@ -23,8 +23,8 @@ void DrawComparison(const ap::Motion& src, const ap::RetargetResult& r,
   const double scale = r.unit_scale * r.height_ratio;
   for (std::size_t f : frames) {
     if (f >= F)
-      throw ap::Error("--frames: frame " + std::to_string(f) + " is past the end (" +
-                      std::to_string(F) + " frames)");
+      throw ap::tool::UsageError("--frames: frame " + std::to_string(f) + " is past the end (" +
+                                 std::to_string(F) + " frames)");
     ap::RenderSkeleton s = ap::RenderSkeletonFromMotion(src, f, {230, 120, 30}, scale);
     ap::RenderSkeleton t = ap::RenderSkeletonFromMotion(r.motion, f, {40, 100, 200});
     const ap::Vec3 shift = t.positions[0] - s.positions[r.source_index[0]];
@@ -47,7 +47,7 @@ ap::tool::Registration reg(
       auto out = std::make_shared<std::string>();
       auto map = std::make_shared<std::string>("auto");
       auto fps = std::make_shared<double>(0.0);
-      app.add_option("input", *in, "source BVH")->required()->check(CLI::ExistingFile);
+      app.add_option("input", *in, "source BVH")->required();
       app.add_option("output", *out, "SMPL-22 BVH to write")->required();
       app.add_option("--map", *map, "joint map: auto, bandai, cmu-daz, cmu-31, smpl or a JSON file")
           ->capture_default_str();

@@ -34,11 +34,11 @@ ap::tool::Registration reg(
       app.add_option("--method", a->method,
                      "network, or ik-only (the procedural IK baseline: no model, "
                      "docs/baselines.md)")
-          ->capture_default_str();
+          ->capture_default_str()
+          ->check(CLI::IsMember({"network", "ik-only"}));
       app.add_option("--model", a->model, "weights file (--method network)")->capture_default_str();
       app.add_option("--input", a->input, "tracking CSV (docs/formats.md) or a BVH take")
-          ->required()
-          ->check(CLI::ExistingFile);
+          ->required();
       app.add_option("--out", a->out, "full-body BVH to write (SMPL-22, metres)")->required();
       app.add_option("--fps", a->fps, "frame rate of the written BVH (default: the model's 60)")
           ->check(ap::tool::FiniteRange(1.0, 1000.0));
@@ -69,10 +69,8 @@ ap::tool::Registration reg(
         std::unique_ptr<ap::PoseEngine> engine;
         if (a->method == "network") {
           engine = ap::MakeNetworkEngine(a->model, o, a->engine.Load());
-        } else if (a->method == "ik-only") {
+        } else {  // ik-only (--method is checked when parsed)
           engine = ap::MakeProceduralEngine(o);
-        } else {
-          throw ap::Error("--method must be network or ik-only, not '" + a->method + "'");
         }
         const std::string who = a->method == "network" ? a->model : a->method;
         if (engine->num_trackers() != take.tracking.num_trackers)

@@ -64,8 +64,8 @@ ap::tool::Registration reg(
       app.add_option("--out-coords", a->out_coords,
                      "output convention (VRChat and VMC expect unity)")
           ->capture_default_str();
-      app.add_option("--calibration", a->calibration, "calibration JSON (configs/calibration.json)")
-          ->check(CLI::ExistingFile);
+      app.add_option("--calibration", a->calibration,
+                     "calibration JSON (configs/calibration.json)");
       app.add_option("--height", a->stature, "user's standing height in m (overrides the file)")
           ->check(ap::tool::FiniteRange(0.5, 2.8));
       app.add_option("--arm-span", a->arm_span, "user's fingertip arm span in m")
@@ -108,8 +108,13 @@ ap::tool::Registration reg(
         o.vmc = a->no_vmc ? "" : a->vmc;
         std::string host;  // the addresses are checked before the model is loaded
         int port = 0;
-        if (!o.vrchat.empty()) ap::serve::ParseHostPort(o.vrchat, &host, &port);
-        if (!o.vmc.empty()) ap::serve::ParseHostPort(o.vmc, &host, &port);
+        for (const auto& [flag, value] : {std::pair{"--vrchat", o.vrchat}, {"--vmc", o.vmc}}) {
+          try {
+            if (!value.empty()) ap::serve::ParseHostPort(value, &host, &port);
+          } catch (const ap::Error& e) {
+            throw ap::tool::UsageError(std::string(flag) + ": " + e.what());
+          }
+        }
         o.user_timeout_s = a->user_timeout;
         o.vrchat_head = !a->no_head;
         o.in = ap::serve::ParseCoords(a->coords);
@@ -119,7 +124,7 @@ ap::tool::Registration reg(
         if (a->stature > 0) {
           cal.user = ap::UserSizeFromStature(a->stature, a->arm_span);
         } else if (a->arm_span > 0) {
-          throw ap::Error("--arm-span needs --height");
+          throw ap::tool::UsageError("--arm-span needs --height");
         }
         o.tpose_s = a->tpose;
         o.duration_s = a->duration;

@@ -99,13 +99,11 @@ Registration reg(
     [](CLI::App& app) {
       auto a = std::make_shared<Args>();
       app.add_option("input", a->in, "prediction: .bvh (SMPL-22 for trackers), AMASS .npz or .glb")
-          ->required()
-          ->check(CLI::ExistingFile);
+          ->required();
       app.add_option("--scale", a->scale,
                      "metres per BVH unit (0.01 for centimetres; CMU-ASF takes: 0.0564)")
           ->check(ap::tool::FiniteRange(1e-300, 1e300));
-      app.add_option("--gt", a->gt, "ground truth (.bvh or .npz, same skeleton)")
-          ->check(CLI::ExistingFile);
+      app.add_option("--gt", a->gt, "ground truth (.bvh or .npz, same skeleton)");
       app.add_option("--out,-o", a->out, "HTML page to write")->required();
       app.add_option("--title", a->title, "page title (default: the file names)");
       app.add_flag("--overlay", a->overlay, "start with the skeletons overlaid, not side by side");

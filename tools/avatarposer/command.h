@@ -2,15 +2,31 @@
 //   static ap::tool::Registration reg("inspect", "Print a motion file's skeleton and timing",
 //                                      [](CLI::App& app) { ...; return [=] { ...; return 0; }; });
 // The setup function adds options to `app` and returns the action, whose result is the exit
-// code (0 success, 1 bad input or failure, 2 usage error).
+// code: 0 success, 1 bad input (a file missing or malformed) or failure, 2 usage (an unknown
+// flag or subcommand, a missing or bad value: CLI11's errors and UsageError).
 #pragma once
 
 #include <CLI/CLI.hpp>
+#include <cstdio>
 #include <functional>
 #include <string>
 #include <vector>
 
+#include "core/error.h"
+
 namespace ap::tool {
+
+// A flag's value that the action finds wrong ("--ik must be on, off, ..."): exit code 2.
+struct UsageError : Error {
+  using Error::Error;
+};
+
+// A number as a person reads it: 6 significant digits (1e+300, not 300 digits).
+inline std::string Readable(double v) {
+  char b[32];
+  std::snprintf(b, sizeof b, "%g", v);
+  return b;
+}
 
 using Action = std::function<int()>;
 using Setup = std::function<Action(CLI::App&)>;
@@ -29,12 +45,10 @@ inline CLI::Validator FiniteRange(double lo, double hi) {
       [lo, hi](std::string& in) -> std::string {
         double v = 0;
         if (!CLI::detail::lexical_cast(in, v) || !(v >= lo && v <= hi))
-          return "Value " + in + " not in range [" + CLI::detail::to_string(lo) + " - " +
-                 CLI::detail::to_string(hi) + "]";
+          return "Value " + in + " not in range [" + Readable(lo) + " - " + Readable(hi) + "]";
         return std::string();
       },
-      "FLOAT in [" + CLI::detail::to_string(lo) + " - " + CLI::detail::to_string(hi) + "]",
-      "FINITE_RANGE");
+      "FLOAT in [" + Readable(lo) + " - " + Readable(hi) + "]", "FINITE_RANGE");
 }
 
 struct Registration {

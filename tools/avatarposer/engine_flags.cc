@@ -1,6 +1,8 @@
 // EngineFlags; see engine_flags.h.
 #include "engine_flags.h"
 
+#include "command.h"
+
 #include "core/error.h"
 
 namespace ap::tool {
@@ -31,7 +33,8 @@ LoadOptions EngineFlags::Load() const {
   kernels::Precision p = kernels::Precision::kF32;
   if (precision == "auto") return o;
   if (!kernels::ParsePrecision(precision, &p))
-    throw Error("--precision must be auto, f32, bf16 or int8, not '" + Printable(precision) + "'");
+    throw ap::tool::UsageError("--precision must be auto, f32, bf16 or int8, not '" +
+                               Printable(precision) + "'");
   o.precision = p;
   return o;
 }
@@ -45,17 +48,17 @@ EngineOptions EngineFlags::Options() const {
   } else if (ik == "lm") {
     o.ik_method = IkMethod::kLevenbergMarquardt;
   } else if (ik != "on" && ik != "analytic") {
-    throw Error("--ik must be on, off, adam or lm, not '" + ik + "'");
+    throw ap::tool::UsageError("--ik must be on, off, adam or lm, not '" + ik + "'");
   }
   if (floor != "on" && floor != "plant" && floor != "off")
-    throw Error("--floor must be on, plant or off, not '" + floor + "'");
+    throw ap::tool::UsageError("--floor must be on, plant or off, not '" + floor + "'");
   o.floor_ik = floor != "off" && o.ik;  // --ik off: the method's pose alone
   o.foot_plant = floor == "plant" && o.ik;
   if (smoothing != "model") {
     try {
       o.smoothing = ParseSmoothing(smoothing);
     } catch (const Error& e) {
-      throw Error(std::string("--smoothing: ") + e.what());
+      throw ap::tool::UsageError(std::string("--smoothing: ") + e.what());
     }
   }
   return o;

@@ -30,6 +30,18 @@ int main(int argc, char** argv) {
     CLI::App* sub = app.add_subcommand(c.name, c.description);
     actions[sub] = c.setup(*sub);
   }
+  const auto known = [&](const char* name) {
+    for (const Command& c : commands)
+      if (c.name == name) return true;
+    return false;
+  };
+  if (argc > 1 && argv[1][0] != '-' && !known(argv[1])) {
+    std::string names;
+    for (const Command& c : commands) names += (names.empty() ? "" : ", ") + c.name;
+    std::cerr << "avatarposer: unknown subcommand '" << ap::Printable(argv[1])
+              << "' (one of: " << names << ")\nRun with --help for more information.\n";
+    return 2;
+  }
   try {
     app.parse(argc, argv);
   } catch (const CLI::RequiredError& e) {
@@ -47,6 +59,10 @@ int main(int argc, char** argv) {
     if (!sub->parsed()) continue;
     try {
       return action();
+    } catch (const UsageError& e) {
+      std::cerr << "avatarposer " << sub->get_name() << ": " << e.what()
+                << "\nRun with --help for more information.\n";
+      return 2;
     } catch (const ap::Error& e) {
       std::cerr << "avatarposer " << sub->get_name() << ": error: " << e.what() << "\n";
       return 1;

@@ -6,7 +6,7 @@
 // ap::WriteViewerPage (src/core/viewer_page.cc):
 //   { version, title, fps, frames, names[J], parents[J], pred[frames*J*3], gt[...] | null,
 //     trackers: [{name, pos[frames*3], quat[frames*4] (x y z w)}], side_by_side, error_full_red }
-// or { version, title, glb: base64, ... }: a .glb (ap::WriteGlb) loaded with GLTFLoader, its
+// or { version, title, glb: base64, ... }: a .glb (ap::WriteGltf) loaded with GLTFLoader, its
 // first animation sampled per frame; nodes named gt_* are the ground truth. A .glb dropped on the
 // page is shown the same way.
 //
@@ -101,10 +101,13 @@ function glbToData(buffer, base) {
           const clip = gltf.animations[0];
           if (!clip) throw new Error('the .glb has no animation');
           const fileNodes = (gltf.parser.json.nodes || []).length;
-          const objects = [];
+          const nodes = [];
           gltf.scene.traverse((o) => {
-            if (o !== gltf.scene) objects.push(o);
+            if (o !== gltf.scene) nodes.push(o);
           });
+          // The joints: a skinned file's bones (not its armature and body nodes), or every node
+          // of a skin-less one (.glb files written before ap::WriteGltf made armatures).
+          const objects = nodes.some((o) => o.isBone) ? nodes.filter((o) => o.isBone) : nodes;
           const groups = { pred: [], gt: [] };
           for (const o of objects) (o.name.startsWith('gt_') ? groups.gt : groups.pred).push(o);
           if (groups.pred.length === 0) throw new Error('the .glb has no nodes');

@@ -8,7 +8,9 @@
 #  3. training throughput of both variants with libtorch's and oneDNN's sgemm rates;
 #  4. the whole pipeline (features, network, FK, IK) per frame on a real take;
 #  5. data-parallel training: 1 process x 2 threads against 2 processes x 1 thread
-#     (scripts/bench-data-parallel.sh).
+#     (scripts/bench-data-parallel.sh);
+#  6. start-up: `avatarposer --version` and `inspect` (no libtorch), and the trainer binary's
+#     --version (the one that links libtorch), best of 20 runs, with their peak memory.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 BIN=${BIN:-build/bin}
@@ -35,4 +37,28 @@ if [ -x "$BIN/bench_train" ]; then
   echo
   echo "== 5. data-parallel training, 1 process x 2 threads vs 2 processes x 1 thread"
   BIN="$BIN" bash scripts/bench-data-parallel.sh
+fi
+echo
+echo "== 6. start-up (best of 20; only avatarposer-train links libtorch)"
+startup() {  # label, command...: the best wall time of 20 runs and the peak RSS of the last
+  local label=$1 best=999999 t0 t1 ms rss
+  shift
+  for _ in $(seq 20); do
+    t0=$(date +%s%N)
+    "$@" >/dev/null 2>&1 || true
+    t1=$(date +%s%N)
+    ms=$(( (t1 - t0) / 1000 ))
+    [ "$ms" -lt "$best" ] && best=$ms
+  done
+  local tmp
+  tmp=$(mktemp)
+  /usr/bin/time -f '%M' -o "$tmp" "$@" >/dev/null 2>&1 || true
+  rss=$(tail -1 "$tmp")
+  rm -f "$tmp"
+  printf '  %-44s %8.1f ms  %6d KB peak RSS\n' "$label" "$(awk -v us="$best" 'BEGIN { print us / 1000 }')" "$rss"
+}
+startup "avatarposer --version" "$BIN/avatarposer" --version
+startup "avatarposer inspect 01_01.bvh" "$BIN/avatarposer" inspect /usr/share/assimp/models/BVH/01_01.bvh
+if [ -x "$BIN/avatarposer-train" ]; then
+  startup "avatarposer-train --version (libtorch)" "$BIN/avatarposer-train" --version
 fi

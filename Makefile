@@ -153,21 +153,31 @@ model-canonical: build prepared $(MODEL_INIT)
 	  --out models/avatarposer.safetensors --json models/validation/smoothing.json --uniform
 
 # The augmented variant (models/avatarposer-augmented.safetensors, models/README.md): the shipped
-# canonical model fine-tuned 1,000 iterations with every augmentation for people and devices the
-# takes never show (mirroring, speed, stature and limb proportions, held offsets, noise,
-# dropouts; docs/training.md); about 50 minutes here. Not the default: it is worse on the P1
-# validation takes (the rule fixed before its run), better across datasets (P2).
+# canonical model fine-tuned with every augmentation for people and devices the takes never show
+# (mirroring, speed, stature and limb proportions, held offsets, noise, dropouts;
+# docs/training.md), in two runs: 1,000 iterations (lr 1e-4 halved at 700, averaged from 600),
+# then 1,500 more from its export (lr 5e-5 halved at 1,000, averaged from 500); then the output
+# filter is chosen on validation. About 50 + 50 minutes here. Not the default: the shipped model
+# is better on the P1 validation takes (the rules fixed before each run), this one across
+# datasets (P2).
 MODEL_SHIPPED ?= models/avatarposer.safetensors
-model-augmented: build prepared
-	$(subst runs/p1-model,runs/p1-augmented,$(MODEL_TRAIN)) --set train.lr=1e-4 \
-	  --set 'train.lr_milestones=[700]' --set train.iterations=1000 --set data.twist_deg=$(MODEL_TWIST_DEG) \
-	  --set data.twist_rate_dps=$(MODEL_TWIST_RATE_DPS) --set loss.w_vel=$(MODEL_W_VEL) \
-	  --set train.average_from=600 --set train.init_from=$(MODEL_SHIPPED) --set data.mirror=true \
+AUGMENT_SETS = --set data.twist_deg=$(MODEL_TWIST_DEG) --set data.twist_rate_dps=$(MODEL_TWIST_RATE_DPS) \
+	  --set loss.w_vel=$(MODEL_W_VEL) --set data.mirror=true \
 	  --set data.speed_min=0.8 --set data.speed_max=1.25 --set data.stature_min_m=1.60 \
 	  --set data.stature_max_m=1.85 --set data.limb_ratio=0.04 --set data.offset_cm=2 \
 	  --set data.offset_deg=5 --set data.noise_cm=0.3 --set data.noise_deg=1 --set data.dropout=0.05 \
 	  --set data.dropout_frames=30
-	build/bin/avatarposer export --checkpoint runs/p1-augmented/checkpoint --out models/avatarposer-augmented.safetensors --fp16
+model-augmented: build prepared
+	$(subst runs/p1-model,runs/p1-augmented,$(MODEL_TRAIN)) $(AUGMENT_SETS) --set train.lr=1e-4 \
+	  --set 'train.lr_milestones=[700]' --set train.iterations=1000 \
+	  --set train.average_from=600 --set train.init_from=$(MODEL_SHIPPED)
+	build/bin/avatarposer export --checkpoint runs/p1-augmented/checkpoint --out runs/p1-augmented/stage1.safetensors --fp16
+	$(subst runs/p1-model,runs/p1-augmented2,$(MODEL_TRAIN)) $(AUGMENT_SETS) --set train.lr=5e-5 \
+	  --set 'train.lr_milestones=[1000]' --set train.iterations=1500 \
+	  --set train.average_from=500 --set train.init_from=runs/p1-augmented/stage1.safetensors
+	build/bin/avatarposer export --checkpoint runs/p1-augmented2/checkpoint --out models/avatarposer-augmented.safetensors --fp16
+	build/bin/avatarposer smooth --model models/avatarposer-augmented.safetensors --data data/prepared/p1-train.apds\#val \
+	  --out models/avatarposer-augmented.safetensors --json models/validation/smoothing-augmented.json --uniform
 
 # The four-input variant (head, wrists and a pelvis tracker; models/avatarposer-4input.safetensors):
 # the shipped three-input model widened to 72 inputs (zero pelvis columns, train.init_from) and

@@ -125,7 +125,7 @@ for m in $ALL; do
       train_cmd="make model-canonical  # models/README.md"
       model_file=models/avatarposer.safetensors ;;
     augmented)
-      budget="the shipped model + 1,000 iterations with every augmentation (models/README.md)"
+      budget="the shipped model + 2,500 iterations with every augmentation, in two runs (1,000, then 1,500 at lr 5e-5); output filter chosen on validation (models/README.md)"
       train_cmd="make model-augmented  # models/README.md"
       model_file=models/avatarposer-augmented.safetensors ;;
     four-input)

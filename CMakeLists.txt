@@ -1,6 +1,8 @@
 # AvatarPoser in C++: full body from a headset and two controllers.
-# Layout: src/core (math, skeleton, formats), src/runtime (inference, IK, C API),
-# src/offline (data preparation, training, evaluation; the only place libtorch may appear).
+# Layout: src/core (math, skeleton/FK, SMPL-22, safetensors, errors), src/io (file formats),
+# src/viz (pictures, the viewer page), src/runtime (inference, IK, C API; with core it is the
+# installable libavatarposer, package/), src/offline (data preparation, training, evaluation;
+# the only place libtorch may appear), src/serve (live I/O, liblo).
 cmake_minimum_required(VERSION 3.20)
 project(avatarposer VERSION 0.1.0 LANGUAGES C CXX)
 
@@ -49,19 +51,27 @@ function(ap_target_defaults tgt)
   endif()
 endfunction()
 
+# The libraries that go into libavatarposer (ap_core, ap_runtime) are compiled with hidden
+# visibility: the shared library exports the C API's AP_API functions only.
+function(ap_library_visibility tgt)
+  set_target_properties(${tgt} PROPERTIES C_VISIBILITY_PRESET hidden CXX_VISIBILITY_PRESET hidden
+    VISIBILITY_INLINES_HIDDEN ON)
+  target_compile_definitions(${tgt} PRIVATE AP_BUILDING_LIBRARY)
+endfunction()
+
 add_subdirectory(src/core)
-if(EXISTS ${PROJECT_SOURCE_DIR}/src/runtime/CMakeLists.txt)
-  add_subdirectory(src/runtime)
-endif()
+add_subdirectory(src/io)
+add_subdirectory(src/viz)
+add_subdirectory(src/runtime)
 if(NOT AP_SANITIZE)
   # The fuzz build has the offline and serve libraries too (their parsers are fuzzed).
-  if(EXISTS ${PROJECT_SOURCE_DIR}/src/offline/CMakeLists.txt)
-    add_subdirectory(src/offline)
-  endif()
+  add_subdirectory(src/offline)
   add_subdirectory(src/serve)
 endif()
 if(NOT AP_SANITIZE AND NOT AP_FUZZ)
   add_subdirectory(tools)
+  # libavatarposer (shared and static), its install rules, CMake package and pkg-config files.
+  add_subdirectory(package)
 endif()
 
 if(AP_FUZZ)
@@ -69,7 +79,7 @@ if(AP_FUZZ)
 else()
   enable_testing()
   add_subdirectory(tests)
-  if(AP_BENCH AND NOT AP_SANITIZE AND EXISTS ${PROJECT_SOURCE_DIR}/bench/CMakeLists.txt)
+  if(AP_BENCH AND NOT AP_SANITIZE)
     add_subdirectory(bench)
   endif()
 endif()

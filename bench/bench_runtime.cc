@@ -339,12 +339,12 @@ BENCHMARK(BM_StreamBatch)
 // (d) libtorch: the trainer's model forward (last-frame output) on one 40-frame window.
 void BM_TorchForward40(benchmark::State& state) {
   torch::set_num_threads(1);
-  const std::string variant = state.range(0) ? "streaming" : "paper";
+  ap::ModelConfig m;
+  m.variant = state.range(0) ? ap::Variant::kStreaming : ap::Variant::kPaper;
+  const std::string variant = ap::VariantName(m.variant);
   const bool fast = state.range(1) != 0;
   if (fast && !ap::FastGemmAvailable()) return state.SkipWithError("dnnl_sgemm not found");
   ap::SetFastGemm(fast);
-  ap::ModelConfig m;
-  m.variant = variant;
   torch::manual_seed(1);
   ap::AvatarPoserNet net(m);
   net->eval();

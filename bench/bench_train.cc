@@ -35,8 +35,8 @@ double TrainFlopsPerWindow(const ap::ModelConfig& m) {
   const double heads = 2 * (D * m.stabilizer_hidden + m.stabilizer_hidden * 6 +
                             D * m.decoder_hidden + m.decoder_hidden * 126);
   double fwd = 2 * T * F * D;
-  if (m.streaming() || !m.last_frame_fast_path)
-    fwd += m.layers * full_layer + (m.streaming() ? T : 1) * heads;
+  if (m.causal() || !m.last_frame_fast_path)
+    fwd += m.layers * full_layer + (m.causal() ? T : 1) * heads;
   else
     fwd += (m.layers - 1) * full_layer + last_layer + heads;
   return 3 * fwd;
@@ -67,7 +67,7 @@ void BM_OneDnnSgemm1024(benchmark::State& state) {
 }
 BENCHMARK(BM_OneDnnSgemm1024)->Unit(benchmark::kMillisecond)->MinTime(2.0);
 
-void TrainStep(benchmark::State& state, const std::string& variant) {
+void TrainStep(benchmark::State& state, ap::Variant variant) {
   Setup();
   ap::ModelConfig m;
   m.variant = variant;
@@ -85,8 +85,8 @@ void TrainStep(benchmark::State& state, const std::string& variant) {
   {  // one untimed warm-up step: oneDNN kernel generation and first-touch allocations
     src.Sample(next, B, T, f.data_ptr<float>(), t.data_ptr<float>());
     torch::Tensor pred = net->forward(f);
-    torch::Tensor target = m.streaming() ? t.reshape({-1, 132}) : t.select(1, T - 1);
-    if (m.streaming()) pred = pred.reshape({-1, 132});
+    torch::Tensor target = m.causal() ? t.reshape({-1, 132}) : t.select(1, T - 1);
+    if (m.causal()) pred = pred.reshape({-1, 132});
     opt.zero_grad();
     ap::AvatarPoserLoss(pred, target, w, fk).total.backward();
     opt.step();
@@ -100,8 +100,8 @@ void TrainStep(benchmark::State& state, const std::string& variant) {
     auto t1 = Clock::now();
     torch::Tensor pred = net->forward(f);
     auto t2 = Clock::now();
-    torch::Tensor target = m.streaming() ? t.reshape({-1, 132}) : t.select(1, T - 1);
-    if (m.streaming()) pred = pred.reshape({-1, 132});
+    torch::Tensor target = m.causal() ? t.reshape({-1, 132}) : t.select(1, T - 1);
+    if (m.causal()) pred = pred.reshape({-1, 132});
     ap::LossParts l = ap::AvatarPoserLoss(pred, target, w, fk);
     auto t3 = Clock::now();
     opt.zero_grad();
@@ -125,8 +125,8 @@ void TrainStep(benchmark::State& state, const std::string& variant) {
   state.counters["params"] = double(net->ParameterCount());
 }
 
-void BM_TrainStepPaper(benchmark::State& s) { TrainStep(s, "paper"); }
-void BM_TrainStepStreaming(benchmark::State& s) { TrainStep(s, "streaming"); }
+void BM_TrainStepPaper(benchmark::State& s) { TrainStep(s, ap::Variant::kPaper); }
+void BM_TrainStepStreaming(benchmark::State& s) { TrainStep(s, ap::Variant::kStreaming); }
 // Arg: 1 = oneDNN sgemm (the trainer's default), 0 = libtorch's own BLAS path (slow here).
 BENCHMARK(BM_TrainStepPaper)->Arg(1)->Unit(benchmark::kMillisecond)->MinTime(5.0)->UseRealTime();
 BENCHMARK(BM_TrainStepStreaming)

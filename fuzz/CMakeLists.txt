@@ -8,7 +8,7 @@ foreach(src ${AP_FUZZERS})
   ap_target_defaults(${name})
   target_compile_options(${name} PRIVATE -fsanitize=fuzzer,address,undefined)
   target_link_options(${name} PRIVATE -fsanitize=fuzzer,address,undefined)
-  target_link_libraries(${name} PRIVATE ap_serve ap_offline ap_runtime ap_core)
+  target_link_libraries(${name} PRIVATE ap_serve ap_offline ap_runtime ap_io ap_core)
 endforeach()
 # The trainer's configuration without libtorch: its parser and the synthetic source it names.
 target_sources(fuzz_train_config PRIVATE ${PROJECT_SOURCE_DIR}/src/offline/train/config.cc

@@ -6,8 +6,8 @@
 #include <string>
 #include <string_view>
 
-#include "core/bvh.h"
 #include "core/error.h"
+#include "io/bvh.h"
 
 namespace {
 

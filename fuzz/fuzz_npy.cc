@@ -6,7 +6,7 @@
 #include <cstdlib>
 
 #include "core/error.h"
-#include "core/npy.h"
+#include "io/npy.h"
 
 namespace {
 

@@ -7,6 +7,7 @@
 #include "core/error.h"
 #include "core/safetensors.h"
 #include "runtime/smoothing.h"
+#include "runtime/weights_metadata.h"
 
 extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size) {
   try {
@@ -17,11 +18,8 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
       volatile float sink = 0;
       for (float f : st.Floats(name)) sink = sink + f;
     }
-    auto it = st.metadata().find("smoothing");
-    if (it != st.metadata().end()) {
-      const ap::SmoothingParams p = ap::ParseSmoothing(it->second);
-      if (ap::ParseSmoothing(ap::SmoothingToString(p)).enabled() != p.enabled()) __builtin_trap();
-    }
+    const ap::SmoothingParams p = ap::ReadSmoothing(st.metadata(), "fuzz");
+    if (ap::ParseSmoothing(ap::SmoothingToString(p)).enabled() != p.enabled()) __builtin_trap();
   } catch (const ap::Error&) {
   }
   return 0;

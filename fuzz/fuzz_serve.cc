@@ -11,8 +11,8 @@
 #include <vector>
 
 #include "core/error.h"
+#include "runtime/procedural_pose.h"
 #include "serve/server.h"
-#include "serve/stand_in_model.h"
 
 extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size) {
   FuzzedDataProvider in(data, size);
@@ -28,7 +28,7 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
   o.in = in.ConsumeBool() ? ap::serve::Coords::kOpenXr : ap::serve::Coords::kUnity;
   o.log_every_s = 0;
   o.log = [](const std::string&) {};
-  ap::serve::Server server(ap::serve::MakeStandInEngine(), o);
+  ap::serve::Server server(ap::MakeProceduralEngine(), o);
   long datagrams = 0;
   while (in.remaining_bytes() > 0 && datagrams < 256) {
     const bool osc = in.ConsumeBool();

@@ -1,4 +1,4 @@
-# Imports a .glb / .gltf that avatarposer wrote (core/gltf.h) into an empty Blender scene and
+# Imports a .glb / .gltf that avatarposer wrote (io/gltf.h) into an empty Blender scene and
 # prints what Blender made of it: each armature with its bone count and its action's frame range,
 # each mesh with the armature deforming it and where it is at the first and last key, and the
 # scene's frame rate and range. Blender's importer puts a key at time t on frame t x the scene's

@@ -1,5 +1,5 @@
 # Tests: tests/core and tests/runtime run in every build (also under ASan/UBSan);
-# tests/offline and tests/tools only in the normal build.
+# tests/offline, tests/tools and tests/install only in the normal build.
 find_package(GTest REQUIRED)
 include(GoogleTest)
 
@@ -20,18 +20,21 @@ function(ap_add_test_dir dir)
   gtest_discover_tests(${tgt} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600)
 endfunction()
 
-ap_add_test_dir(core ap_core)
-if(TARGET ap_runtime)
-  ap_add_test_dir(runtime ap_runtime ap_core)
-endif()
+# test_core covers the core and the formats and pictures split from it (src/io, src/viz).
+ap_add_test_dir(core ap_viz ap_io ap_core)
+ap_add_test_dir(runtime ap_runtime ap_core)
 if(NOT AP_SANITIZE)
-  if(TARGET ap_offline)
-    ap_add_test_dir(offline ap_offline ap_runtime ap_core)
-  endif()
+  ap_add_test_dir(offline ap_offline ap_runtime ap_core)
   if(TARGET ap_train)
     ap_add_test_dir(train ap_train ap_offline ap_runtime ap_core)
   endif()
-  ap_add_test_dir(tools ap_core)
+  ap_add_test_dir(tools ap_viz ap_io ap_core)
+  # The installed libavatarposer from a user's side (package/): cmake --install into a temporary
+  # prefix, examples/c with the README's pkg-config lines, examples/cmake with find_package.
+  add_test(NAME install_consumers
+    COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/install/install_test.sh ${CMAKE_BINARY_DIR}
+            ${PROJECT_SOURCE_DIR} ${CMAKE_INSTALL_LIBDIR} ${CMAKE_GENERATOR})
+  set_tests_properties(install_consumers PROPERTIES TIMEOUT 120)
   add_subdirectory(viewer)
   if(TARGET ap_serve)
     add_subdirectory(serve)

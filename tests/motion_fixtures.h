@@ -13,9 +13,9 @@
 #include <vector>
 
 #include "core/motion.h"
-#include "core/npy.h"
 #include "core/rotation.h"
 #include "core/skeleton.h"
+#include "io/npy.h"
 
 namespace ap::test {
 

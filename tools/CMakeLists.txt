@@ -4,12 +4,11 @@ find_package(CLI11 REQUIRED)
 file(GLOB AP_TOOL_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/avatarposer/*.cc)
 add_executable(avatarposer ${AP_TOOL_SOURCES})
 ap_target_defaults(avatarposer)
-set(AP_TOOL_LIBS ap_core nlohmann_json::nlohmann_json CLI11::CLI11)
-foreach(lib ap_runtime ap_offline ap_serve)
-  if(TARGET ${lib})
-    list(APPEND AP_TOOL_LIBS ${lib})
-  endif()
-endforeach()
+set(AP_TOOL_LIBS ap_offline ap_runtime ap_viz ap_io ap_core nlohmann_json::nlohmann_json
+  CLI11::CLI11)
+if(TARGET ap_serve)  # liblo is optional: without it, no `avatarposer serve`
+  list(APPEND AP_TOOL_LIBS ap_serve)
+endif()
 target_link_libraries(avatarposer PRIVATE ${AP_TOOL_LIBS})
 target_compile_definitions(avatarposer PRIVATE
   AP_DEFAULT_MODEL="${PROJECT_SOURCE_DIR}/models/avatarposer.safetensors")

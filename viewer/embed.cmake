@@ -1,6 +1,6 @@
 # Compiles the viewer page template (viewer/dist/viewer-template.html, built by viewer/build.sh
 # and committed, so the C++ build needs no node) into a target as a generated .cc:
-#   include(viewer/embed.cmake)  ap_embed_viewer_template(ap_core)
+#   include(viewer/embed.cmake)  ap_embed_viewer_template(ap_viz)
 # Run as a script (cmake -DAP_IN=... -DAP_OUT=... -P embed.cmake) it writes that .cc: the text in
 # raw-string chunks under 64 KiB (ISO C++'s minimum literal length, -Woverlength-strings).
 if(CMAKE_SCRIPT_MODE_FILE)

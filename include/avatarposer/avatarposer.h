@@ -18,6 +18,23 @@
 
 #include <stddef.h>
 
+/* AP_API marks the library's functions. libavatarposer.so is built with hidden visibility and
+ * exports these only; AP_STATIC (set by avatarposer-static.pc and the CMake target
+ * avatarposer::avatarposer_static) leaves AP_API empty, for the static libavatarposer.a. */
+#if defined(AP_STATIC)
+#define AP_API
+#elif defined(_WIN32) || defined(__CYGWIN__)
+#ifdef AP_BUILDING_LIBRARY
+#define AP_API __declspec(dllexport)
+#else
+#define AP_API __declspec(dllimport)
+#endif
+#elif defined(__GNUC__) || defined(__clang__)
+#define AP_API __attribute__((visibility("default")))
+#else
+#define AP_API
+#endif
+
 #ifdef __cplusplus
 extern "C" {
 #endif
@@ -74,7 +91,7 @@ typedef struct ap_pose {
 } ap_pose;
 
 /* Fills the defaults above. */
-void ap_options_default(ap_options* options);
+AP_API void ap_options_default(ap_options* options);
 
 /* How the trackers relate to the user's body. Per tracker (head, left, right, pelvis): joint
  * rotation = device rotation * device_rotation, joint position = device position + joint
@@ -91,52 +108,54 @@ typedef struct ap_calibration {
 } ap_calibration;
 
 /* None: identity rotations, zero offsets, size unknown (the trackers are the joints). */
-void ap_calibration_default(ap_calibration* calibration);
+AP_API void ap_calibration_default(ap_calibration* calibration);
 /* The devices' estimated offsets (docs/serve.md): the head joint 7 cm below and 9 cm behind an
  * OpenXR view pose, the wrists 10 cm from an OpenXR grip pose (/input/grip/pose) towards the
  * elbow, the grip's axes turned onto the wrist's; size unknown. */
-void ap_calibration_xr_devices(ap_calibration* calibration);
+AP_API void ap_calibration_xr_devices(ap_calibration* calibration);
 /* Sets the size from a standing height and a fingertip-to-fingertip arm span (0: unknown).
  * Returns 0, or -1 (nothing changed) for a height outside (0.5, 3) m or a span outside
  * (0.5, 3.5) m. */
-int ap_calibration_set_stature(ap_calibration* calibration, double stature_m, double arm_span_m);
+AP_API int ap_calibration_set_stature(ap_calibration* calibration, double stature_m,
+                                      double arm_span_m);
 
 /* Loads a weights file; NULL on failure, with the reason in error[0..error_size). options may
  * be NULL for the defaults. */
-ap_engine* ap_engine_create(const char* weights_path, const ap_options* options, char* error,
-                            size_t error_size);
-void ap_engine_destroy(ap_engine* engine);
+AP_API ap_engine* ap_engine_create(const char* weights_path, const ap_options* options, char* error,
+                                   size_t error_size);
+AP_API void ap_engine_destroy(ap_engine* engine);
 
 /* Number of trackers the model takes (3 or 4). */
-int ap_engine_num_trackers(const ap_engine* engine);
+AP_API int ap_engine_num_trackers(const ap_engine* engine);
 
 /* Pushes one frame of num_trackers trackers at time_s (seconds, increasing). Returns the number
  * of model frames it produced (0 when it is not yet time for one, or the timestamp did not
  * increase), or -1 on a usage error (see ap_engine_last_error). */
-int ap_engine_push(ap_engine* engine, double time_s, const ap_tracker* trackers, int num_trackers);
+AP_API int ap_engine_push(ap_engine* engine, double time_s, const ap_tracker* trackers,
+                          int num_trackers);
 
 /* The latest body. Returns 0, or -1 when no frame has been produced yet. */
-int ap_engine_get_pose(const ap_engine* engine, ap_pose* pose);
+AP_API int ap_engine_get_pose(const ap_engine* engine, ap_pose* pose);
 
 /* Starts a new stream (the next frames use growing windows). */
-void ap_engine_reset(ap_engine* engine);
+AP_API void ap_engine_reset(ap_engine* engine);
 
 /* The message of the last failed call on this engine ("" when none). */
-const char* ap_engine_last_error(const ap_engine* engine);
+AP_API const char* ap_engine_last_error(const ap_engine* engine);
 
 /* Uses calibration from now on (NULL: none) and restarts the stream. Returns 0, or -1 for values
  * out of range (see ap_engine_last_error). */
-int ap_engine_set_calibration(ap_engine* engine, const ap_calibration* calibration);
+AP_API int ap_engine_set_calibration(ap_engine* engine, const ap_calibration* calibration);
 /* The calibration in use (a T-pose capture's result included). Returns 0, or -1 for NULL
  * arguments or a struct_size this library does not know. */
-int ap_engine_get_calibration(const ap_engine* engine, ap_calibration* calibration);
+AP_API int ap_engine_get_calibration(const ap_engine* engine, ap_calibration* calibration);
 
 /* T-pose capture: the frames pushed over the next `seconds` (by their timestamps) are taken
  * while the user stands upright, arms straight out to the sides, palms down; they produce no
  * bodies. Then the device rotations and the user's size are measured from them, starting from
  * the calibration in use, and the stream restarts. Returns 0, or -1 for seconds outside
  * (0, 60]. */
-int ap_engine_begin_tpose(ap_engine* engine, double seconds);
+AP_API int ap_engine_begin_tpose(ap_engine* engine, double seconds);
 typedef enum ap_tpose_state {
   AP_TPOSE_NONE = 0,      /* no capture started */
   AP_TPOSE_CAPTURING = 1, /* frames are being taken */
@@ -145,7 +164,7 @@ typedef enum ap_tpose_state {
 } ap_tpose_state;
 /* The capture's state; *message (may be NULL) gets what was measured, or why it failed. The
  * message stays valid until the next call on this engine. */
-ap_tpose_state ap_engine_tpose_state(const ap_engine* engine, const char** message);
+AP_API ap_tpose_state ap_engine_tpose_state(const ap_engine* engine, const char** message);
 
 /* Many users on one model (a server animating a crowd): each user has an engine of its own
  * (resampling, lost tracking, filter, IK), and the network steps of all users with a frame due
@@ -154,31 +173,31 @@ ap_tpose_state ap_engine_tpose_state(const ap_engine* engine, const char** messa
  * over) with ap_multi_reset_user. One thread at a time per ap_multi. */
 typedef struct ap_multi ap_multi;
 
-ap_multi* ap_multi_create(const char* weights_path, const ap_options* options, int max_users,
-                          char* error, size_t error_size);
-void ap_multi_destroy(ap_multi* multi);
-int ap_multi_num_trackers(const ap_multi* multi);
+AP_API ap_multi* ap_multi_create(const char* weights_path, const ap_options* options, int max_users,
+                                 char* error, size_t error_size);
+AP_API void ap_multi_destroy(ap_multi* multi);
+AP_API int ap_multi_num_trackers(const ap_multi* multi);
 
 /* Pushes one frame for each of count distinct users: users[i] at times_s[i], its trackers at
  * trackers[i * num_trackers ...]. Returns the model frames produced in all (each user's latest
  * body via ap_multi_get_pose), or -1 on a usage error, pushing nothing. */
-int ap_multi_push(ap_multi* multi, int count, const int* users, const double* times_s,
-                  const ap_tracker* trackers, int num_trackers);
+AP_API int ap_multi_push(ap_multi* multi, int count, const int* users, const double* times_s,
+                         const ap_tracker* trackers, int num_trackers);
 /* User's latest body: 0, or -1 when it has none yet or user is out of range. */
-int ap_multi_get_pose(const ap_multi* multi, int user, ap_pose* pose);
-void ap_multi_reset_user(ap_multi* multi, int user);
-const char* ap_multi_last_error(const ap_multi* multi);
+AP_API int ap_multi_get_pose(const ap_multi* multi, int user, ap_pose* pose);
+AP_API void ap_multi_reset_user(ap_multi* multi, int user);
+AP_API const char* ap_multi_last_error(const ap_multi* multi);
 /* A user's calibration and T-pose capture, as the ap_engine calls above; -1 (and AP_TPOSE_NONE)
  * also for a user out of range. */
-int ap_multi_set_calibration(ap_multi* multi, int user, const ap_calibration* calibration);
-int ap_multi_get_calibration(const ap_multi* multi, int user, ap_calibration* calibration);
-int ap_multi_begin_tpose(ap_multi* multi, int user, double seconds);
-ap_tpose_state ap_multi_tpose_state(const ap_multi* multi, int user, const char** message);
+AP_API int ap_multi_set_calibration(ap_multi* multi, int user, const ap_calibration* calibration);
+AP_API int ap_multi_get_calibration(const ap_multi* multi, int user, ap_calibration* calibration);
+AP_API int ap_multi_begin_tpose(ap_multi* multi, int user, double seconds);
+AP_API ap_tpose_state ap_multi_tpose_state(const ap_multi* multi, int user, const char** message);
 
 /* SMPL-22 joint name of index 0..21 ("pelvis", ..., "right_wrist"), NULL outside. */
-const char* ap_joint_name(int index);
+AP_API const char* ap_joint_name(int index);
 /* Parent joint index (-1 for the pelvis, -2 outside 0..21). */
-int ap_joint_parent(int index);
+AP_API int ap_joint_parent(int index);
 
 #ifdef __cplusplus
 }

@@ -1,21 +1,10 @@
 # ap_offline: retargeting, dataset preparation, windows, evaluation (no libtorch).
 # ap_train: the libtorch trainer in src/offline/train (the only libtorch code of the project).
 file(GLOB AP_OFFLINE_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*.cc)
-if(AP_OFFLINE_SOURCES)
-  add_library(ap_offline STATIC ${AP_OFFLINE_SOURCES})
-else()
-  add_library(ap_offline INTERFACE)
-endif()
-if(AP_OFFLINE_SOURCES)
-  ap_target_defaults(ap_offline)
-  target_link_libraries(ap_offline PUBLIC ap_core nlohmann_json::nlohmann_json Threads::Threads)
-  if(TARGET ap_runtime)
-    target_link_libraries(ap_offline PUBLIC ap_runtime)
-  endif()
-else()
-  target_include_directories(ap_offline INTERFACE ${PROJECT_SOURCE_DIR}/src)
-  target_link_libraries(ap_offline INTERFACE ap_core)
-endif()
+add_library(ap_offline STATIC ${AP_OFFLINE_SOURCES})
+ap_target_defaults(ap_offline)
+target_link_libraries(ap_offline PUBLIC ap_runtime ap_viz ap_io ap_core
+  nlohmann_json::nlohmann_json Threads::Threads)
 
 if(AP_WITH_TORCH)
   find_package(Torch QUIET)

@@ -12,9 +12,9 @@
 #include <sstream>
 #include <thread>
 
-#include "core/amass.h"
-#include "core/bvh.h"
 #include "core/error.h"
+#include "io/amass.h"
+#include "io/bvh.h"
 #include "offline/dataset.h"
 #include "offline/retarget.h"
 

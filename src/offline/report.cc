@@ -16,8 +16,8 @@
 
 #include "core/atomic_file.h"
 #include "core/error.h"
-#include "core/plot.h"
 #include "offline/evaluate.h"
+#include "viz/plot.h"
 
 namespace ap {
 

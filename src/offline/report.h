@@ -17,8 +17,8 @@
 #include <string>
 #include <vector>
 
-#include "core/render.h"
 #include "offline/metrics.h"
+#include "viz/render.h"
 
 namespace ap {
 

@@ -9,6 +9,7 @@
 #include "core/error.h"
 #include "core/safetensors.h"
 #include "runtime/network.h"
+#include "runtime/weights_metadata.h"
 
 namespace ap {
 
@@ -143,7 +144,7 @@ std::string SmoothingSearchTable(const SmoothingSearchResult& r,
 void WriteWeightsWithSmoothing(const std::string& in, const std::string& out,
                                const SmoothingParams& p) {
   ValidateSmoothing(p, out);
-  RewriteWeights(in, out, {{"smoothing", SmoothingToString(p)}});
+  RewriteWeights(in, out, {SmoothingEntry(p)});
 }
 
 }  // namespace ap

@@ -1,7 +1,7 @@
 // Trackers from a take; see take_trackers.h.
 #include "offline/take_trackers.h"
 
-#include "core/bvh.h"
+#include "io/bvh.h"
 #include "offline/retarget.h"
 #include "runtime/features.h"
 

@@ -5,10 +5,7 @@
 #include <algorithm>
 #include <atomic>
 #include <cmath>
-#include <cstdio>
 #include <cstring>
-#include <map>
-#include <nlohmann/json.hpp>
 #include <set>
 #include <sstream>
 #include <vector>
@@ -38,12 +35,13 @@ std::string ShapeStr(const std::vector<std::int64_t>& s) {
 
 std::string ConfigStr(const NetworkConfig& c) {
   std::ostringstream o;
-  o << "variant " << c.variant << ", input_dim " << c.input_dim << ", d_model " << c.d_model
-    << ", layers " << c.layers << ", heads " << c.heads << ", ff " << c.ff << ", stabilizer_hidden "
-    << c.stabilizer_hidden << ", decoder_hidden " << c.decoder_hidden << ", window " << c.window;
+  o << "variant " << VariantName(c.variant) << ", input_dim " << c.input_dim << ", d_model "
+    << c.d_model << ", layers " << c.layers << ", heads " << c.heads << ", ff " << c.ff
+    << ", stabilizer_hidden " << c.stabilizer_hidden << ", decoder_hidden " << c.decoder_hidden
+    << ", window " << c.window;
   if (!c.stabilizer) o << ", no stabilizer";
   if (c.predict_translation) o << ", predicts translation";
-  if (c.variant == "vae") o << ", latent_dim " << c.latent_dim;
+  if (c.variant == Variant::kVae) o << ", latent_dim " << c.latent_dim;
   return o.str();
 }
 
@@ -51,78 +49,13 @@ std::string LayerName(int l, const std::string& rest) {
   return "transformer_encoder.layers." + std::to_string(l) + "." + rest;
 }
 
-int ParseIntMeta(const std::string& origin, const std::string& key, const std::string& v) {
-  std::size_t pos = 0;
-  long long x = 0;
-  try {
-    x = std::stoll(v, &pos);
-  } catch (const std::exception&) {
-    pos = 0;
-  }
-  if (pos == 0 || pos != v.size())
-    throw Error(origin + ": metadata '" + key + "' = '" + v + "' is not an integer");
-  if (x < -(1ll << 30) || x > (1ll << 30))
-    throw Error(origin + ": metadata '" + key + "' = '" + v + "' is out of range");
-  return static_cast<int>(x);
-}
-
 // The configuration: from the trainer's config JSON when present, else from the tensor shapes
-// (heads from metadata "heads", default 8). Top-level metadata must agree with the JSON.
+// and the metadata entries the shapes do not tell (variant, heads, window).
 NetworkConfig ReadConfig(const SafeTensors& st, const std::string& origin) {
   NetworkConfig c;
-  const auto& meta = st.metadata();
-  auto it = meta.find("config");
-  if (it != meta.end()) {
-    nlohmann::json j = nlohmann::json::parse(it->second, nullptr, false);
-    if (j.is_discarded() || !j.is_object())
-      throw Error(origin + ": metadata 'config' is not a JSON object");
-    if (!j.contains("model") || !j["model"].is_object())
-      throw Error(origin + ": metadata 'config' has no \"model\" object");
-    const nlohmann::json& m = j["model"];
-    auto get_int = [&](const char* key, int* out) {
-      if (!m.contains(key)) throw Error(origin + ": config model." + key + " is missing");
-      if (!m[key].is_number_integer())
-        throw Error(origin + ": config model." + key + " must be an integer");
-      // Read wide and range-checked: get<int>() would wrap 2^32 + 3 to 3.
-      const bool fits = m[key].is_number_unsigned()
-                            ? m[key].get<std::uint64_t>() <= 1u << 30
-                            : std::abs(m[key].get<std::int64_t>()) <= std::int64_t{1} << 30;
-      if (!fits)
-        throw Error(origin + ": config model." + key + " = " + m[key].dump() + " is out of range");
-      *out = static_cast<int>(m[key].get<std::int64_t>());
-    };
-    if (!m.contains("variant") || !m["variant"].is_string())
-      throw Error(origin + ": config model.variant is missing or not a string");
-    c.variant = m["variant"].get<std::string>();
-    get_int("input_dim", &c.input_dim);
-    get_int("d_model", &c.d_model);
-    get_int("layers", &c.layers);
-    get_int("heads", &c.heads);
-    get_int("ff", &c.ff);
-    get_int("stabilizer_hidden", &c.stabilizer_hidden);
-    get_int("decoder_hidden", &c.decoder_hidden);
-    get_int("window", &c.window);
-    // Keys added with the ablations and baselines; absent from older files (the defaults).
-    auto get_bool = [&](const char* key, bool* out) {
-      if (!m.contains(key)) return;
-      if (!m[key].is_boolean())
-        throw Error(origin + ": config model." + key + " must be a boolean");
-      *out = m[key].get<bool>();
-    };
-    get_bool("stabilizer", &c.stabilizer);
-    get_bool("predict_translation", &c.predict_translation);
-    if (m.contains("latent_dim")) get_int("latent_dim", &c.latent_dim);
-    auto v = meta.find("variant");
-    if (v != meta.end() && v->second != c.variant)
-      throw Error(origin + ": metadata variant '" + v->second + "' does not match config '" +
-                  c.variant + "'");
-    for (const char* key : {"input_dim", "window"}) {
-      auto e = meta.find(key);
-      const int want = std::string(key) == "window" ? c.window : c.input_dim;
-      if (e != meta.end() && ParseIntMeta(origin, key, e->second) != want)
-        throw Error(origin + ": metadata " + key + " " + e->second + " does not match config " +
-                    std::to_string(want));
-    }
+  const WeightsMetadata& meta = st.metadata();
+  if (std::optional<ModelArch> arch = ReadConfigArch(meta, origin)) {
+    static_cast<ModelArch&>(c) = *arch;
   } else {
     auto dim = [&](const std::string& name, std::size_t i) -> int {
       if (!st.Has(name))
@@ -140,17 +73,9 @@ NetworkConfig ReadConfig(const SafeTensors& st, const std::string& origin) {
     c.stabilizer_hidden = dim("stabilizer.0.weight", 0);
     c.decoder_hidden = dim("joint_rotation_decoder.0.weight", 0);
     // What the shapes cannot tell must be said: a guess would run a different network.
-    for (const char* key : {"variant", "heads", "window"})
-      if (!meta.count(key))
-        throw Error(origin + ": no config in __metadata__ and no metadata '" + key +
-                    "': the tensors' shapes do not tell the " + key);
-    c.heads = ParseIntMeta(origin, "heads", meta.at("heads"));
-    c.variant = meta.at("variant");
-    c.window = ParseIntMeta(origin, "window", meta.at("window"));
+    ReadArchEntries(meta, origin, &c);
   }
   const std::string where = origin + ": network config (" + ConfigStr(c) + "): ";
-  if (c.variant != "paper" && c.variant != "streaming" && c.variant != "gru" && c.variant != "vae")
-    throw Error(where + "variant must be \"paper\", \"streaming\", \"gru\" or \"vae\"");
   if (c.input_dim <= 0 || c.d_model <= 0 || c.layers <= 0 || c.heads <= 0 || c.ff <= 0 ||
       c.stabilizer_hidden <= 0 || c.decoder_hidden <= 0 || c.latent_dim <= 0)
     throw Error(where + "sizes must be positive");
@@ -160,14 +85,7 @@ NetworkConfig ReadConfig(const SafeTensors& st, const std::string& origin) {
   for (int x : {c.input_dim, c.d_model, c.ff, c.stabilizer_hidden, c.decoder_hidden, c.latent_dim})
     if (x > (1 << 16)) throw Error(where + "a size is implausibly large");
   if (c.layers > 64) throw Error(where + "more than 64 layers");
-  auto sm = meta.find("smoothing");
-  if (sm != meta.end()) {
-    try {
-      c.smoothing = ParseSmoothing(sm->second);
-    } catch (const Error& e) {
-      throw Error(origin + ": metadata " + e.what());
-    }
-  }
+  c.smoothing = ReadSmoothing(meta, origin);
   return c;
 }
 
@@ -223,11 +141,11 @@ struct WindowBuffers {
     attn_scratch.Resize(kernels::AttentionScratchFloats(c.window, c.d_model / c.heads));
     hid.Resize(HiddenFloats(c));
     hin.Resize(static_cast<std::size_t>(c.heads_input()));
-    if (c.variant == "gru") {
+    if (c.variant == Variant::kGru) {
       gi.Resize(W * 3 * D);
       gh.Resize(3 * D);
     }
-    if (c.variant == "vae") flat.Resize(W * static_cast<std::size_t>(c.input_dim));
+    if (c.variant == Variant::kVae) flat.Resize(W * static_cast<std::size_t>(c.input_dim));
   }
 };
 
@@ -410,13 +328,13 @@ std::shared_ptr<const Weights> BuildWeights(const SafeTensors& st, const std::st
     p.Pack(wt.data(), b.data(), static_cast<int>(n), static_cast<int>(k), w->isa, pr);
   };
 
-  if (c.variant == "vae") {
+  if (c.variant == Variant::kVae) {
     linear(w->cond0, "condition_encoder.0", Hd, c.window * F);
     linear(w->cond2, "condition_encoder.2", D, Hd);
   } else {
     linear(w->emb, "linear_embedding", D, F);
   }
-  if (c.variant == "gru") {
+  if (c.variant == Variant::kGru) {
     w->gru.resize(static_cast<std::size_t>(c.layers));
     for (int l = 0; l < c.layers; ++l) {
       GruLayerWeights& G = w->gru[static_cast<std::size_t>(l)];
@@ -510,16 +428,12 @@ PoseNetwork PoseNetwork::Build(const SafeTensors& st, const std::string& origin,
   kernels::Precision precision = kernels::Precision::kF32;
   if (options.precision) {
     precision = *options.precision;
-  } else if (auto p = st.metadata().find(kPrecisionKey); p != st.metadata().end()) {
-    if (!kernels::ParsePrecision(p->second, &precision))
-      throw Error(origin + ": metadata '" + kPrecisionKey + "' = '" + Printable(p->second, 40) +
-                  "' is not f32, bf16 or int8");
+  } else if (const std::optional<kernels::Precision> p = ReadPrecision(st.metadata(), origin)) {
     // The file's precision where this CPU runs it fast (the portable int8 and bf16 loops are
     // slower than float32).
-    if (!kernels::HasFastPrecision(precision)) precision = kernels::Precision::kF32;
+    precision = kernels::HasFastPrecision(*p) ? *p : kernels::Precision::kF32;
   }
-  auto it = st.metadata().find(kSelfCheckKey);
-  const bool verify = verify_self_check && it != st.metadata().end();
+  const bool verify = verify_self_check && st.metadata().count(kSelfCheckKey);
   PoseNetwork net;
   // A self-check runs in float32 (its tolerance is float32's), then the weights are converted.
   net.w_ = BuildWeights(st, origin, verify ? kernels::Precision::kF32 : precision);
@@ -527,14 +441,7 @@ PoseNetwork PoseNetwork::Build(const SafeTensors& st, const std::string& origin,
   net.scratch_->b.Init(net.w_->cfg);
   net.scratch_->x0.Resize(static_cast<std::size_t>(net.w_->cfg.window * net.w_->cfg.d_model));
   if (verify) {
-    std::istringstream in(it->second);
-    std::string version;
-    std::vector<double> want;
-    in >> version;
-    for (double x; in >> x;) want.push_back(x);
-    if (version != "v1" || !in.eof() || static_cast<int>(want.size()) != net.output_dim())
-      throw Error(origin + ": metadata '" + kSelfCheckKey + "' is not \"v1\" and " +
-                  std::to_string(net.output_dim()) + " numbers");
+    const std::vector<double> want = *ReadSelfCheck(st.metadata(), origin, net.output_dim());
     const std::vector<float> got = net.SelfCheckOutputs();
     double worst = 0, scale = 1;
     for (std::size_t k = 0; k < want.size(); ++k) {
@@ -565,15 +472,7 @@ std::vector<float> PoseNetwork::SelfCheckOutputs() {
   return out;
 }
 
-std::string PoseNetwork::SelfCheck() {
-  std::string s = "v1";
-  char buf[32];
-  for (float x : SelfCheckOutputs()) {
-    std::snprintf(buf, sizeof buf, " %.9g", static_cast<double>(x));
-    s += buf;
-  }
-  return s;
-}
+std::string PoseNetwork::SelfCheck() { return SelfCheckEntry(SelfCheckOutputs()).second; }
 
 void AddSelfCheck(SafeTensorsWriter* w, const std::string& origin) {
   const std::vector<std::uint8_t> bytes = w->Serialize();
@@ -581,11 +480,13 @@ void AddSelfCheck(SafeTensorsWriter* w, const std::string& origin) {
   // Built without verifying: a stale check in `w` is what this replaces.
   LoadOptions f32;
   f32.precision = kernels::Precision::kF32;
-  w->SetMetadata(kSelfCheckKey, PoseNetwork::Build(st, origin, false, f32).SelfCheck());
+  const auto [key, value] =
+      SelfCheckEntry(PoseNetwork::Build(st, origin, false, f32).SelfCheckOutputs());
+  w->SetMetadata(key, value);
 }
 
 void RewriteWeights(const std::string& in, const std::string& out,
-                    const std::map<std::string, std::string>& metadata) {
+                    const WeightsMetadata& metadata) {
   const SafeTensors st = SafeTensors::Load(in);
   SafeTensorsWriter w;
   for (const auto& [key, value] : st.metadata())
@@ -619,7 +520,7 @@ void PoseNetwork::Forward(const float* window, int frames, float* out) {
   if (!window || !out) throw Error("PoseNetwork::Forward: null input or output");
   WindowBuffers& b = scratch_->b;
   const float* last = window + (frames - 1) * c.input_dim;
-  if (c.variant == "vae") {
+  if (c.variant == Variant::kVae) {
     VaeCondition(*w_, window, frames, b.flat.data(), b.hid.data(), b.hin.data());
     Heads(*w_, b.hid.data(), b.hin.data(), last, out);
     return;
@@ -627,7 +528,7 @@ void PoseNetwork::Forward(const float* window, int frames, float* out) {
   kernels::Linear(window, c.input_dim, frames, w_->emb, scratch_->x0.data(), c.d_model, nullptr, 0,
                   false);
   const float* h = nullptr;
-  if (c.variant == "gru") {
+  if (c.variant == Variant::kGru) {
     kernels::Linear(scratch_->x0.data(), c.d_model, frames, w_->gru[0].ih, b.qkv.data(),
                     3 * c.d_model, nullptr, 0, false);
     h = GruWindow(*w_, b.qkv.data(), frames, b.gi.data(), b.xa.data(), b.xb.data(), b.gh.data());
@@ -642,9 +543,10 @@ double PoseNetwork::ForwardFlops(int frames) const {
   const double T = frames, D = c.d_model, F = c.input_dim, FF = c.ff;
   const double heads_flops = 2.0 * c.heads_input() * (w_->hs + c.decoder_hidden + w_->ht) +
                              2.0 * (6 * w_->hs + 126 * c.decoder_hidden + 3 * w_->ht);
-  if (c.variant == "vae")
+  if (c.variant == Variant::kVae)
     return 2.0 * c.window * F * c.decoder_hidden + 2.0 * c.decoder_hidden * D + heads_flops;
-  if (c.variant == "gru") return 2 * T * F * D + c.layers * T * 2 * (2 * 3 * D * D) + heads_flops;
+  if (c.variant == Variant::kGru)
+    return 2 * T * F * D + c.layers * T * 2 * (2 * 3 * D * D) + heads_flops;
   const double pairs = c.causal() ? T * (T + 1) / 2 : T * T;
   const double full = T * 2 * (3 * D * D + D * D + 2 * D * FF) + 4 * pairs * D;
   const double last = T * 2 * (2 * D * D) + 2 * (2 * D * D + 2 * D * FF) + 4 * T * D;
@@ -656,8 +558,8 @@ double PoseNetwork::ForwardFlops(int frames) const {
 double PoseNetwork::StreamStepFlops(StreamMode mode) const {
   const NetworkConfig& c = w_->cfg;
   const double W = c.window, D = c.d_model, F = c.input_dim, FF = c.ff;
-  if (c.variant == "vae") return ForwardFlops(c.window);
-  if (c.variant == "gru") return ForwardFlops(c.window) - (W - 1) * 2 * (F * D + 3 * D * D);
+  if (c.variant == Variant::kVae) return ForwardFlops(c.window);
+  if (c.variant == Variant::kGru) return ForwardFlops(c.window) - (W - 1) * 2 * (F * D + 3 * D * D);
   if (mode == StreamMode::kAuto)
     mode = c.causal() ? StreamMode::kLayerCache : StreamMode::kExactWindow;
   if (mode == StreamMode::kLayerCache) {
@@ -777,7 +679,7 @@ PoseNetwork::Stream::Stream(const PoseNetwork& net, StreamMode mode)
     s_->x0.Resize(W * D);
     s_->qkv0.Resize(W * 3 * D);  // gru: layer 0's input projections
     s_->b.Init(c);
-    if (c.variant == "vae") s_->rows.Resize(W * static_cast<std::size_t>(c.input_dim));
+    if (c.variant == Variant::kVae) s_->rows.Resize(W * static_cast<std::size_t>(c.input_dim));
   } else {
     s_->one.Init(c, 1);
     const std::size_t Wp = static_cast<std::size_t>(s_->one.cache_width);
@@ -810,13 +712,13 @@ void PoseNetwork::Stream::Push(const float* features, float* out) {
   auto slide = [&](float* rows, int width) {  // drop the oldest row of a full window
     std::memmove(rows, rows + width, sizeof(float) * static_cast<std::size_t>((W - 1) * width));
   };
-  if (c.variant == "vae") {
+  if (c.variant == Variant::kVae) {
     if (s.n == W) slide(s.rows.data(), F), --s.n;
     std::memcpy(s.rows.data() + s.n * F, features, sizeof(float) * static_cast<std::size_t>(F));
     ++s.n;
     VaeCondition(w, s.rows.data(), s.n, s.b.flat.data(), s.b.hid.data(), s.b.hin.data());
     Heads(w, s.b.hid.data(), s.b.hin.data(), features, out);
-  } else if (c.variant == "gru") {
+  } else if (c.variant == Variant::kGru) {
     if (s.n == W) slide(s.qkv0.data(), D3), --s.n;
     kernels::Linear(features, F, 1, w.emb, s.x0.data(), D, nullptr, 0, false);
     kernels::Linear(s.x0.data(), D, 1, w.gru[0].ih, s.qkv0.data() + s.n * D3, D3, nullptr, 0,

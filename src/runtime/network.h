@@ -16,41 +16,25 @@
 #pragma once
 
 #include <cstdint>
-#include <map>
 #include <memory>
 #include <optional>
 #include <string>
 #include <vector>
 
 #include "runtime/kernels.h"
+#include "runtime/model_arch.h"
 #include "runtime/smoothing.h"
+#include "runtime/weights_metadata.h"
 
 namespace ap {
 
 class SafeTensors;
 class SafeTensorsWriter;
 
-struct NetworkConfig {
-  std::string variant = "paper";  // "paper" | "streaming" (causal) | "gru" | "vae"
-  int input_dim = 54;
-  int d_model = 256;
-  int layers = 3;
-  int heads = 8;
-  int ff = 2048;
-  int stabilizer_hidden = 256;
-  int decoder_hidden = 256;
-  int window = 40;
-  bool stabilizer = true;            // false: pelvis orientation from the head (ablation)
-  bool predict_translation = false;  // outputs 132..134: pelvis position - head position
-  int latent_dim = 32;               // vae
-  // Not the architecture: the output filter the weights file asks for (metadata "smoothing",
-  // "MIN_HZ,BETA,D_CUTOFF_HZ", chosen on validation for those weights); off when absent.
+// The architecture, and the output filter the weights file asks for (metadata "smoothing",
+// chosen on validation for those weights; off when absent), which is not part of it.
+struct NetworkConfig : ModelArch {
   SmoothingParams smoothing;
-  bool causal() const { return variant == "streaming"; }
-  bool transformer() const { return variant == "paper" || variant == "streaming"; }
-  int output_dim() const { return predict_translation ? 135 : 132; }
-  // Width of the hidden state the heads read.
-  int heads_input() const { return variant == "vae" ? d_model + latent_dim : d_model; }
 };
 
 // How a Stream computes frame t (docs/runtime.md); the GRU and VAE always compute exactly
@@ -67,14 +51,13 @@ enum class StreamMode { kAuto, kExactWindow, kLayerCache };
 
 // The precision of the encoder layers' matrix products (kernels::Precision; the embedding, the
 // heads and the baselines' layers stay float32, and at int8 each layer's first feed-forward
-// product is bf16). Unset: the weights file's metadata
-// "precision" (kPrecisionKey) when it has one, the precision its accuracy was checked at, if
-// this CPU runs it fast (kernels::HasFastPrecision), else float32. The self-check (below)
-// always runs in float32, before the weights are converted.
+// product is bf16). Unset: the weights file's metadata "precision" (kPrecisionKey,
+// weights_metadata.h) when it has one, the precision its accuracy was checked at, if this CPU
+// runs it fast (kernels::HasFastPrecision), else float32. The self-check (below) always runs in
+// float32, before the weights are converted.
 struct LoadOptions {
   std::optional<kernels::Precision> precision;
 };
-constexpr char kPrecisionKey[] = "precision";
 
 class PoseNetwork {
  public:
@@ -188,9 +171,8 @@ class PoseNetwork {
 // forward pass of a network within the size limits overflows float32.
 constexpr double kMaxWeightMagnitude = 1e6;
 
-// The self-check's metadata key and its tolerance (largest output difference, relative to the
-// largest output when that is above 1): float32 kernels of different CPUs agree to ~1e-5.
-constexpr char kSelfCheckKey[] = "self_check";
+// The self-check's tolerance (largest output difference, relative to the largest output when
+// that is above 1): float32 kernels of different CPUs agree to ~1e-5.
 constexpr double kSelfCheckTolerance = 1e-3;
 
 // Computes and sets the self-check of the network in `w` (replacing any stale one); every
@@ -200,6 +182,6 @@ void AddSelfCheck(SafeTensorsWriter* w, const std::string& origin);
 // Rewrites a weights file with every tensor and metadata value kept, `metadata` set on top and
 // a fresh self-check (`avatarposer seal`, `avatarposer smooth`); atomic, `out` may be `in`.
 void RewriteWeights(const std::string& in, const std::string& out,
-                    const std::map<std::string, std::string>& metadata = {});
+                    const WeightsMetadata& metadata = {});
 
 }  // namespace ap

@@ -10,10 +10,10 @@
 #include <random>
 
 #include "../motion_fixtures.h"
-#include "core/amass.h"
 #include "core/error.h"
-#include "core/npy.h"
-#include "core/smpl_model.h"
+#include "io/amass.h"
+#include "io/npy.h"
+#include "io/smpl_model.h"
 
 namespace ap {
 namespace {

@@ -1,6 +1,6 @@
 // BVH reader and writer on hand-written files with known answers, malformed input, round trips
 // and atomic writes.
-#include "core/bvh.h"
+#include "io/bvh.h"
 
 #include <gtest/gtest.h>
 #include <signal.h>

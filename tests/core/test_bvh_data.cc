@@ -11,8 +11,8 @@
 #include <mutex>
 #include <thread>
 
-#include "core/bvh.h"
 #include "core/error.h"
+#include "io/bvh.h"
 
 #if defined(__has_feature)
 #if __has_feature(address_sanitizer)

@@ -9,11 +9,11 @@
 #include <sstream>
 
 #include "../motion_fixtures.h"
-#include "core/amass.h"
-#include "core/bvh.h"
 #include "core/error.h"
-#include "core/export.h"
-#include "core/npy.h"
+#include "io/amass.h"
+#include "io/bvh.h"
+#include "io/export.h"
+#include "io/npy.h"
 
 namespace ap {
 namespace {

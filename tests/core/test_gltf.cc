@@ -21,10 +21,10 @@
 
 #include "../motion_fixtures.h"
 #include "core/error.h"
-#include "core/export.h"
-#include "core/gltf.h"
 #include "core/motion.h"
 #include "core/skeleton.h"
+#include "io/export.h"
+#include "io/gltf.h"
 
 namespace ap {
 namespace {

@@ -11,7 +11,7 @@
 
 #include "../motion_fixtures.h"
 #include "core/error.h"
-#include "core/npy.h"
+#include "io/npy.h"
 
 namespace ap {
 namespace {

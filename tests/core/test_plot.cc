@@ -3,7 +3,7 @@
 #include <gtest/gtest.h>
 
 #include "core/error.h"
-#include "core/plot.h"
+#include "viz/plot.h"
 
 namespace ap {
 namespace {

@@ -14,8 +14,8 @@
 
 #include "core/error.h"
 #include "core/motion.h"
-#include "core/render.h"
 #include "core/skeleton.h"
+#include "viz/render.h"
 
 namespace ap {
 namespace {

@@ -13,8 +13,8 @@
 #include <sstream>
 
 #include "core/error.h"
-#include "core/gltf.h"
-#include "core/viewer_page.h"
+#include "io/gltf.h"
+#include "viz/viewer_page.h"
 
 namespace ap {
 namespace {

@@ -401,7 +401,7 @@ TEST(SmoothingSearch, RefusesAnEmptyOrBadGrid) {
 TEST(SmoothingSearch, WeightsCopyKeepsTensorsAndMetadataAndFailsSafely) {
   const std::string dir = ::testing::TempDir();
   const std::string in = dir + "/weights-in.safetensors", out = dir + "/weights-out.safetensors";
-  const NetworkConfig c = TinyConfig("streaming");  // part F16 (kept as F16 by the copy)
+  const NetworkConfig c = TinyConfig(Variant::kStreaming);  // part F16 (kept as F16 by the copy)
   SafeTensorsWriter w;
   for (const auto& [name, v] : RandomTensors(c, 3))
     w.Add(name, v.first, v.second.data(),

@@ -9,8 +9,8 @@
 #include <sstream>
 
 #include "core/error.h"
-#include "core/render.h"
 #include "offline/report.h"
+#include "viz/render.h"
 
 namespace ap {
 namespace {

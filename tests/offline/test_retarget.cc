@@ -7,8 +7,8 @@
 #include <filesystem>
 #include <random>
 
-#include "core/bvh.h"
 #include "core/error.h"
+#include "io/bvh.h"
 #include "offline/retarget.h"
 
 namespace ap {

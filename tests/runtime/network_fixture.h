@@ -21,16 +21,17 @@ using Tensors = std::map<std::string, std::pair<std::vector<std::int64_t>, std::
 
 inline std::string ConfigJson(const NetworkConfig& c) {
   std::ostringstream o;
-  o << "{\"model\": {\"variant\": \"" << c.variant << "\", \"input_dim\": " << c.input_dim
-    << ", \"d_model\": " << c.d_model << ", \"layers\": " << c.layers << ", \"heads\": " << c.heads
-    << ", \"ff\": " << c.ff << ", \"stabilizer_hidden\": " << c.stabilizer_hidden
+  o << "{\"model\": {\"variant\": \"" << VariantName(c.variant)
+    << "\", \"input_dim\": " << c.input_dim << ", \"d_model\": " << c.d_model
+    << ", \"layers\": " << c.layers << ", \"heads\": " << c.heads << ", \"ff\": " << c.ff
+    << ", \"stabilizer_hidden\": " << c.stabilizer_hidden
     << ", \"decoder_hidden\": " << c.decoder_hidden << ", \"window\": " << c.window
     << ", \"dropout\": 0.1}, \"train\": {\"batch\": 256}}";
   return o.str();
 }
 
 // A tiny network of the given variant (three trackers, window 4): fast under any sanitizer.
-inline NetworkConfig TinyConfig(const std::string& variant) {
+inline NetworkConfig TinyConfig(Variant variant) {
   NetworkConfig c;
   c.variant = variant;
   c.input_dim = 54;

@@ -18,7 +18,7 @@ namespace ap {
 namespace {
 
 std::string GroupModel() {
-  NetworkConfig c = TinyConfig("streaming");
+  NetworkConfig c = TinyConfig(Variant::kStreaming);
   c.d_model = 16;
   c.heads = 2;
   c.ff = 32;

@@ -30,7 +30,7 @@ std::string TempPath(const std::string& name) {
   return (fs::path(::testing::TempDir()) / ("ap_network_" + name)).string();
 }
 
-NetworkConfig OddConfig(const std::string& variant) {
+NetworkConfig OddConfig(Variant variant) {
   NetworkConfig c;  // sizes that are not multiples of 16, to exercise every kernel tail
   c.variant = variant;
   c.input_dim = 7;
@@ -202,7 +202,7 @@ TEST(NetworkLoad, MissingFileNamesThePath) {
 }
 
 TEST(NetworkLoad, TruncatedFile) {
-  const NetworkConfig c = OddConfig("paper");
+  const NetworkConfig c = OddConfig(Variant::kPaper);
   const std::string path = TempPath("truncated.safetensors");
   WriteTensors(path, RandomTensors(c, 1), ConfigJson(c));
   ASSERT_NO_THROW(PoseNetwork::Load(path));
@@ -218,7 +218,7 @@ TEST(NetworkLoad, TruncatedFile) {
 }
 
 TEST(NetworkLoad, MissingTensor) {
-  const NetworkConfig c = OddConfig("paper");
+  const NetworkConfig c = OddConfig(Variant::kPaper);
   for (const std::string name :
        {"transformer_encoder.layers.1.linear2.bias", "linear_embedding.weight",
         "joint_rotation_decoder.2.weight", "transformer_encoder.layers.0.norm1.weight"}) {
@@ -233,7 +233,7 @@ TEST(NetworkLoad, MissingTensor) {
 }
 
 TEST(NetworkLoad, WrongShape) {
-  const NetworkConfig c = OddConfig("paper");
+  const NetworkConfig c = OddConfig(Variant::kPaper);
   Tensors t = RandomTensors(c, 3);
   t["transformer_encoder.layers.0.linear1.weight"] = {{c.ff + 1, c.d_model},
                                                       std::vector<float>((c.ff + 1) * c.d_model)};
@@ -251,7 +251,7 @@ TEST(NetworkLoad, WrongShape) {
 }
 
 TEST(NetworkLoad, ConfigDoesNotMatchTensors) {
-  const NetworkConfig c = OddConfig("paper");
+  const NetworkConfig c = OddConfig(Variant::kPaper);
   const std::string path = TempPath("config.safetensors");
   const Tensors t = RandomTensors(c, 4);
   {  // config says 3 layers, the file has 2
@@ -280,9 +280,9 @@ TEST(NetworkLoad, ConfigDoesNotMatchTensors) {
     bad.heads = 5;
     WriteTensors(path, t, ConfigJson(bad));
     EXPECT_TRUE(Contains(ErrorOf([&] { PoseNetwork::Load(path); }), "multiple of heads"));
-    bad = c;
-    bad.variant = "bidirectional";
-    WriteTensors(path, t, ConfigJson(bad));
+    std::string unknown = ConfigJson(c);
+    unknown.replace(unknown.find("\"paper\""), 7, "\"bidirectional\"");
+    WriteTensors(path, t, unknown);
     EXPECT_TRUE(Contains(ErrorOf([&] { PoseNetwork::Load(path); }), "variant"));
     WriteTensors(path, t, "{\"model\": ");
     EXPECT_TRUE(Contains(ErrorOf([&] { PoseNetwork::Load(path); }), "not a JSON object"));
@@ -304,7 +304,7 @@ TEST(NetworkLoad, ConfigDoesNotMatchTensors) {
 }
 
 TEST(NetworkLoad, ConfigInferredWithoutMetadata) {
-  const NetworkConfig c = OddConfig("streaming");
+  const NetworkConfig c = OddConfig(Variant::kStreaming);
   const std::string path = TempPath("nometa.safetensors");
   WriteTensors(path, RandomTensors(c, 5), "",
                {{"heads", "3"}, {"variant", "streaming"}, {"window", "9"}});
@@ -319,7 +319,7 @@ TEST(NetworkLoad, ConfigInferredWithoutMetadata) {
 }
 
 TEST(NetworkLoad, NoMetadataNeedsWhatTheShapesCannotTell) {
-  const NetworkConfig c = OddConfig("streaming");
+  const NetworkConfig c = OddConfig(Variant::kStreaming);
   const std::string path = TempPath("nometa-missing.safetensors");
   WriteTensors(path, RandomTensors(c, 5), "");  // no config, no heads: was loaded as 8 heads
   EXPECT_TRUE(Contains(ErrorOf([&] { PoseNetwork::Load(path); }), "no metadata 'variant'"));
@@ -331,7 +331,7 @@ TEST(NetworkLoad, NoMetadataNeedsWhatTheShapesCannotTell) {
 }
 
 TEST(NetworkLoad, ConfigIntegersAreNotTruncated) {
-  const NetworkConfig c = OddConfig("paper");
+  const NetworkConfig c = OddConfig(Variant::kPaper);
   const std::string path = TempPath("wide-ints.safetensors");
   std::string json = ConfigJson(c);
   // layers 2^32 + 2 was read as 2 (int truncation), a 2^40 d_model as 0.
@@ -347,8 +347,52 @@ TEST(NetworkLoad, ConfigIntegersAreNotTruncated) {
   }
 }
 
+// One field table writes and reads the architecture (the trainer's config and the loader):
+// every field survives the round trip, the variant by name, and errors name the key.
+TEST(ModelArch, JsonRoundTripsEveryField) {
+  ModelArch a;
+  a.variant = Variant::kVae;
+  a.input_dim = 72;
+  a.d_model = 40;
+  a.layers = 5;
+  a.heads = 4;
+  a.ff = 96;
+  a.stabilizer_hidden = 12;
+  a.decoder_hidden = 20;
+  a.window = 9;
+  a.stabilizer = false;
+  a.predict_translation = true;
+  a.latent_dim = 6;
+  const nlohmann::json j = ModelArchToJson(a);
+  EXPECT_EQ(j.size(), 12u);
+  EXPECT_EQ(j["variant"], "vae");
+  EXPECT_EQ(ModelArchToJson(ModelArchFromJson(j, "model.")), j);
+  for (Variant v : {Variant::kPaper, Variant::kStreaming, Variant::kGru, Variant::kVae}) {
+    Variant parsed = Variant::kPaper;
+    ASSERT_TRUE(ParseVariant(VariantName(v), &parsed));
+    EXPECT_EQ(parsed, v);
+  }
+  Variant unused = Variant::kPaper;
+  EXPECT_FALSE(ParseVariant("lstm", &unused));
+  nlohmann::json bad = j;
+  bad["variant"] = "lstm";
+  EXPECT_TRUE(
+      Contains(ErrorOf([&] { ModelArchFromJson(bad, "model."); }),
+               "model.variant must be \"paper\", \"streaming\", \"gru\" or \"vae\", not \"lstm\""));
+  bad = j;
+  bad.erase("d_model");
+  EXPECT_TRUE(
+      Contains(ErrorOf([&] { ModelArchFromJson(bad, "model."); }), "model.d_model is missing"));
+  bad = j;
+  bad.erase("latent_dim");  // older files: the default
+  EXPECT_EQ(ModelArchFromJson(bad, "model.").latent_dim, ModelArch().latent_dim);
+  bad["stabilizer"] = 1;
+  EXPECT_TRUE(Contains(ErrorOf([&] { ModelArchFromJson(bad, "model."); }),
+                       "model.stabilizer must be a boolean"));
+}
+
 TEST(NetworkLoad, TheSelfCheckCatchesWeightsThatRunAsAnotherNetwork) {
-  const NetworkConfig c = OddConfig("paper");  // d_model 24, heads 3, window 9
+  const NetworkConfig c = OddConfig(Variant::kPaper);  // d_model 24, heads 3, window 9
   const std::string path = TempPath("sealed.safetensors");
   const Tensors t = RandomTensors(c, 9);
   auto write = [&](const NetworkConfig& cfg, TensorDType dtype, bool seal) {
@@ -416,7 +460,7 @@ TEST(NetworkLoad, TheSelfCheckCatchesWeightsThatRunAsAnotherNetwork) {
 }
 
 TEST(NetworkLoad, OutputFilterFromMetadata) {
-  const NetworkConfig c = OddConfig("paper");
+  const NetworkConfig c = OddConfig(Variant::kPaper);
   const std::string path = TempPath("smoothing.safetensors");
   WriteTensors(path, RandomTensors(c, 6), ConfigJson(c));
   EXPECT_FALSE(PoseNetwork::Load(path).config().smoothing.enabled());  // absent: off
@@ -440,7 +484,7 @@ TEST(NetworkLoad, OutputFilterFromMetadata) {
 // identity, zero feed-forward: h1 = LN(x_T + mean_t x_t), h2 = LN(h1); heads read h2.
 TEST(NetworkNumerics, HandComputedTinyModel) {
   NetworkConfig c;
-  c.variant = "paper";
+  c.variant = Variant::kPaper;
   c.input_dim = 2;
   c.d_model = 2;
   c.layers = 1;
@@ -508,10 +552,10 @@ TEST(NetworkNumerics, HandComputedTinyModel) {
 }
 
 TEST(NetworkNumerics, ForwardMatchesReference) {
-  for (const std::string variant : {"paper", "streaming"}) {
+  for (const Variant variant : {Variant::kPaper, Variant::kStreaming}) {
     const NetworkConfig c = OddConfig(variant);
     const Tensors t = RandomTensors(c, 11);
-    const std::string path = TempPath("ref_" + variant + ".safetensors");
+    const std::string path = TempPath(std::string("ref_") + VariantName(variant) + ".safetensors");
     WriteTensors(path, t, ConfigJson(c));
     const Reference ref(c, t);
     const Reference::Rows x = RandomFrames(c.window, c.input_dim, 12);
@@ -525,14 +569,14 @@ TEST(NetworkNumerics, ForwardMatchesReference) {
         float out[132];
         net.Forward(in.data(), T, out);
         EXPECT_LT(MaxDiff(out, ref.Forward(win)), 2e-5)
-            << variant << " " << kernels::IsaName(isa) << " T=" << T;
+            << VariantName(variant) << " " << kernels::IsaName(isa) << " T=" << T;
       }
     }
   }
 }
 
 TEST(NetworkNumerics, ForwardChecksItsArguments) {
-  const NetworkConfig c = OddConfig("paper");
+  const NetworkConfig c = OddConfig(Variant::kPaper);
   const std::string path = TempPath("args.safetensors");
   WriteTensors(path, RandomTensors(c, 13), ConfigJson(c));
   PoseNetwork net = PoseNetwork::Load(path);
@@ -548,9 +592,10 @@ TEST(NetworkNumerics, ForwardChecksItsArguments) {
 }
 
 TEST(NetworkStream, ExactWindowEqualsForward) {
-  for (const std::string variant : {"paper", "streaming"}) {
+  for (const Variant variant : {Variant::kPaper, Variant::kStreaming}) {
     const NetworkConfig c = OddConfig(variant);
-    const std::string path = TempPath("stream_" + variant + ".safetensors");
+    const std::string path =
+        TempPath(std::string("stream_") + VariantName(variant) + ".safetensors");
     WriteTensors(path, RandomTensors(c, 21), ConfigJson(c));
     const Reference::Rows x = RandomFrames(3 * c.window + 2, c.input_dim, 22);
     for (kernels::Isa isa : Isas()) {
@@ -568,7 +613,7 @@ TEST(NetworkStream, ExactWindowEqualsForward) {
           copy.Forward(win.data(), T, want);
           double m = 0;
           for (int i = 0; i < 132; ++i) m = std::max(m, double(std::abs(got[i] - want[i])));
-          EXPECT_LT(m, 1e-5) << variant << " t=" << t;
+          EXPECT_LT(m, 1e-5) << VariantName(variant) << " t=" << t;
         }
         EXPECT_EQ(s.frames(), static_cast<long long>(x.size()));
         s.Reset();
@@ -578,7 +623,7 @@ TEST(NetworkStream, ExactWindowEqualsForward) {
 }
 
 TEST(NetworkStream, LayerCacheIsSlidingWindowAttention) {
-  const NetworkConfig c = OddConfig("streaming");
+  const NetworkConfig c = OddConfig(Variant::kStreaming);
   const Tensors t = RandomTensors(c, 31);
   const std::string path = TempPath("cache.safetensors");
   WriteTensors(path, t, ConfigJson(c));

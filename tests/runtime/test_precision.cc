@@ -188,7 +188,7 @@ std::string TempPath(const std::string& name) {
   return (std::filesystem::temp_directory_path() / ("ap_test_precision_" + name)).string();
 }
 
-NetworkConfig SmallConfig(const std::string& variant) {
+NetworkConfig SmallConfig(Variant variant) {
   NetworkConfig c = TinyConfig(variant);
   c.d_model = 32;
   c.heads = 4;
@@ -199,7 +199,7 @@ NetworkConfig SmallConfig(const std::string& variant) {
 }
 
 TEST(Precision, ChosenByOptionsOrTheWeightsMetadata) {
-  const NetworkConfig c = SmallConfig("streaming");
+  const NetworkConfig c = SmallConfig(Variant::kStreaming);
   const std::string path = TempPath("meta.safetensors");
   WriteTensors(path, RandomTensors(c, 21), ConfigJson(c));
   EXPECT_EQ(PoseNetwork::Load(path).precision(), Precision::kF32);
@@ -222,9 +222,9 @@ TEST(Precision, ChosenByOptionsOrTheWeightsMetadata) {
 // The whole network at each precision stays near its float32 outputs (random weights; the
 // shipped model on a real take is checked in tests/offline/test_precision_take.cc).
 TEST(Precision, NetworkOutputsNearFloat32) {
-  for (const char* variant : {"paper", "streaming"}) {
+  for (const Variant variant : {Variant::kPaper, Variant::kStreaming}) {
     const NetworkConfig c = SmallConfig(variant);
-    const std::string path = TempPath(std::string(variant) + ".safetensors");
+    const std::string path = TempPath(std::string(VariantName(variant)) + ".safetensors");
     WriteTensors(path, RandomTensors(c, 22), ConfigJson(c));
     const auto x = Random(static_cast<std::size_t>(c.window * c.input_dim), 23, 0.5f);
     std::vector<float> ref(132), got(132);
@@ -237,8 +237,8 @@ TEST(Precision, NetworkOutputsNearFloat32) {
       net.Forward(x.data(), c.window, got.data());
       double worst = 0;
       for (int i = 0; i < 132; ++i) worst = std::max(worst, double(std::abs(got[i] - ref[i])));
-      EXPECT_LT(worst, tol) << variant << " " << kernels::PrecisionName(p);
-      EXPECT_GT(worst, 0) << variant << " " << kernels::PrecisionName(p);
+      EXPECT_LT(worst, tol) << VariantName(variant) << " " << kernels::PrecisionName(p);
+      EXPECT_GT(worst, 0) << VariantName(variant) << " " << kernels::PrecisionName(p);
     }
   }
 }
@@ -246,12 +246,13 @@ TEST(Precision, NetworkOutputsNearFloat32) {
 // StreamBatch gives each stream what Push alone gives it, while streams join late, skip
 // frames, reset and leave, for every variant (the non-cached ones go one by one) and precision.
 TEST(StreamBatch, EqualsStreamsPushedOneByOne) {
-  for (const char* variant : {"streaming", "paper", "gru"})
+  for (const Variant variant : {Variant::kStreaming, Variant::kPaper, Variant::kGru})
     for (Precision p : {Precision::kF32, Precision::kBF16, Precision::kInt8}) {
       NetworkConfig c = SmallConfig(variant);
-      const std::string path = TempPath(std::string("batch_") + variant + ".safetensors");
+      const std::string path =
+          TempPath(std::string("batch_") + VariantName(variant) + ".safetensors");
       Tensors t = RandomTensors(c, 24);
-      if (std::string(variant) == "gru") {
+      if (variant == Variant::kGru) {
         for (auto it = t.begin(); it != t.end();)
           it = it->first.rfind("transformer_encoder", 0) == 0 ? t.erase(it) : std::next(it);
         std::mt19937 rng(25);
@@ -305,7 +306,7 @@ TEST(StreamBatch, EqualsStreamsPushedOneByOne) {
           for (int k = 0; k < 132; ++k) {
             if (exact) {
               ASSERT_EQ(out_together[i][k], out_alone[i][k])
-                  << variant << " " << kernels::PrecisionName(p) << " frame " << f;
+                  << VariantName(variant) << " " << kernels::PrecisionName(p) << " frame " << f;
             } else {
               ASSERT_NEAR(out_together[i][k], out_alone[i][k], 1e-5f);
             }
@@ -316,7 +317,7 @@ TEST(StreamBatch, EqualsStreamsPushedOneByOne) {
 }
 
 TEST(StreamBatch, RefusesBadArgumentsAndPushesNothing) {
-  const NetworkConfig c = SmallConfig("streaming");
+  const NetworkConfig c = SmallConfig(Variant::kStreaming);
   const std::string path = TempPath("batch_bad.safetensors");
   WriteTensors(path, RandomTensors(c, 27), ConfigJson(c));
   const PoseNetwork net = PoseNetwork::Load(path), other = PoseNetwork::Load(path);

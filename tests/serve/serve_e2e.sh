@@ -3,8 +3,8 @@
 # `avatarposer serve`, sends JSON-lines frames (python3, UDP) and OSC frames (oscsend),
 # captures the VRChat and VMC output with oscdump, checks the messages (finite values, the
 # hips below the head, every tracker and bone present) and prints the receive->send latency.
-# Usage: serve_e2e.sh AVATARPOSER SOURCE_DIR (model: $AP_SERVE_MODEL, a file or "stand-in", else
-# models/avatarposer.safetensors, else the rest-pose stand-in). Exit 77 (CTest: skipped) without the tools.
+# Usage: serve_e2e.sh AVATARPOSER SOURCE_DIR (model: $AP_SERVE_MODEL, else the shipped
+# models/avatarposer.safetensors). Exit 77 (CTest: skipped) without the tools.
 set -u
 AP=${1:?avatarposer binary}
 SRC=${2:?source dir}
@@ -24,15 +24,7 @@ fail() { echo "serve_e2e: FAIL: $*"; echo "--- serve log (tail)"; tail -n 20 "$w
 # Ports from the process id, so concurrent runs rarely collide.
 base=$((20000 + ($$ % 4000) * 10))
 JSON=$base OSC=$((base + 1)) VRC=$((base + 2)) VMC=$((base + 3))
-if [ "${AP_SERVE_MODEL:-}" = stand-in ]; then
-  model=(--stand-in-model)
-elif [ -n "${AP_SERVE_MODEL:-}" ]; then
-  model=(--model "$AP_SERVE_MODEL")
-elif [ -f "$SRC/models/avatarposer.safetensors" ]; then
-  model=(--model "$SRC/models/avatarposer.safetensors")
-else
-  model=(--stand-in-model)  # no trained weights yet: the rest-pose stand-in
-fi
+model=(--model "${AP_SERVE_MODEL:-$SRC/models/avatarposer.safetensors}")
 echo "serve_e2e: model: ${model[*]}"
 N_JSON=60 N_OSC=3
 

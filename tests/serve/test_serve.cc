@@ -19,11 +19,11 @@
 #include "core/skeleton.h"
 #include "runtime/engine_group.h"
 #include "runtime/network_model.h"
+#include "runtime/procedural_pose.h"
 #include "serve/coords.h"
 #include "serve/input.h"
 #include "serve/osc_out.h"
 #include "serve/server.h"
-#include "serve/stand_in_model.h"
 
 namespace ap::serve {
 namespace {
@@ -265,7 +265,7 @@ TEST(Server, LoopbackRoundTripFromJsonAndOsc) {
   o.log_frames = true;
   std::string log;
   o.log = [&log](const std::string& line) { log += line + "\n"; };
-  Server server(MakeStandInEngine(), o);
+  Server server(MakeProceduralEngine(), o);
   ASSERT_GT(server.json_port(), 0);
   ASSERT_GT(server.osc_port(), 0);
   // Datagrams queue on the bound sockets until Run reads them.
@@ -367,7 +367,7 @@ TEST(Server, AbsurdFramesAreCountedAndLaterFramesStillArrive) {
   std::string log;
   ServeOptions o = LoopbackOptions(&log);
   o.duration_s = 1;  // reads everything queued
-  Server server(MakeStandInEngine(), o);
+  Server server(MakeProceduralEngine(), o);
   EXPECT_EQ(UdpLocalAddress(server.json_port()), "0100007F");
   EXPECT_EQ(UdpLocalAddress(server.osc_port()), "0100007F");
   const int fd = socket(AF_INET, SOCK_DGRAM, 0);
@@ -415,7 +415,7 @@ TEST(Server, AbsurdFramesAreCountedAndLaterFramesStillArrive) {
 // were not even UTF-8), and each datagram path counts what it cannot use.
 TEST(Server, GarbageIsLoggedEscapedAndCounted) {
   std::string log;
-  Server server(MakeStandInEngine(), LoopbackOptions(&log));
+  Server server(MakeProceduralEngine(), LoopbackOptions(&log));
   const std::string json = std::string("{\"v\":1,\"t\":\x1b[2J\x9c\xff}\n\x01\x02", 21);
   server.HandleJsonDatagram(json.data(), json.size(), Server::Clock::now());
   char garbage[] = "\x9c\xff\x01not OSC at all";
@@ -436,7 +436,7 @@ TEST(Server, TPoseCaptureSetsTheUsersSize) {
   o.tpose_s = 0.09;
   std::string log;
   o.log = [&log](const std::string& line) { log += line + "\n"; };
-  Server server(MakeStandInEngine(), o);
+  Server server(MakeProceduralEngine(), o);
   // SMPL T-pose scaled by 1.1, feet on the floor, as device poses (default offsets undone).
   const std::vector<Vec3> rest = Smpl22().RestPositions();
   const double feet = std::min(rest[10].y(), rest[11].y());
@@ -483,7 +483,7 @@ sockaddr_in Address(const char* ip) {
 // the body an engine of its own gives; bodies go back to each user's address ("sender"); a user
 // beyond --max-users is refused, one who goes quiet leaves and frees its place; OSC names users.
 TEST(Server, SeveralUsersEachGetTheirOwnBodyBatched) {
-  NetworkConfig c = TinyConfig("streaming");
+  NetworkConfig c = TinyConfig(Variant::kStreaming);
   c.window = 8;
   const std::string path = ::testing::TempDir() + "/ap_serve_users.safetensors";
   WriteTensors(path, RandomTensors(c, 7), ConfigJson(c));
@@ -581,12 +581,12 @@ TEST(Server, APortInUseIsAnError) {
   o.json_port = 0;
   o.osc_port = -1;
   o.log = [](const std::string&) {};
-  Server a(MakeStandInEngine(), o);
+  Server a(MakeProceduralEngine(), o);
   o.json_port = a.json_port();
-  EXPECT_THROW(Server(MakeStandInEngine(), o), Error);
+  EXPECT_THROW(Server(MakeProceduralEngine(), o), Error);
   o.json_port = 0;
   o.vrchat = "nohostport";
-  EXPECT_THROW(Server(MakeStandInEngine(), o), Error);
+  EXPECT_THROW(Server(MakeProceduralEngine(), o), Error);
 }
 
 }  // namespace

@@ -13,8 +13,8 @@
 #include <string>
 
 #include "../motion_fixtures.h"
-#include "core/bvh.h"
 #include "core/skeleton.h"
+#include "io/bvh.h"
 
 namespace ap {
 namespace {

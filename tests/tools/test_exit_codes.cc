@@ -3,6 +3,7 @@
 // message names it) or a failure. Bad values are refused before any model is loaded.
 #include <gtest/gtest.h>
 #include <sys/wait.h>
+#include <unistd.h>
 
 #include <cstdio>
 #include <string>
@@ -46,6 +47,8 @@ TEST(ExitCodes, AnUnknownFlagIsAUsageErrorNamedFirst) {
     Check({args.c_str(), 2, "--bogus"});
   }
   Check({"nonsense", 2, "nonsense"});
+  // Usage lines name the tool, not the path it was started by.
+  Check({"seal --help", 0, "Usage: avatarposer seal [OPTIONS] model"});
 }
 
 TEST(ExitCodes, ABadValueIsAUsageError) {
@@ -80,9 +83,12 @@ TEST(ExitCodes, AMissingInputFileIsABadInputNamedInTheMessage) {
        "/nope/m.safetensors"},
       {"seal /nope/m.safetensors", 1, "/nope/m.safetensors"},
       {"report --results /nope/results --out /tmp/x.md", 1, "/nope/results"},
-      {"export --checkpoint /nope/checkpoint --out /tmp/x.safetensors", 1, "/nope/checkpoint"},
   };
   for (const Case& c : cases) Check(c);
+  // export runs in the trainer binary (not built with NO_TORCH=1, which is said instead).
+  const bool trainer = ::access(AP_BIN_DIR "/avatarposer-train", X_OK) == 0;
+  Check({"export --checkpoint /nope/checkpoint --out /tmp/x.safetensors", 1,
+         trainer ? "/nope/checkpoint" : "trainer"});
 }
 
 }  // namespace

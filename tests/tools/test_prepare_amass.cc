@@ -26,7 +26,7 @@
 #include <vector>
 
 #include "../motion_fixtures.h"
-#include "core/npy.h"
+#include "io/npy.h"
 
 namespace ap {
 namespace {

@@ -18,7 +18,7 @@ namespace {
 
 namespace fs = std::filesystem;
 
-ModelConfig Small(const std::string& variant) {
+ModelConfig Small(Variant variant) {
   ModelConfig m;
   m.variant = variant;
   m.d_model = 32;
@@ -31,7 +31,7 @@ ModelConfig Small(const std::string& variant) {
   return m;
 }
 
-ModelConfig Default(const std::string& variant) {
+ModelConfig Default(Variant variant) {
   ModelConfig m;
   m.variant = variant;
   return m;
@@ -149,7 +149,7 @@ void CheckParity(const ModelConfig& m, const std::string& name) {
   PoseNetwork rt = PoseNetwork::Load(e.f32);
   PoseNetwork rt16 = PoseNetwork::Load(e.f16);
   ASSERT_EQ(rt.config().window, m.window);
-  ASSERT_EQ(rt.config().causal(), m.streaming());
+  ASSERT_EQ(rt.config().causal(), m.causal());
   long long exported = 0;  // the VAE's posterior encoder is for training only
   for (const auto& p : e.net->named_parameters())
     if (p.key().rfind("posterior_encoder.", 0) != 0) exported += p.value().numel();
@@ -216,7 +216,7 @@ void CheckParity(const ModelConfig& m, const std::string& name) {
 
   // Streaming variant, per-layer cache: torch's sliding-window reference at every frame; the
   // reference itself equals the trainer's all-frames forward on the first W frames.
-  if (m.streaming()) {
+  if (m.causal()) {
     torch::Tensor ref = SlidingReference(e.net, x.unsqueeze(0), W);           // [N, 132]
     torch::Tensor first = e.net->forward(x.narrow(0, 0, W).unsqueeze(0))[0];  // [W, 132]
     EXPECT_LT((ref.narrow(0, 0, W) - first).abs().max().item<double>(), 1e-4);
@@ -232,23 +232,25 @@ void CheckParity(const ModelConfig& m, const std::string& name) {
   }
 }
 
-TEST(RuntimeParity, SmallPaper) { CheckParity(Small("paper"), "small_paper"); }
-TEST(RuntimeParity, SmallStreaming) { CheckParity(Small("streaming"), "small_streaming"); }
-TEST(RuntimeParity, DefaultPaper) { CheckParity(Default("paper"), "default_paper"); }
-TEST(RuntimeParity, DefaultStreaming) { CheckParity(Default("streaming"), "default_streaming"); }
-TEST(RuntimeParity, SmallGru) { CheckParity(Small("gru"), "small_gru"); }
+TEST(RuntimeParity, SmallPaper) { CheckParity(Small(Variant::kPaper), "small_paper"); }
+TEST(RuntimeParity, SmallStreaming) { CheckParity(Small(Variant::kStreaming), "small_streaming"); }
+TEST(RuntimeParity, DefaultPaper) { CheckParity(Default(Variant::kPaper), "default_paper"); }
+TEST(RuntimeParity, DefaultStreaming) {
+  CheckParity(Default(Variant::kStreaming), "default_streaming");
+}
+TEST(RuntimeParity, SmallGru) { CheckParity(Small(Variant::kGru), "small_gru"); }
 TEST(RuntimeParity, SmallVae) {
-  ModelConfig m = Small("vae");
+  ModelConfig m = Small(Variant::kVae);
   m.latent_dim = 8;
   CheckParity(m, "small_vae");
 }
 TEST(RuntimeParity, NoStabilizer) {
-  ModelConfig m = Small("paper");
+  ModelConfig m = Small(Variant::kPaper);
   m.stabilizer = false;
   CheckParity(m, "small_no_stabilizer");
 }
 TEST(RuntimeParity, PredictTranslation) {
-  ModelConfig m = Small("streaming");
+  ModelConfig m = Small(Variant::kStreaming);
   m.predict_translation = true;
   CheckParity(m, "small_predict_translation");
 }

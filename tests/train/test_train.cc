@@ -29,7 +29,7 @@ fs::path TempDir(const std::string& name) {
   return p;
 }
 
-ModelConfig SmallModel(const std::string& variant = "paper") {
+ModelConfig SmallModel(Variant variant = Variant::kPaper) {
   ModelConfig m;
   m.variant = variant;
   m.d_model = 32;
@@ -42,7 +42,7 @@ ModelConfig SmallModel(const std::string& variant = "paper") {
   return m;
 }
 
-TrainConfig SmallRun(const std::string& dir, const std::string& variant, int iterations) {
+TrainConfig SmallRun(const std::string& dir, Variant variant, int iterations) {
   TrainConfig c;
   c.model = SmallModel(variant);
   c.train.batch = 32;
@@ -208,7 +208,7 @@ TEST(TrainModel, TorchFkMatchesCoreFk) {
 
 TEST(TrainModel, LastFrameFastPathIsExact) {
   torch::manual_seed(1);
-  AvatarPoserNet net(SmallModel("paper"));
+  AvatarPoserNet net(SmallModel(Variant::kPaper));
   net->eval();
   torch::Tensor x = torch::randn({3, 12, 54});
   torch::NoGradGuard ng;
@@ -218,7 +218,7 @@ TEST(TrainModel, LastFrameFastPathIsExact) {
 TEST(TrainModel, OneWindowCallsLeaveTheWeightsAlone) {
   // Regression: with one-row products the fast linear path accumulated into the bias.
   torch::manual_seed(2);
-  AvatarPoserNet net(SmallModel("paper"));
+  AvatarPoserNet net(SmallModel(Variant::kPaper));
   net->eval();
   torch::NoGradGuard ng;
   torch::Tensor x = torch::randn({1, 12, 54});
@@ -228,7 +228,7 @@ TEST(TrainModel, OneWindowCallsLeaveTheWeightsAlone) {
 
 TEST(TrainModel, StreamingIsCausalAndPerFrame) {
   torch::manual_seed(2);
-  AvatarPoserNet net(SmallModel("streaming"));
+  AvatarPoserNet net(SmallModel(Variant::kStreaming));
   net->eval();
   torch::NoGradGuard ng;
   torch::Tensor x = torch::randn({2, 12, 54});
@@ -267,7 +267,7 @@ TEST(TrainModel, SyntheticFeaturesFollowTheLayout) {
 
 TEST(TrainLoop, LossDropsOnSyntheticData) {
   const fs::path dir = TempDir("drop");
-  TrainConfig c = SmallRun(dir.string(), "paper", 300);
+  TrainConfig c = SmallRun(dir.string(), Variant::kPaper, 300);
   std::unique_ptr<WindowSource> train, val;
   OpenWindowSources(c, &train, &val);
   TrainSummary s;
@@ -294,7 +294,7 @@ TEST(TrainLoop, LossDropsOnSyntheticData) {
 
 TEST(TrainLoop, StreamingVariantTrains) {
   const fs::path dir = TempDir("stream");
-  TrainConfig c = SmallRun(dir.string(), "streaming", 150);
+  TrainConfig c = SmallRun(dir.string(), Variant::kStreaming, 150);
   std::unique_ptr<WindowSource> train, val;
   OpenWindowSources(c, &train, &val);
   TrainSummary s;
@@ -307,7 +307,7 @@ TEST(TrainLoop, StreamingVariantTrains) {
 }
 
 // The baselines and ablations train (the loss falls) and export files the runtime loads.
-void TrainsAndLoads(const std::string& name, const std::string& variant,
+void TrainsAndLoads(const std::string& name, Variant variant,
                     const std::function<void(TrainConfig*)>& change) {
   const fs::path dir = TempDir(name);
   TrainConfig c = SmallRun(dir.string(), variant, 150);
@@ -326,16 +326,17 @@ void TrainsAndLoads(const std::string& name, const std::string& variant,
 }
 
 TEST(TrainLoop, GruBaselineTrains) {
-  TrainsAndLoads("gru", "gru", [](TrainConfig*) {});
+  TrainsAndLoads("gru", Variant::kGru, [](TrainConfig*) {});
 }
 TEST(TrainLoop, VaeBaselineTrains) {
-  TrainsAndLoads("vae", "vae", [](TrainConfig* c) { c->model.latent_dim = 8; });
+  TrainsAndLoads("vae", Variant::kVae, [](TrainConfig* c) { c->model.latent_dim = 8; });
 }
 TEST(TrainLoop, NoStabilizerAblationTrains) {
-  TrainsAndLoads("nostab", "paper", [](TrainConfig* c) { c->model.stabilizer = false; });
+  TrainsAndLoads("nostab", Variant::kPaper, [](TrainConfig* c) { c->model.stabilizer = false; });
 }
 TEST(TrainLoop, PelvisRegressionAblationTrains) {
-  TrainsAndLoads("pelvis", "paper", [](TrainConfig* c) { c->model.predict_translation = true; });
+  TrainsAndLoads("pelvis", Variant::kPaper,
+                 [](TrainConfig* c) { c->model.predict_translation = true; });
 }
 
 std::map<std::string, std::vector<float>> AllTensors(const fs::path& file) {
@@ -347,7 +348,7 @@ std::map<std::string, std::vector<float>> AllTensors(const fs::path& file) {
 
 TEST(TrainLoop, ResumeFromCheckpointIsExact) {
   const fs::path a = TempDir("resume_a"), b = TempDir("resume_b");
-  TrainConfig ca = SmallRun(a.string(), "paper", 24);
+  TrainConfig ca = SmallRun(a.string(), Variant::kPaper, 24);
   ca.run.checkpoint_every = 8;
   ca.run.val_every = 12;
   std::unique_ptr<WindowSource> train, val;
@@ -379,11 +380,11 @@ TEST(TrainLoop, ResumeFromCheckpointIsExact) {
 TEST(TrainLoop, InitFromStartsFromTheGivenWeights) {
   const fs::path first = TempDir("init_a"), second = TempDir("init_b"), third = TempDir("init_c");
   std::unique_ptr<WindowSource> train, val;
-  TrainConfig a = SmallRun(first.string(), "paper", 6);
+  TrainConfig a = SmallRun(first.string(), Variant::kPaper, 6);
   OpenWindowSources(a, &train, &val);
   RunTraining(a, *train, val.get());
   const fs::path init = first / "model.safetensors";
-  TrainConfig b = SmallRun(second.string(), "paper", 0);
+  TrainConfig b = SmallRun(second.string(), Variant::kPaper, 0);
   b.run.seed = 99;  // another random initialisation, overwritten by init_from
   b.train.init_from = init.string();
   OpenWindowSources(b, &train, &val);
@@ -391,7 +392,7 @@ TEST(TrainLoop, InitFromStartsFromTheGivenWeights) {
   const auto want = AllTensors(init), got = AllTensors(second / "model.safetensors");
   ASSERT_EQ(want.size(), got.size());
   for (const auto& [name, v] : want) EXPECT_EQ(v, got.at(name)) << name;
-  TrainConfig c = SmallRun(third.string(), "streaming", 0);
+  TrainConfig c = SmallRun(third.string(), Variant::kStreaming, 0);
   c.model.d_model *= 2;
   c.train.init_from = init.string();
   OpenWindowSources(c, &train, &val);
@@ -405,7 +406,7 @@ TEST(TrainLoop, InitFromStartsFromTheGivenWeights) {
   // three trackers' features lie in the four-tracker layout, the pelvis tracker's start at zero,
   // and every other tensor is the three-input network's.
   const fs::path fourth = TempDir("init_d");
-  TrainConfig widened = SmallRun(fourth.string(), "paper", 0);
+  TrainConfig widened = SmallRun(fourth.string(), Variant::kPaper, 0);
   widened.model.input_dim = FeatureDim(4);
   widened.data.synthetic_pelvis = true;
   widened.train.init_from = init.string();
@@ -449,7 +450,7 @@ TEST(TrainLoop, WeightAverageIsTheMeanOfTheLastStepsAndResumes) {
   const fs::path plain = TempDir("avg_plain"), avg = TempDir("avg"), split = TempDir("avg_split");
   std::unique_ptr<WindowSource> train, val;
   auto run = [&](const fs::path& dir, int iterations, int average_from) {
-    TrainConfig c = SmallRun(dir.string(), "paper", iterations);
+    TrainConfig c = SmallRun(dir.string(), Variant::kPaper, iterations);
     c.run.checkpoint_every = 4;
     c.train.average_from = average_from;
     OpenWindowSources(c, &train, &val);
@@ -569,7 +570,7 @@ std::vector<double> ReferenceForward(const SafeTensors& st, const ModelConfig& m
 
 TEST(TrainExport, SafetensorsReproducesParametersAndOutputs) {
   const fs::path dir = TempDir("export");
-  TrainConfig c = SmallRun(dir.string(), "paper", 10);
+  TrainConfig c = SmallRun(dir.string(), Variant::kPaper, 10);
   std::unique_ptr<WindowSource> train, val;
   OpenWindowSources(c, &train, &val);
   RunTraining(c, *train, val.get());
@@ -616,7 +617,7 @@ TEST(TrainConfigJson, DefaultsOverridesAndErrors) {
   TrainConfig c =
       TrainConfig::FromJson(R"({"model": {"variant": "streaming"}, "loss": {"w_ori": 0.02}})",
                             {"train.batch=64", "run.device=cpu"});
-  EXPECT_EQ(c.model.variant, "streaming");
+  EXPECT_EQ(c.model.variant, Variant::kStreaming);
   EXPECT_DOUBLE_EQ(c.loss.w_ori, 0.02);
   EXPECT_EQ(c.train.batch, 64);
   EXPECT_EQ(c.run.device, "cpu");
@@ -661,12 +662,12 @@ TEST(TrainConfigJson, DefaultsOverridesAndErrors) {
   // The shipped configs parse; the paper one has the paper's loss weights and schedule.
   TrainConfig paper =
       TrainConfig::FromFile(std::string(AP_SOURCE_DIR) + "/configs/avatarposer-paper.json");
-  EXPECT_EQ(paper.model.variant, "paper");
+  EXPECT_EQ(paper.model.variant, Variant::kPaper);
   EXPECT_DOUBLE_EQ(paper.loss.w_ori, 0.05);
   EXPECT_EQ(paper.train.lr_step, 20000);
   TrainConfig stream =
       TrainConfig::FromFile(std::string(AP_SOURCE_DIR) + "/configs/avatarposer-streaming.json");
-  EXPECT_EQ(stream.model.variant, "streaming");
+  EXPECT_EQ(stream.model.variant, Variant::kStreaming);
   // Without a registered loader a dataset path is a clear error.
   TrainConfig real;
   real.data.train = "some/dataset";

@@ -1,8 +1,8 @@
 // `avatarposer convert`: converts a motion between formats, chosen by the output's extension.
 //   avatarposer convert IN.{bvh,npz} OUT.{bvh,glb,gltf,npz} [--fps F] [--gt GT.{bvh,npz}]
 // IN is a BVH (an SMPL-22 one, as `retarget` and `run` write, for .npz output) or an AMASS .npz.
-// .glb / .gltf: glTF 2.0 skinned armature + animation (core/gltf.h), optionally with a "gt_"
-// skeleton; .npz: AMASS-style SMPL parameters (core/export.h); .bvh: BVH at any frame rate.
+// .glb / .gltf: glTF 2.0 skinned armature + animation (io/gltf.h), optionally with a "gt_"
+// skeleton; .npz: AMASS-style SMPL parameters (io/export.h); .bvh: BVH at any frame rate.
 #include <cmath>
 #include <cstdio>
 #include <memory>
@@ -10,11 +10,11 @@
 #include <vector>
 
 #include "command.h"
-#include "core/bvh.h"
 #include "core/error.h"
-#include "core/export.h"
-#include "core/gltf.h"
 #include "core/motion.h"
+#include "io/bvh.h"
+#include "io/export.h"
+#include "io/gltf.h"
 
 namespace ap::tool {
 namespace {

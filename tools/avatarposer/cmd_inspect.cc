@@ -1,6 +1,5 @@
 // `avatarposer inspect`: prints a motion file's skeleton (joint tree with channels and offsets),
-// frame count, frame rate and duration, as text or JSON. BVH files, and AMASS .npz files when
-// core/amass.h is part of the build.
+// frame count, frame rate and duration, as text or JSON, for BVH and AMASS .npz files.
 //   avatarposer inspect FILE [--json] [--fps F]
 #include <algorithm>
 #include <cctype>
@@ -13,13 +12,10 @@
 #include <vector>
 
 #include "command.h"
-#include "core/bvh.h"
 #include "core/error.h"
+#include "io/bvh.h"
 
-#if __has_include("core/amass.h")
-#include "core/amass.h"
-#define AP_INSPECT_HAVE_AMASS 1
-#endif
+#include "io/amass.h"
 
 namespace ap::tool {
 namespace {
@@ -60,16 +56,12 @@ std::string Vec(const Vec3& v) { return Num(v.x()) + " " + Num(v.y()) + " " + Nu
 Report Load(const Args& a) {
   Report r;
   if (EndsWithCI(a.file, ".npz")) {
-#ifdef AP_INSPECT_HAVE_AMASS
     AmassSequence seq = LoadAmass(a.file);
     r.format = "amass-npz";
     r.motion = std::move(seq.motion);
     r.header_fps = seq.source_fps;
     r.betas = std::move(seq.betas);
     r.gender = std::move(seq.gender);
-#else
-    throw Error(a.file + ": npz support not built (core/amass.h is not part of this build)");
-#endif
   } else {
     BvhFile b = ReadBvh(a.file);
     r.format = "bvh";
@@ -212,11 +204,7 @@ Registration reg("inspect", "Print a motion file's skeleton, frame count, frame 
                        "offset, and End Sites), the frame count, frame rate and duration.\n\n"
                        "Examples:\n"
                        "  avatarposer inspect data/mocap/cmu-subset/salsa/01.bvh --fps 60\n"
-                       "  avatarposer inspect take.bvh --json | jq '.num_frames, .joints[].name'"
-#ifndef AP_INSPECT_HAVE_AMASS
-                       "\n\n(.npz support is not part of this build.)"
-#endif
-                   );
+                       "  avatarposer inspect take.bvh --json | jq '.num_frames, .joints[].name'");
                    return [a] { return Run(*a); };
                  });
 

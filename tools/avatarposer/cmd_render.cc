@@ -1,5 +1,5 @@
 // `avatarposer render`: draws BVH frames (or the SMPL-22 rest pose) to a PNG with the software
-// renderer of core/render.h: front, side and top views, one row per frame.
+// renderer of viz/render.h: front, side and top views, one row per frame.
 //   avatarposer render IN.bvh OUT.png [--frames 0,60,120] [--scale S] [--views front,side,top]
 //   avatarposer render --rest OUT.png
 #include <cmath>
@@ -8,10 +8,10 @@
 #include <vector>
 
 #include "command.h"
-#include "core/bvh.h"
 #include "core/error.h"
-#include "core/render.h"
 #include "core/skeleton.h"
+#include "io/bvh.h"
+#include "viz/render.h"
 
 namespace ap::tool {
 namespace {
@@ -118,11 +118,6 @@ std::vector<View> ParseViews(const std::vector<std::string>& names) {
   return views;
 }
 
-std::string BaseName(const std::string& path) {
-  const std::size_t slash = path.find_last_of('/');
-  return slash == std::string::npos ? path : path.substr(slash + 1);
-}
-
 struct Args {
   std::vector<std::string> files;
   std::vector<long> frames;
@@ -200,7 +195,7 @@ int Run(const Args& a) {
         labels.push_back(label);
       }
     }
-    opt.caption = a.caption.empty() ? BaseName(a.files[0]) : a.caption;
+    opt.caption = a.caption.empty() ? ap::tool::BaseName(a.files[0]) : a.caption;
   }
   const Image img = RenderFilmstrip(rows, opt, labels);
   WritePng(out, img);

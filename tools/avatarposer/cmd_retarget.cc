@@ -5,9 +5,9 @@
 #include "core/error.h"
 
 #include "command.h"
-#include "core/bvh.h"
-#include "core/render.h"
+#include "io/bvh.h"
 #include "offline/retarget.h"
+#include "viz/render.h"
 
 namespace {
 

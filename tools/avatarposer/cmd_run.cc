@@ -5,28 +5,23 @@
 #include <filesystem>
 
 #include "command.h"
-#include "core/bvh.h"
 #include "core/error.h"
-#include "core/render.h"
 #include "engine_flags.h"
+#include "io/bvh.h"
 #include "offline/metrics.h"
 #include "offline/take_trackers.h"
 #include "runtime/network_model.h"
 #include "runtime/procedural_pose.h"
 #include "runtime/tracking_csv.h"
+#include "viz/render.h"
 
 namespace {
-
-std::string DefaultModel() {
-  if (std::filesystem::exists("models/avatarposer.safetensors"))
-    return "models/avatarposer.safetensors";
-  return AP_DEFAULT_MODEL;
-}
 
 ap::tool::Registration reg(
     "run", "Turn tracker poses (CSV, or a BVH take) into a full-body BVH", [](CLI::App& app) {
       struct Args {
-        std::string model = DefaultModel(), method = "network", input, out, map = "auto", png;
+        std::string model = ap::tool::DefaultModel(), method = "network", input, out, map = "auto",
+                    png;
         ap::tool::EngineFlags engine;
         double fps = 0, fps_override = 0;
       };

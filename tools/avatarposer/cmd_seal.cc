@@ -5,13 +5,13 @@
 // runtime's default for it; docs/runtime.md "Precisions").
 //   avatarposer seal MODEL [--out OUT] [--precision f32|bf16|int8]
 #include <cstdio>
-#include <map>
 #include <memory>
 #include <string>
 
 #include "command.h"
 #include "core/error.h"
 #include "runtime/network.h"
+#include "runtime/weights_metadata.h"
 
 namespace {
 
@@ -30,13 +30,15 @@ ap::tool::Registration reg(
                      "runtime's default for it where the CPU runs that precision fast")
           ->check(CLI::IsMember({"f32", "bf16", "int8"}));
       return [a] {
-        std::map<std::string, std::string> meta;
-        if (!a->precision.empty()) meta[ap::kPrecisionKey] = a->precision;
+        ap::WeightsMetadata meta;
+        ap::kernels::Precision precision = ap::kernels::Precision::kF32;
+        if (ap::kernels::ParsePrecision(a->precision, &precision))  // "" when not given
+          meta.insert(ap::PrecisionEntry(precision));
         const std::string out = a->out.empty() ? a->model : a->out;
         ap::RewriteWeights(a->model, out, meta);
         const ap::PoseNetwork net = ap::PoseNetwork::Load(out);  // verifies the new seal
         std::printf("sealed %s: %s, self-check of %d outputs, runs at %s here\n", out.c_str(),
-                    net.config().variant.c_str(), net.output_dim(),
+                    ap::VariantName(net.config().variant), net.output_dim(),
                     ap::kernels::PrecisionName(net.precision()));
         return 0;
       };

@@ -14,32 +14,25 @@
 #include "runtime/network.h"
 #include "serve/osc_out.h"
 #include "serve/server.h"
-#include "serve/stand_in_model.h"
 
 namespace {
 
 std::atomic<bool> g_stop{false};
 extern "C" void OnSignal(int) { g_stop.store(true); }
 
-std::string DefaultModel() {
-  if (std::filesystem::exists("models/avatarposer.safetensors"))
-    return "models/avatarposer.safetensors";
-  return AP_DEFAULT_MODEL;
-}
-
 ap::tool::Registration reg(
     "serve", "Stream tracker poses in (UDP JSON lines / OSC), body out (VRChat OSC, VMC)",
     [](CLI::App& app) {
       struct Args {
-        std::string model = DefaultModel(), listen = "127.0.0.1", vrchat = "127.0.0.1:9000",
-                    vmc = "127.0.0.1:39539", coords = "openxr", out_coords = "unity", calibration;
+        std::string model = ap::tool::DefaultModel(), listen = "127.0.0.1",
+                    vrchat = "127.0.0.1:9000", vmc = "127.0.0.1:39539", coords = "openxr",
+                    out_coords = "unity", calibration;
         ap::tool::EngineFlags engine;
         int port = 9100, osc_port = 9101;
         double duration = 0, log_every = 5, tpose = 0, user_timeout = 10;
         int max_users = 16;
         long max_frames = 0;
-        bool stand_in = false, log_frames = false, no_vrchat = false, no_vmc = false,
-             no_head = false;
+        bool log_frames = false, no_vrchat = false, no_vmc = false, no_head = false;
         double stature = 0, arm_span = 0;
       };
       auto a = std::make_shared<Args>();
@@ -89,8 +82,6 @@ ap::tool::Registration reg(
       app.add_option("--log-every", a->log_every, "a status line every S seconds (0: none)")
           ->capture_default_str();
       app.add_flag("--log-frames", a->log_frames, "one line per pose sent, with its latency");
-      // Hidden: a rest-pose stand-in model for tests while no trained weights exist.
-      app.add_flag("--stand-in-model", a->stand_in)->group("");
       app.footer(
           "Input: JSON lines {\"v\":1,\"t\":s,\"head\":{\"p\":[x,y,z],\"q\":[w,x,y,z]},"
           "\"left\":..,\"right\":..}\n"
@@ -134,20 +125,11 @@ ap::tool::Registration reg(
         ap::EngineOptions eo = a->engine.Options();
         eo.floor_y = cal.floor_height;
         eo.calibration = cal;
-        std::unique_ptr<ap::EngineGroup> users;
-        if (a->stand_in) {
-          std::fprintf(stderr, "serve: using the rest-pose stand-in model (--stand-in-model)\n");
-          std::vector<std::unique_ptr<ap::PoseEngine>> engines;
-          for (int u = 0; u < a->max_users; ++u)
-            engines.push_back(ap::serve::MakeStandInEngine(eo));
-          users = std::make_unique<ap::EngineGroup>(std::move(engines));
-        } else {
-          if (!std::filesystem::exists(a->model))
-            throw ap::Error(a->model + ": no such weights file (train one: avatarposer train)");
-          users = std::make_unique<ap::EngineGroup>(
-              ap::PoseNetwork::Load(a->model, a->engine.Load()), a->max_users, eo);
-          std::fprintf(stderr, "serve: model %s\n", a->model.c_str());
-        }
+        if (!std::filesystem::exists(a->model))
+          throw ap::Error(a->model + ": no such weights file (train one: avatarposer train)");
+        auto users = std::make_unique<ap::EngineGroup>(
+            ap::PoseNetwork::Load(a->model, a->engine.Load()), a->max_users, eo);
+        std::fprintf(stderr, "serve: model %s\n", a->model.c_str());
         ap::serve::Server server(std::move(users), o);
         g_stop.store(false);
         std::signal(SIGINT, OnSignal);

@@ -1,4 +1,4 @@
-// `avatarposer view`: writes the self-contained motion viewer page (core/viewer_page.h), which
+// `avatarposer view`: writes the self-contained motion viewer page (viz/viewer_page.h), which
 // opens from disk in any browser: the prediction, optionally the ground truth (side by side or
 // overlaid, joints coloured by error, per-frame MPJPE), the head and wrist trackers.
 //   avatarposer view PRED.bvh [--gt GT.bvh] --out page.html [--title T] [--overlay]
@@ -12,9 +12,9 @@
 
 #include "command.h"
 #include "core/error.h"
-#include "core/export.h"
 #include "core/motion.h"
-#include "core/viewer_page.h"
+#include "io/export.h"
+#include "viz/viewer_page.h"
 
 namespace ap::tool {
 namespace {
@@ -27,11 +27,6 @@ struct Args {
   double fps = 0.0;
   double full_red_cm = 10.0;
 };
-
-std::string BaseName(const std::string& path) {
-  const std::size_t slash = path.find_last_of('/');
-  return slash == std::string::npos ? path : path.substr(slash + 1);
-}
 
 std::string ReadBytes(const std::string& path) {
   std::ifstream f(path, std::ios::binary);
@@ -66,7 +61,7 @@ int Run(const Args& a) {
                    "in it: avatarposer convert PRED GT.glb --gt GT)\n");
       return 2;
     }
-    o.title = a.title.empty() ? BaseName(a.in) : a.title;
+    o.title = a.title.empty() ? ap::tool::BaseName(a.in) : a.title;
     WriteGlbViewerPage(a.out, ReadBytes(a.in), o);
     std::printf("wrote %s: %s through GLTFLoader\n", a.out.c_str(), a.in.c_str());
     return 0;
@@ -84,8 +79,8 @@ int Run(const Args& a) {
   const Motion& source = gtp ? gt : pred;
   if (!a.no_trackers && IsSmpl22Skeleton(source.skeleton)) trackers = TrackersOfMotion(source);
   o.title = !a.title.empty() ? a.title
-            : gtp            ? BaseName(a.in) + " vs " + BaseName(a.gt)
-                             : BaseName(a.in);
+            : gtp            ? ap::tool::BaseName(a.in) + " vs " + ap::tool::BaseName(a.gt)
+                             : ap::tool::BaseName(a.in);
   WriteViewerPage(a.out, pred, gtp, trackers, o);
   std::printf("wrote %s: %zu frames at %g Hz, %d joints", a.out.c_str(), pred.num_frames, pred.fps,
               pred.num_joints());

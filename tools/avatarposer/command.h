@@ -21,6 +21,12 @@ struct UsageError : Error {
   using Error::Error;
 };
 
+// The last component of a path ("a/b/take.bvh" -> "take.bvh").
+inline std::string BaseName(const std::string& path) {
+  const std::size_t slash = path.find_last_of('/');
+  return slash == std::string::npos ? path : path.substr(slash + 1);
+}
+
 // A number as a person reads it: 6 significant digits (1e+300, not 300 digits).
 inline std::string Readable(double v) {
   char b[32];

@@ -1,11 +1,19 @@
 // EngineFlags; see engine_flags.h.
 #include "engine_flags.h"
 
+#include <filesystem>
+
 #include "command.h"
 
 #include "core/error.h"
 
 namespace ap::tool {
+
+std::string DefaultModel() {
+  if (std::filesystem::exists("models/avatarposer.safetensors"))
+    return "models/avatarposer.safetensors";
+  return AP_DEFAULT_MODEL;
+}
 
 void EngineFlags::Add(CLI::App& app, const std::string& ik_help) {
   app.add_option("--ik", ik, ik_help)->capture_default_str();

@@ -13,6 +13,10 @@
 
 namespace ap::tool {
 
+// The weights file run, eval and serve use without --model: models/avatarposer.safetensors of
+// the working folder, else the source tree's.
+std::string DefaultModel();
+
 struct EngineFlags {
   std::string ik = "on", smoothing = "model", floor = "on", precision = "auto";
   // Adds --ik (described by ik_help), --smoothing, --floor and --precision.

@@ -19,7 +19,9 @@ int main(int argc, char** argv) {
   // A write past `ulimit -f` then fails with EFBIG, which the writers report (and clean up
   // after), instead of the process dying of SIGXFSZ with a temporary file left behind.
   std::signal(SIGXFSZ, SIG_IGN);
-  CLI::App app{"avatarposer: full-body pose from a headset and two controllers (AvatarPoser)"};
+  // Named, so usage lines say "avatarposer", not the path it was started by.
+  CLI::App app{"avatarposer: full-body pose from a headset and two controllers (AvatarPoser)",
+               "avatarposer"};
   app.require_subcommand(1);
   app.set_version_flag("--version", std::string("avatarposer 0.1.0"));
   auto& commands = Commands();

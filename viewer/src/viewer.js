@@ -3,7 +3,7 @@
 // predicted joint by its error against the ground truth (green to red) with the per-frame MPJPE.
 //
 // Data comes from the inline <script id="ap-data" type="application/json"> element, written by
-// ap::WriteViewerPage (src/core/viewer_page.cc):
+// ap::WriteViewerPage (src/viz/viewer_page.cc):
 //   { version, title, fps, frames, names[J], parents[J], pred[frames*J*3], gt[...] | null,
 //     trackers: [{name, pos[frames*3], quat[frames*4] (x y z w)}], side_by_side, error_full_red }
 // or { version, title, glb: base64, ... }: a .glb (ap::WriteGltf) loaded with GLTFLoader, its

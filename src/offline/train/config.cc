@@ -21,20 +21,9 @@ namespace {
 
 json ToJsonObject(const TrainConfig& c) {
   json j;
-  j["model"] = {{"variant", c.model.variant},
-                {"input_dim", c.model.input_dim},
-                {"d_model", c.model.d_model},
-                {"layers", c.model.layers},
-                {"heads", c.model.heads},
-                {"ff", c.model.ff},
-                {"dropout", c.model.dropout},
-                {"stabilizer_hidden", c.model.stabilizer_hidden},
-                {"decoder_hidden", c.model.decoder_hidden},
-                {"window", c.model.window},
-                {"stabilizer", c.model.stabilizer},
-                {"predict_translation", c.model.predict_translation},
-                {"latent_dim", c.model.latent_dim},
-                {"last_frame_fast_path", c.model.last_frame_fast_path}};
+  j["model"] = ModelArchToJson(c.model);
+  j["model"]["dropout"] = c.model.dropout;
+  j["model"]["last_frame_fast_path"] = c.model.last_frame_fast_path;
   j["loss"] = {{"w_ori", c.loss.w_ori},     {"w_rot", c.loss.w_rot}, {"w_fk", c.loss.w_fk},
                {"w_trans", c.loss.w_trans}, {"w_kl", c.loss.w_kl},   {"w_vel", c.loss.w_vel}};
   j["train"] = {{"batch", c.train.batch},
@@ -107,19 +96,9 @@ void Get(const json& j, const char* section, const char* key, T* out) {
 
 TrainConfig FromJsonObject(const json& j) {
   TrainConfig c;
-  Get(j, "model", "variant", &c.model.variant);
-  Get(j, "model", "input_dim", &c.model.input_dim);
-  Get(j, "model", "d_model", &c.model.d_model);
-  Get(j, "model", "layers", &c.model.layers);
-  Get(j, "model", "heads", &c.model.heads);
-  Get(j, "model", "ff", &c.model.ff);
+  ModelArch& arch = c.model;
+  arch = ModelArchFromJson(j.at("model"), "config: model.");
   Get(j, "model", "dropout", &c.model.dropout);
-  Get(j, "model", "stabilizer_hidden", &c.model.stabilizer_hidden);
-  Get(j, "model", "decoder_hidden", &c.model.decoder_hidden);
-  Get(j, "model", "window", &c.model.window);
-  Get(j, "model", "stabilizer", &c.model.stabilizer);
-  Get(j, "model", "predict_translation", &c.model.predict_translation);
-  Get(j, "model", "latent_dim", &c.model.latent_dim);
   Get(j, "model", "last_frame_fast_path", &c.model.last_frame_fast_path);
   Get(j, "loss", "w_ori", &c.loss.w_ori);
   Get(j, "loss", "w_rot", &c.loss.w_rot);
@@ -279,17 +258,13 @@ void TrainConfig::Validate() const {
   auto need = [](bool ok, const std::string& what) {
     if (!ok) throw Error("config: " + what);
   };
-  need(model.variant == "paper" || model.variant == "streaming" || model.variant == "gru" ||
-           model.variant == "vae",
-       "model.variant must be \"paper\", \"streaming\", \"gru\" or \"vae\", not \"" +
-           model.variant + "\"");
   need(model.latent_dim >= 1, "model.latent_dim must be >= 1");
   need(loss.w_trans >= 0 && loss.w_kl >= 0 && loss.w_vel >= 0,
        "loss.w_trans, loss.w_kl and loss.w_vel must be >= 0");
   need(loss.w_vel == 0 || model.all_frames(),
-       "loss.w_vel needs a model that predicts every frame of the window (streaming or gru), not "
-       "\"" +
-           model.variant + "\"");
+       std::string("loss.w_vel needs a model that predicts every frame of the window (streaming "
+                   "or gru), not \"") +
+           VariantName(model.variant) + "\"");
   need(model.input_dim > 0 && model.d_model > 0 && model.layers > 0 && model.ff > 0 &&
            model.stabilizer_hidden > 0 && model.decoder_hidden > 0,
        "model sizes must be positive");

@@ -11,6 +11,7 @@
 #include "core/skeleton.h"
 #include "runtime/features.h"
 #include "runtime/network.h"
+#include "runtime/weights_metadata.h"
 
 namespace ap {
 
@@ -324,7 +325,7 @@ EncoderImpl::EncoderImpl(const ModelConfig& cfg) {
 AvatarPoserNetImpl::AvatarPoserNetImpl(const ModelConfig& cfg) : cfg_(cfg) {
   const int64_t D = cfg.d_model;
   int64_t heads_in = D;
-  if (cfg.variant == "vae") {
+  if (cfg.variant == Variant::kVae) {
     condition_encoder = register_module(
         "condition_encoder", Mlp(int64_t{cfg.window} * cfg.input_dim, cfg.decoder_hidden, D));
     posterior_encoder = register_module(
@@ -332,7 +333,7 @@ AvatarPoserNetImpl::AvatarPoserNetImpl(const ModelConfig& cfg) : cfg_(cfg) {
     heads_in = D + cfg.latent_dim;
   } else {
     linear_embedding = register_module("linear_embedding", Linear(cfg.input_dim, D));
-    if (cfg.variant == "gru")
+    if (cfg.variant == Variant::kGru)
       gru = register_module("gru", Gru(D, D, cfg.layers));
     else
       transformer_encoder = register_module("transformer_encoder", Encoder(cfg));
@@ -352,7 +353,7 @@ torch::Tensor AvatarPoserNetImpl::Hidden(const torch::Tensor& x, bool all_frames
     throw Error("AvatarPoserNet: input must be [batch, frames, " + std::to_string(cfg_.input_dim) +
                 "]");
   const int64_t B = x.size(0), T = x.size(1), F = x.size(2), W = cfg_.window;
-  if (cfg_.variant == "vae") {
+  if (cfg_.variant == Variant::kVae) {
     // The last `window` frames, flattened; a growing window repeats its oldest frame in front.
     torch::Tensor w = x;
     if (T > W) w = x.narrow(1, T - W, W);
@@ -371,10 +372,10 @@ torch::Tensor AvatarPoserNetImpl::Hidden(const torch::Tensor& x, bool all_frames
     return torch::cat({c, z}, -1);
   }
   torch::Tensor h = linear_embedding(x);
-  if (cfg_.variant == "gru") {
+  if (cfg_.variant == Variant::kGru) {
     h = gru(h);
   } else {
-    const bool causal = cfg_.streaming();
+    const bool causal = cfg_.causal();
     const auto& layers = transformer_encoder->layers;
     for (size_t i = 0; i < layers->size(); ++i) {
       const bool last = i + 1 == layers->size();
@@ -405,13 +406,13 @@ torch::Tensor AvatarPoserNetImpl::ForwardLast(const torch::Tensor& x) {
   return Heads(h, x.select(1, x.size(1) - 1));
 }
 torch::Tensor AvatarPoserNetImpl::ForwardFull(const torch::Tensor& x) {
-  if (cfg_.variant == "vae") return ForwardLast(x);
+  if (cfg_.variant == Variant::kVae) return ForwardLast(x);
   torch::Tensor y = Heads(Hidden(x, true, false, {}, nullptr), x);
   return cfg_.all_frames() ? y : y.select(1, y.size(1) - 1);
 }
 AvatarPoserNetImpl::TrainOutput AvatarPoserNetImpl::ForwardTrain(const torch::Tensor& x,
                                                                  const torch::Tensor& targets) {
-  if (cfg_.variant != "vae") return {forward(x), {}};
+  if (cfg_.variant != Variant::kVae) return {forward(x), {}};
   TrainOutput o;
   torch::Tensor h = Hidden(x, false, cfg_.last_frame_fast_path, targets, &o.kl);
   o.pred = Heads(h, x.select(1, x.size(1) - 1));
@@ -519,13 +520,8 @@ void ExportSafetensors(AvatarPoserNet& model, const TrainConfig& cfg, long long 
     w.Add(item.key(), t.sizes().vec(), t.data_ptr<float>(),
           fp16 ? TensorDType::kF16 : TensorDType::kF32);
   }
-  w.SetMetadata("format", "avatarposer");
-  w.SetMetadata("format_version", "1");
-  w.SetMetadata("variant", cfg.model.variant);
-  w.SetMetadata("input_dim", std::to_string(cfg.model.input_dim));
-  w.SetMetadata("window", std::to_string(cfg.model.window));
-  w.SetMetadata("iteration", std::to_string(iteration));
-  w.SetMetadata("config", cfg.ToJson());
+  for (const auto& [key, value] : ExportMetadata(cfg.model, iteration, cfg.ToJson()))
+    w.SetMetadata(key, value);
   AddSelfCheck(&w, path);  // the runtime's outputs on the probe window, checked at every load
   w.Write(path);
 }

@@ -392,7 +392,7 @@ int RunTraining(const TrainConfig& cfg, WindowSource& train, WindowSource* val,
   const long long start = st.iteration, total = cfg.train.iterations;
   const long long params = model->ParameterCount();
   if (cfg.run.progress && lead) {
-    std::cerr << "avatarposer train: " << cfg.model.variant << " model, " << params
+    std::cerr << "avatarposer train: " << VariantName(cfg.model.variant) << " model, " << params
               << " parameters, device " << (device.is_cuda() ? "cuda" : "cpu") << ", "
               << cfg.run.threads << " threads, fast gemm "
               << (cfg.run.fast_gemm && FastGemmAvailable() ? "on" : "off") << ", iterations "

@@ -9,36 +9,16 @@
 #include <vector>
 
 #include "offline/window_source.h"
+#include "runtime/model_arch.h"
 
 namespace ap {
 
-struct ModelConfig {
-  // "paper": Transformer, output at the last frame; "streaming": causal Transformer, every frame;
-  // "gru": the LoBSTR-GRU baseline (recurrent over the window, every frame supervised);
-  // "vae": the VAE-HMD baseline (conditional VAE of the pose given the flattened window).
-  std::string variant = "paper";
-  int input_dim = 54;  // 54 (head + wrists) or 72 (with the pelvis tracker)
-  int d_model = 256;
-  int layers = 3;
-  int heads = 8;
-  int ff = 2048;
+// The architecture (runtime/model_arch.h, shared with the runtime) and what only training uses.
+struct ModelConfig : ModelArch {
   double dropout = 0.1;
-  int stabilizer_hidden = 256;
-  int decoder_hidden = 256;
-  int window = 40;
-  // Ablations (paper Table 3). stabilizer = false: no Stabilizer; the pelvis orientation comes
-  // from the tracked head through the predicted spine chain. predict_translation: also regress
-  // the pelvis position relative to the head (3 more outputs) instead of placing the body by FK.
-  bool stabilizer = true;
-  bool predict_translation = false;
-  int latent_dim = 32;  // vae: size of the latent code z (0 at inference)
   // Paper variant: run the last encoder layer's query, attention and feed-forward on the last
   // frame only (the same result, much cheaper).
   bool last_frame_fast_path = true;
-  bool streaming() const { return variant == "streaming"; }
-  // Trained on every frame of the window (else on its last frame).
-  bool all_frames() const { return variant == "streaming" || variant == "gru"; }
-  int output_dim() const { return predict_translation ? 135 : 132; }
 };
 
 struct LossConfig {

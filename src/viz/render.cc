@@ -1,5 +1,5 @@
 // Software pose renderer and PNG I/O; see render.h.
-#include "core/render.h"
+#include "viz/render.h"
 
 #include <png.h>
 

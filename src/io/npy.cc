@@ -1,5 +1,5 @@
 // .npy / .npz reading and writing; see npy.h.
-#include "core/npy.h"
+#include "io/npy.h"
 
 #include <unistd.h>
 #include <zip.h>

@@ -1,5 +1,5 @@
 // Raster charts; see plot.h.
-#include "core/plot.h"
+#include "viz/plot.h"
 
 #include <algorithm>
 #include <cmath>

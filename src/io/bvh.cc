@@ -1,6 +1,6 @@
 // BVH reader and writer; see bvh.h. The reader works on the whole text in memory: a small
 // tokenizer for the hierarchy, then one pass over the frame lines with std::from_chars.
-#include "core/bvh.h"
+#include "io/bvh.h"
 
 #include <fcntl.h>
 #include <sys/stat.h>

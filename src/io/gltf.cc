@@ -2,7 +2,7 @@
 // bufferView per accessor at a 4-byte aligned offset (the vertex attributes' with target
 // ARRAY_BUFFER); animation inputs and POSITION carry min/max as the spec wants. Node order: the
 // first skeleton's joints (0..J-1), the second's, then per skeleton its armature and body nodes.
-#include "core/gltf.h"
+#include "io/gltf.h"
 
 #include <cmath>
 #include <cstdint>
@@ -13,8 +13,8 @@
 
 #include "core/atomic_file.h"
 #include "core/error.h"
-#include "core/export.h"
 #include "core/rotation.h"
+#include "io/export.h"
 
 namespace ap {
 namespace {

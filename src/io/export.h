@@ -7,7 +7,7 @@
 #include <string>
 
 #include "core/motion.h"
-#include "core/npy.h"
+#include "io/npy.h"
 
 namespace ap {
 

@@ -2,7 +2,7 @@
 // viewer_template.cc (viewer/embed.cmake); the page is the template with two markers replaced:
 // AP_VIEWER_TITLE (HTML-escaped text) and AP_VIEWER_DATA (JSON, with <, > and & escaped so it
 // cannot end its <script> element).
-#include "core/viewer_page.h"
+#include "viz/viewer_page.h"
 
 #include <cmath>
 #include <cstddef>
@@ -10,7 +10,7 @@
 
 #include "core/atomic_file.h"
 #include "core/error.h"
-#include "core/export.h"
+#include "io/export.h"
 
 namespace ap {
 namespace viewer_internal {

@@ -1,10 +1,10 @@
 // SMPL / SMPL+H model.npz to an SMPL-22 skeleton; see smpl_model.h.
-#include "core/smpl_model.h"
+#include "io/smpl_model.h"
 
 #include <cmath>
 
 #include "core/error.h"
-#include "core/npy.h"
+#include "io/npy.h"
 
 namespace ap {
 namespace {

@@ -11,7 +11,7 @@
 // and body, every name prefixed ("gt_pelvis", "gt_skeleton", "gt_body").
 //
 // Frame rate: glTF has none (key times are seconds), so the first motion's rate (WholeFrameRate,
-// core/export.h; the key times use it too) and frame count go in the document's and the scene's
+// io/export.h; the key times use it too) and frame count go in the document's and the scene's
 // `extras`, {"fps": 60.0, "frames": N}; three.js shows them as gltf.userData and
 // gltf.scene.userData. Blender 3.4's importer has no frame-rate option: it puts a key at time t
 // on frame t x the scene's render.fps (24 by default; fps_base is ignored), from frame 0, leaves
@@ -37,7 +37,7 @@ struct GltfOptions {
 };
 
 // The bytes of the .glb file. Throws ap::Error for malformed motions (see CheckMotion in
-// core/export.h), skeletons of more than 65536 joints, names that are not UTF-8 and joint names
+// io/export.h), skeletons of more than 65536 joints, names that are not UTF-8 and joint names
 // that clash between the two skeletons.
 std::string FormatGlb(const Motion& motion, const GltfOptions& options = {});
 // The same document as .gltf text (JSON), the buffer as a data: URI.

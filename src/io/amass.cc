@@ -1,10 +1,10 @@
 // AMASS .npz to Motion; see amass.h.
-#include "core/amass.h"
+#include "io/amass.h"
 
 #include <cmath>
 
 #include "core/error.h"
-#include "core/npy.h"
+#include "io/npy.h"
 
 namespace ap {
 namespace {

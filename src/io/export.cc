@@ -1,5 +1,5 @@
 // Motion export helpers; see export.h.
-#include "core/export.h"
+#include "io/export.h"
 
 #include <cctype>
 #include <cmath>
@@ -7,10 +7,10 @@
 #include <cstring>
 #include <vector>
 
-#include "core/amass.h"
-#include "core/bvh.h"
 #include "core/error.h"
 #include "core/rotation.h"
+#include "io/amass.h"
+#include "io/bvh.h"
 
 namespace ap {
 

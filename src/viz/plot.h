@@ -1,12 +1,12 @@
 // Raster charts for reports (docs/results.md): grouped bar charts and line charts with axes,
-// "nice" ticks, grid lines, a legend and labels in the 5x7 font of core/render.h, as Images for
+// "nice" ticks, grid lines, a legend and labels in the 5x7 font of viz/render.h, as Images for
 // WritePng. The value axis starts at zero (errors) unless the data goes below it.
 #pragma once
 
 #include <string>
 #include <vector>
 
-#include "core/render.h"
+#include "viz/render.h"
 
 namespace ap {
 

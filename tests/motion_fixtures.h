@@ -1,4 +1,5 @@
-// Test helpers shared by the core and tool tests: a temporary folder, base64 decoding, random
+// Test helpers shared by the core and tool tests: a temporary folder, a file's bytes, base64
+// decoding, random
 // SMPL-22 motions and AMASS .npz archives written member by member (poses, trans, betas, gender,
 // mocap_framerate, dmpls, as AMASS distributes them), independently of the project's AMASS export.
 #pragma once
@@ -38,6 +39,14 @@ class TempDir {
  private:
   std::string path_;
 };
+
+// The bytes of a file ("" when it cannot be read).
+inline std::string Slurp(const std::filesystem::path& path) {
+  std::ifstream in(path, std::ios::binary);
+  std::ostringstream s;
+  s << in.rdbuf();
+  return s.str();
+}
 
 // The bytes of base64 text (RFC 4648; characters outside the alphabet, such as newlines and '='
 // padding, are skipped).

@@ -11,6 +11,7 @@
 #include <fstream>
 #include <sstream>
 
+#include "../motion_fixtures.h"
 #include "core/atomic_file.h"
 #include "core/error.h"
 
@@ -18,13 +19,6 @@ namespace ap {
 namespace {
 
 namespace fs = std::filesystem;
-
-std::string Slurp(const std::string& path) {
-  std::ifstream in(path, std::ios::binary);
-  std::stringstream s;
-  s << in.rdbuf();
-  return s.str();
-}
 
 fs::path FreshDir(const std::string& name) {
   const fs::path dir = fs::path(::testing::TempDir()) / name;
@@ -37,13 +31,13 @@ TEST(AtomicFile, WritesAndReplacesWithMode0644) {
   const fs::path dir = FreshDir("atomic-write");
   const std::string path = (dir / "a.txt").string();
   WriteFileAtomic(path, "first");
-  EXPECT_EQ(Slurp(path), "first");
+  EXPECT_EQ(ap::test::Slurp(path), "first");
   AtomicFile f(path);
   f.Write("sec", 3);
   f.Write(std::string_view("ond"));
-  EXPECT_EQ(Slurp(path), "first");  // not replaced before Commit
+  EXPECT_EQ(ap::test::Slurp(path), "first");  // not replaced before Commit
   f.Commit();
-  EXPECT_EQ(Slurp(path), "second");
+  EXPECT_EQ(ap::test::Slurp(path), "second");
   struct stat st;
   ASSERT_EQ(::stat(path.c_str(), &st), 0);
   EXPECT_EQ(st.st_mode & 0777, 0644u);
@@ -59,7 +53,7 @@ TEST(AtomicFile, AbandonedWriteKeepsTheOldFileAndLeavesNoTemporary) {
     AtomicFile f(path);
     f.Write("new and longer", 14);
   }  // no Commit: as when an exception leaves the writer
-  EXPECT_EQ(Slurp(path), "old");
+  EXPECT_EQ(ap::test::Slurp(path), "old");
   EXPECT_EQ(std::distance(fs::directory_iterator(dir), fs::directory_iterator()), 1);
 }
 
@@ -100,13 +94,13 @@ TEST(AtomicFile, RefusesMissingParentsKeepsPermissionsAndWritesThroughLinks) {
   struct stat st;
   ASSERT_EQ(::stat(secret.c_str(), &st), 0);
   EXPECT_EQ(st.st_mode & 0777, 0600u);
-  EXPECT_EQ(Slurp(secret), "v2");
+  EXPECT_EQ(ap::test::Slurp(secret), "v2");
 
   const fs::path link = dir / "link.txt";
   fs::create_symlink("secret.txt", link);
   WriteFileAtomic(link.string(), "through the link");  // used to replace the link by a file
   EXPECT_TRUE(fs::is_symlink(fs::symlink_status(link)));
-  EXPECT_EQ(Slurp(secret), "through the link");
+  EXPECT_EQ(ap::test::Slurp(secret), "through the link");
   ASSERT_EQ(::stat(secret.c_str(), &st), 0);
   EXPECT_EQ(st.st_mode & 0777, 0600u);
   // Nothing else is left in the folder: secret.txt, link.txt.
@@ -136,7 +130,7 @@ TEST(AtomicFile, AFileSizeLimitGivesAnErrorAndKeepsTheOldFile) {
   ASSERT_EQ(::waitpid(child, &status, 0), child);
   ASSERT_TRUE(WIFEXITED(status)) << "killed by signal " << WTERMSIG(status);
   EXPECT_EQ(WEXITSTATUS(status), 0);
-  EXPECT_EQ(Slurp(path), "old");
+  EXPECT_EQ(ap::test::Slurp(path), "old");
   EXPECT_EQ(std::distance(fs::directory_iterator(dir), fs::directory_iterator()), 1);
 }
 

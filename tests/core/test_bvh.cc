@@ -13,6 +13,7 @@
 #include <random>
 #include <sstream>
 
+#include "../motion_fixtures.h"
 #include "core/error.h"
 
 namespace ap {
@@ -426,12 +427,6 @@ class BvhFiles : public ::testing::Test {
     fs::remove_all(dir_, ec);
   }
   std::string Path(const std::string& name) const { return (dir_ / name).string(); }
-  static std::string Slurp(const std::string& path) {
-    std::ifstream in(path, std::ios::binary);
-    std::stringstream ss;
-    ss << in.rdbuf();
-    return ss.str();
-  }
   fs::path dir_;
 };
 
@@ -450,9 +445,9 @@ TEST_F(BvhFiles, RoundTripOfParsedFile) {
   }
   EXPECT_NEAR(b.motion.fps, 25.0, 1e-9);
   // Writing again gives the same text.
-  EXPECT_EQ(FormatBvh(b), Slurp(Path("a.bvh")));
+  EXPECT_EQ(FormatBvh(b), ap::test::Slurp(Path("a.bvh")));
   // The text is compact: no trailing zeros.
-  EXPECT_NE(Slurp(Path("a.bvh")).find("\n10 20 30 90 0 0 0 0 0\n"), std::string::npos);
+  EXPECT_NE(ap::test::Slurp(Path("a.bvh")).find("\n10 20 30 90 0 0 0 0 0\n"), std::string::npos);
 }
 
 // A random SMPL-22 motion with animated root translation.
@@ -558,7 +553,7 @@ TEST_F(BvhFiles, BadMotionIsRefused) {
 TEST_F(BvhFiles, FailedWriteLeavesExistingFileIntact) {
   const std::string path = Path("keep.bvh");
   WriteBvh(path, ParseBvh(kChain));
-  const std::string before = Slurp(path);
+  const std::string before = ap::test::Slurp(path);
   ASSERT_FALSE(before.empty());
   const Motion big = RandomSmplMotion(2000, 3);
 
@@ -566,7 +561,7 @@ TEST_F(BvhFiles, FailedWriteLeavesExistingFileIntact) {
   Motion bad = big;
   bad.translations[7].x() = std::numeric_limits<double>::infinity();
   EXPECT_THROW(WriteBvh(path, bad), Error);
-  EXPECT_EQ(Slurp(path), before);
+  EXPECT_EQ(ap::test::Slurp(path), before);
 
   // 2. The write fails half way (file size limit: works even as root).
   struct rlimit old_limit {};
@@ -587,14 +582,14 @@ TEST_F(BvhFiles, FailedWriteLeavesExistingFileIntact) {
   ::signal(SIGXFSZ, old_handler);
   EXPECT_TRUE(threw);
   EXPECT_NE(msg.find(path), std::string::npos) << msg;
-  EXPECT_EQ(Slurp(path), before);
+  EXPECT_EQ(ap::test::Slurp(path), before);
 
   // 3. An unwritable directory (only meaningful when not root).
   if (::geteuid() != 0) {
     fs::permissions(dir_, fs::perms::owner_read | fs::perms::owner_exec);
     EXPECT_THROW(WriteBvh(path, big), Error);
     fs::permissions(dir_, fs::perms::owner_all);
-    EXPECT_EQ(Slurp(path), before);
+    EXPECT_EQ(ap::test::Slurp(path), before);
   }
 
   // 4. A directory that does not exist.

@@ -36,13 +36,6 @@ using test::DecodeBase64;
 using test::RandomSmplMotion;
 using test::TempDir;
 
-std::string ReadFile(const std::string& path) {
-  std::ifstream f(path, std::ios::binary);
-  std::ostringstream s;
-  s << f.rdbuf();
-  return s.str();
-}
-
 void WriteText(const std::string& path, const std::string& text) {
   std::ofstream f(path, std::ios::binary);
   f << text;
@@ -150,7 +143,7 @@ TEST(Gltf, NodeTreeAccessorsAndValuesMatchTheMotion) {
   const Motion m = RandomSmplMotion(25, 30.0, 7);
   const std::string path = dir / "m.glb";
   WriteGltf(path, m);
-  const Glb g = ParseGlb(ReadFile(path));
+  const Glb g = ParseGlb(ap::test::Slurp(path));
   const json& doc = g.doc;
   EXPECT_EQ(doc["asset"]["version"], "2.0");
   ASSERT_EQ(doc["nodes"].size(), 24u);  // 22 joints, the armature, the body
@@ -399,8 +392,8 @@ TEST(Gltf, GltfIsTheGlbDocumentWithTheBufferInline) {
   o.second = &gt;
   WriteGltf(dir / "m.gltf", pred, o);
   WriteGltf(dir / "m.GLB", pred, o);
-  const Glb text = ParseGltf(ReadFile(dir / "m.gltf"));
-  const Glb bin = ParseGlb(ReadFile(dir / "m.GLB"));
+  const Glb text = ParseGltf(ap::test::Slurp(dir / "m.gltf"));
+  const Glb bin = ParseGlb(ap::test::Slurp(dir / "m.GLB"));
   json a = text.doc, b = bin.doc;
   a.erase("buffers");
   b.erase("buffers");
@@ -502,7 +495,7 @@ TEST(Gltf, MalformedMotionsThrowAndLeaveTheOldFile) {
   bad.skeleton.names[4] = "knee\xff";  // not UTF-8
   EXPECT_THROW(WriteGltf(path, bad), Error);
   EXPECT_THROW(FormatGltf(bad), Error);
-  EXPECT_EQ(ReadFile(path), "old contents");
+  EXPECT_EQ(ap::test::Slurp(path), "old contents");
   try {
     WriteGltf(path, bad);
     FAIL() << "no error";

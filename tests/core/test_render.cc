@@ -12,6 +12,7 @@
 #include <fstream>
 #include <iterator>
 
+#include "../motion_fixtures.h"
 #include "core/error.h"
 #include "core/motion.h"
 #include "core/skeleton.h"
@@ -322,10 +323,6 @@ class RenderPng : public ::testing::Test {
     fs::permissions(dir_, fs::perms::owner_all, ec);
     fs::remove_all(dir_, ec);
   }
-  static std::string Slurp(const fs::path& p) {
-    std::ifstream in(p, std::ios::binary);
-    return std::string(std::istreambuf_iterator<char>(in), {});
-  }
   std::size_t EntriesInDir() const {
     return static_cast<std::size_t>(std::distance(fs::directory_iterator(dir_), {}));
   }
@@ -339,7 +336,7 @@ TEST_F(RenderPng, RoundTripSamePixels) {
   const fs::path p = dir_ / "rest.png";
   WritePng(p.string(), img);
   // The file is a PNG of the right size (IHDR read without libpng).
-  const std::string bytes = Slurp(p);
+  const std::string bytes = ap::test::Slurp(p);
   ASSERT_GT(bytes.size(), 33u);
   EXPECT_EQ(bytes.substr(1, 3), "PNG");
   auto be32 = [&](std::size_t at) {
@@ -380,7 +377,7 @@ TEST_F(RenderPng, FailedWritesThrowAndKeepOldFile) {
   std::ofstream(sub / "keep.txt") << "keep";
   EXPECT_THROW(WritePng(sub.string(), img), Error);
   EXPECT_TRUE(fs::is_directory(sub));
-  EXPECT_EQ(Slurp(sub / "keep.txt"), "keep");
+  EXPECT_EQ(ap::test::Slurp(sub / "keep.txt"), "keep");
   EXPECT_EQ(EntriesInDir(), 1u);
   // A bad image does not touch an existing file.
   const fs::path old = dir_ / "old.png";
@@ -388,13 +385,13 @@ TEST_F(RenderPng, FailedWritesThrowAndKeepOldFile) {
   Image bad(4, 4);
   bad.pixels.resize(7);
   EXPECT_THROW(WritePng(old.string(), bad), Error);
-  EXPECT_EQ(Slurp(old), "old content");
+  EXPECT_EQ(ap::test::Slurp(old), "old content");
   // A read-only folder (meaningless for root, who may write anyway).
   if (::geteuid() != 0) {
     fs::permissions(dir_, fs::perms::owner_read | fs::perms::owner_exec);
     EXPECT_THROW(WritePng(old.string(), img), Error);
     fs::permissions(dir_, fs::perms::owner_all);
-    EXPECT_EQ(Slurp(old), "old content");
+    EXPECT_EQ(ap::test::Slurp(old), "old content");
   }
   // Reading garbage or a missing file throws.
   EXPECT_THROW(ReadPng(old.string()), Error);

@@ -8,6 +8,7 @@
 #include <nlohmann/json.hpp>
 #include <sstream>
 
+#include "../motion_fixtures.h"
 #include "core/error.h"
 #include "offline/report.h"
 #include "viz/render.h"
@@ -21,13 +22,6 @@ using nlohmann::json;
 void Write(const fs::path& path, const std::string& text) {
   fs::create_directories(path.parent_path());
   std::ofstream(path) << text;
-}
-
-std::string Slurp(const fs::path& path) {
-  std::ifstream in(path);
-  std::stringstream s;
-  s << in.rdbuf();
-  return s.str();
 }
 
 // One pass of an eval JSON with MPJPE `mpjpe` and H-PE `hpe`; MPJRE, MPJVE and Jitter follow
@@ -116,7 +110,7 @@ TEST(Report, TablesOrderingsBudgetsAndPlots) {
   o.command = "scripts/results.sh";
   const auto written = WriteReport(o);
   ASSERT_EQ(written.size(), 5u);  // 2 protocols x (joints, trace) + the page
-  const std::string md = Slurp(out);
+  const std::string md = ap::test::Slurp(out);
   EXPECT_NE(md.find("Made by one command: `scripts/results.sh`"), std::string::npos);
   EXPECT_NE(md.find("## P1: "), std::string::npos);
   EXPECT_NE(md.find("## P2: "), std::string::npos);
@@ -150,7 +144,7 @@ TEST(Report, TablesOrderingsBudgetsAndPlots) {
     fs::create_directories(out4.parent_path());
     o4.out = out4.string();
     WriteReport(o4);
-    const std::string md4 = Slurp(out4);
+    const std::string md4 = ap::test::Slurp(out4);
     EXPECT_NE(md4.find("| Four inputs | ours | analytic | 2.00 | 1.00 |"), std::string::npos)
         << md4;
     EXPECT_NE(md4.find(row_ik), std::string::npos) << md4;  // still the best of the rest
@@ -228,7 +222,7 @@ TEST(Report, BadInputGivesClearErrors) {
   EXPECT_TRUE(Has(e, "p2/gru.json: missing (no p2 results of method 'gru'")) << e;
 
   dir = MakeResults("report-no-key");
-  json j = json::parse(Slurp(dir / "p1" / "ours.json"));
+  json j = json::parse(ap::test::Slurp(dir / "p1" / "ours.json"));
   j["ik"].erase("mpjve_cms");
   Write(dir / "p1" / "ours.json", j.dump());
   e = ErrorOf(dir);
@@ -253,7 +247,7 @@ TEST(Report, BadInputGivesClearErrors) {
   EXPECT_TRUE(Has(ErrorOf(dir), "no protocol folder")) << ErrorOf(dir);
 
   dir = MakeResults("report-other-test-set");
-  j = json::parse(Slurp(dir / "p1" / "gru.json"));
+  j = json::parse(ap::test::Slurp(dir / "p1" / "gru.json"));
   j["ik"]["n_sequences"] = 3;
   Write(dir / "p1" / "gru.json", j.dump());
   e = ErrorOf(dir);
@@ -290,7 +284,7 @@ TEST(Report, NotesBecomeTheDiscussion) {
   o.out = page.string();
   o.notes = notes.string();
   WriteReport(o);
-  const std::string s = Slurp(page);
+  const std::string s = ap::test::Slurp(page);
   const auto d = s.find("## Discussion\n\nWhy KNN wins P1: the split shares actors.\n");
   ASSERT_NE(d, std::string::npos) << s;
   EXPECT_LT(d, s.find("## Budgets, commands and model files"));

@@ -21,20 +21,13 @@ namespace {
 
 using nlohmann::json;
 
-std::string Slurp(const std::string& path) {
-  std::ifstream in(path, std::ios::binary);
-  std::stringstream ss;
-  ss << in.rdbuf();
-  return ss.str();
-}
-
 // Exit status of `avatarposer convert args`, its stderr in *err.
 int Convert(const std::string& args, const test::TempDir& dir, std::string* err) {
   const std::string err_file = dir / "stderr";
   const std::string cmd = "'" + std::string(AP_BIN_DIR) + "/avatarposer' convert " + args +
                           " >/dev/null 2>'" + err_file + "'";
   const int st = std::system(cmd.c_str());
-  *err = Slurp(err_file);
+  *err = ap::test::Slurp(err_file);
   return WIFEXITED(st) ? WEXITSTATUS(st) : -1;
 }
 
@@ -45,7 +38,7 @@ TEST(Convert, BvhToGltfAndGlbWithTheGroundTruth) {
   WriteBvh(gt, test::RandomSmplMotion(10, 30.0, 2));
   std::string err;
   ASSERT_EQ(Convert("'" + pred + "' '" + (dir / "m.gltf") + "'", dir, &err), 0) << err;
-  const json doc = json::parse(Slurp(dir / "m.gltf"));
+  const json doc = json::parse(ap::test::Slurp(dir / "m.gltf"));
   EXPECT_EQ(doc["asset"]["version"], "2.0");
   EXPECT_EQ(doc["nodes"].size(), 24u);  // 22 joints, the armature, the body
   EXPECT_EQ(doc["nodes"][0]["name"], "pelvis");
@@ -59,7 +52,7 @@ TEST(Convert, BvhToGltfAndGlbWithTheGroundTruth) {
                     dir, &err),
             0)
       << err;
-  const std::string glb = Slurp(dir / "m.glb");
+  const std::string glb = ap::test::Slurp(dir / "m.glb");
   ASSERT_GE(glb.size(), 20u);
   EXPECT_EQ(glb.substr(0, 4), "glTF");
   std::uint32_t json_len = 0;

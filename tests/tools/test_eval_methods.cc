@@ -13,16 +13,11 @@
 #include <nlohmann/json.hpp>
 #include <sstream>
 
+#include "../motion_fixtures.h"
+
 namespace {
 
 const char* kTake = "/usr/share/assimp/models/BVH/01_03.bvh";
-
-std::string Slurp(const std::string& path) {
-  std::ifstream in(path);
-  std::stringstream s;
-  s << in.rdbuf();
-  return s.str();
-}
 
 struct Result {
   int status = -1;
@@ -39,7 +34,7 @@ Result Tool(const std::string& args) {
   const std::string cmd =
       std::string("'") + AP_BIN_DIR + "/avatarposer' " + args + " >'" + out + "' 2>'" + err + "'";
   const int st = std::system(cmd.c_str());
-  return {WIFEXITED(st) ? WEXITSTATUS(st) : -1, Slurp(out), Slurp(err)};
+  return {WIFEXITED(st) ? WEXITSTATUS(st) : -1, ap::test::Slurp(out), ap::test::Slurp(err)};
 }
 
 class EvalMethods : public ::testing::Test {
@@ -61,7 +56,7 @@ TEST_F(EvalMethods, IkOnlyScoresTheTakeWithoutAModel) {
   const std::string json = Unique("eval_ik_only.json");
   const Result r = Tool("eval --method ik-only --data '" + data_ + "' --json '" + json + "'");
   ASSERT_EQ(r.status, 0) << r.err;
-  const auto j = nlohmann::json::parse(Slurp(json));
+  const auto j = nlohmann::json::parse(ap::test::Slurp(json));
   EXPECT_EQ(j["method"], "ik-only");
   // The arm IK puts the hands on the trackers; the rest of the body is a guess.
   EXPECT_LT(j["ik"]["hpe_cm"].get<double>(), 2.0);
@@ -74,7 +69,7 @@ TEST_F(EvalMethods, SmoothingPerBodyPartIsTheFilterThatRan) {
   const Result r = Tool("eval --method ik-only --smoothing '24,0,1;legs=8,0,1' --data '" + data_ +
                         "' --json '" + json + "'");
   ASSERT_EQ(r.status, 0) << r.err;
-  const auto j = nlohmann::json::parse(Slurp(json));
+  const auto j = nlohmann::json::parse(ap::test::Slurp(json));
   EXPECT_EQ(j["ik"]["smoothing"], "trunk=24,0,1;legs=8,0,1;arms=24,0,1");
   EXPECT_EQ(j["no_ik"]["smoothing"], "trunk=24,0,1;legs=8,0,1;arms=24,0,1");
 }
@@ -85,7 +80,7 @@ TEST_F(EvalMethods, KnnWithTheTakeAsItsDatabaseFindsEveryFrame) {
       Tool("eval --method knn --knn-data '" + data_ +
            "' --knn-stride 1 --knn-k 1 --ik off --data '" + data_ + "' --json '" + json + "'");
   ASSERT_EQ(r.status, 0) << r.err;
-  const auto j = nlohmann::json::parse(Slurp(json));
+  const auto j = nlohmann::json::parse(ap::test::Slurp(json));
   EXPECT_EQ(j["method"], "knn");
   EXPECT_EQ(j["knn_k"], 1);
   EXPECT_LT(j["no_ik"]["mpjpe_cm"].get<double>(), 1e-3);
@@ -135,7 +130,7 @@ TEST_F(EvalMethods, PrecisionsScoreAlikeAndASealedPrecisionIsTheDefault) {
         Tool("eval --model '" + model + "' --precision " + names[k] + d + " --json '" + json + "'");
     ASSERT_EQ(r.status, 0) << r.err;
     EXPECT_NE(r.out.find(std::string(names[k]) + " products"), std::string::npos) << r.out;
-    mpjpe[k] = nlohmann::json::parse(Slurp(json))["ik"]["mpjpe_cm"].get<double>();
+    mpjpe[k] = nlohmann::json::parse(ap::test::Slurp(json))["ik"]["mpjpe_cm"].get<double>();
   }
   EXPECT_NEAR(mpjpe[1], mpjpe[0], 0.01 * mpjpe[0]);
   EXPECT_NEAR(mpjpe[2], mpjpe[0], 0.02 * mpjpe[0]);
@@ -167,7 +162,7 @@ TEST_F(EvalMethods, PlantedFeetSlideLess) {
     const Result r = Tool("eval --model '" + model + "' --data '" + data_ + "' --ik on --floor " +
                           modes[k] + " --json '" + json + "'");
     ASSERT_EQ(r.status, 0) << r.err;
-    const auto j = nlohmann::json::parse(Slurp(json))["ik"];
+    const auto j = nlohmann::json::parse(ap::test::Slurp(json))["ik"];
     skate[k] = j["foot_skate_cms"].get<double>();
     floor[k] = j["floor_penetration_cm"].get<double>();
   }
@@ -183,7 +178,7 @@ TEST_F(EvalMethods, TrainPartOfADatasetIsItsNonValidationTakes) {
   const Result r =
       Tool("eval --method ik-only --ik off --data '" + data_ + "#train' --json '" + json + "'");
   ASSERT_EQ(r.status, 0) << r.err;
-  const auto j = nlohmann::json::parse(Slurp(json));
+  const auto j = nlohmann::json::parse(ap::test::Slurp(json));
   EXPECT_EQ(j["data"], data_ + "#train");
   EXPECT_EQ(j["no_ik"]["n_sequences"], 1);
 }

@@ -13,6 +13,8 @@
 #include <sstream>
 #include <string>
 
+#include "../motion_fixtures.h"
+
 namespace {
 
 namespace fs = std::filesystem;
@@ -21,13 +23,6 @@ struct RunResult {
   int status = -1;
   std::string out, err;
 };
-
-std::string Slurp(const std::string& path) {
-  std::ifstream in(path, std::ios::binary);
-  std::stringstream ss;
-  ss << in.rdbuf();
-  return ss.str();
-}
 
 // Runs `avatarposer args`, capturing stdout and stderr.
 RunResult Inspect(const std::string& args) {
@@ -43,7 +38,7 @@ RunResult Inspect(const std::string& args) {
   while ((n = std::fread(buf, 1, sizeof buf, p)) > 0) r.out.append(buf, n);
   const int st = ::pclose(p);
   r.status = WIFEXITED(st) ? WEXITSTATUS(st) : -1;
-  r.err = Slurp(err_file);
+  r.err = ap::test::Slurp(err_file);
   fs::remove(err_file);
   return r;
 }
@@ -56,7 +51,7 @@ struct Expected {
 };
 Expected ScanText(const std::string& path) {
   Expected e;
-  std::istringstream in(Slurp(path));
+  std::istringstream in(ap::test::Slurp(path));
   std::string line;
   const std::regex joint(R"(^\s*(ROOT|JOINT)\s+(\S+)\s*$)");
   std::smatch m;
@@ -205,8 +200,9 @@ TEST(Inspect, AFileSizeLimitIsAnErrorNotASignal) {
   const int st = std::system(cmd.c_str());
   ASSERT_TRUE(WIFEXITED(st)) << "killed by a signal";
   EXPECT_EQ(WEXITSTATUS(st), 1);
-  EXPECT_NE(Slurp(err.string()).find("File too large"), std::string::npos) << Slurp(err.string());
-  EXPECT_EQ(Slurp(out.string()), "old");
+  EXPECT_NE(ap::test::Slurp(err.string()).find("File too large"), std::string::npos)
+      << ap::test::Slurp(err.string());
+  EXPECT_EQ(ap::test::Slurp(out.string()), "old");
   EXPECT_EQ(std::distance(fs::directory_iterator(dir), fs::directory_iterator()), 1);
   fs::remove_all(dir);
   fs::remove(err);

@@ -44,13 +44,6 @@ std::string TrainerBinary() {
   return env && *env ? env : Binary();
 }
 
-std::string Slurp(const std::string& path) {
-  std::ifstream in(path, std::ios::binary);
-  std::stringstream ss;
-  ss << in.rdbuf();
-  return ss.str();
-}
-
 struct RunResult {
   int status = -1;
   std::string out, err;
@@ -64,8 +57,8 @@ RunResult RunTool(const test::TempDir& dir, const std::string& args,
   const int st = std::system(cmd.c_str());
   RunResult r;
   r.status = WIFEXITED(st) ? WEXITSTATUS(st) : -1;
-  r.out = Slurp(out);
-  r.err = Slurp(err);
+  r.out = ap::test::Slurp(out);
+  r.err = ap::test::Slurp(err);
   return r;
 }
 
@@ -89,7 +82,7 @@ struct Apds {
 };
 
 Apds ReadApds(const std::string& path) {
-  const std::string bytes = Slurp(path);
+  const std::string bytes = ap::test::Slurp(path);
   Apds d;
   if (bytes.size() < 16 || bytes.compare(0, 8, "APDSET01") != 0) {
     ADD_FAILURE() << path << ": not a prepared dataset";
@@ -397,7 +390,7 @@ TEST(PrepareAmassRealLists, SizesOfTheRealSplitLists) {
   // The entries used above are real ones.
   for (const auto& [subset, parts] : kLists)
     for (const auto& [part, entries] : parts) {
-      const std::string list = Slurp(splits + "/" + subset + "/" + part + "_split.txt");
+      const std::string list = ap::test::Slurp(splits + "/" + subset + "/" + part + "_split.txt");
       for (const std::string& e : entries) EXPECT_NE(list.find(e + "\n"), std::string::npos) << e;
     }
   const RunResult r = RunTool(tmp, "prepare --amass-root '" + root.path() + "' --splits '" +
@@ -419,7 +412,7 @@ void ExpectEval(const test::TempDir& tmp, const std::string& model, const std::s
   const RunResult r = RunTool(tmp, "eval --model '" + model + "' --data '" + data + "' --json '" +
                                        (tmp / "eval.json") + "' --per-sequence -j 1");
   ASSERT_EQ(r.status, 0) << r.err;
-  const json j = json::parse(Slurp(tmp / "eval.json"));
+  const json j = json::parse(ap::test::Slurp(tmp / "eval.json"));
   for (const char* pass : {"no_ik", "ik"}) {
     SCOPED_TRACE(pass);
     EXPECT_EQ(j[pass]["n_sequences"], sequences);
@@ -441,7 +434,7 @@ TEST_F(PrepareAmass, EvalOfTheShippedModelOnTheGeneratedTestSet) {
   const Apds test = ReadApds(out_ / "amass-p1-test.apds");
   EXPECT_EQ(test.names.size(), 3u);
   ExpectEval(tmp_, model, out_ / "amass-p1-test.apds", 3, 75 + 70 + 90);
-  const json j = json::parse(Slurp(tmp_ / "eval.json"));
+  const json j = json::parse(ap::test::Slurp(tmp_ / "eval.json"));
   EXPECT_EQ(j["no_ik"]["per_sequence"][0]["name"], "CMU/142/142_19_poses.npz");
 }
 
@@ -465,7 +458,7 @@ TEST_F(PrepareAmass, TinyTrainingOnAFoldThenEval) {
   ASSERT_EQ(r.status, 0) << r.err << r.out;
   EXPECT_NE(r.out.find("trained iterations 0 -> 6"), std::string::npos) << r.out;
   ASSERT_TRUE(fs::exists(run + "/model.safetensors"));
-  const std::string log = Slurp(run + "/log.csv");
+  const std::string log = ap::test::Slurp(run + "/log.csv");
   EXPECT_NE(log.find("\n6,"), std::string::npos) << log;
   // The fold's test set: both HDM05 takes (121 + 90 frames at 60 Hz).
   ExpectEval(tmp_, run + "/model.safetensors", out_ / "amass-cross-hdm05-test.apds", 2, 211);

@@ -32,13 +32,6 @@ using Clock = std::chrono::steady_clock;
 
 const std::string kTool = std::string(AP_BIN_DIR) + "/avatarposer";
 
-std::string Slurp(const fs::path& p) {
-  std::ifstream in(p, std::ios::binary);
-  std::stringstream ss;
-  ss << in.rdbuf();
-  return ss.str();
-}
-
 // A small streaming model on synthetic data, without dropout (each rank draws its own masks, so
 // only a dropout-free run can equal one process's).
 fs::path WriteConfig(const fs::path& dir, int iterations, int batch) {
@@ -118,7 +111,7 @@ double MaxDifference(const fs::path& a, const fs::path& b) {
 bool WaitForLogRow(const fs::path& log_csv, double seconds) {
   const auto end = Clock::now() + std::chrono::milliseconds(static_cast<long>(seconds * 1000));
   while (Clock::now() < end) {
-    const std::string s = Slurp(log_csv);
+    const std::string s = ap::test::Slurp(log_csv);
     if (std::count(s.begin(), s.end(), '\n') >= 2) return true;
     std::this_thread::sleep_for(std::chrono::milliseconds(50));
   }
@@ -138,24 +131,24 @@ TEST(DataParallel, TwoRanksMatchOneProcessOnTheSameWindows) {
   ASSERT_TRUE(Succeeded(
       Train({"train", "--config", cfg32, "--set", "run.out_dir=" + (dir / "one").string()},
             dir / "one.log")))
-      << Slurp(dir / "one.log");
+      << ap::test::Slurp(dir / "one.log");
   ASSERT_TRUE(Succeeded(Train({"train", "--config", cfg32, "--nproc", "2", "--set",
                                "run.out_dir=" + (dir / "two").string()},
                               dir / "two.log")))
-      << Slurp(dir / "two.log");
+      << ap::test::Slurp(dir / "two.log");
   ASSERT_TRUE(Succeeded(
       Train({"train", "--config", cfg16, "--set", "run.out_dir=" + (dir / "half").string()},
             dir / "half.log")))
-      << Slurp(dir / "half.log");
+      << ap::test::Slurp(dir / "half.log");
   const double same =
       MaxDifference(dir / "one" / "model.safetensors", dir / "two" / "model.safetensors");
   EXPECT_LE(same, 1e-5);
   EXPECT_GT(MaxDifference(dir / "half" / "model.safetensors", dir / "two" / "model.safetensors"),
             100 * same + 1e-5);
-  const std::string log = Slurp(dir / "two" / "log.csv");
+  const std::string log = ap::test::Slurp(dir / "two" / "log.csv");
   EXPECT_NE(log.find("world_size"), std::string::npos) << log;
   EXPECT_NE(log.find(",2\n"), std::string::npos) << log;  // the log says the world size
-  EXPECT_NE(Slurp(dir / "two.log").find("world size 2"), std::string::npos);
+  EXPECT_NE(ap::test::Slurp(dir / "two.log").find("world size 2"), std::string::npos);
 }
 
 // 3 steps on 2 ranks, then the other 3 on 1 process from the checkpoint: the run of 6 steps on
@@ -167,18 +160,19 @@ TEST(DataParallel, ResumeOnAnotherWorldSizeContinuesTheRun) {
   ASSERT_TRUE(Succeeded(Train({"train", "--config", cfg, "--nproc", "2", "--set",
                                "run.out_dir=" + (dir / "whole").string()},
                               dir / "whole.log")))
-      << Slurp(dir / "whole.log");
+      << ap::test::Slurp(dir / "whole.log");
   const std::string split = "run.out_dir=" + (dir / "split").string();
   ASSERT_TRUE(Succeeded(Train(
       {"train", "--config", cfg, "--nproc", "2", "--set", split, "--set", "train.iterations=3"},
       dir / "first.log")))
-      << Slurp(dir / "first.log");
-  EXPECT_NE(Slurp(dir / "split" / "checkpoint" / "state.json").find("\"world_size\": 2"),
+      << ap::test::Slurp(dir / "first.log");
+  EXPECT_NE(ap::test::Slurp(dir / "split" / "checkpoint" / "state.json").find("\"world_size\": 2"),
             std::string::npos);
   ASSERT_TRUE(Succeeded(Train({"train", "--config", cfg, "--set", split}, dir / "second.log")))
-      << Slurp(dir / "second.log");
-  EXPECT_NE(Slurp(dir / "second.log").find("trained iterations 3 -> 6"), std::string::npos)
-      << Slurp(dir / "second.log");
+      << ap::test::Slurp(dir / "second.log");
+  EXPECT_NE(ap::test::Slurp(dir / "second.log").find("trained iterations 3 -> 6"),
+            std::string::npos)
+      << ap::test::Slurp(dir / "second.log");
   EXPECT_LE(MaxDifference(dir / "whole" / "model.safetensors", dir / "split" / "model.safetensors"),
             1e-5);
 }
@@ -202,7 +196,7 @@ void RankFailure(int sig) {
   };
   const pid_t r0 = Spawn({"train", "--config", cfg, "--set", out}, with_rank(0), dir / "r0.log");
   const pid_t r1 = Spawn({"train", "--config", cfg, "--set", out}, with_rank(1), dir / "r1.log");
-  ASSERT_TRUE(WaitForLogRow(dir / "run" / "log.csv", 120)) << Slurp(dir / "r0.log");
+  ASSERT_TRUE(WaitForLogRow(dir / "run" / "log.csv", 120)) << ap::test::Slurp(dir / "r0.log");
   std::this_thread::sleep_for(std::chrono::milliseconds(300));  // past a checkpoint (every 3)
   ::kill(r1, sig);
   const auto t0 = Clock::now();
@@ -210,9 +204,10 @@ void RankFailure(int sig) {
   const double took = std::chrono::duration<double>(Clock::now() - t0).count();
   ::kill(r1, SIGKILL);
   ::waitpid(r1, nullptr, 0);
-  ASSERT_NE(status, -1) << "rank 0 still ran 60 s after rank 1 failed: " << Slurp(dir / "r0.log");
-  EXPECT_TRUE(WIFEXITED(status) && WEXITSTATUS(status) == 1) << Slurp(dir / "r0.log");
-  const std::string err = Slurp(dir / "r0.log");
+  ASSERT_NE(status, -1) << "rank 0 still ran 60 s after rank 1 failed: "
+                        << ap::test::Slurp(dir / "r0.log");
+  EXPECT_TRUE(WIFEXITED(status) && WEXITSTATUS(status) == 1) << ap::test::Slurp(dir / "r0.log");
+  const std::string err = ap::test::Slurp(dir / "r0.log");
   EXPECT_NE(err.find("rank 0 of 2"), std::string::npos) << err;
   EXPECT_NE(err.find("failed (a rank died, hung"), std::string::npos) << err;
   EXPECT_LT(took, 20 + 15) << err;
@@ -220,7 +215,7 @@ void RankFailure(int sig) {
   EXPECT_TRUE(Succeeded(Train(
       {"export", "--checkpoint", (dir / "run" / "checkpoint").string(), "--out", exported.string()},
       dir / "export.log")))
-      << Slurp(dir / "export.log");
+      << ap::test::Slurp(dir / "export.log");
   EXPECT_TRUE(fs::exists(exported));
 }
 
@@ -235,13 +230,13 @@ TEST(DataParallel, TheLauncherStopsTheRunWhenARankFails) {
   const pid_t launcher = Spawn(
       {"train", "--config", cfg, "--nproc", "2", "--set", "run.out_dir=" + (dir / "run").string()},
       {}, dir / "launcher.log");
-  ASSERT_TRUE(WaitForLogRow(dir / "run" / "log.csv", 120)) << Slurp(dir / "launcher.log");
+  ASSERT_TRUE(WaitForLogRow(dir / "run" / "log.csv", 120)) << ap::test::Slurp(dir / "launcher.log");
   // Rank 1: the launcher's child whose environment says RANK=1.
   pid_t rank1 = -1;
   for (const auto& e : fs::directory_iterator("/proc")) {
     const std::string name = e.path().filename().string();
     if (name.find_first_not_of("0123456789") != std::string::npos) continue;
-    const std::string stat = Slurp(e.path() / "stat");
+    const std::string stat = ap::test::Slurp(e.path() / "stat");
     const auto close = stat.rfind(')');
     if (close == std::string::npos) continue;
     std::istringstream rest(stat.substr(close + 2));
@@ -249,7 +244,7 @@ TEST(DataParallel, TheLauncherStopsTheRunWhenARankFails) {
     int ppid = 0;
     rest >> state >> ppid;
     if (ppid != launcher) continue;
-    const std::string environ = Slurp(e.path() / "environ");
+    const std::string environ = ap::test::Slurp(e.path() / "environ");
     if (environ.find(std::string("RANK=1") + '\0') != std::string::npos &&
         environ.find(std::string("LOCAL_RANK=1") + '\0') != std::string::npos)
       rank1 = std::stoi(name);
@@ -257,10 +252,11 @@ TEST(DataParallel, TheLauncherStopsTheRunWhenARankFails) {
   ASSERT_GT(rank1, 0);
   ::kill(rank1, SIGKILL);
   const int status = WaitFor(launcher, 60);
-  ASSERT_NE(status, -1) << Slurp(dir / "launcher.log");
+  ASSERT_NE(status, -1) << ap::test::Slurp(dir / "launcher.log");
   EXPECT_TRUE(WIFEXITED(status) && WEXITSTATUS(status) == 1);
-  EXPECT_NE(Slurp(dir / "launcher.log").find("rank 1 was killed by signal 9"), std::string::npos)
-      << Slurp(dir / "launcher.log");
+  EXPECT_NE(ap::test::Slurp(dir / "launcher.log").find("rank 1 was killed by signal 9"),
+            std::string::npos)
+      << ap::test::Slurp(dir / "launcher.log");
 }
 
 // Misuse: a batch the ranks cannot share, half of torchrun's variables, --nproc inside a rank.
@@ -271,18 +267,19 @@ TEST(DataParallel, MisuseIsAClearError) {
   const std::string out = "run.out_dir=" + (dir / "run").string();
   EXPECT_FALSE(Succeeded(
       Train({"train", "--config", cfg, "--nproc", "3", "--set", out}, dir / "three.log")));
-  EXPECT_NE(Slurp(dir / "three.log").find("not divisible by the world size 3"), std::string::npos)
-      << Slurp(dir / "three.log");
+  EXPECT_NE(ap::test::Slurp(dir / "three.log").find("not divisible by the world size 3"),
+            std::string::npos)
+      << ap::test::Slurp(dir / "three.log");
   EXPECT_FALSE(Succeeded(WaitFor(
       Spawn({"train", "--config", cfg, "--set", out}, {{"RANK", "0"}}, dir / "half.log"), 60)));
-  EXPECT_NE(Slurp(dir / "half.log").find("RANK and WORLD_SIZE must be set together"),
+  EXPECT_NE(ap::test::Slurp(dir / "half.log").find("RANK and WORLD_SIZE must be set together"),
             std::string::npos)
-      << Slurp(dir / "half.log");
+      << ap::test::Slurp(dir / "half.log");
   EXPECT_FALSE(Succeeded(WaitFor(Spawn({"train", "--config", cfg, "--nproc", "2", "--set", out},
                                        {{"RANK", "0"}, {"WORLD_SIZE", "2"}}, dir / "nested.log"),
                                  60)));
-  EXPECT_NE(Slurp(dir / "nested.log").find("already a rank"), std::string::npos)
-      << Slurp(dir / "nested.log");
+  EXPECT_NE(ap::test::Slurp(dir / "nested.log").find("already a rank"), std::string::npos)
+      << ap::test::Slurp(dir / "nested.log");
 }
 
 }  // namespace

@@ -1,52 +1,23 @@
-// Test helpers shared by the core and tool tests: a temporary folder, a file's bytes, base64
-// decoding, random
-// SMPL-22 motions and AMASS .npz archives written member by member (poses, trans, betas, gender,
+// Test helpers shared by the core, offline and tool tests: those of file_fixtures.h (a
+// temporary folder, a file's bytes), base64 decoding, a synthetic SMPL-22 walk, random SMPL-22
+// motions and AMASS .npz archives written member by member (poses, trans, betas, gender,
 // mocap_framerate, dmpls, as AMASS distributes them), independently of the project's AMASS export.
 #pragma once
 
-#include <unistd.h>
-
-#include <filesystem>
+#include <cmath>
+#include <cstddef>
 #include <fstream>
 #include <random>
-#include <sstream>
 #include <string>
 #include <vector>
 
 #include "core/motion.h"
 #include "core/rotation.h"
 #include "core/skeleton.h"
+#include "file_fixtures.h"
 #include "io/npy.h"
 
 namespace ap::test {
-
-// A fresh folder under the system temp dir, removed with everything in it at destruction.
-class TempDir {
- public:
-  explicit TempDir(const std::string& prefix = "ap_test") {
-    static int counter = 0;
-    path_ = (std::filesystem::temp_directory_path() /
-             (prefix + "_" + std::to_string(::getpid()) + "_" + std::to_string(counter++)))
-                .string();
-    std::filesystem::create_directories(path_);
-  }
-  ~TempDir() { std::filesystem::remove_all(path_); }
-  TempDir(const TempDir&) = delete;
-  TempDir& operator=(const TempDir&) = delete;
-  std::string operator/(const std::string& name) const { return path_ + "/" + name; }
-  const std::string& path() const { return path_; }
-
- private:
-  std::string path_;
-};
-
-// The bytes of a file ("" when it cannot be read).
-inline std::string Slurp(const std::filesystem::path& path) {
-  std::ifstream in(path, std::ios::binary);
-  std::ostringstream s;
-  s << in.rdbuf();
-  return s.str();
-}
 
 // The bytes of base64 text (RFC 4648; characters outside the alphabet, such as newlines and '='
 // padding, are skipped).
@@ -75,12 +46,45 @@ inline std::string DecodeBase64(const std::string& text) {
 // The bytes of a binary fuzz seed kept as base64 text (fuzz/seeds/npy/NAME.b64, decoded by
 // `make fuzz` too), written to `dir`/NAME; returns that path.
 inline std::string DecodedSeed(const std::string& name, const TempDir& dir) {
-  std::ifstream in(std::string(AP_SOURCE_DIR) + "/fuzz/seeds/npy/" + name + ".b64");
-  std::stringstream text;
-  text << in.rdbuf();
   const std::string path = dir / name;
-  std::ofstream(path, std::ios::binary) << DecodeBase64(text.str());
+  std::ofstream(path, std::ios::binary)
+      << DecodeBase64(Slurp(std::string(AP_SOURCE_DIR) + "/fuzz/seeds/npy/" + name + ".b64"));
   return path;
+}
+
+// The world position of every joint in every frame of a motion (frame-major).
+inline std::vector<Vec3> JointPositions(const Motion& m) {
+  std::vector<Vec3> p;
+  m.GlobalPose(nullptr, &p);
+  return p;
+}
+
+// A synthetic SMPL-22 walk, `frames` frames at `fps`, its clock starting at `phase` s: the root
+// walks forward on a curve (the heading turns, offset by `phase` too) and bobs, the legs and arms
+// swing, a knee and an elbow bend, the head nods.
+inline Motion Walk(std::size_t frames, double fps = 60, double phase = 0) {
+  constexpr int J = smpl::kNumJoints;
+  Motion m;
+  m.skeleton = Smpl22();
+  m.fps = fps;
+  m.num_frames = frames;
+  m.rotations.assign(frames * J, Mat3::Identity());
+  m.translations.resize(frames * J);
+  for (std::size_t f = 0; f < frames; ++f) {
+    const double t = static_cast<double>(f) / fps + phase;
+    for (int j = 1; j < J; ++j) m.translations[f * J + j] = m.skeleton.offsets[j];
+    m.translations[f * J] = Vec3(std::sin(0.5 * t), 0.9 + 0.03 * std::sin(4 * t), t);
+    Mat3* r = &m.rotations[f * J];
+    r[smpl::kPelvis] = AxisRotation(1, 0.4 * t + phase);
+    r[smpl::kLeftHip] = AxisRotation(0, 0.5 * std::sin(2 * t));
+    r[smpl::kRightHip] = AxisRotation(0, -0.5 * std::sin(2 * t));
+    r[smpl::kLeftKnee] = AxisRotation(0, 0.6 + 0.5 * std::sin(2 * t + 1));
+    r[smpl::kLeftShoulder] = AxisRotation(2, -1.1) * AxisRotation(1, 0.4 * std::sin(2 * t));
+    r[smpl::kRightShoulder] = AxisRotation(2, 1.1) * AxisRotation(1, 0.4 * std::sin(2 * t));
+    r[smpl::kLeftElbow] = AxisRotation(1, -0.5 - 0.3 * std::sin(3 * t));
+    r[smpl::kHead] = AxisRotation(0, 0.3 * std::sin(1.3 * t)) * AxisRotation(1, std::sin(t));
+  }
+  return m;
 }
 
 // An SMPL-22 motion with random joint rotations and a moving root, `frames` frames at `fps`.

@@ -20,3 +20,16 @@ if(TARGET ap_train)
   target_link_libraries(avatarposer-train PRIVATE ap_train ap_offline ap_core CLI11::CLI11)
   add_dependencies(avatarposer avatarposer-train)
 endif()
+
+# cmake --install: the tool (and its trainer) in PREFIX/bin, the shipped models in
+# PREFIX/share/avatarposer/models, where the tool looks for its default model (engine_flags.cc),
+# the training and calibration configs in PREFIX/share/avatarposer/configs.
+include(GNUInstallDirs)
+install(TARGETS avatarposer RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
+if(TARGET avatarposer-train)
+  install(TARGETS avatarposer-train RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
+endif()
+file(GLOB AP_SHIPPED_MODELS ${PROJECT_SOURCE_DIR}/models/*.safetensors)
+install(FILES ${AP_SHIPPED_MODELS} ${PROJECT_SOURCE_DIR}/models/README.md
+  DESTINATION ${CMAKE_INSTALL_DATADIR}/avatarposer/models)
+install(DIRECTORY ${PROJECT_SOURCE_DIR}/configs/ DESTINATION ${CMAKE_INSTALL_DATADIR}/avatarposer/configs)

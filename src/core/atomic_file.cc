@@ -112,4 +112,35 @@ void WriteFileAtomic(const std::string& path, std::string_view bytes) {
   f.Commit();
 }
 
+std::string ReadFile(const std::string& path, std::string_view what) {
+  const std::string name = what.empty() ? std::string() : " the " + std::string(what);
+  const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
+  if (fd < 0) throw Error(path + ": cannot open" + name + ": " + std::strerror(errno));
+  struct stat st {};
+  if (::fstat(fd, &st) != 0 || S_ISDIR(st.st_mode)) {
+    const int err = S_ISDIR(st.st_mode) ? EISDIR : errno;
+    ::close(fd);
+    throw Error(path + ": cannot read" + name + ": " + std::strerror(err));
+  }
+  std::string data;
+  std::size_t size = S_ISREG(st.st_mode) ? static_cast<std::size_t>(st.st_size) : 0;
+  data.resize(size + 1);
+  std::size_t used = 0;
+  while (true) {
+    if (used == data.size()) data.resize(data.size() * 2 + 4096);
+    const ssize_t r = ::read(fd, &data[used], data.size() - used);
+    if (r < 0) {
+      if (errno == EINTR) continue;
+      const int err = errno;
+      ::close(fd);
+      throw Error(path + ": cannot read" + name + ": " + std::strerror(err));
+    }
+    if (r == 0) break;
+    used += static_cast<std::size_t>(r);
+  }
+  ::close(fd);
+  data.resize(used);
+  return data;
+}
+
 }  // namespace ap

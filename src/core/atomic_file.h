@@ -1,12 +1,14 @@
-// Atomic file writes, the one implementation every writer of the project uses: the bytes go to a
-// temporary file in the target's folder (so the final rename is atomic), are flushed to disk,
-// and replace the target only when everything was written. A failed write leaves an existing
-// file untouched and removes the temporary. Errors are ap::Error naming the target path.
-// The rules every output of the project follows: a missing parent folder is an error (a typo
-// in a path never creates folders; the folders for outputs are made by the user); a file
-// that is replaced keeps its permissions (a new one gets 0666 minus the umask); a symbolic link
-// is written through (its target is replaced, the link stays); a write past `ulimit -f` fails
-// with an error (EFBIG) where the process ignores SIGXFSZ, as the avatarposer tool does.
+// Whole-file reads, and atomic file writes: the one implementation of each that the project
+// uses. A read names the path and the reason when it fails (a folder, no permission).
+// A write puts the bytes in a temporary file in the target's folder (so the final rename is
+// atomic), flushes them to disk, and replaces the target only when everything was written. A
+// failed write leaves an existing file untouched and removes the temporary. Errors are ap::Error
+// naming the target path. The rules every output of the project follows: a missing parent folder
+// is an error (a typo in a path never creates folders; the folders for outputs are made by the
+// user); a file that is replaced keeps its permissions (a new one gets 0666 minus the umask); a
+// symbolic link is written through (its target is replaced, the link stays); a write past
+// `ulimit -f` fails with an error (EFBIG) where the process ignores SIGXFSZ, as the avatarposer
+// tool does.
 #pragma once
 
 #include <cstddef>
@@ -37,6 +39,10 @@ class AtomicFile {
   int fd_ = -1;
   unsigned mode_ = 0644;
 };
+
+// The bytes of a file (a regular file, a pipe, /dev/stdin). `what` names the file in the error
+// ("PATH: cannot open the calibration file: No such file or directory").
+std::string ReadFile(const std::string& path, std::string_view what = "");
 
 // The whole file at once.
 void WriteFileAtomic(const std::string& path, std::string_view bytes);

@@ -30,6 +30,13 @@ std::string Skeleton::Validate() const {
   return "";
 }
 
+bool Skeleton::HasReferenceRoot() const {
+  if (size() < 3) return false;
+  int children = 0;
+  for (int j = 1; j < size(); ++j) children += parents[j] == 0 ? 1 : 0;
+  return children == 1;
+}
+
 std::vector<Vec3> Skeleton::RestPositions() const {
   std::vector<Vec3> p(names.size());
   for (int j = 0; j < size(); ++j) p[j] = parents[j] < 0 ? offsets[j] : p[parents[j]] + offsets[j];

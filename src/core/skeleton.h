@@ -24,6 +24,9 @@ struct Skeleton {
   std::string Validate() const;
   // Absolute rest joint positions (FK of the identity pose).
   std::vector<Vec3> RestPositions() const;
+  // A "reference" root: joint 0 with exactly one child, as game rigs put a root on the floor
+  // (Bandai Namco's joint_Root) under the hips. Its bone says nothing about the body.
+  bool HasReferenceRoot() const;
   // Builds a skeleton from absolute rest joint positions (offsets = child - parent).
   static Skeleton FromRestPositions(std::vector<std::string> names, std::vector<int> parents,
                                     const std::vector<Vec3>& rest_positions);

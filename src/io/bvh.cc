@@ -550,36 +550,6 @@ class Parser {
   BvhFile bvh_;
 };
 
-std::string ReadWholeFile(const std::string& path) {
-  const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
-  if (fd < 0) throw Error(path + ": cannot open: " + std::strerror(errno));
-  struct stat st {};
-  if (::fstat(fd, &st) != 0 || S_ISDIR(st.st_mode)) {
-    const int err = S_ISDIR(st.st_mode) ? EISDIR : errno;
-    ::close(fd);
-    throw Error(path + ": cannot read: " + std::strerror(err));
-  }
-  std::string data;
-  std::size_t size = S_ISREG(st.st_mode) ? static_cast<std::size_t>(st.st_size) : 0;
-  data.resize(size + 1);
-  std::size_t used = 0;
-  while (true) {
-    if (used == data.size()) data.resize(data.size() * 2 + 4096);
-    const ssize_t r = ::read(fd, &data[used], data.size() - used);
-    if (r < 0) {
-      if (errno == EINTR) continue;
-      const int err = errno;
-      ::close(fd);
-      throw Error(path + ": cannot read: " + std::strerror(err));
-    }
-    if (r == 0) break;
-    used += static_cast<std::size_t>(r);
-  }
-  ::close(fd);
-  data.resize(used);
-  return data;
-}
-
 // ---- writer ----
 
 class Writer {
@@ -785,12 +755,49 @@ BvhFile ParseBvh(std::string_view text, const std::string& source, const BvhRead
 }
 
 BvhFile ReadBvh(const std::string& path, const BvhReadOptions& options) {
-  const std::string text = ReadWholeFile(path);
+  const std::string text = ReadFile(path);
   return ParseBvh(text, path, options);
 }
 
 Motion ReadBvhMotion(const std::string& path, const BvhReadOptions& options) {
   return ReadBvh(path, options).motion;
+}
+
+double BvhRestExtent(const BvhFile& bvh) {
+  Skeleton s = bvh.motion.skeleton;
+  const bool ref_root = s.HasReferenceRoot();
+  if (ref_root)
+    for (int j = 1; j < s.size(); ++j)
+      if (s.parents[j] == 0) s.offsets[j].setZero();
+  const std::vector<Vec3> rest = s.RestPositions();
+  std::vector<Vec3> pts;
+  for (int j = ref_root ? 1 : 0; j < s.size(); ++j) {
+    pts.push_back(rest[j]);
+    if (j < static_cast<int>(bvh.joints.size()) && bvh.joints[j].has_end_site)
+      pts.push_back(rest[j] + bvh.joints[j].end_site);
+  }
+  Vec3 lo = pts.empty() ? Vec3::Zero() : pts[0], hi = lo;
+  for (const Vec3& p : pts) {
+    lo = lo.cwiseMin(p);
+    hi = hi.cwiseMax(p);
+  }
+  return (hi - lo).maxCoeff();
+}
+
+BvhUnit GuessBvhUnit(const BvhFile& bvh) {
+  static constexpr BvhUnit kUnits[] = {
+      {"m", 1.0}, {"cm", 0.01}, {"mm", 0.001}, {"inch", 0.0254}, {"cmu-asf", 0.0254 / 0.45}};
+  const double extent = BvhRestExtent(bvh);
+  BvhUnit best = kUnits[0];
+  double best_err = 1e300;
+  for (const BvhUnit& u : kUnits) {
+    const double err = std::abs(std::log(std::max(extent, 1e-9) * u.metres / 1.7));
+    if (err < best_err) {
+      best_err = err;
+      best = u;
+    }
+  }
+  return best;
 }
 
 std::string FormatBvh(const BvhFile& bvh, const BvhWriteOptions& options) {

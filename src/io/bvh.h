@@ -75,6 +75,19 @@ BvhFile ReadBvh(const std::string& path, const BvhReadOptions& options = {});
 // ReadBvh(path, options).motion.
 Motion ReadBvhMotion(const std::string& path, const BvhReadOptions& options = {});
 
+// A length unit a BVH file may be in. "cmu-asf" is the cgspeed CMU conversion's unit (the ASF
+// length unit: 1/0.45 inch).
+struct BvhUnit {
+  const char* name;  // "m", "cm", "mm", "inch" or "cmu-asf"
+  double metres;     // per file unit
+};
+// The size of the file's rest body in file units: the largest extent of its joints and End
+// Sites (height for an A- or I-pose, arm span for a T-pose; both about a body height), a
+// reference root (Skeleton::HasReferenceRoot) left out.
+double BvhRestExtent(const BvhFile& bvh);
+// The unit that makes the rest body closest to 1.7 m (in log scale), for files that do not say.
+BvhUnit GuessBvhUnit(const BvhFile& bvh);
+
 // Which joints get position channels when writing a plain Motion.
 enum class BvhPositionChannels {
   kRootOnly,  // only the root; other joints' translations are taken to equal their offsets

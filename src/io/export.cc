@@ -163,8 +163,14 @@ Motion ReadMotionFile(const std::string& path, double fps_override, double bvh_s
   if (ext == ".bvh") {
     BvhReadOptions o;
     o.fps_override = fps_override;
-    o.scale = bvh_scale;
-    Motion m = ReadBvhMotion(path, o);
+    o.scale = bvh_scale > 0 ? bvh_scale : 1.0;
+    const BvhFile bvh = ReadBvh(path, o);
+    Motion m = bvh.motion;
+    if (!(bvh_scale > 0)) {  // the unit that makes the body about 1.7 m
+      const double s = GuessBvhUnit(bvh).metres;
+      for (Vec3& v : m.skeleton.offsets) v *= s;
+      for (Vec3& v : m.translations) v *= s;
+    }
     ReorderToSmpl22(m, &m);
     return m;
   }

@@ -50,7 +50,8 @@ bool ReorderToSmpl22(const Motion& motion, Motion* out);
 // put in SMPL-22 order with ReorderToSmpl22) or an AMASS .npz
 // (LoadAmass on Smpl22(), every frame; fps_override > 0 keeps every round(source / override)-th
 // frame) by the file's extension. Throws ap::Error for other extensions and bad files.
-// bvh_scale multiplies BVH offsets and positions (0.01: centimetres to metres).
+// bvh_scale multiplies BVH offsets and positions (0.01: centimetres to metres); 0 guesses the
+// file's unit (GuessBvhUnit).
 Motion ReadMotionFile(const std::string& path, double fps_override = 0.0, double bvh_scale = 1.0);
 
 // Standard base64 (RFC 4648, '+' '/', '=' padding) of bytes: .gltf data: URIs, viewer pages.

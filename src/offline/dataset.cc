@@ -254,12 +254,26 @@ std::size_t Dataset::total_frames() const {
   return n;
 }
 
-void SplitSequences(std::size_t n, double val_fraction, std::uint64_t seed,
+void SplitSequences(const std::vector<std::string>& names, double val_fraction, std::uint64_t seed,
                     std::vector<std::size_t>* train, std::vector<std::size_t>* val) {
+  const std::size_t n = names.size();
+  // FNV-1a over the seed's bytes and the name, then a final mix (splitmix64).
+  auto hash = [seed](const std::string& name) {
+    std::uint64_t h = 1469598103934665603ull;
+    auto add = [&h](unsigned char c) { h = (h ^ c) * 1099511628211ull; };
+    for (int b = 0; b < 8; ++b) add(static_cast<unsigned char>(seed >> (8 * b)));
+    for (char c : name) add(static_cast<unsigned char>(c));
+    h ^= h >> 30;
+    h *= 0xbf58476d1ce4e5b9ull;
+    h ^= h >> 27;
+    h *= 0x94d049bb133111ebull;
+    return h ^ (h >> 31);
+  };
+  std::vector<std::pair<std::uint64_t, std::size_t>> keyed(n);
+  for (std::size_t i = 0; i < n; ++i) keyed[i] = {hash(names[i]), i};
+  std::sort(keyed.begin(), keyed.end());  // equal hashes (equal names): by index
   std::vector<std::size_t> order(n);
-  std::iota(order.begin(), order.end(), 0);
-  std::mt19937_64 rng(seed);
-  std::shuffle(order.begin(), order.end(), rng);
+  for (std::size_t i = 0; i < n; ++i) order[i] = keyed[i].second;
   const std::size_t n_val =
       static_cast<std::size_t>(std::clamp(val_fraction, 0.0, 1.0) * static_cast<double>(n) + 0.5);
   val->assign(order.begin(), order.begin() + static_cast<std::ptrdiff_t>(n_val));
@@ -380,7 +394,9 @@ DatasetPart LoadDatasetPart(const std::string& spec, double val_fraction,
     train.resize(r.data->size());
     std::iota(train.begin(), train.end(), 0);
   } else {
-    SplitSequences(r.data->size(), val_fraction, split_seed, &train, &val);
+    std::vector<std::string> names;
+    for (std::size_t i = 0; i < r.data->size(); ++i) names.push_back((*r.data)[i].name);
+    SplitSequences(names, val_fraction, split_seed, &train, &val);
   }
   r.sequences = part == "val" ? val : train;
   return r;

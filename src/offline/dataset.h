@@ -80,9 +80,11 @@ class Dataset {
   std::vector<SequenceView> views_;
 };
 
-// Deterministic split of sequence indices into (train, validation): `val_fraction` of the
-// sequences, chosen by `seed`, go to validation.
-void SplitSequences(std::size_t n, double val_fraction, std::uint64_t seed,
+// Deterministic split of sequences (given by their names) into (train, validation) indices:
+// the round(val_fraction * n) sequences whose names hash lowest with `seed` go to validation.
+// A take's side depends on its name and the other names, not on the order of the file, so a
+// dataset rebuilt with its takes in another order splits the same way.
+void SplitSequences(const std::vector<std::string>& names, double val_fraction, std::uint64_t seed,
                     std::vector<std::size_t>* train, std::vector<std::size_t>* val);
 
 struct SamplerOptions {

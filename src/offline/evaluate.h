@@ -5,7 +5,6 @@
 // pass and replayed in the others, which then cost only forward kinematics and IK.
 #pragma once
 
-#include <functional>
 #include <memory>
 #include <nlohmann/json.hpp>
 #include <optional>
@@ -26,10 +25,6 @@ std::vector<TrackerFrame> TrackersFromSequence(const SequenceView& s, int num_tr
 // truth's local rotations (axis-angle, frames x 22), in place.
 void TwistTrackerFrames(std::vector<TrackerFrame>* frames, std::vector<Vec3>* local_aa,
                         int num_trackers, double twist_deg);
-
-// Makes a fresh per-frame model of the method for one sequence (called from several threads
-// at once).
-using FrameModelFactory = std::function<std::unique_ptr<FrameModel>()>;
 
 struct EvalOptions {
   int threads = 2;

@@ -122,6 +122,28 @@ SequenceMetrics ComputeMetrics(const std::string& name, const std::vector<Vec3>&
   return m;
 }
 
+SequenceMetrics CompareMotions(const std::string& name, const Motion& pred, const Motion& gt) {
+  constexpr int J = smpl::kNumJoints;
+  if (pred.num_joints() != J || gt.num_joints() != J)
+    throw Error(name + ": metrics need SMPL-22 motions (" + std::to_string(pred.num_joints()) +
+                " and " + std::to_string(gt.num_joints()) + " joints)");
+  if (!(std::abs(pred.fps - gt.fps) <= 1e-6 * gt.fps))
+    throw Error(name + ": the prediction is at " + std::to_string(pred.fps) +
+                " Hz, the ground truth at " + std::to_string(gt.fps) + " Hz");
+  const std::size_t n = std::min(pred.num_frames, gt.num_frames) * J;
+  if (n == 0) throw Error(name + ": no frame to compare");
+  std::vector<Vec3> pp, gp, pa(n), ga(n);
+  pred.GlobalPose(nullptr, &pp);
+  gt.GlobalPose(nullptr, &gp);
+  pp.resize(n);
+  gp.resize(n);
+  for (std::size_t k = 0; k < n; ++k) {
+    pa[k] = MatrixToAxisAngle(pred.rotations[k]);
+    ga[k] = MatrixToAxisAngle(gt.rotations[k]);
+  }
+  return ComputeMetrics(name, pp, gp, pa, ga, gt.fps);
+}
+
 SequenceMetrics AverageMetrics(const std::vector<SequenceMetrics>& all) {
   SequenceMetrics m;
   m.name = "mean";

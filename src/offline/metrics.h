@@ -9,6 +9,7 @@
 #include <string>
 #include <vector>
 
+#include "core/motion.h"
 #include "core/rotation.h"
 
 namespace ap {
@@ -38,6 +39,11 @@ struct SequenceMetrics {
 SequenceMetrics ComputeMetrics(const std::string& name, const std::vector<Vec3>& pred_pos,
                                const std::vector<Vec3>& gt_pos, const std::vector<Vec3>& pred_aa,
                                const std::vector<Vec3>& gt_aa, double fps);
+
+// The metrics of a predicted SMPL-22 motion against a ground truth one (same joints, same frame
+// rate), over the frames both have. Throws ap::Error when either is not 22 joints, the rates
+// differ or there is no frame in common.
+SequenceMetrics CompareMotions(const std::string& name, const Motion& pred, const Motion& gt);
 
 // Mean over sequences (each sequence counts once); `frames` is the total.
 SequenceMetrics AverageMetrics(const std::vector<SequenceMetrics>& per_sequence);

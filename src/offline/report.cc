@@ -6,7 +6,6 @@
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
-#include <fstream>
 #include <limits>
 #include <map>
 #include <nlohmann/json.hpp>
@@ -34,12 +33,9 @@ const std::vector<std::pair<std::string, std::string>>& ReportProtocols() {
 namespace {
 
 nlohmann::json ReadJson(const fs::path& path) {
-  std::ifstream in(path);
-  if (!in) throw Error(path.string() + ": cannot open");
-  std::stringstream s;
-  s << in.rdbuf();
+  const std::string text = ReadFile(path.string());
   try {
-    return nlohmann::json::parse(s.str());
+    return nlohmann::json::parse(text);
   } catch (const nlohmann::json::exception& e) {
     throw Error(path.string() + ": bad JSON: " + e.what());
   }
@@ -482,13 +478,7 @@ std::vector<std::string> WriteReport(const ReportOptions& options) {
   const fs::path rel = fs::absolute(images).lexically_normal().lexically_relative(
       fs::absolute(page_dir).lexically_normal());
   std::string notes;
-  if (!options.notes.empty()) {
-    std::ifstream in(options.notes, std::ios::binary);
-    if (!in) throw Error(options.notes + ": cannot open the notes file");
-    std::stringstream ss;
-    ss << in.rdbuf();
-    notes = ss.str();
-  }
+  if (!options.notes.empty()) notes = ReadFile(options.notes, "notes file");
   WriteFileAtomic(options.out, ReportMarkdown(data, plots, rel.generic_string(), command, notes));
   written.push_back(options.out);
   return written;

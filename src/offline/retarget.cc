@@ -5,10 +5,9 @@
 #include <algorithm>
 #include <cctype>
 #include <cstdio>
-#include <fstream>
 #include <nlohmann/json.hpp>
-#include <sstream>
 
+#include "core/atomic_file.h"
 #include "core/error.h"
 
 namespace ap {
@@ -71,12 +70,7 @@ JointMap JointMap::BuiltIn(const std::string& name) {
 }
 
 JointMap JointMap::FromJsonFile(const std::string& path) {
-  std::ifstream in(path);
-  if (!in) throw Error(path + ": cannot open joint map file");
-  std::ostringstream text;
-  text << in.rdbuf();
-  if (!in) throw Error(path + ": cannot read joint map file");
-  return FromJson(text.str(), path);
+  return FromJson(ReadFile(path, "joint map file"), path);
 }
 
 JointMap JointMap::FromJson(const std::string& text, const std::string& path) {

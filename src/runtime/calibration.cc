@@ -2,10 +2,9 @@
 #include "runtime/calibration.h"
 
 #include <cmath>
-#include <fstream>
 #include <nlohmann/json.hpp>
-#include <sstream>
 
+#include "core/atomic_file.h"
 #include "core/error.h"
 #include "core/skeleton.h"
 #include "runtime/features.h"
@@ -314,11 +313,7 @@ Calibration ParseCalibration(const std::string& text, const std::string& where) 
 }
 
 Calibration LoadCalibration(const std::string& path) {
-  std::ifstream in(path, std::ios::binary);
-  if (!in) throw Error(path + ": cannot open the calibration file");
-  std::ostringstream ss;
-  ss << in.rdbuf();
-  return ParseCalibration(ss.str(), path);
+  return ParseCalibration(ReadFile(path, "calibration file"), path);
 }
 
 }  // namespace ap

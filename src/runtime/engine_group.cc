@@ -9,16 +9,15 @@
 
 namespace ap {
 
-namespace {
-int CheckedUsers(int max_users) {
-  if (max_users < 1 || max_users > (1 << 16))
-    throw Error("EngineGroup: max_users " + std::to_string(max_users) + " is not in 1..65536");
+int EngineGroup::CheckMaxUsers(int max_users) {
+  if (max_users < 1 || max_users > kMaxUsers)
+    throw Error("EngineGroup: max_users " + std::to_string(max_users) + " is not in 1.." +
+                std::to_string(kMaxUsers));
   return max_users;
 }
-}  // namespace
 
 EngineGroup::EngineGroup(const PoseNetwork& net, int max_users, const EngineOptions& options)
-    : net_(net), batch_(std::in_place, net, CheckedUsers(max_users)) {
+    : net_(net), batch_(std::in_place, net, CheckMaxUsers(max_users)) {
   const std::size_t n = static_cast<std::size_t>(max_users);
   engines_.reserve(n);
   for (std::size_t u = 0; u < n; ++u) {
@@ -37,7 +36,7 @@ EngineGroup::EngineGroup(const PoseNetwork& net, int max_users, const EngineOpti
 
 EngineGroup::EngineGroup(std::vector<std::unique_ptr<PoseEngine>> engines)
     : engines_(std::move(engines)) {
-  CheckedUsers(static_cast<int>(engines_.size()));
+  CheckMaxUsers(static_cast<int>(engines_.size()));
   for (const auto& e : engines_)
     if (!e) throw Error("EngineGroup: a null engine");
   seen_.resize(engines_.size());

@@ -17,10 +17,14 @@ class NetworkFrameModel;
 
 class EngineGroup {
  public:
-  // Throws ap::Error for max_users outside 1..65536 or options a PoseEngine refuses.
+  static constexpr int kMaxUsers = 1 << 16;
+  // Throws ap::Error for max_users outside 1..kMaxUsers; returns it.
+  static int CheckMaxUsers(int max_users);
+  // Throws ap::Error for max_users outside 1..kMaxUsers or options a PoseEngine refuses.
   EngineGroup(const PoseNetwork& net, int max_users, const EngineOptions& options = {});
   // Users on engines of any model (a baseline, a test's model): the same interface, each user
-  // pushed on its own (no batching). Throws ap::Error for no engines or a null one.
+  // pushed on its own (no batching). Throws ap::Error for no engines, more than kMaxUsers or a
+  // null one.
   explicit EngineGroup(std::vector<std::unique_ptr<PoseEngine>> engines);
   ~EngineGroup();
   int max_users() const { return static_cast<int>(engines_.size()); }

@@ -300,4 +300,12 @@ void PoseEngine::CompleteTick(int k, const float* model_out) {
   produced_.push_back(b);
 }
 
+void AppendBodyFrame(const BodyPose& body, Motion* motion) {
+  for (int j = 0; j < smpl::kNumJoints; ++j) {
+    motion->rotations.push_back(body.local[j]);
+    motion->translations.push_back(j == 0 ? body.position[0] : motion->skeleton.offsets[j]);
+  }
+  ++motion->num_frames;
+}
+
 }  // namespace ap

@@ -10,11 +10,13 @@
 #pragma once
 
 #include <array>
+#include <functional>
 #include <memory>
 #include <optional>
 #include <string>
 #include <vector>
 
+#include "core/motion.h"
 #include "core/rotation.h"
 #include "runtime/calibration.h"
 #include "runtime/features.h"
@@ -83,6 +85,10 @@ struct EngineStats {
   long renormalised = 0;       // quaternions that were not of unit length
   long resets = 0;             // stream restarts after long gaps or clock jumps
 };
+
+// Makes a fresh per-frame model for one stream (a user, an evaluated sequence); may be called
+// from several threads at once.
+using FrameModelFactory = std::function<std::unique_ptr<FrameModel>()>;
 
 class PoseEngine {
  public:
@@ -174,5 +180,9 @@ class PoseEngine {
   std::vector<BodyPose> produced_;
   std::vector<PendingTick> pending_;
 };
+
+// Appends a body as the next frame of an SMPL-22 motion (its skeleton Smpl22()): the local
+// rotations, the pelvis at its world position, the other joints at the skeleton's offsets.
+void AppendBodyFrame(const BodyPose& body, Motion* motion);
 
 }  // namespace ap

@@ -13,6 +13,7 @@
 #include "core/error.h"
 #include "core/motion.h"
 #include "core/skeleton.h"
+#include "io/bvh.h"
 
 namespace ap {
 
@@ -301,6 +302,63 @@ RenderSkeleton RenderSkeletonFromMotion(const Motion& motion, std::size_t frame,
   r.side = SidesFromNames(motion.skeleton.names);
   r.color = color;
   return r;
+}
+
+RenderSkeleton RenderSkeletonFromBvh(const BvhFile& bvh, std::size_t frame, double scale,
+                                     Rgb color) {
+  const Motion& m = bvh.motion;
+  const int J = m.num_joints();
+  RenderSkeleton r = RenderSkeletonFromMotion(m, frame, color, scale);
+  if (bvh.joints.size() == static_cast<std::size_t>(J)) {
+    std::vector<Mat3> grot(J);
+    std::vector<Vec3> gpos(J);
+    ForwardKinematicsWithTranslations(m.skeleton, m.rotations.data() + frame * J,
+                                      m.translations.data() + frame * J, 1, grot.data(),
+                                      gpos.data());
+    for (int j = 0; j < J; ++j) {
+      if (!bvh.joints[j].has_end_site) continue;
+      r.positions.push_back((gpos[j] + grot[j] * bvh.joints[j].end_site) * scale);
+      r.parents.push_back(j);
+      r.side.push_back(r.side[j]);
+    }
+  }
+  if (!m.skeleton.HasReferenceRoot()) return r;
+  // Joint 0 dropped, the parents re-indexed.
+  RenderSkeleton d = r;
+  d.positions.erase(d.positions.begin());
+  d.side.erase(d.side.begin());
+  d.parents.clear();
+  for (std::size_t j = 1; j < r.parents.size(); ++j)
+    d.parents.push_back(r.parents[j] <= 0 ? -1 : r.parents[j] - 1);
+  if (!d.joint_colors.empty()) d.joint_colors.erase(d.joint_colors.begin());
+  return d;
+}
+
+Image RenderComparisonFilmstrip(const Motion& pred, const Motion& gt, int rows,
+                                const RenderOptions& options, double full_red_m) {
+  if (pred.skeleton.parents != gt.skeleton.parents)
+    throw Error("render: the prediction and the ground truth have different skeletons");
+  const std::size_t frames = std::min(pred.num_frames, gt.num_frames);
+  if (frames == 0 || rows < 1) throw Error("render: no frame to compare");
+  std::vector<std::vector<RenderSkeleton>> strip;
+  std::vector<std::string> labels;
+  for (int i = 0; i < rows; ++i) {
+    const std::size_t f = frames * static_cast<std::size_t>(2 * i + 1) /
+                          static_cast<std::size_t>(2 * rows);  // the middles of equal parts
+    RenderSkeleton p = RenderSkeletonFromMotion(pred, f, {40, 100, 200});
+    const RenderSkeleton g = RenderSkeletonFromMotion(gt, f, {230, 120, 30});
+    double err = 0;
+    for (std::size_t j = 0; j < p.positions.size(); ++j) {
+      const double e = (p.positions[j] - g.positions[j]).norm();
+      p.joint_colors.push_back(ErrorColor(e, full_red_m));
+      err += e / static_cast<double>(p.positions.size());
+    }
+    strip.push_back({g, p});
+    char label[96];
+    std::snprintf(label, sizeof label, "frame %zu  MPJPE %.1f cm", f, 100 * err);
+    labels.push_back(label);
+  }
+  return RenderFilmstrip(strip, options, labels);
 }
 
 std::string ViewName(View v) {

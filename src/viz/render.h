@@ -25,6 +25,7 @@
 
 namespace ap {
 
+struct BvhFile;
 struct Motion;
 struct Skeleton;
 
@@ -117,6 +118,20 @@ RenderSkeleton RenderSkeletonFromRest(const Skeleton& skel, Rgb color = {40, 100
 // (e.g. 0.01 for centimetres). Throws ap::Error when frame >= num_frames.
 RenderSkeleton RenderSkeletonFromMotion(const Motion& motion, std::size_t frame,
                                         Rgb color = {40, 100, 200}, double scale = 1.0);
+
+// One frame of a BVH file with its End Sites as extra leaf joints, positions multiplied by
+// `scale` (metres per file unit, GuessBvhUnit); a reference root (Skeleton::HasReferenceRoot)
+// is left out. Throws ap::Error when frame >= the file's frames.
+RenderSkeleton RenderSkeletonFromBvh(const BvhFile& bvh, std::size_t frame, double scale,
+                                     Rgb color = {40, 100, 200});
+
+// A prediction beside its ground truth (two motions of one skeleton, one frame rate) at
+// `rows` frames spread over the take, one row each: the truth in orange, the prediction in
+// blue with its joints coloured by their error (ErrorColor, full red at full_red_m), each row
+// labelled with its frame and mean joint error. Throws ap::Error for different skeletons or
+// no frame in common.
+Image RenderComparisonFilmstrip(const Motion& pred, const Motion& gt, int rows,
+                                const RenderOptions& options, double full_red_m = 0.10);
 
 // Green (0) -> yellow -> red (>= max_value) for colouring errors.
 Rgb ErrorColor(double value, double max_value);

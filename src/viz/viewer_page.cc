@@ -211,19 +211,22 @@ void WriteViewerPage(const std::string& path, const Motion& pred, const Motion* 
   WriteViewerPage(path, pred, gt, trackers, o);
 }
 
-std::string FormatGlbViewerPage(const std::string& glb_bytes, const ViewerPageOptions& o) {
-  if (glb_bytes.size() < 12 || glb_bytes.compare(0, 4, "glTF") != 0)
-    throw Error("viewer page: not a binary glTF (.glb) file (no 'glTF' magic)");
+std::string FormatGltfViewerPage(const std::string& gltf_bytes, const ViewerPageOptions& o) {
+  const bool glb = gltf_bytes.size() >= 12 && gltf_bytes.compare(0, 4, "glTF") == 0;
+  const std::size_t first = gltf_bytes.find_first_not_of(" \t\r\n");
+  const bool text = first != std::string::npos && gltf_bytes[first] == '{';
+  if (!glb && !text)
+    throw Error("viewer page: not a glTF file (neither a .glb's 'glTF' magic nor .gltf JSON)");
   json data = CommonData(o);
-  data["glb"] = Base64(glb_bytes);
+  data["glb"] = Base64(gltf_bytes);  // GLTFLoader.parse reads either
   return FillTemplate(data, o);
 }
 
-void WriteGlbViewerPage(const std::string& path, const std::string& glb_bytes,
-                        const ViewerPageOptions& options) {
+void WriteGltfViewerPage(const std::string& path, const std::string& gltf_bytes,
+                         const ViewerPageOptions& options) {
   std::string page;
   try {
-    page = FormatGlbViewerPage(glb_bytes, options);
+    page = FormatGltfViewerPage(gltf_bytes, options);
   } catch (const Error& e) {
     throw Error(path + ": " + e.what());
   }

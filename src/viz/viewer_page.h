@@ -44,13 +44,14 @@ void WriteViewerPage(const std::string& path, const Motion& pred, const Motion* 
 void WriteViewerPage(const std::string& path, const Motion& pred, const Motion* gt,
                      const std::vector<ViewerTracker>& trackers, const ViewerPageOptions& options);
 
-// A page that loads a .glb (held in `glb_bytes`, inlined as base64) with three.js's GLTFLoader
-// and plays its first animation: nodes named "gt_*" are the ground truth, the others the
-// prediction; trackers are drawn at head and wrist nodes when they exist.
-std::string FormatGlbViewerPage(const std::string& glb_bytes,
-                                const ViewerPageOptions& options = {});
-void WriteGlbViewerPage(const std::string& path, const std::string& glb_bytes,
-                        const ViewerPageOptions& options = {});
+// A page that loads a glTF file, binary .glb or .gltf text with its buffer inlined (the bytes,
+// inlined as base64), with three.js's GLTFLoader and plays its first animation: nodes named "gt_*"
+// are the ground truth, the others the prediction; trackers are drawn at head and wrist nodes when
+// they exist.
+std::string FormatGltfViewerPage(const std::string& gltf_bytes,
+                                 const ViewerPageOptions& options = {});
+void WriteGltfViewerPage(const std::string& path, const std::string& gltf_bytes,
+                         const ViewerPageOptions& options = {});
 
 // The page template, as compiled in (its size tells how big every page is at least).
 const std::string& ViewerTemplate();

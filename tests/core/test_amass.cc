@@ -18,6 +18,8 @@
 namespace ap {
 namespace {
 
+constexpr int kJoints = smpl::kNumJoints;
+
 namespace fs = std::filesystem;
 
 using test::TempDir;
@@ -44,9 +46,9 @@ using test::RandomAmassArrays;
 std::vector<Vec3> ZUpJoints(const AmassArrays& s, std::size_t frame, const Skeleton& skel) {
   const std::vector<Vec3> J = skel.RestPositions();
   const double* p = s.poses.data() + frame * s.width;
-  std::vector<Mat3> G(22);
-  std::vector<Vec3> x(22);
-  for (int j = 0; j < 22; ++j) {
+  std::vector<Mat3> G(kJoints);
+  std::vector<Vec3> x(kJoints);
+  for (int j = 0; j < kJoints; ++j) {
     const Mat3 R = Rodrigues(p[3 * j], p[3 * j + 1], p[3 * j + 2]);
     const int parent = skel.parents[j];
     if (parent < 0) {
@@ -66,7 +68,7 @@ void CheckAgainstFormula(const AmassSequence& seq, const AmassArrays& s, const S
                          std::size_t step) {
   const Motion& m = seq.motion;
   ASSERT_EQ(m.num_frames, (s.frames + step - 1) / step);
-  ASSERT_EQ(m.num_joints(), 22);
+  ASSERT_EQ(m.num_joints(), kJoints);
   std::vector<Mat3> grot;
   std::vector<Vec3> gpos;
   m.GlobalPose(&grot, &gpos);
@@ -76,16 +78,17 @@ void CheckAgainstFormula(const AmassSequence& seq, const AmassArrays& s, const S
     const std::size_t src = f * step;
     const double* p = s.poses.data() + src * s.width;
     const Vec3 t(s.trans[3 * src], s.trans[3 * src + 1], s.trans[3 * src + 2]);
-    EXPECT_LT(MaxDiff(m.rotations[f * 22], C * Rodrigues(p[0], p[1], p[2])), 1e-12);
-    EXPECT_LT((m.translations[f * 22] - C * (t + j0)).norm(), 1e-12);
-    for (int j = 1; j < 22; ++j)
-      EXPECT_LT(MaxDiff(m.rotations[f * 22 + j], Rodrigues(p[3 * j], p[3 * j + 1], p[3 * j + 2])),
-                1e-12);
+    EXPECT_LT(MaxDiff(m.rotations[f * kJoints], C * Rodrigues(p[0], p[1], p[2])), 1e-12);
+    EXPECT_LT((m.translations[f * kJoints] - C * (t + j0)).norm(), 1e-12);
+    for (int j = 1; j < kJoints; ++j)
+      EXPECT_LT(
+          MaxDiff(m.rotations[f * kJoints + j], Rodrigues(p[3 * j], p[3 * j + 1], p[3 * j + 2])),
+          1e-12);
     const std::vector<Vec3> z = ZUpJoints(s, src, skel);
-    for (int j = 0; j < 22; ++j)
-      EXPECT_LT((gpos[f * 22 + j] - C * z[j]).norm(), 1e-9) << "frame " << f << " joint " << j;
+    for (int j = 0; j < kJoints; ++j)
+      EXPECT_LT((gpos[f * kJoints + j] - C * z[j]).norm(), 1e-9) << "frame " << f << " joint " << j;
     // The head in particular, spelled out.
-    EXPECT_LT((gpos[f * 22 + smpl::kHead] - C * z[smpl::kHead]).norm(), 1e-9);
+    EXPECT_LT((gpos[f * kJoints + smpl::kHead] - C * z[smpl::kHead]).norm(), 1e-9);
   }
 }
 
@@ -234,10 +237,10 @@ TEST(Amass, ReadsAPythonWrittenSequence) {
   EXPECT_EQ(seq.motion.num_frames, 2u);
   EXPECT_EQ(seq.betas.size(), 16u);
   const Mat3 C = ZUpToYUp();
-  EXPECT_LT(MaxDiff(seq.motion.rotations[22], C * Rodrigues(1.56, 1.57, 1.58)), 1e-12);
-  EXPECT_LT(
-      (seq.motion.translations[22] - C * (Vec3(0.11, 0.21, 0.91) + Smpl22().offsets[0])).norm(),
-      1e-12);
+  EXPECT_LT(MaxDiff(seq.motion.rotations[kJoints], C * Rodrigues(1.56, 1.57, 1.58)), 1e-12);
+  EXPECT_LT((seq.motion.translations[kJoints] - C * (Vec3(0.11, 0.21, 0.91) + Smpl22().offsets[0]))
+                .norm(),
+            1e-12);
 }
 
 // ---- SMPL model ----
@@ -289,8 +292,8 @@ std::vector<Vec3> DirectJoints(const FakeModel& m, const std::vector<double>& be
         x += m.shapedirs[(v * 3 + c) * m.K + k] * betas[k];
       verts[v * 3 + c] = x;
     }
-  std::vector<Vec3> J(22);
-  for (std::size_t j = 0; j < 22; ++j)
+  std::vector<Vec3> J(kJoints);
+  for (std::size_t j = 0; j < kJoints; ++j)
     for (std::size_t c = 0; c < 3; ++c) {
       double x = 0;
       for (std::size_t v = 0; v < m.V; ++v) x += m.j_regressor[j * m.V + v] * verts[v * 3 + c];
@@ -318,7 +321,7 @@ TEST(SmplModel, JointsMatchTheDirectComputation) {
       EXPECT_EQ(skel.parents, Smpl22().parents);
       EXPECT_EQ(skel.Validate(), "");
       const std::vector<Vec3> got = skel.RestPositions(), want = DirectJoints(fm, b);
-      for (int j = 0; j < 22; ++j) EXPECT_LT((got[j] - want[j]).norm(), 1e-12) << j;
+      for (int j = 0; j < kJoints; ++j) EXPECT_LT((got[j] - want[j]).norm(), 1e-12) << j;
     }
   }
 }

@@ -21,7 +21,7 @@ namespace {
 namespace fs = std::filesystem;
 
 fs::path FreshDir(const std::string& name) {
-  const fs::path dir = fs::path(::testing::TempDir()) / name;
+  const fs::path dir = fs::path(test::ScratchDir().path()) / name;
   fs::remove_all(dir);
   fs::create_directories(dir);
   return dir;
@@ -132,6 +132,27 @@ TEST(AtomicFile, AFileSizeLimitGivesAnErrorAndKeepsTheOldFile) {
   EXPECT_EQ(WEXITSTATUS(status), 0);
   EXPECT_EQ(ap::test::Slurp(path), "old");
   EXPECT_EQ(std::distance(fs::directory_iterator(dir), fs::directory_iterator()), 1);
+}
+
+TEST(ReadFile, GivesTheBytesOrSaysWhyNot) {
+  const fs::path dir = FreshDir("read_file");
+  const std::string bytes("a\0b\nc\xff", 6);
+  WriteFileAtomic((dir / "f.bin").string(), bytes);
+  EXPECT_EQ(ReadFile((dir / "f.bin").string()), bytes);
+  WriteFileAtomic((dir / "empty").string(), "");
+  EXPECT_EQ(ReadFile((dir / "empty").string()), "");
+  auto error = [](const std::string& path, const char* what) {
+    try {
+      ReadFile(path, what);
+    } catch (const Error& e) {
+      return std::string(e.what());
+    }
+    return std::string("no error");
+  };
+  const std::string missing = (dir / "missing.json").string();
+  EXPECT_EQ(error(missing, "calibration file"),
+            missing + ": cannot open the calibration file: No such file or directory");
+  EXPECT_EQ(error(dir.string(), ""), dir.string() + ": cannot read: Is a directory");
 }
 
 }  // namespace

@@ -45,12 +45,6 @@ Frame Time: 0.04
 1 2 3 0 0 0 90 90 0
 )";
 
-std::vector<Vec3> Positions(const Motion& m) {
-  std::vector<Vec3> p;
-  m.GlobalPose(nullptr, &p);
-  return p;
-}
-
 void ExpectVec(const Vec3& a, const Vec3& b, double tol = 1e-9) {
   EXPECT_NEAR(a.x(), b.x(), tol);
   EXPECT_NEAR(a.y(), b.y(), tol);
@@ -66,7 +60,7 @@ Mat3 Rot(char axis, double deg) {
 double RelativeFkError(const Motion& a, const Motion& b) {
   EXPECT_EQ(a.num_frames, b.num_frames);
   EXPECT_EQ(a.num_joints(), b.num_joints());
-  const std::vector<Vec3> pa = Positions(a), pb = Positions(b);
+  const std::vector<Vec3> pa = test::JointPositions(a), pb = test::JointPositions(b);
   double err = 0, size = 0;
   const std::size_t Ja = a.num_joints(), Jb = b.num_joints();
   for (std::size_t j = 0; j < Ja; ++j) {
@@ -103,7 +97,7 @@ TEST(Bvh, TwoJointChainKnownAnswers) {
   EXPECT_TRUE(b.joints[1].has_end_site);
   ExpectVec(b.joints[1].end_site, Vec3(0, 5, 0));
 
-  const std::vector<Vec3> p = Positions(m);
+  const std::vector<Vec3> p = test::JointPositions(m);
   // Frame 0: position channels replace the root OFFSET; the child sits 10 above.
   ExpectVec(p[0], Vec3(0, 0, 0));
   ExpectVec(p[1], Vec3(0, 10, 0));
@@ -139,15 +133,15 @@ TEST(Bvh, ChannelOrdersAreIntrinsic) {
     const Mat3 expected = Rot(o[0], a) * Rot(o[1], b) * Rot(o[2], c);
     EXPECT_TRUE(f.motion.rotations[1].isApprox(expected, 1e-12)) << o;
     // The tip is child + R * (0,1,0).
-    const std::vector<Vec3> p = Positions(f.motion);
+    const std::vector<Vec3> p = test::JointPositions(f.motion);
     ExpectVec(p[2], Vec3(0, 10, 0) + expected * Vec3(0, 1, 0));
   }
   // Z=90 then X=90 moves the tip to +Z; X then Z moves it to -X: the order matters.
-  const std::vector<Vec3> zx =
-      Positions(ParseBvh(ChainWith("3 Zrotation Xrotation Yrotation", "90 90 0")).motion);
+  const std::vector<Vec3> zx = test::JointPositions(
+      ParseBvh(ChainWith("3 Zrotation Xrotation Yrotation", "90 90 0")).motion);
   ExpectVec(zx[2], Vec3(0, 10, 1));
-  const std::vector<Vec3> xz =
-      Positions(ParseBvh(ChainWith("3 Xrotation Zrotation Yrotation", "90 90 0")).motion);
+  const std::vector<Vec3> xz = test::JointPositions(
+      ParseBvh(ChainWith("3 Xrotation Zrotation Yrotation", "90 90 0")).motion);
   ExpectVec(xz[2], Vec3(-1, 10, 0));
 }
 
@@ -156,7 +150,7 @@ TEST(Bvh, SixChannelChildAndPartialChannels) {
   BvhFile f = ParseBvh(
       ChainWith("6 Xposition Yposition Zposition Zrotation Xrotation Yrotation", "1 2 3 90 0 0"));
   ExpectVec(f.motion.translations[1], Vec3(1, 2, 3));
-  std::vector<Vec3> p = Positions(f.motion);
+  std::vector<Vec3> p = test::JointPositions(f.motion);
   ExpectVec(p[1], Vec3(1, 2, 3));
   ExpectVec(p[2], Vec3(0, 2, 3));  // Rz(90) (0,1,0) = (-1,0,0)
   // Channels in any order, positions after rotations.
@@ -193,7 +187,7 @@ TEST(Bvh, FpsOverrideAndScale) {
   EXPECT_DOUBLE_EQ(f.header_frame_time, 0.00833333);
   ExpectVec(f.motion.skeleton.offsets[0], Vec3(0.01, 0.02, 0.03), 1e-15);
   ExpectVec(f.joints[1].end_site, Vec3(0, 0.05, 0), 1e-15);
-  const std::vector<Vec3> p = Positions(f.motion);
+  const std::vector<Vec3> p = test::JointPositions(f.motion);
   ExpectVec(p[2], Vec3(0.1, 0.2, 0.3), 1e-12);
   ExpectVec(p[3], Vec3(0.0, 0.2, 0.3), 1e-12);
   // A zero Frame Time is fine when the rate is overridden.
@@ -414,20 +408,9 @@ TEST(Bvh, MissingFileNamesThePath) {
 
 class BvhFiles : public ::testing::Test {
  protected:
-  void SetUp() override {
-    dir_ = fs::temp_directory_path() /
-           ("ap_test_bvh_" + std::to_string(::getpid()) + "_" +
-            ::testing::UnitTest::GetInstance()->current_test_info()->name());
-    fs::remove_all(dir_);
-    fs::create_directories(dir_);
-  }
-  void TearDown() override {
-    std::error_code ec;
-    fs::permissions(dir_, fs::perms::owner_all, ec);
-    fs::remove_all(dir_, ec);
-  }
-  std::string Path(const std::string& name) const { return (dir_ / name).string(); }
-  fs::path dir_;
+  std::string Path(const std::string& name) const { return tmp_ / name; }
+  const test::TempDir tmp_{"ap_test_bvh"};
+  const fs::path dir_ = tmp_.path();
 };
 
 TEST_F(BvhFiles, RoundTripOfParsedFile) {
@@ -517,7 +500,7 @@ TEST_F(BvhFiles, RoundTripOfPlainMotion) {
 
 TEST_F(BvhFiles, AnimatedTranslationsGetPositionChannels) {
   Motion m = RandomSmplMotion(3, 9);
-  m.translations[1 * 22 + smpl::kLeftElbow] += Vec3(0.01, 0, 0);
+  m.translations[1 * smpl::kNumJoints + smpl::kLeftElbow] += Vec3(0.01, 0, 0);
   BvhWriteOptions o;
   o.precision = 17;
   const BvhFile b = ParseBvh(FormatBvh(m, o));
@@ -528,7 +511,7 @@ TEST_F(BvhFiles, AnimatedTranslationsGetPositionChannels) {
   o.positions = BvhPositionChannels::kRootOnly;
   EXPECT_EQ(ParseBvh(FormatBvh(m, o)).joints[elbow].channels.size(), 3u);
   o.positions = BvhPositionChannels::kAll;
-  EXPECT_EQ(ParseBvh(FormatBvh(m, o)).num_channels(), 22 * 6);
+  EXPECT_EQ(ParseBvh(FormatBvh(m, o)).num_channels(), smpl::kNumJoints * 6);
 }
 
 TEST_F(BvhFiles, PartialChannelsRoundTrip) {

@@ -11,6 +11,7 @@
 #include <mutex>
 #include <thread>
 
+#include "../file_fixtures.h"
 #include "core/error.h"
 #include "io/bvh.h"
 
@@ -120,8 +121,8 @@ TEST(BvhData, EveryFileRoundTrips) {
   const fs::path base = fs::is_directory("/dev/shm") && ::access("/dev/shm", W_OK) == 0
                             ? fs::path("/dev/shm")
                             : fs::temp_directory_path();
-  const fs::path dir = base / ("ap_bvh_data_" + std::to_string(::getpid()));
-  fs::create_directories(dir);
+  const test::TempDir scratch("ap_bvh_data", base);
+  const fs::path dir = scratch.path();
   std::vector<Result> results(files.size());
   std::atomic<std::size_t> next{0};
   const auto t0 = std::chrono::steady_clock::now();
@@ -135,7 +136,6 @@ TEST(BvhData, EveryFileRoundTrips) {
   for (std::thread& th : threads) th.join();
   const double seconds =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-  fs::remove_all(dir);
 
   std::size_t frames = 0, failed = 0;
   double worst = 0;

@@ -21,13 +21,6 @@ namespace {
 using test::RandomSmplMotion;
 using test::TempDir;
 
-std::vector<Vec3> Positions(const Motion& m) {
-  std::vector<Mat3> r;
-  std::vector<Vec3> p;
-  m.GlobalPose(&r, &p);
-  return p;
-}
-
 TEST(AmassExport, RoundTripThroughLoadAmassGivesTheSameJoints) {
   TempDir dir;
   const Motion m = RandomSmplMotion(30, 120.0, 11);
@@ -39,7 +32,7 @@ TEST(AmassExport, RoundTripThroughLoadAmassGivesTheSameJoints) {
   EXPECT_DOUBLE_EQ(s.source_fps, 120.0);
   ASSERT_EQ(s.motion.num_frames, 30u);
   EXPECT_DOUBLE_EQ(s.motion.fps, 120.0);
-  const std::vector<Vec3> a = Positions(m), b = Positions(s.motion);
+  const std::vector<Vec3> a = test::JointPositions(m), b = test::JointPositions(s.motion);
   ASSERT_EQ(a.size(), b.size());
   double worst = 0;
   for (std::size_t i = 0; i < a.size(); ++i) worst = std::max(worst, (a[i] - b[i]).norm());
@@ -94,7 +87,8 @@ TEST(AmassExport, SmplHColumnsAreZeroPastTheBody) {
   const std::vector<double> p = poses.ToDoubles();
   for (std::size_t f = 0; f < 3; ++f)
     for (std::size_t k = 66; k < 156; ++k) EXPECT_EQ(p[f * 156 + k], 0.0);
-  const std::vector<Vec3> a = Positions(m), b = Positions(LoadAmass(dir / "h.npz").motion);
+  const std::vector<Vec3> a = test::JointPositions(m),
+                          b = test::JointPositions(LoadAmass(dir / "h.npz").motion);
   for (std::size_t i = 0; i < a.size(); ++i) EXPECT_LT((a[i] - b[i]).norm(), 1e-6);
   o.pose_columns = 70;
   EXPECT_THROW(MotionToAmass(m, o), Error);
@@ -132,7 +126,7 @@ TEST(AmassExport, ReadMotionFileByExtension) {
   EXPECT_EQ(b.num_frames, 8u);
   EXPECT_EQ(b.skeleton.names, Smpl22().names);  // the BVH's depth-first order undone
   EXPECT_TRUE(IsSmpl22Skeleton(b.skeleton));
-  const std::vector<Vec3> pa = Positions(m), pb = Positions(b);
+  const std::vector<Vec3> pa = test::JointPositions(m), pb = test::JointPositions(b);
   for (std::size_t i = 0; i < pa.size(); ++i) EXPECT_LT((pa[i] - pb[i]).norm(), 1e-9);
   EXPECT_EQ(ReadBvhMotion(dir / "a.bvh").skeleton.names[2], "left_knee");  // as in the file
   Motion not_smpl = m;

@@ -7,7 +7,6 @@
 // unknown extensions and unwritable paths throw ap::Error and leave an old file intact. The
 // Khronos validator (tools/gltf-validate) must find no error and no warning in real takes.
 #include <gtest/gtest.h>
-#include <sys/wait.h>
 
 #include <cmath>
 #include <cstdint>
@@ -20,6 +19,7 @@
 #include <utility>
 
 #include "../motion_fixtures.h"
+#include "../run_command.h"
 #include "core/error.h"
 #include "core/motion.h"
 #include "core/skeleton.h"
@@ -28,6 +28,8 @@
 
 namespace ap {
 namespace {
+
+constexpr int J = smpl::kNumJoints;
 
 namespace fs = std::filesystem;
 using nlohmann::json;
@@ -149,8 +151,8 @@ TEST(Gltf, NodeTreeAccessorsAndValuesMatchTheMotion) {
   ASSERT_EQ(doc["nodes"].size(), 24u);  // 22 joints, the armature, the body
   EXPECT_EQ(doc["scenes"][doc["scene"].get<int>()]["nodes"], json::array({22, 23}));
   // Names, parents (from children lists) and rest translations.
-  std::vector<int> parent(22, -1);
-  for (int j = 0; j < 22; ++j) {
+  std::vector<int> parent(J, -1);
+  for (int j = 0; j < J; ++j) {
     const json& n = doc["nodes"][j];
     EXPECT_EQ(n["name"], Smpl22().names[j]);
     EXPECT_FALSE(n.contains("matrix"));
@@ -188,7 +190,7 @@ TEST(Gltf, NodeTreeAccessorsAndValuesMatchTheMotion) {
   const std::size_t f = 13;
   const std::vector<float> t = g.Floats(ChannelOutput(anim, 0, "translation"));
   ASSERT_EQ(t.size(), 25u * 3);
-  for (int k = 0; k < 3; ++k) EXPECT_NEAR(t[f * 3 + k], m.translations[f * 22][k], 1e-6);
+  for (int k = 0; k < 3; ++k) EXPECT_NEAR(t[f * 3 + k], m.translations[f * J][k], 1e-6);
   EXPECT_EQ(ChannelOutput(anim, 5, "translation"), -1);  // offsets only: not animated
   for (int j : {0, 5, 18, 21}) {
     const std::vector<float> q = g.Floats(ChannelOutput(anim, j, "rotation"));
@@ -196,7 +198,7 @@ TEST(Gltf, NodeTreeAccessorsAndValuesMatchTheMotion) {
     const Quat got(q[f * 4 + 3], q[f * 4 + 0], q[f * 4 + 1], q[f * 4 + 2]);  // stored x y z w
     EXPECT_NEAR(got.norm(), 1.0, 1e-6);
     const Mat3 R = got.normalized().toRotationMatrix();
-    EXPECT_LT((R - m.rotations[f * 22 + j]).cwiseAbs().maxCoeff(), 2e-6) << "joint " << j;
+    EXPECT_LT((R - m.rotations[f * J + j]).cwiseAbs().maxCoeff(), 2e-6) << "joint " << j;
   }
 }
 
@@ -237,7 +239,7 @@ TEST(Gltf, GroundTruthSkeletonRidesAlong) {
   ASSERT_GE(out, 0);
   const std::vector<float> t = g.Floats(out);
   ASSERT_EQ(t.size(), 12u * 3);
-  EXPECT_NEAR(t[3 * 4 + 0], gt.translations[4 * 22].x() + 1.0, 1e-6);
+  EXPECT_NEAR(t[3 * 4 + 0], gt.translations[4 * J].x() + 1.0, 1e-6);
   // The ground truth has its own time line (12 keys at 30 Hz).
   for (const json& c : anim["channels"])
     if (c["target"]["node"].get<int>() >= 22) {
@@ -252,8 +254,8 @@ TEST(Gltf, QuaternionsStayOnOneHemisphereAndAnimatedOffsetsGetChannels) {
   Motion m = RandomSmplMotion(40, 30.0, 3);
   // Joint 3 spins about Y, 20 degrees a frame: q and -q alternate without the hemisphere fix.
   for (std::size_t f = 0; f < m.num_frames; ++f) {
-    m.rotations[f * 22 + 3] = AxisRotation(1, Deg2Rad(20.0 * static_cast<double>(f)));
-    m.translations[f * 22 + 12] = m.skeleton.offsets[12] * (1.0 + 0.01 * static_cast<double>(f));
+    m.rotations[f * J + 3] = AxisRotation(1, Deg2Rad(20.0 * static_cast<double>(f)));
+    m.translations[f * J + 12] = m.skeleton.offsets[12] * (1.0 + 0.01 * static_cast<double>(f));
   }
   const Glb g = ParseGlb(FormatGlb(m));
   const json& anim = g.doc["animations"][0];
@@ -266,7 +268,7 @@ TEST(Gltf, QuaternionsStayOnOneHemisphereAndAnimatedOffsetsGetChannels) {
   const int neck = ChannelOutput(anim, 12, "translation");
   ASSERT_GE(neck, 0);
   const std::vector<float> t = g.Floats(neck);
-  EXPECT_NEAR(t[3 * 20 + 1], m.translations[20 * 22 + 12].y(), 1e-6);
+  EXPECT_NEAR(t[3 * 20 + 1], m.translations[20 * J + 12].y(), 1e-6);
 }
 
 TEST(Gltf, OneFrameMotionIsValid) {
@@ -300,15 +302,15 @@ TEST(Gltf, SkinnedArmatureWithABodyPerBone) {
   const json& skin = doc["skins"][0];
   EXPECT_EQ(skin["name"], "skeleton");
   EXPECT_EQ(skin["skeleton"], 0);
-  std::vector<int> all(22);
-  for (int j = 0; j < 22; ++j) all[j] = j;
+  std::vector<int> all(J);
+  for (int j = 0; j < J; ++j) all[j] = j;
   EXPECT_EQ(skin["joints"], all);
   const int ibm_acc = skin["inverseBindMatrices"];
   EXPECT_EQ(doc["accessors"][ibm_acc]["type"], "MAT4");
   const std::vector<float> ibm = g.Floats(ibm_acc);
   ASSERT_EQ(ibm.size(), 22u * 16);
   const std::vector<Vec3> rest = Smpl22().RestPositions();
-  for (int j = 0; j < 22; ++j)
+  for (int j = 0; j < J; ++j)
     for (int r = 0; r < 4; ++r)
       for (int c = 0; c < 4; ++c) {  // column-major: element (r, c) at 4 c + r
         const double want = r == c ? 1.0 : c == 3 && r < 3 ? -rest[j][r] : 0.0;
@@ -364,7 +366,7 @@ TEST(Gltf, SkinnedArmatureWithABodyPerBone) {
 TEST(Gltf, NoPrismForZeroLengthBones) {
   Motion m = RandomSmplMotion(3, 30.0, 9);
   m.skeleton.offsets[15] = Vec3::Zero();  // the head on the neck
-  for (std::size_t f = 0; f < m.num_frames; ++f) m.translations[f * 22 + 15] = Vec3::Zero();
+  for (std::size_t f = 0; f < m.num_frames; ++f) m.translations[f * J + 15] = Vec3::Zero();
   const Glb g = ParseGlb(FormatGlb(m));
   EXPECT_EQ(
       g.doc["accessors"][g.doc["meshes"][0]["primitives"][0]["attributes"]["POSITION"].get<int>()]
@@ -450,15 +452,10 @@ TEST(Gltf, KhronosValidatorFindsNoErrorOrWarning) {
     files += " '" + a + "' '" + b + "' '" + c + "'";
   }
   const std::string cmd = "node '" + validator + "/validate.js'" + files + " 2>&1";
-  FILE* p = ::popen(cmd.c_str(), "r");
-  ASSERT_NE(p, nullptr);
-  std::string out;
-  char buf[4096];
-  std::size_t n;
-  while ((n = std::fread(buf, 1, sizeof buf, p)) > 0) out.append(buf, n);
-  const int st = ::pclose(p);
-  ASSERT_TRUE(WIFEXITED(st)) << out;
-  EXPECT_EQ(WEXITSTATUS(st), 0) << cmd << "\n" << out;
+  const test::CommandResult r = test::RunCommand(cmd);
+  const std::string& out = r.output;
+  ASSERT_NE(r.exit_code, -1) << out;
+  EXPECT_EQ(r.exit_code, 0) << cmd << "\n" << out;
   for (const char* line : {"cmu.glb: 0 errors, 0 warnings", "cmu-2.gltf: 0 errors, 0 warnings",
                            "smpl-gt.glb: 0 errors, 0 warnings"})
     EXPECT_NE(out.find(line), std::string::npos) << line << "\n" << out;
@@ -470,7 +467,7 @@ TEST(Gltf, MalformedMotionsThrowAndLeaveTheOldFile) {
   WriteText(path, "old contents");
   Motion m = RandomSmplMotion(5, 30.0, 5);
   Motion bad = m;
-  bad.rotations[2 * 22 + 7](1, 1) = std::nan("");
+  bad.rotations[2 * J + 7](1, 1) = std::nan("");
   EXPECT_THROW(WriteGltf(path, bad), Error);
   bad = m;
   bad.num_frames = 0;

@@ -2,7 +2,6 @@
 // header versions, malformed input errors, writer byte-exactness, npz round trips (stored and
 // deflated) and archives written by Python's zipfile the way np.savez does.
 #include <gtest/gtest.h>
-#include <unistd.h>
 
 #include <cmath>
 #include <cstdio>
@@ -44,16 +43,7 @@ std::string ErrorOf(const std::string& bytes) {
   return "(no error)";
 }
 
-std::string TempDir() {
-  const fs::path dir = fs::temp_directory_path() / ("ap_test_npy_" + std::to_string(getpid()));
-  fs::create_directories(dir);
-  return dir.string();
-}
-
-std::string ReadFile(const std::string& path) {
-  std::ifstream in(path, std::ios::binary);
-  return std::string((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
-}
+using test::Slurp;
 
 // np.save("x.npy", np.array([[1.0, -2.0, 0.5], [3.0, 0.0, -0.25]])) with numpy >= 1.23.
 const std::string kF8Data = std::string(
@@ -301,10 +291,11 @@ TEST(Npy, EveryPrefixOfAValidFileIsAnError) {
 }
 
 TEST(Npy, FileWriteReadAndErrorsNameTheFile) {
-  const std::string dir = TempDir();
+  const test::TempDir tmp("ap_test_npy");
+  const std::string& dir = tmp.path();
   const std::string path = dir + "/a.npy";
   WriteNpy(path, NpyArray::FromDoubles({2, 3}, {1.0, -2.0, 0.5, 3.0, 0.0, -0.25}));
-  EXPECT_EQ(ReadFile(path), NumpyF8File());
+  EXPECT_EQ(Slurp(path), NumpyF8File());
   // Overwriting replaces the file and leaves no temp file behind.
   WriteNpy(path, NpyArray::FromInt64({1}, {42}));
   EXPECT_EQ(ReadNpy(path).ToDoubles(), std::vector<double>{42});
@@ -322,7 +313,6 @@ TEST(Npy, FileWriteReadAndErrorsNameTheFile) {
   }
   EXPECT_THROW(ReadNpy(dir + "/missing.npy"), Error);
   EXPECT_THROW(WriteNpy(dir + "/no/such/dir/x.npy", NpyArray::FromInt64({1}, {1})), Error);
-  fs::remove_all(dir);
 }
 
 void ExpectSame(const NpyArray& a, const NpyArray& b, const std::string& name) {
@@ -334,7 +324,8 @@ void ExpectSame(const NpyArray& a, const NpyArray& b, const std::string& name) {
 }
 
 TEST(Npz, RoundTripStoredAndDeflated) {
-  const std::string dir = TempDir();
+  const test::TempDir tmp("ap_test_npy");
+  const std::string& dir = tmp.path();
   NpzArchive in;
   in["poses"] = NpyArray::FromDoubles({2, 3}, {1, 2, 3, 4, 5, 6});
   in["f32"] = NpyArray::FromFloats({3}, {0.5f, -1.0f, 3.25f});
@@ -373,7 +364,6 @@ TEST(Npz, RoundTripStoredAndDeflated) {
 
   WriteNpz(dir + "/empty.npz", {});
   EXPECT_TRUE(ReadNpz(dir + "/empty.npz").empty());
-  fs::remove_all(dir);
 }
 
 TEST(Npz, ReadsArchivesWrittenByPythonZipfileLikeNumpy) {
@@ -388,17 +378,18 @@ TEST(Npz, ReadsArchivesWrittenByPythonZipfileLikeNumpy) {
     EXPECT_EQ(npz.at("a").shape, (std::vector<std::size_t>{2, 3}));
     EXPECT_EQ(npz.at("a").ToDoubles(), (std::vector<double>{1, 2, 3, 4, 5, 6}));
     EXPECT_EQ(npz.at("gender").ToString(), "male");
-    const std::string bytes = ReadFile(path);
+    const std::string bytes = Slurp(path);
     const NpzArchive mem = ParseNpz(bytes.data(), bytes.size(), name);
     EXPECT_EQ(mem.at("a").ToDoubles(), npz.at("a").ToDoubles());
   }
 }
 
 TEST(Npz, ErrorsNameFileAndMember) {
-  const std::string dir = TempDir();
+  const test::TempDir tmp("ap_test_npy");
+  const std::string& dir = tmp.path();
   const std::string path = dir + "/x.npz";
   WriteNpz(path, {{"poses", NpyArray::FromDoubles({2}, {1, 2})}});
-  std::string bytes = ReadFile(path);
+  std::string bytes = Slurp(path);
   const std::size_t at = bytes.find("NUMPY");
   ASSERT_NE(at, std::string::npos);
   bytes[at] = 'X';  // breaks the member's magic (and its CRC)
@@ -418,24 +409,23 @@ TEST(Npz, ErrorsNameFileAndMember) {
   }
   EXPECT_THROW(ReadNpz(dir + "/missing.npz"), Error);
   EXPECT_THROW(ParseNpz("PK\x03\x04", 4, "mem"), Error);
-  fs::remove_all(dir);
 }
 
 TEST(Npz, FailedWriteLeavesTheOldFile) {
-  const std::string dir = TempDir();
+  const test::TempDir tmp("ap_test_npy");
+  const std::string& dir = tmp.path();
   const std::string path = dir + "/keep.npz";
   WriteNpz(path, {{"a", NpyArray::FromDoubles({1}, {5})}});
-  const std::string before = ReadFile(path);
+  const std::string before = Slurp(path);
   NpyArray broken = NpyArray::FromDoubles({2}, {1, 2});
   broken.shape = {3};  // data no longer matches the shape
   EXPECT_THROW(WriteNpz(path, {{"a", broken}}), Error);
-  EXPECT_EQ(ReadFile(path), before);
+  EXPECT_EQ(Slurp(path), before);
   EXPECT_THROW(WriteNpz(dir + "/no/such/dir/x.npz", {{"a", NpyArray::FromDoubles({1}, {5})}}),
                Error);
   int files = 0;
   for (const auto& e : fs::directory_iterator(dir)) files += e.is_regular_file();
   EXPECT_EQ(files, 1);
-  fs::remove_all(dir);
 }
 
 }  // namespace

@@ -29,7 +29,7 @@ constexpr Rgb kHead{255, 0, 255}, kPelvis{0, 255, 255}, kLWrist{255, 0, 0}, kRWr
 
 RenderSkeleton MarkedRest() {
   RenderSkeleton s = RenderSkeletonFromRest(Smpl22(), Rgb{40, 100, 200});
-  s.joint_colors.assign(22, Rgb{60, 60, 60});
+  s.joint_colors.assign(smpl::kNumJoints, Rgb{60, 60, 60});
   s.joint_colors[smpl::kHead] = kHead;
   s.joint_colors[smpl::kPelvis] = kPelvis;
   s.joint_colors[smpl::kLeftWrist] = kLWrist;
@@ -274,7 +274,7 @@ TEST(Render, SkeletonFromMotionFrame) {
   m.skeleton = Smpl22();
   m.fps = 30;
   m.num_frames = 2;
-  const int J = 22;
+  const int J = smpl::kNumJoints;
   m.rotations.assign(2 * J, Mat3::Identity());
   m.translations.resize(2 * J);
   for (int f = 0; f < 2; ++f)
@@ -311,22 +311,11 @@ TEST(Render, BadInputThrows) {
 
 class RenderPng : public ::testing::Test {
  protected:
-  void SetUp() override {
-    dir_ = fs::temp_directory_path() /
-           ("ap_test_render_" + std::to_string(::getpid()) + "_" +
-            ::testing::UnitTest::GetInstance()->current_test_info()->name());
-    fs::remove_all(dir_);
-    fs::create_directories(dir_);
-  }
-  void TearDown() override {
-    std::error_code ec;
-    fs::permissions(dir_, fs::perms::owner_all, ec);
-    fs::remove_all(dir_, ec);
-  }
   std::size_t EntriesInDir() const {
     return static_cast<std::size_t>(std::distance(fs::directory_iterator(dir_), {}));
   }
-  fs::path dir_;
+  const test::TempDir tmp_{"ap_test_render"};
+  const fs::path dir_ = tmp_.path();
 };
 
 TEST_F(RenderPng, RoundTripSamePixels) {

@@ -1,5 +1,6 @@
 // Tests of the torch-free safetensors reader/writer: round trips in F32 and F16, metadata, and
 // a clear error for each kind of broken file (missing, truncated, bad JSON, wrong shape, ...).
+#include "../file_fixtures.h"
 #include "core/safetensors.h"
 
 #include <gtest/gtest.h>
@@ -15,7 +16,7 @@ namespace ap {
 namespace {
 
 std::string TempPath(const std::string& name) {
-  return ::testing::TempDir() + "/ap_safetensors_" + name;
+  return test::ScratchDir() / ("ap_safetensors_" + name);
 }
 
 void WriteBytes(const std::string& path, const std::vector<std::uint8_t>& b) {

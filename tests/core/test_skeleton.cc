@@ -10,9 +10,11 @@
 namespace ap {
 namespace {
 
+constexpr int J = smpl::kNumJoints;
+
 TEST(Skeleton, Smpl22MatchesReferenceTable) {
   const Skeleton& s = Smpl22();
-  ASSERT_EQ(s.size(), 22);
+  ASSERT_EQ(s.size(), J);
   EXPECT_EQ(s.Validate(), "");
   const std::vector<int> parents = {-1, 0, 0, 0, 1,  2,  3,  4,  5,  6,  7,
                                     8,  9, 9, 9, 12, 13, 14, 16, 17, 18, 19};
@@ -28,9 +30,9 @@ TEST(Skeleton, Smpl22MatchesReferenceTable) {
 
 TEST(Skeleton, FkOfRestPoseReproducesRestJoints) {
   const Skeleton& s = Smpl22();
-  std::vector<Mat3> local(22, Mat3::Identity());
+  std::vector<Mat3> local(J, Mat3::Identity());
   Vec3 trans = Vec3::Zero();
-  std::vector<Vec3> pos(22);
+  std::vector<Vec3> pos(J);
   ForwardKinematics(s, local.data(), &trans, 1, nullptr, pos.data());
   // A few rows of the table, exactly.
   EXPECT_NEAR((pos[0] - Vec3(-0.001795, -0.223333, 0.028219)).norm(), 0, 1e-12);
@@ -38,7 +40,7 @@ TEST(Skeleton, FkOfRestPoseReproducesRestJoints) {
   EXPECT_NEAR((pos[20] - Vec3(0.681284, 0.222165, -0.043545)).norm(), 0, 1e-12);
   EXPECT_NEAR((pos[11] - Vec3(-0.117354, -1.142983, 0.096085)).norm(), 0, 1e-12);
   const auto rest = s.RestPositions();
-  for (int j = 0; j < 22; ++j) EXPECT_NEAR((pos[j] - rest[j]).norm(), 0, 1e-12);
+  for (int j = 0; j < J; ++j) EXPECT_NEAR((pos[j] - rest[j]).norm(), 0, 1e-12);
   // Left is +X: left joints have positive x.
   for (int j : {1, 4, 7, 10, 13, 16, 18, 20}) EXPECT_GT(pos[j].x(), 0) << s.names[j];
 }
@@ -47,7 +49,7 @@ TEST(Skeleton, FkThenGlobalToLocalIsIdentityAndBonesKeepLength) {
   const Skeleton& s = Smpl22();
   std::mt19937 rng(7);
   std::normal_distribution<double> n(0, 1);
-  const std::size_t F = 20, J = 22;
+  const std::size_t F = 20;
   std::vector<Mat3> local(F * J), global(F * J), back(F * J);
   std::vector<Vec3> trans(F), pos(F * J);
   for (auto& R : local) R = Quat(n(rng), n(rng), n(rng), n(rng)).normalized().toRotationMatrix();
@@ -66,10 +68,10 @@ TEST(Skeleton, FkThenGlobalToLocalIsIdentityAndBonesKeepLength) {
 
 TEST(Skeleton, RotatingTheRootRotatesTheBody) {
   const Skeleton& s = Smpl22();
-  std::vector<Mat3> local(22, Mat3::Identity());
+  std::vector<Mat3> local(J, Mat3::Identity());
   local[0] = Eigen::AngleAxisd(kPi, Vec3::UnitY()).toRotationMatrix();  // turn around
   Vec3 trans = Vec3::Zero();
-  std::vector<Vec3> pos(22);
+  std::vector<Vec3> pos(J);
   ForwardKinematics(s, local.data(), &trans, 1, nullptr, pos.data());
   EXPECT_LT(pos[20].x(), 0);  // the left wrist is now on -X
 }
@@ -87,14 +89,14 @@ TEST(Motion, GlobalPoseUsesPerFrameTranslations) {
   Motion m;
   m.skeleton = Smpl22();
   m.num_frames = 2;
-  m.rotations.assign(2 * 22, Mat3::Identity());
-  m.translations.resize(2 * 22);
+  m.rotations.assign(2 * J, Mat3::Identity());
+  m.translations.resize(2 * J);
   for (int f = 0; f < 2; ++f)
-    for (int j = 0; j < 22; ++j) m.translations[f * 22 + j] = m.skeleton.offsets[j];
-  m.translations[22 + 0] += Vec3(1, 0, 0);  // frame 1: root moves 1 m along x
+    for (int j = 0; j < J; ++j) m.translations[f * J + j] = m.skeleton.offsets[j];
+  m.translations[J + 0] += Vec3(1, 0, 0);  // frame 1: root moves 1 m along x
   std::vector<Vec3> pos;
   m.GlobalPose(nullptr, &pos);
-  for (int j = 0; j < 22; ++j) EXPECT_NEAR((pos[22 + j] - pos[j] - Vec3(1, 0, 0)).norm(), 0, 1e-12);
+  for (int j = 0; j < J; ++j) EXPECT_NEAR((pos[J + j] - pos[j] - Vec3(1, 0, 0)).norm(), 0, 1e-12);
 }
 
 }  // namespace
@@ -108,7 +110,6 @@ TEST(Motion, ResampleInterpolatesRotationsAndTranslations) {
   m.skeleton = Smpl22();
   m.fps = 30;
   m.num_frames = 3;
-  const int J = 22;
   m.rotations.assign(3 * J, Mat3::Identity());
   m.translations.resize(3 * J);
   for (int f = 0; f < 3; ++f) {

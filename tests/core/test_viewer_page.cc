@@ -3,15 +3,12 @@
 // wrist poses), a hostile title escaped in HTML and JSON, the .glb page's base64, and errors
 // (joint-count mismatch, short trackers, unwritable path) leaving an old file intact.
 #include <gtest/gtest.h>
-#include <unistd.h>
 
 #include <cmath>
-#include <filesystem>
 #include <fstream>
 #include <nlohmann/json.hpp>
-#include <random>
-#include <sstream>
 
+#include "../motion_fixtures.h"
 #include "core/error.h"
 #include "io/gltf.h"
 #include "viz/viewer_page.h"
@@ -19,24 +16,11 @@
 namespace ap {
 namespace {
 
-namespace fs = std::filesystem;
+constexpr int J = smpl::kNumJoints;
+
 using nlohmann::json;
 
-Motion Walk(std::size_t frames, double fps, double phase) {
-  Motion m;
-  m.skeleton = Smpl22();
-  m.fps = fps;
-  m.num_frames = frames;
-  for (std::size_t f = 0; f < frames; ++f) {
-    const double t = static_cast<double>(f) / fps + phase;
-    for (int j = 0; j < 22; ++j) {
-      m.rotations.push_back(AxisAngleToMatrix(
-          Vec3(0.4 * std::sin(3 * t + j), 0.2 * std::cos(t), 0.1 * std::sin(j * t))));
-      m.translations.push_back(j == 0 ? Vec3(0.5 * t, 0.92, 0.0) : m.skeleton.offsets[j]);
-    }
-  }
-  return m;
-}
+using test::Walk;
 
 json PageData(const std::string& page) {
   const std::string open = "<script id=\"ap-data\" type=\"application/json\">";
@@ -45,13 +29,6 @@ json PageData(const std::string& page) {
   const std::size_t b = page.find("</script>", a);
   EXPECT_NE(b, std::string::npos);
   return json::parse(page.substr(a + open.size(), b - a - open.size()));
-}
-
-std::vector<Vec3> Positions(const Motion& m) {
-  std::vector<Mat3> r;
-  std::vector<Vec3> p;
-  m.GlobalPose(&r, &p);
-  return p;
 }
 
 TEST(ViewerPage, TemplateIsCompiledInWithThreeJs) {
@@ -84,15 +61,15 @@ TEST(ViewerPage, InlineDataHoldsBothSkeletonsAndTrackers) {
   EXPECT_EQ(d["fps"], 30.0);
   EXPECT_EQ(d["parents"].get<std::vector<int>>(), Smpl22().parents);
   EXPECT_EQ(d["names"].get<std::vector<std::string>>(), Smpl22().names);
-  ASSERT_EQ(d["pred"].size(), 35u * 22 * 3);
-  ASSERT_EQ(d["gt"].size(), 35u * 22 * 3);
-  const std::vector<Vec3> p = Positions(pred);
+  ASSERT_EQ(d["pred"].size(), 35u * J * 3);
+  ASSERT_EQ(d["gt"].size(), 35u * J * 3);
+  const std::vector<Vec3> p = test::JointPositions(pred);
   for (std::size_t i : {0u, 7u, 22u * 20 + 15, 22u * 34 + 21})
     for (int k = 0; k < 3; ++k) EXPECT_NEAR(d["pred"][3 * i + k].get<double>(), p[i][k], 5.1e-5);
   // Ground truth frame 10 (30 Hz) is source frame 20 (60 Hz).
-  const std::vector<Vec3> g = Positions(gt);
+  const std::vector<Vec3> g = test::JointPositions(gt);
   for (int k = 0; k < 3; ++k)
-    EXPECT_NEAR(d["gt"][3 * (10 * 22 + 20) + k].get<double>(), g[20 * 22 + 20][k], 1e-4);
+    EXPECT_NEAR(d["gt"][3 * (10 * J + 20) + k].get<double>(), g[20 * J + 20][k], 1e-4);
   ASSERT_EQ(d["trackers"].size(), 3u);
   EXPECT_EQ(d["trackers"][0]["name"], "head");
   EXPECT_EQ(d["trackers"][2]["name"], "right_wrist");
@@ -110,17 +87,16 @@ TEST(ViewerPage, PredictionAloneAndGlbPage) {
   EXPECT_TRUE(d["gt"].is_null());
   EXPECT_EQ(d["trackers"].size(), 0u);
   const std::string glb = FormatGlb(pred);
-  const json g = PageData(FormatGlbViewerPage(glb));
+  const json g = PageData(FormatGltfViewerPage(glb));
   const std::string b64 = g["glb"];
   EXPECT_EQ(b64.size(), (glb.size() + 2) / 3 * 4);
   EXPECT_EQ(b64.substr(0, 8), "Z2xURgIA");  // "glTF" 2 0
-  EXPECT_THROW(FormatGlbViewerPage("not a glb"), Error);
+  EXPECT_THROW(FormatGltfViewerPage("not a glb"), Error);
 }
 
 TEST(ViewerPage, ErrorsLeaveTheOldFile) {
-  const std::string path =
-      (fs::temp_directory_path() / ("ap_test_viewer_" + std::to_string(getpid()) + ".html"))
-          .string();
+  const test::TempDir dir("ap_test_viewer");
+  const std::string path = dir / "v.html";
   { std::ofstream(path) << "old"; }
   const Motion pred = Walk(10, 30.0, 0.0);
   Motion gt = pred;
@@ -136,11 +112,7 @@ TEST(ViewerPage, ErrorsLeaveTheOldFile) {
   bad.translations[3].y() = NAN;
   EXPECT_THROW(WriteViewerPage(path, bad, nullptr, {}, "t"), Error);
   EXPECT_THROW(WriteViewerPage("/nonexistent-dir/v.html", pred, nullptr, {}, "t"), Error);
-  std::ifstream f(path);
-  std::stringstream s;
-  s << f.rdbuf();
-  EXPECT_EQ(s.str(), "old");
-  fs::remove(path);
+  EXPECT_EQ(test::Slurp(path), "old");
 }
 
 }  // namespace

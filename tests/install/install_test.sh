@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # The installed library from a user's side: `cmake --install` of the build tree into a temporary
-# prefix; examples/c built with the README's pkg-config lines (shared and static) and
+# prefix; the tool in PREFIX/bin finding the installed model; examples/c built with the README's pkg-config lines (shared and static) and
 # examples/cmake with find_package, each program run on the shipped model; and what the library
 # links and exports: no libzip, libpng or viewer, the C API's functions only.
 #   install_test.sh BUILD_DIR SOURCE_DIR LIBDIR [CMAKE_GENERATOR]
@@ -34,6 +34,17 @@ for f in include/avatarposer/avatarposer.h "$libdir_rel"/libavatarposer.a \
   "$libdir_rel"/cmake/avatarposer/avatarposerTargets.cmake; do
   [ -e "$prefix/$f" ] || fail "not installed: $f"
 done
+# The tool: in PREFIX/bin, its default model the installed one.
+installed_model=$prefix/share/avatarposer/models/avatarposer.safetensors
+for f in bin/avatarposer share/avatarposer/models/avatarposer.safetensors \
+  share/avatarposer/configs/calibration.json; do
+  [ -e "$prefix/$f" ] || fail "not installed: $f"
+done
+"$prefix/bin/avatarposer" --version >/dev/null || fail "the installed avatarposer does not run"
+run_help=$(cd "$work" && "$prefix/bin/avatarposer" run --help)
+grep -qF -- "--model TEXT=$installed_model" <<<"$run_help" ||
+  fail "the installed avatarposer's default model is not $installed_model"
+step "bin/avatarposer runs; its default model is the installed one"
 headers=$(cd "$prefix/include" && find . -type f | sort)
 [ "$headers" = "./avatarposer/avatarposer.h" ] || fail "installed headers: $headers (only the C header)"
 

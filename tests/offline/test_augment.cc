@@ -15,6 +15,8 @@
 namespace ap {
 namespace {
 
+constexpr int J = smpl::kNumJoints;
+
 using test::RandomSmplMotion;
 using test::TempDir;
 
@@ -69,9 +71,9 @@ TEST(Augment, SpeedResamplesTheClock) {
   }
   // Speed 0.5: the odd frames lie halfway, the rotations slerped between the stored ones.
   SynthesizeWindow(fx.seq(), 10, 0.5, {}, kN, T, poses.data(), y.data());
-  std::vector<Mat3> local(22);
+  std::vector<Mat3> local(J);
   TargetsToLocalRotations(&y[3 * kTargetDim], local.data());  // time 11.5
-  for (int j = 1; j < 22; ++j) {
+  for (int j = 1; j < J; ++j) {
     const auto aa = [&](std::size_t f) {
       const float* p = fx.seq().local_aa + f * 66 + 3 * j;
       return AxisAngleToQuaternion(Vec3(p[0], p[1], p[2]));
@@ -145,8 +147,8 @@ TEST(Augment, SamplerSpeedRangeChangesTheTrackerSpeed) {
   TempDir dir;
   Motion m = RandomSmplMotion(200, 60, 1);
   for (std::size_t f = 0; f < m.num_frames; ++f) {
-    for (int j = 0; j < 22; ++j) m.rotations[f * 22 + j] = Mat3::Identity();
-    m.translations[f * 22] = Vec3(0, 0.9, 0.01 * static_cast<double>(f));
+    for (int j = 0; j < J; ++j) m.rotations[f * J + j] = Mat3::Identity();
+    m.translations[f * J] = Vec3(0, 0.9, 0.01 * static_cast<double>(f));
   }
   WriteDataset(dir.path() + "/glide.apds", DatasetInfo{}, {MakeSequence(m, "glide", kN)});
   const auto data = Dataset::Load(dir.path() + "/glide.apds");

@@ -2,36 +2,41 @@
 // a failed write, and the window sampler (content, augmentation, resumable state).
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cstdio>
 #include <cstring>
 #include <fstream>
 #include <limits>
 #include <nlohmann/json.hpp>
 
+#include "../file_fixtures.h"
 #include "core/error.h"
+#include "core/skeleton.h"
 #include "offline/dataset.h"
 #include "runtime/features.h"
 
 namespace ap {
 namespace {
 
+constexpr int kJoints = smpl::kNumJoints;
+
 Motion Wave(std::size_t frames) {
   Motion m;
   m.skeleton = Smpl22();
   m.fps = 60;
   m.num_frames = frames;
-  m.rotations.assign(frames * 22, Mat3::Identity());
-  m.translations.resize(frames * 22);
+  m.rotations.assign(frames * kJoints, Mat3::Identity());
+  m.translations.resize(frames * kJoints);
   for (std::size_t f = 0; f < frames; ++f) {
-    for (int j = 0; j < 22; ++j) m.translations[f * 22 + j] = m.skeleton.offsets[j];
-    m.translations[f * 22] = Vec3(0.01 * static_cast<double>(f), 0.9, 0);
-    m.rotations[f * 22 + 16] = AxisRotation(2, 0.02 * static_cast<double>(f));
+    for (int j = 0; j < kJoints; ++j) m.translations[f * kJoints + j] = m.skeleton.offsets[j];
+    m.translations[f * kJoints] = Vec3(0.01 * static_cast<double>(f), 0.9, 0);
+    m.rotations[f * kJoints + 16] = AxisRotation(2, 0.02 * static_cast<double>(f));
   }
   return m;
 }
 
 std::string WriteSmall(const std::string& name) {
-  const std::string path = ::testing::TempDir() + "/" + name;
+  const std::string path = test::ScratchDir() / name;
   DatasetInfo info;
   info.description = "test";
   WriteDataset(path, info, {MakeSequence(Wave(50), "a", 3), MakeSequence(Wave(45), "b", 3)});
@@ -63,7 +68,7 @@ TEST(Dataset, BadFilesGiveClearErrors) {
   auto write = [](const std::string& p, const std::string& b) {
     std::ofstream(p, std::ios::binary) << b;
   };
-  const std::string trunc = ::testing::TempDir() + "/trunc.apds";
+  const std::string trunc = test::ScratchDir() / "trunc.apds";
   write(trunc, bytes.substr(0, bytes.size() - 100));
   try {
     Dataset::Load(trunc);
@@ -71,16 +76,16 @@ TEST(Dataset, BadFilesGiveClearErrors) {
   } catch (const Error& e) {
     EXPECT_NE(std::string(e.what()).find("truncated"), std::string::npos) << e.what();
   }
-  const std::string magic = ::testing::TempDir() + "/magic.apds";
+  const std::string magic = test::ScratchDir() / "magic.apds";
   write(magic, "NOTADATASET" + bytes);
   EXPECT_THROW(Dataset::Load(magic), Error);
-  EXPECT_THROW(Dataset::Load(::testing::TempDir() + "/none.apds"), Error);
+  EXPECT_THROW(Dataset::Load(test::ScratchDir() / "none.apds"), Error);
   // A header length of 1 GB in a 20-byte file (found by fuzz_apds: it was allocated first).
   std::string huge = bytes.substr(0, 8);
   const std::uint64_t gb = 1u << 30;
   huge.append(reinterpret_cast<const char*>(&gb), 8);
   huge += "{}  ";
-  const std::string huge_path = ::testing::TempDir() + "/huge-header.apds";
+  const std::string huge_path = test::ScratchDir() / "huge-header.apds";
   write(huge_path, huge);
   try {
     Dataset::Load(huge_path);
@@ -107,7 +112,7 @@ TEST(Dataset, LyingHeadersAreRefused) {
     std::string text = h.dump();
     ASSERT_LE(text.size(), len) << what;
     text.resize(len, ' ');
-    const std::string bad = ::testing::TempDir() + "/lying-edit.apds";
+    const std::string bad = test::ScratchDir() / "lying-edit.apds";
     std::ofstream(bad, std::ios::binary) << bytes.substr(0, 16) + text + bytes.substr(16 + len);
     try {
       Dataset::Load(bad);
@@ -142,7 +147,7 @@ TEST(Dataset, LyingHeadersAreRefused) {
   std::string nan_bytes = bytes;
   const float inf = std::numeric_limits<float>::infinity();
   std::memcpy(&nan_bytes[16 + len + 4 * 100], &inf, 4);
-  const std::string nan_path = ::testing::TempDir() + "/lying-nan.apds";
+  const std::string nan_path = test::ScratchDir() / "lying-nan.apds";
   std::ofstream(nan_path, std::ios::binary) << nan_bytes;
   try {
     Dataset::Load(nan_path);
@@ -311,6 +316,32 @@ TEST(Sampler, TwistRateTurnsTheTrackersAcrossTheWindow) {
   const Mat3 first = six(&xa[0]).transpose() * six(&xb[0]);
   const Mat3 last = six(&xa[(T - 1) * 54]).transpose() * six(&xb[(T - 1) * 54]);
   EXPECT_NEAR(Eigen::AngleAxisd(first * last).angle(), 0, 1e-4);
+}
+
+TEST(SplitSequences, ATakesSideFollowsItsNameNotTheFilesOrder) {
+  std::vector<std::string> names;
+  for (int i = 0; i < 400; ++i) names.push_back("dataset-1/take_" + std::to_string(i) + ".bvh");
+  auto val_names = [](const std::vector<std::string>& n, std::uint64_t seed) {
+    std::vector<std::size_t> train, val;
+    SplitSequences(n, 0.05, seed, &train, &val);
+    EXPECT_EQ(train.size() + val.size(), n.size());
+    std::vector<std::string> out;
+    for (std::size_t i : val) out.push_back(n[i]);
+    std::sort(out.begin(), out.end());
+    return out;
+  };
+  const auto val = val_names(names, 0);
+  EXPECT_EQ(val.size(), 20u);  // round(5% of 400)
+  std::vector<std::string> reversed(names.rbegin(), names.rend());
+  EXPECT_EQ(val_names(reversed, 0), val);  // the same takes, in another order
+  EXPECT_NE(val_names(names, 1), val);     // another seed, another split
+  // Indices sorted, every index once.
+  std::vector<std::size_t> train, v;
+  SplitSequences(names, 0.05, 0, &train, &v);
+  EXPECT_TRUE(std::is_sorted(train.begin(), train.end()));
+  EXPECT_TRUE(std::is_sorted(v.begin(), v.end()));
+  SplitSequences({}, 0.05, 0, &train, &v);
+  EXPECT_TRUE(train.empty() && v.empty());
 }
 
 }  // namespace

@@ -7,6 +7,7 @@
 #include <cmath>
 #include <set>
 
+#include "../motion_fixtures.h"
 #include "../runtime/network_fixture.h"
 #include "core/error.h"
 #include "core/safetensors.h"
@@ -19,34 +20,15 @@
 namespace ap {
 namespace {
 
-// A walk-like take: the body moves forward, turns, and swings its arms and legs.
-Motion Moving(std::size_t frames, double phase) {
-  Motion m;
-  m.skeleton = Smpl22();
-  m.fps = 60;
-  m.num_frames = frames;
-  m.rotations.assign(frames * 22, Mat3::Identity());
-  m.translations.resize(frames * 22);
-  for (std::size_t f = 0; f < frames; ++f) {
-    const double t = static_cast<double>(f) / 60 + phase;
-    for (int j = 0; j < 22; ++j) m.translations[f * 22 + j] = m.skeleton.offsets[j];
-    m.translations[f * 22] = Vec3(0.3 * t, 0.9, 0.1 * std::sin(t));
-    m.rotations[f * 22] = AxisRotation(1, 0.4 * std::sin(t));
-    m.rotations[f * 22 + smpl::kLeftShoulder] = AxisRotation(2, 0.8 * std::sin(3 * t));
-    m.rotations[f * 22 + smpl::kRightShoulder] = AxisRotation(0, 0.6 * std::cos(2 * t));
-    m.rotations[f * 22 + smpl::kLeftElbow] = AxisRotation(1, 0.5 + 0.4 * std::sin(4 * t));
-    m.rotations[f * 22 + smpl::kLeftHip] = AxisRotation(0, 0.5 * std::sin(2 * t));
-  }
-  return m;
-}
+constexpr int J = smpl::kNumJoints;
 
 std::shared_ptr<const Dataset> SmallData(const std::string& file) {
-  const std::string path = ::testing::TempDir() + "/" + file;
+  const std::string path = test::ScratchDir() / file;
   DatasetInfo info;
-  WriteDataset(
-      path, info,
-      {MakeSequence(Moving(70, 0), "take_a", 3), MakeSequence(Moving(55, 1.3), "take_b", 3),
-       MakeSequence(Moving(90, 2.1), "take_c", 3)});
+  WriteDataset(path, info,
+               {MakeSequence(test::Walk(70), "take_a", 3),
+                MakeSequence(test::Walk(55, 60, 1.3), "take_b", 3),
+                MakeSequence(test::Walk(90, 60, 2.1), "take_c", 3)});
   return Dataset::Load(path);
 }
 
@@ -63,7 +45,7 @@ class StubModel : public FrameModel {
   void Push(const float* features, float* out) override {
     ++*pushes_;
     const double a = 0.01 * static_cast<double>(seen_++) + static_cast<double>(features[0]);
-    std::array<Mat3, 22> local;
+    std::array<Mat3, J> local;
     local.fill(Mat3::Identity());
     local[0] = AxisRotation(1, 0.3 * std::sin(a));
     local[smpl::kLeftShoulder] = AxisRotation(2, 0.7 * std::sin(2 * a));
@@ -247,7 +229,7 @@ TEST(Evaluate, TwistedInputsStayAMotionOfTheSameJointPositions) {
   const SequenceView& s = (*ds)[2];  // 90 frames, 1.5 s
   auto frames = TrackersFromSequence(s, 3, 60);
   const auto plain = frames;
-  std::vector<Vec3> aa(s.frames * 22);
+  std::vector<Vec3> aa(s.frames * J);
   for (std::size_t k = 0; k < aa.size(); ++k)
     aa[k] = Vec3(s.local_aa[3 * k], s.local_aa[3 * k + 1], s.local_aa[3 * k + 2]);
   TwistTrackerFrames(&frames, &aa, 3, 40);
@@ -261,15 +243,15 @@ TEST(Evaluate, TwistedInputsStayAMotionOfTheSameJointPositions) {
   ForwardKinematics(Smpl22(), local.data(), root.data(), s.frames, global.data(), pos.data());
   double max_turn = 0;
   for (std::size_t f = 0; f < s.frames; ++f) {
-    for (int j = 0; j < 22; ++j) {
-      const Vec3 p(s.positions[3 * (f * 22 + j)], s.positions[3 * (f * 22 + j) + 1],
-                   s.positions[3 * (f * 22 + j) + 2]);
-      EXPECT_LT((pos[f * 22 + j] - p).norm(), 1e-5) << "frame " << f << " joint " << j;
+    for (int j = 0; j < J; ++j) {
+      const Vec3 p(s.positions[3 * (f * J + j)], s.positions[3 * (f * J + j) + 1],
+                   s.positions[3 * (f * J + j) + 2]);
+      EXPECT_LT((pos[f * J + j] - p).norm(), 1e-5) << "frame " << f << " joint " << j;
     }
     const int leaves[] = {smpl::kHead, smpl::kLeftWrist, smpl::kRightWrist};
     for (int i = 0; i < 3; ++i) {
       const Mat3 tracker = frames[f].trackers[i].rotation.toRotationMatrix();
-      EXPECT_LT((global[f * 22 + leaves[i]] - tracker).norm(), 1e-5) << "frame " << f;
+      EXPECT_LT((global[f * J + leaves[i]] - tracker).norm(), 1e-5) << "frame " << f;
       const Mat3 before = plain[f].trackers[i].rotation.toRotationMatrix();
       max_turn = std::max(max_turn, Eigen::AngleAxisd(before.transpose() * tracker).angle());
     }
@@ -399,7 +381,7 @@ TEST(SmoothingSearch, RefusesAnEmptyOrBadGrid) {
 }
 
 TEST(SmoothingSearch, WeightsCopyKeepsTensorsAndMetadataAndFailsSafely) {
-  const std::string dir = ::testing::TempDir();
+  const std::string dir = test::ScratchDir().path();
   const std::string in = dir + "/weights-in.safetensors", out = dir + "/weights-out.safetensors";
   const NetworkConfig c = TinyConfig(Variant::kStreaming);  // part F16 (kept as F16 by the copy)
   SafeTensorsWriter w;

@@ -7,6 +7,7 @@
 #include <cmath>
 #include <random>
 
+#include "../motion_fixtures.h"
 #include "core/error.h"
 #include "offline/knn_pose.h"
 #include "runtime/features.h"
@@ -14,30 +15,7 @@
 namespace ap {
 namespace {
 
-// A walk on a curve (the heading turns) with swinging arms and legs and a nodding head.
-Motion Walk(std::size_t frames, double phase) {
-  Motion m;
-  m.skeleton = Smpl22();
-  m.fps = 60;
-  m.num_frames = frames;
-  m.rotations.assign(frames * 22, Mat3::Identity());
-  m.translations.resize(frames * 22);
-  for (std::size_t f = 0; f < frames; ++f) {
-    const double t = static_cast<double>(f) / 60 + phase;
-    for (int j = 1; j < 22; ++j) m.translations[f * 22 + j] = m.skeleton.offsets[j];
-    m.translations[f * 22] = Vec3(std::sin(0.5 * t), 0.9 + 0.03 * std::sin(4 * t), t);
-    Mat3* r = &m.rotations[f * 22];
-    r[smpl::kPelvis] = AxisRotation(1, 0.4 * t + phase);
-    r[smpl::kLeftHip] = AxisRotation(0, 0.5 * std::sin(2 * t));
-    r[smpl::kRightHip] = AxisRotation(0, -0.5 * std::sin(2 * t));
-    r[smpl::kLeftKnee] = AxisRotation(0, 0.6 + 0.5 * std::sin(2 * t + 1));
-    r[smpl::kLeftShoulder] = AxisRotation(2, -1.1) * AxisRotation(1, 0.4 * std::sin(2 * t));
-    r[smpl::kRightShoulder] = AxisRotation(2, 1.1) * AxisRotation(1, 0.4 * std::sin(2 * t));
-    r[smpl::kLeftElbow] = AxisRotation(1, -0.5 - 0.3 * std::sin(3 * t));
-    r[smpl::kHead] = AxisRotation(0, 0.3 * std::sin(1.3 * t)) * AxisRotation(1, std::sin(t));
-  }
-  return m;
-}
+using test::Walk;
 
 // A copy of a sequence with the whole motion turned about +Y and shifted along the floor.
 SequenceArrays Moved(SequenceArrays s, double yaw, const Vec3& shift) {
@@ -48,7 +26,7 @@ SequenceArrays Moved(SequenceArrays s, double yaw, const Vec3& shift) {
 
 std::string Write(const std::string& name, const std::vector<SequenceArrays>& seqs,
                   int trackers = 3) {
-  const std::string path = ::testing::TempDir() + "/" + name;
+  const std::string path = test::ScratchDir() / name;
   DatasetInfo info;
   info.num_trackers = trackers;
   WriteDataset(path, info, seqs);
@@ -68,7 +46,7 @@ std::vector<float> QueryAt(const std::vector<float>& features, std::size_t t, do
 }
 
 TEST(KnnQuery, IsInvariantToYawAndFloorShift) {
-  const SequenceArrays a = MakeSequence(Walk(120, 0), "a", 3);
+  const SequenceArrays a = MakeSequence(Walk(120), "a", 3);
   const SequenceArrays b = Moved(a, 2.0, Vec3(3, 0, -5));
   for (std::size_t t : {0, 5, 40, 119}) {
     double ha, hb;
@@ -83,8 +61,8 @@ TEST(KnnQuery, IsInvariantToYawAndFloorShift) {
 }
 
 TEST(KnnDatabase, AnEntrysOwnQueryWithKOneGivesItsTargets) {
-  const SequenceArrays a = MakeSequence(Walk(150, 0), "a", 3),
-                       b = MakeSequence(Walk(90, 7), "b", 3);
+  const SequenceArrays a = MakeSequence(Walk(150), "a", 3),
+                       b = MakeSequence(Walk(90, 60, 7), "b", 3);
   const auto data = Dataset::Load(Write("knn_exact.apds", {a, b}));
   const auto db = KnnDatabase::Build(*data, {0, 1}, 1);
   ASSERT_EQ(db->size(), 240u);
@@ -108,7 +86,7 @@ TEST(KnnDatabase, AnEntrysOwnQueryWithKOneGivesItsTargets) {
 }
 
 TEST(KnnDatabase, TurnedAndShiftedCopiesGiveTheSamePoseUpToTheYaw) {
-  const SequenceArrays a = MakeSequence(Walk(100, 0), "a", 3);
+  const SequenceArrays a = MakeSequence(Walk(100), "a", 3);
   const auto data = Dataset::Load(Write(
       "knn_copies.apds", {a, Moved(a, 1.0, Vec3(2, 0, 1)), Moved(a, -2.5, Vec3(-4, 0, 0.5))}));
   const auto db = KnnDatabase::Build(*data, {0, 1, 2}, 1);
@@ -179,10 +157,12 @@ TEST(KnnDatabase, DistancesMatchANaiveLoopAndNearestIsSorted) {
 TEST(KnnDatabase, LoadTakesTheTrainersSplit) {
   std::vector<SequenceArrays> seqs;
   for (int i = 0; i < 40; ++i)
-    seqs.push_back(MakeSequence(Walk(20 + i, i), "s" + std::to_string(i), 3));
+    seqs.push_back(MakeSequence(Walk(20 + i, 60, i), "s" + std::to_string(i), 3));
   const std::string path = Write("knn_split.apds", seqs);
   std::vector<std::size_t> train, val;
-  SplitSequences(seqs.size(), 0.05, 0, &train, &val);
+  std::vector<std::string> names;
+  for (const SequenceArrays& s : seqs) names.push_back(s.name);
+  SplitSequences(names, 0.05, 0, &train, &val);
   std::size_t frames = 0;
   for (std::size_t s : train) frames += (seqs[s].frames + 3) / 4;  // stride 4
   EXPECT_EQ(val.size(), 2u);
@@ -196,9 +176,9 @@ TEST(KnnDatabase, BadInputIsAnError) {
   EXPECT_THROW(KnnDatabase(std::vector<float>(2 * kKnnQueryDim), std::vector<float>(kTargetDim)),
                Error);
   // A dataset with four trackers has 72 features per frame, not the 54 the KNN takes.
-  const auto four = Dataset::Load(Write("knn_four.apds", {MakeSequence(Walk(30, 0), "a", 4)}, 4));
+  const auto four = Dataset::Load(Write("knn_four.apds", {MakeSequence(Walk(30), "a", 4)}, 4));
   EXPECT_THROW(KnnDatabase::Build(*four, {0}, 1), Error);
-  const SequenceArrays a = MakeSequence(Walk(30, 0), "a", 3);
+  const SequenceArrays a = MakeSequence(Walk(30), "a", 3);
   const auto data = Dataset::Load(Write("knn_bad.apds", {a}));
   EXPECT_THROW(KnnDatabase::Build(*data, {0}, 0), Error);  // stride
   EXPECT_THROW(KnnDatabase::Build(*data, {1}, 1), Error);  // no such sequence

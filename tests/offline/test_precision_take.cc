@@ -19,11 +19,13 @@
 namespace ap {
 namespace {
 
+constexpr int J = smpl::kNumJoints;
+
 // Pelvis-relative joint positions (metres) of the network's outputs for one frame.
 std::vector<Vec3> Joints(const float* out) {
-  std::array<Mat3, 22> local, global;
+  std::array<Mat3, J> local, global;
   TargetsToLocalRotations(out, local.data());
-  std::vector<Vec3> pos(22);
+  std::vector<Vec3> pos(J);
   const Vec3 zero = Vec3::Zero();
   ForwardKinematics(Smpl22(), local.data(), &zero, 1, global.data(), pos.data());
   return pos;
@@ -59,7 +61,7 @@ TEST(PrecisionOnARealTake, ShippedModelStaysNearFloat32) {
     std::vector<Vec3> a0, b0;
     for (std::size_t f = 0; f < s.frames; ++f) {
       const std::vector<Vec3> a = Joints(outs[0][f].data()), b = Joints(outs[k][f].data());
-      for (int j = 0; j < 22; ++j) {
+      for (int j = 0; j < J; ++j) {
         const double d = (a[j] - b[j]).norm();
         sum += d;
         worst = std::max(worst, d);
@@ -68,8 +70,8 @@ TEST(PrecisionOnARealTake, ShippedModelStaysNearFloat32) {
       a0 = a;
       b0 = b;
     }
-    const double n = 22.0 * static_cast<double>(s.frames);
-    const double mean = sum / n, dmotion = motion / (n - 22.0);
+    const double n = J * static_cast<double>(s.frames);
+    const double mean = sum / n, dmotion = motion / (n - J);
     std::printf(
         "%s vs f32 on 01_01 (%zu frames): mean joint distance %.3f cm, worst %.2f cm, "
         "motion difference %.4f cm/frame\n",

@@ -43,7 +43,7 @@ json Pass(double mpjpe, double hpe, const std::string& ik, bool trace) {
             {"n_sequences", 2},
             {"n_frames", 100},
             {"ik", ik}};
-  std::vector<double> joints(22, mpjpe);
+  std::vector<double> joints(smpl::kNumJoints, mpjpe);
   joints[20] = joints[21] = hpe;
   j["per_joint_mpjpe_cm"] = joints;
   if (trace) {
@@ -85,7 +85,7 @@ json Methods() {
 // A results folder: P1 and P2, ours with both passes (IK halves the hand error), a GRU
 // baseline that is worse on P1 and better on P2, an ablation that is worse.
 fs::path MakeResults(const std::string& name) {
-  const fs::path dir = fs::path(::testing::TempDir()) / name;
+  const fs::path dir = fs::path(test::ScratchDir().path()) / name;
   fs::remove_all(dir);
   Write(dir / "methods.json", Methods().dump());
   for (const std::string p : {"p1", "p2"}) {
@@ -209,7 +209,7 @@ bool Has(const std::string& s, const std::string& part) {
 }
 
 TEST(Report, BadInputGivesClearErrors) {
-  const fs::path base = fs::path(::testing::TempDir());
+  const fs::path base = fs::path(test::ScratchDir().path());
   EXPECT_TRUE(Has(ErrorOf(base / "report-none"), "no such results folder"));
 
   fs::path dir = MakeResults("report-no-methods");
@@ -275,7 +275,7 @@ TEST(Report, BadInputGivesClearErrors) {
 
 TEST(Report, NotesBecomeTheDiscussion) {
   const fs::path dir = MakeResults("report-notes");
-  const fs::path out = fs::path(::testing::TempDir()) / "report-notes-page";
+  const fs::path out = fs::path(test::ScratchDir().path()) / "report-notes-page";
   fs::create_directories(out);
   const fs::path notes = out / "notes.md", page = out / "page.md";
   Write(notes, "Why KNN wins P1: the split shares actors.\n");

@@ -7,12 +7,15 @@
 #include <filesystem>
 #include <random>
 
+#include "../file_fixtures.h"
 #include "core/error.h"
 #include "io/bvh.h"
 #include "offline/retarget.h"
 
 namespace ap {
 namespace {
+
+constexpr int kJoints = smpl::kNumJoints;
 
 struct Case {
   const char* path;  // relative to AP_DATA_DIR unless absolute
@@ -71,11 +74,12 @@ TEST_P(RetargetData, BonesTrackersSidesAndFloor) {
   double chain_sum = 0;
   std::size_t chain_n = 0;
   for (std::size_t f = 0; f < F; ++f)
-    for (int k = 1; k < 22; ++k) {
+    for (int k = 1; k < kJoints; ++k) {
       const int p = Smpl22().parents[k];
       if (idx[k] < 0 || idx[p] < 0 || k == 1 || k == 2 || k == 13 || k == 14) continue;
       if (p == 0 || p == 3 || p == 6 || p == 9 || p == 12) continue;  // trunk: the line to the head
-      const Vec3 a = Pt[f * 22 + k] - Pt[f * 22 + p], b = Ps[f * J + idx[k]] - Ps[f * J + idx[p]];
+      const Vec3 a = Pt[f * kJoints + k] - Pt[f * kJoints + p],
+                 b = Ps[f * J + idx[k]] - Ps[f * J + idx[p]];
       if (b.norm() < 1e-6) continue;  // a zero-length source bone has no direction
       chain_sum += Rad2Deg(std::atan2(a.cross(b).norm(), a.dot(b)));
       ++chain_n;
@@ -102,7 +106,7 @@ TEST_P(RetargetData, BonesTrackersSidesAndFloor) {
     double same = 0, mirrored = 0;
     for (int k : {16, 18, 20, 4, 7}) {
       const int m = k + 1;  // the right-side twin
-      const Vec3 t = Pt[f * 22 + k] - Pt[f * 22];
+      const Vec3 t = Pt[f * kJoints + k] - Pt[f * kJoints];
       same += (t - scale * (Ps[f * J + idx[k]] - pelvis_s)).norm();
       mirrored += (t - scale * (Ps[f * J + idx[m]] - pelvis_s)).norm();
     }
@@ -125,7 +129,7 @@ TEST_P(RetargetData, BonesTrackersSidesAndFloor) {
   for (std::size_t f = 0; f < F; ++f) {
     if (low[f] > contact) continue;
     ++n_contact;
-    const double foot = std::min(Pt[f * 22 + 10].y(), Pt[f * 22 + 11].y());
+    const double foot = std::min(Pt[f * kJoints + 10].y(), Pt[f * kJoints + 11].y());
     if (foot > -0.02 && foot < 0.10) ++n_on_floor;
   }
   EXPECT_GT(n_on_floor, 0.9 * n_contact) << n_on_floor << " of " << n_contact;
@@ -144,13 +148,13 @@ INSTANTIATE_TEST_SUITE_P(
         Case{"/usr/share/assimp/models/BVH/01_03.bvh", "cmu-31", 0}));
 
 TEST(JointMap, JsonFileAndErrors) {
-  const std::string dir = ::testing::TempDir();
+  const std::string dir = test::ScratchDir().path();
   const std::string good = dir + "/map.json", bad = dir + "/bad.json", worse = dir + "/worse.json";
   FILE* f = std::fopen(good.c_str(), "w");
   std::string body = "{\"name\": \"mine\", \"joints\": {";
   const JointMap b = JointMap::BuiltIn("bandai");
   bool first = true;
-  for (int k = 0; k < 22; ++k) {
+  for (int k = 0; k < kJoints; ++k) {
     if (b.source[k].empty()) continue;
     body +=
         std::string(first ? "" : ",") + "\"" + Smpl22().names[k] + "\": \"" + b.source[k] + "\"";
@@ -211,7 +215,7 @@ TEST(Retarget, RejectsAMapNamingMissingJoints) {
   m.skeleton = Smpl22();  // has none of Bandai's names
   m.num_frames = 1;
   m.fps = 30;
-  m.rotations.assign(22, Mat3::Identity());
+  m.rotations.assign(kJoints, Mat3::Identity());
   m.translations = m.skeleton.offsets;
   EXPECT_THROW(Retarget(m, JointMap::BuiltIn("bandai")), Error);
   EXPECT_EQ(JointMap::Detect(m.skeleton).name, "smpl");
@@ -256,12 +260,12 @@ std::pair<double, double> Difference(const Motion& a, const Motion& b) {
   b.GlobalPose(nullptr, &pb);
   double dp = 0, dr = 0;
   for (std::size_t f = 0; f < a.num_frames; ++f)
-    for (int k = 0; k < 22; ++k) {
-      const std::size_t i = f * 22 + static_cast<std::size_t>(k);
-      dp += ((pa[i] - pa[f * 22]) - (pb[i] - pb[f * 22])).norm();
+    for (int k = 0; k < kJoints; ++k) {
+      const std::size_t i = f * kJoints + static_cast<std::size_t>(k);
+      dp += ((pa[i] - pa[f * kJoints]) - (pb[i] - pb[f * kJoints])).norm();
       dr += Rad2Deg(MatrixToAxisAngle(Mat3(a.rotations[i].transpose() * b.rotations[i])).norm());
     }
-  const double n = static_cast<double>(a.num_frames * 22);
+  const double n = static_cast<double>(a.num_frames * kJoints);
   return {dp / n, dr / n};
 }
 
@@ -342,7 +346,7 @@ TEST(Retarget, BandaiWalkIsInSmplConvention) {
   for (int knee : {smpl::kLeftKnee, smpl::kRightKnee}) {
     std::vector<double> about_x;
     for (std::size_t f = 0; f < r.motion.num_frames; ++f)
-      about_x.push_back(MatrixToAxisAngle(r.motion.rotations[f * 22 + knee]).x());
+      about_x.push_back(MatrixToAxisAngle(r.motion.rotations[f * kJoints + knee]).x());
     std::sort(about_x.begin(), about_x.end());
     EXPECT_GT(about_x[about_x.size() / 2], Deg2Rad(5.0)) << Smpl22().names[knee];
   }

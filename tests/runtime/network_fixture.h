@@ -1,5 +1,6 @@
-// Test helpers shared by the runtime tests: random weights of a network configuration, named
-// as the trainer exports them, written to a safetensors file with the training config.
+// Test helpers shared by the runtime tests: the small architectures of model_fixtures.h as
+// runtime configs, random weights of a network configuration, named as the trainer exports them,
+// written to a safetensors file with the training config.
 #pragma once
 
 #include <cmath>
@@ -11,6 +12,7 @@
 #include <string>
 #include <vector>
 
+#include "../model_fixtures.h"
 #include "core/error.h"
 #include "core/safetensors.h"
 #include "runtime/network.h"
@@ -30,19 +32,9 @@ inline std::string ConfigJson(const NetworkConfig& c) {
   return o.str();
 }
 
-// A tiny network of the given variant (three trackers, window 4): fast under any sanitizer.
+// The tiny network of the given variant (model_fixtures.h): fast under any sanitizer.
 inline NetworkConfig TinyConfig(Variant variant) {
-  NetworkConfig c;
-  c.variant = variant;
-  c.input_dim = 54;
-  c.d_model = 8;
-  c.layers = 1;
-  c.heads = 2;
-  c.ff = 8;
-  c.stabilizer_hidden = 8;
-  c.decoder_hidden = 8;
-  c.window = 4;
-  return c;
+  return test::WithArch<NetworkConfig>(test::TinyArch(variant));
 }
 
 // Random tensors of a network with config c (names as the trainer exports them).

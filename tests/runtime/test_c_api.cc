@@ -7,6 +7,7 @@
 #include <fstream>
 #include <string>
 
+#include "../file_fixtures.h"
 #include "avatarposer/avatarposer.h"
 #include "network_fixture.h"
 
@@ -14,14 +15,8 @@ namespace ap {
 namespace {
 
 std::string SmallModel() {
-  NetworkConfig c;
-  c.d_model = 32;
-  c.heads = 4;
-  c.ff = 64;
-  c.layers = 2;
-  c.stabilizer_hidden = 16;
-  c.decoder_hidden = 16;
-  const std::string path = ::testing::TempDir() + "/ap_c_api_small.safetensors";
+  const NetworkConfig c = test::WithArch<NetworkConfig>(test::SmallArch(Variant::kPaper));
+  const std::string path = test::ScratchDir() / "ap_c_api_small.safetensors";
   WriteTensors(path, RandomTensors(c, 5), ConfigJson(c));
   return path;
 }
@@ -69,7 +64,7 @@ TEST(CApi, CreatePushAndReadThePose) {
   }
   EXPECT_STREQ(ap_joint_name(15), "head");
   EXPECT_EQ(ap_joint_parent(21), 19);
-  EXPECT_EQ(ap_joint_name(22), nullptr);
+  EXPECT_EQ(ap_joint_name(AP_NUM_JOINTS), nullptr);
   EXPECT_EQ(ap_joint_parent(-1), -2);
   ap_engine_reset(e);
   ap_engine_destroy(e);
@@ -81,7 +76,7 @@ TEST(CApi, MisuseReturnsErrors) {
   EXPECT_NE(std::string(err).find("/nonexistent/model.safetensors"), std::string::npos) << err;
   EXPECT_EQ(ap_engine_create(nullptr, nullptr, err, sizeof err), nullptr);
   // A truncated weights file.
-  const std::string good = SmallModel(), bad = ::testing::TempDir() + "/ap_c_api_trunc.safetensors";
+  const std::string good = SmallModel(), bad = test::ScratchDir() / "ap_c_api_trunc.safetensors";
   {
     std::ifstream in(good, std::ios::binary);
     std::string bytes((std::istreambuf_iterator<char>(in)), {});

@@ -7,8 +7,10 @@
 #include <string>
 #include <vector>
 
+#include "../file_fixtures.h"
 #include "avatarposer/avatarposer.h"
 #include "core/error.h"
+#include "core/skeleton.h"
 #include "network_fixture.h"
 #include "runtime/calibration.h"
 #include "runtime/engine_group.h"
@@ -17,6 +19,8 @@
 namespace ap {
 namespace {
 
+constexpr int J = smpl::kNumJoints;
+
 std::string GroupModel() {
   NetworkConfig c = TinyConfig(Variant::kStreaming);
   c.d_model = 16;
@@ -24,7 +28,7 @@ std::string GroupModel() {
   c.ff = 32;
   c.layers = 2;
   c.window = 8;
-  const std::string path = ::testing::TempDir() + "/ap_engine_group.safetensors";
+  const std::string path = test::ScratchDir() / "ap_engine_group.safetensors";
   WriteTensors(path, RandomTensors(c, 41), ConfigJson(c));
   return path;
 }
@@ -46,8 +50,8 @@ TrackerFrame UserFrame(int u, double t) {
 void ExpectSameBody(const BodyPose& a, const BodyPose& b, const std::string& where) {
   ASSERT_EQ(a.time, b.time) << where;
   ASSERT_EQ(a.tracking, b.tracking) << where;
-  for (int j = 0; j < 22; ++j) ASSERT_EQ(a.local[j], b.local[j]) << where << " joint " << j;
-  for (int j = 0; j < 22; ++j) ASSERT_EQ(a.position[j], b.position[j]) << where << " joint " << j;
+  for (int j = 0; j < J; ++j) ASSERT_EQ(a.local[j], b.local[j]) << where << " joint " << j;
+  for (int j = 0; j < J; ++j) ASSERT_EQ(a.position[j], b.position[j]) << where << " joint " << j;
 }
 
 TEST(EngineGroup, EachUserGetsTheBodiesOfAnEngineOfItsOwn) {

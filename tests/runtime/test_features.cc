@@ -11,6 +11,8 @@
 namespace ap {
 namespace {
 
+constexpr int J = smpl::kNumJoints;
+
 struct Sequence {
   std::vector<Mat3> local, global;
   std::vector<Vec3> trans, pos;
@@ -19,15 +21,15 @@ struct Sequence {
 Sequence RandomSequence(std::size_t F, std::mt19937& rng) {
   std::normal_distribution<double> n(0, 0.3);
   Sequence s;
-  s.local.resize(F * 22);
+  s.local.resize(F * J);
   s.trans.resize(F);
   for (std::size_t f = 0; f < F; ++f) {
-    for (int j = 0; j < 22; ++j)
-      s.local[f * 22 + j] = AxisAngleToMatrix(Vec3(n(rng), n(rng), n(rng)));
+    for (int j = 0; j < J; ++j)
+      s.local[f * J + j] = AxisAngleToMatrix(Vec3(n(rng), n(rng), n(rng)));
     s.trans[f] = Vec3(n(rng), 1 + n(rng), n(rng));
   }
-  s.global.resize(F * 22);
-  s.pos.resize(F * 22);
+  s.global.resize(F * J);
+  s.pos.resize(F * J);
   ForwardKinematics(Smpl22(), s.local.data(), s.trans.data(), F, s.global.data(), s.pos.data());
   return s;
 }
@@ -36,20 +38,20 @@ TEST(Features, LayoutMatchesTheOfficialOrder) {
   std::mt19937 rng(1);
   const Sequence s = RandomSequence(3, rng);
   std::vector<float> x(3 * 54);
-  SequenceFeatures(s.global.data(), s.pos.data(), 3, 22, 3, x.data());
+  SequenceFeatures(s.global.data(), s.pos.data(), 3, J, 3, x.data());
   const int joints[3] = {15, 20, 21};
   for (int f = 0; f < 3; ++f) {
     const float* xf = x.data() + f * 54;
     const int prev = f == 0 ? 0 : f - 1;
     for (int i = 0; i < 3; ++i) {
-      const Mat3& R = s.global[f * 22 + joints[i]];
-      const Mat3 V = s.global[prev * 22 + joints[i]].transpose() * R;
+      const Mat3& R = s.global[f * J + joints[i]];
+      const Mat3 V = s.global[prev * J + joints[i]].transpose() * R;
       for (int r = 0; r < 3; ++r) {
         EXPECT_FLOAT_EQ(xf[6 * i + r], static_cast<float>(R(r, 0)));      // column 0 first
         EXPECT_FLOAT_EQ(xf[6 * i + 3 + r], static_cast<float>(R(r, 1)));  // then column 1
         EXPECT_FLOAT_EQ(xf[18 + 6 * i + r], static_cast<float>(V(r, 0)));
-        EXPECT_FLOAT_EQ(xf[36 + 3 * i + r], static_cast<float>(s.pos[f * 22 + joints[i]][r]));
-        const double v = s.pos[f * 22 + joints[i]][r] - s.pos[prev * 22 + joints[i]][r];
+        EXPECT_FLOAT_EQ(xf[36 + 3 * i + r], static_cast<float>(s.pos[f * J + joints[i]][r]));
+        const double v = s.pos[f * J + joints[i]][r] - s.pos[prev * J + joints[i]][r];
         EXPECT_NEAR(xf[45 + 3 * i + r], v, 1e-6);
       }
     }
@@ -68,20 +70,20 @@ TEST(Features, TransformEqualsFeaturesOfTransformedMotion) {
   for (int n : {3, 4}) {
     const int D = FeatureDim(n);
     std::vector<float> a(F * D), b(F * D), ta(F * 132), tb(F * 132);
-    SequenceFeatures(s.global.data(), s.pos.data(), F, 22, n, a.data());
+    SequenceFeatures(s.global.data(), s.pos.data(), F, J, n, a.data());
     TransformFeatures(a.data(), F, n, yaw, shift);
-    for (std::size_t f = 0; f < F; ++f) PoseTargets(&s.local[f * 22], ta.data() + f * 132);
+    for (std::size_t f = 0; f < F; ++f) PoseTargets(&s.local[f * J], ta.data() + f * 132);
     TransformTargets(ta.data(), F, yaw);
     // The same motion, turned and moved in the world.
     Sequence t = s;
     for (std::size_t f = 0; f < F; ++f) {
-      t.local[f * 22] = yaw * s.local[f * 22];
+      t.local[f * J] = yaw * s.local[f * J];
       t.trans[f] = yaw * (s.trans[f] + Smpl22().offsets[0]) + shift - Smpl22().offsets[0];
     }
     ForwardKinematics(Smpl22(), t.local.data(), t.trans.data(), F, t.global.data(), t.pos.data());
-    SequenceFeatures(t.global.data(), t.pos.data(), F, 22, n, b.data());
+    SequenceFeatures(t.global.data(), t.pos.data(), F, J, n, b.data());
     for (std::size_t i = 0; i < F * D; ++i) EXPECT_NEAR(a[i], b[i], 1e-5) << i;
-    for (std::size_t f = 0; f < F; ++f) PoseTargets(&t.local[f * 22], tb.data() + f * 132);
+    for (std::size_t f = 0; f < F; ++f) PoseTargets(&t.local[f * J], tb.data() + f * 132);
     for (std::size_t i = 0; i < F * 132; ++i) EXPECT_NEAR(ta[i], tb[i], 1e-6) << i;
   }
 }
@@ -96,8 +98,8 @@ TEST(Features, LeafTwistEqualsFeaturesOfTwistedMotion) {
   for (const double* rate : {static_cast<const double*>(nullptr), rates}) {
     SCOPED_TRACE(rate ? "turning twist" : "constant twist");
     std::vector<float> a(F * D), b(F * D), ta(F * 132), tb(F * 132);
-    SequenceFeatures(s.global.data(), s.pos.data(), F, 22, 3, a.data());
-    for (std::size_t f = 0; f < F; ++f) PoseTargets(&s.local[f * 22], ta.data() + f * 132);
+    SequenceFeatures(s.global.data(), s.pos.data(), F, J, 3, a.data());
+    for (std::size_t f = 0; f < F; ++f) PoseTargets(&s.local[f * J], ta.data() + f * 132);
     TwistLeafTrackers(a.data(), ta.data(), F, 3, angles, rate);
     // The same motion with the head and wrists turned about the bones into them.
     Sequence t = s;
@@ -109,16 +111,15 @@ TEST(Features, LeafTwistEqualsFeaturesOfTwistedMotion) {
     };
     for (int i = 0; i < 3; ++i)
       for (std::size_t f = 0; f < F; ++f)
-        t.local[f * 22 + leaves[i]] =
-            s.local[f * 22 + leaves[i]] * twist(i, static_cast<double>(f));
+        t.local[f * J + leaves[i]] = s.local[f * J + leaves[i]] * twist(i, static_cast<double>(f));
     ForwardKinematics(Smpl22(), t.local.data(), t.trans.data(), F, t.global.data(), t.pos.data());
-    for (std::size_t k = 0; k < F * 22; ++k) EXPECT_LT((t.pos[k] - s.pos[k]).norm(), 1e-12);
-    SequenceFeatures(t.global.data(), t.pos.data(), F, 22, 3, b.data());
-    for (std::size_t f = 0; f < F; ++f) PoseTargets(&t.local[f * 22], tb.data() + f * 132);
+    for (std::size_t k = 0; k < F * J; ++k) EXPECT_LT((t.pos[k] - s.pos[k]).norm(), 1e-12);
+    SequenceFeatures(t.global.data(), t.pos.data(), F, J, 3, b.data());
+    for (std::size_t f = 0; f < F; ++f) PoseTargets(&t.local[f * J], tb.data() + f * 132);
     // Frame 0's rotation velocity is against the (twisted) frame before the window, which the
     // features of this sequence do not hold: R_{-1}^T V_0 R_0 with V_0 of the untwisted take.
     std::vector<float> c(F * D);
-    SequenceFeatures(s.global.data(), s.pos.data(), F, 22, 3, c.data());
+    SequenceFeatures(s.global.data(), s.pos.data(), F, J, 3, c.data());
     for (int i = 0; i < 3; ++i) {
       const Mat3 v0 = SixDToMatrix(
           Vec6(Eigen::Map<const Eigen::Matrix<float, 6, 1>>(c.data() + 18 + 6 * i).cast<double>()));
@@ -159,9 +160,9 @@ TEST(Features, MirrorEqualsFeaturesOfMirroredMotion) {
   const Mat3 M = Vec3(-1, 1, 1).asDiagonal();
   Sequence t = s;
   for (std::size_t f = 0; f < F; ++f)
-    for (int k = 0; k < 22; ++k) {
-      const std::size_t i = f * 22 + static_cast<std::size_t>(k);
-      const std::size_t twin = f * 22 + static_cast<std::size_t>(MirrorJoint(k));
+    for (int k = 0; k < J; ++k) {
+      const std::size_t i = f * J + static_cast<std::size_t>(k);
+      const std::size_t twin = f * J + static_cast<std::size_t>(MirrorJoint(k));
       t.global[i] = M * s.global[twin] * M;
       t.pos[i] = M * s.pos[twin];
       t.local[i] = M * s.local[twin] * M;
@@ -169,31 +170,31 @@ TEST(Features, MirrorEqualsFeaturesOfMirroredMotion) {
   for (int n : {3, 4}) {
     const int D = FeatureDim(n);
     std::vector<float> a(F * D), b(F * D), ta(F * 132), tb(F * 132);
-    SequenceFeatures(s.global.data(), s.pos.data(), F, 22, n, a.data());
+    SequenceFeatures(s.global.data(), s.pos.data(), F, J, n, a.data());
     const std::vector<float> original = a;
     MirrorFeatures(a.data(), F, n);
-    SequenceFeatures(t.global.data(), t.pos.data(), F, 22, n, b.data());
+    SequenceFeatures(t.global.data(), t.pos.data(), F, J, n, b.data());
     for (std::size_t i = 0; i < F * D; ++i) EXPECT_NEAR(a[i], b[i], 1e-6) << i;
     MirrorFeatures(a.data(), F, n);
     EXPECT_EQ(a, original);
     for (std::size_t f = 0; f < F; ++f) {
-      PoseTargets(&s.local[f * 22], ta.data() + f * 132);
-      PoseTargets(&t.local[f * 22], tb.data() + f * 132);
+      PoseTargets(&s.local[f * J], ta.data() + f * 132);
+      PoseTargets(&t.local[f * J], tb.data() + f * 132);
     }
     MirrorTargets(ta.data(), F);
     for (std::size_t i = 0; i < F * 132; ++i) EXPECT_NEAR(ta[i], tb[i], 1e-6) << i;
   }
   // FK of the mirrored rotations, root mirrored: the mirrored body, to SMPL's asymmetry.
-  std::vector<Vec3> trans(F), pos(F * 22);
-  std::vector<Mat3> glob(F * 22);
+  std::vector<Vec3> trans(F), pos(F * J);
+  std::vector<Mat3> glob(F * J);
   const Vec3 root = Smpl22().offsets[0];
   for (std::size_t f = 0; f < F; ++f) trans[f] = M * (s.trans[f] + root) - root;
   ForwardKinematics(Smpl22(), t.local.data(), trans.data(), F, glob.data(), pos.data());
   double worst = 0;
-  for (std::size_t i = 0; i < F * 22; ++i) worst = std::max(worst, (pos[i] - t.pos[i]).norm());
+  for (std::size_t i = 0; i < F * J; ++i) worst = std::max(worst, (pos[i] - t.pos[i]).norm());
   EXPECT_LT(worst, 0.02);
   EXPECT_GT(worst, 1e-5);  // SMPL is not exactly symmetric: the comparison can tell
-  for (int k = 0; k < 22; ++k) EXPECT_EQ(MirrorJoint(MirrorJoint(k)), k);
+  for (int k = 0; k < J; ++k) EXPECT_EQ(MirrorJoint(MirrorJoint(k)), k);
 }
 
 TEST(Features, TargetsRoundTrip) {
@@ -201,9 +202,9 @@ TEST(Features, TargetsRoundTrip) {
   const Sequence s = RandomSequence(1, rng);
   std::vector<float> t(132);
   PoseTargets(s.local.data(), t.data());
-  std::vector<Mat3> back(22);
+  std::vector<Mat3> back(J);
   TargetsToLocalRotations(t.data(), back.data());
-  for (int j = 0; j < 22; ++j) EXPECT_LT((back[j] - s.local[j]).norm(), 1e-6);
+  for (int j = 0; j < J; ++j) EXPECT_LT((back[j] - s.local[j]).norm(), 1e-6);
 }
 
 // The first three trackers' features sit at FeatureColumnWithMoreTrackers in the four-tracker

@@ -14,7 +14,7 @@
 namespace ap {
 namespace {
 
-constexpr int kJ = 22;
+constexpr int kJ = smpl::kNumJoints;
 
 struct Fk22 {
   std::vector<Mat3> R = std::vector<Mat3>(kJ);
@@ -687,7 +687,7 @@ struct Glide {
   std::vector<bool> planted;
 };
 Glide GlideThroughPlant(double speed, int frames, double lift_at_frame = -1) {
-  std::vector<Mat3> rest(22, Mat3::Identity());
+  std::vector<Mat3> rest(kJ, Mat3::Identity());
   for (int side = 0; side < 2; ++side) {
     rest[smpl::kLeftHip + side] = AxisRotation(0, -0.35);
     rest[smpl::kLeftKnee + side] = AxisRotation(0, 0.7);
@@ -758,7 +758,7 @@ TEST(FootPlant, LeavesSteppingAndLiftedFeetAlone) {
 }
 
 TEST(FootPlant, ValidateRejectsBadJobsWithAReason) {
-  std::vector<Mat3> L(22, Mat3::Identity());
+  std::vector<Mat3> L(kJ, Mat3::Identity());
   FootPlantState state;
   FootPlantJob job;
   job.legs.skeleton = &Smpl22();

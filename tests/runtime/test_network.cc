@@ -16,6 +16,7 @@
 #include <sstream>
 #include <tuple>
 
+#include "../file_fixtures.h"
 #include "core/error.h"
 #include "core/safetensors.h"
 #include "network_fixture.h"
@@ -27,21 +28,12 @@ namespace {
 
 namespace fs = std::filesystem;
 std::string TempPath(const std::string& name) {
-  return (fs::path(::testing::TempDir()) / ("ap_network_" + name)).string();
+  return test::ScratchDir() / ("ap_network_" + name);
 }
 
+// The architecture whose sizes are not multiples of 16 (every kernel tail), as a runtime config.
 NetworkConfig OddConfig(Variant variant) {
-  NetworkConfig c;  // sizes that are not multiples of 16, to exercise every kernel tail
-  c.variant = variant;
-  c.input_dim = 7;
-  c.d_model = 24;
-  c.layers = 2;
-  c.heads = 3;
-  c.ff = 40;
-  c.stabilizer_hidden = 20;
-  c.decoder_hidden = 12;
-  c.window = 9;
-  return c;
+  return test::WithArch<NetworkConfig>(test::OddArch(variant));
 }
 
 bool Contains(const std::string& s, const std::string& part) {
@@ -483,16 +475,9 @@ TEST(NetworkLoad, OutputFilterFromMetadata) {
 // One layer, d_model 2, one head, zero queries (uniform attention), V = identity, out_proj =
 // identity, zero feed-forward: h1 = LN(x_T + mean_t x_t), h2 = LN(h1); heads read h2.
 TEST(NetworkNumerics, HandComputedTinyModel) {
-  NetworkConfig c;
-  c.variant = Variant::kPaper;
-  c.input_dim = 2;
-  c.d_model = 2;
-  c.layers = 1;
+  NetworkConfig c = TinyConfig(Variant::kPaper);  // one layer, window 4; width 2 to do by hand:
+  c.input_dim = c.d_model = c.ff = c.stabilizer_hidden = c.decoder_hidden = 2;
   c.heads = 1;
-  c.ff = 2;
-  c.stabilizer_hidden = 2;
-  c.decoder_hidden = 2;
-  c.window = 4;
   Tensors t;
   auto set = [&](const std::string& n, std::vector<std::int64_t> s, std::vector<float> v) {
     t[n] = {s, v};

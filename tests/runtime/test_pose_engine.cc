@@ -15,6 +15,8 @@
 namespace ap {
 namespace {
 
+constexpr int J = smpl::kNumJoints;
+
 // Predicts the rest pose with the elbows bent a little; records what it was given.
 class RestModel : public FrameModel {
  public:
@@ -22,7 +24,7 @@ class RestModel : public FrameModel {
   void Reset() override { ++resets; }
   void Push(const float* features, float* out) override {
     last_features.assign(features, features + 54);
-    std::array<Mat3, 22> local;
+    std::array<Mat3, J> local;
     local.fill(Mat3::Identity());
     local[18] = AxisRotation(1, -0.5);
     local[19] = AxisRotation(1, 0.5);
@@ -230,7 +232,7 @@ class JitteryModel : public RestModel {
  public:
   SmoothingParams smoothing() const override { return SmoothingParams::All({4, 0, 1}); }
   void Push(const float* features, float* out) override {
-    std::array<Mat3, 22> local;
+    std::array<Mat3, J> local;
     local.fill(Mat3::Identity());
     local[smpl::kLeftHip] = AxisRotation(0, pushes % 2 ? 0.3 : -0.3);
     PoseTargets(local.data(), out);
@@ -315,7 +317,7 @@ TEST(PoseEngine, ACalibrationMapsDevicesInAndTheBodyBack) {
     ASSERT_EQ(a.Push(f), 1);
     ASSERT_EQ(b.Push(on_floor.Apply(f)), 1);
     const BodyPose want = on_floor.ToUser(b.pose());
-    for (int j = 0; j < 22; ++j) {
+    for (int j = 0; j < J; ++j) {
       EXPECT_LT((a.pose().position[j] - want.position[j]).norm(), 1e-9) << k << " " << j;
       EXPECT_LT((a.pose().local[j] - want.local[j]).norm(), 1e-9) << k << " " << j;
     }

@@ -13,6 +13,7 @@
 #include <random>
 #include <vector>
 
+#include "../file_fixtures.h"
 #include "core/error.h"
 #include "network_fixture.h"
 #include "runtime/kernels.h"
@@ -184,23 +185,14 @@ TEST(Precision, Int8KeepsFloat32WhereAnInt32SumCouldOverflow) {
   EXPECT_EQ(pk.precision(), Precision::kF32);
 }
 
-std::string TempPath(const std::string& name) {
-  return (std::filesystem::temp_directory_path() / ("ap_test_precision_" + name)).string();
-}
-
 NetworkConfig SmallConfig(Variant variant) {
-  NetworkConfig c = TinyConfig(variant);
-  c.d_model = 32;
-  c.heads = 4;
-  c.layers = 2;
-  c.ff = 64;
-  c.window = 6;
-  return c;
+  return test::WithArch<NetworkConfig>(test::SmallArch(variant));
 }
 
 TEST(Precision, ChosenByOptionsOrTheWeightsMetadata) {
   const NetworkConfig c = SmallConfig(Variant::kStreaming);
-  const std::string path = TempPath("meta.safetensors");
+  const test::TempDir dir("ap_test_precision");
+  const std::string path = dir / "meta.safetensors";
   WriteTensors(path, RandomTensors(c, 21), ConfigJson(c));
   EXPECT_EQ(PoseNetwork::Load(path).precision(), Precision::kF32);
   LoadOptions o;
@@ -224,7 +216,8 @@ TEST(Precision, ChosenByOptionsOrTheWeightsMetadata) {
 TEST(Precision, NetworkOutputsNearFloat32) {
   for (const Variant variant : {Variant::kPaper, Variant::kStreaming}) {
     const NetworkConfig c = SmallConfig(variant);
-    const std::string path = TempPath(std::string(VariantName(variant)) + ".safetensors");
+    const test::TempDir dir("ap_test_precision");
+    const std::string path = dir / (std::string(VariantName(variant)) + ".safetensors");
     WriteTensors(path, RandomTensors(c, 22), ConfigJson(c));
     const auto x = Random(static_cast<std::size_t>(c.window * c.input_dim), 23, 0.5f);
     std::vector<float> ref(132), got(132);
@@ -249,8 +242,9 @@ TEST(StreamBatch, EqualsStreamsPushedOneByOne) {
   for (const Variant variant : {Variant::kStreaming, Variant::kPaper, Variant::kGru})
     for (Precision p : {Precision::kF32, Precision::kBF16, Precision::kInt8}) {
       NetworkConfig c = SmallConfig(variant);
+      const test::TempDir dir("ap_test_precision");
       const std::string path =
-          TempPath(std::string("batch_") + VariantName(variant) + ".safetensors");
+          dir / (std::string("batch_") + VariantName(variant) + ".safetensors");
       Tensors t = RandomTensors(c, 24);
       if (variant == Variant::kGru) {
         for (auto it = t.begin(); it != t.end();)
@@ -318,7 +312,8 @@ TEST(StreamBatch, EqualsStreamsPushedOneByOne) {
 
 TEST(StreamBatch, RefusesBadArgumentsAndPushesNothing) {
   const NetworkConfig c = SmallConfig(Variant::kStreaming);
-  const std::string path = TempPath("batch_bad.safetensors");
+  const test::TempDir dir("ap_test_precision");
+  const std::string path = dir / "batch_bad.safetensors";
   WriteTensors(path, RandomTensors(c, 27), ConfigJson(c));
   const PoseNetwork net = PoseNetwork::Load(path), other = PoseNetwork::Load(path);
   PoseNetwork::Stream a = net.NewStream(), b = other.NewStream();

@@ -117,7 +117,7 @@ TEST(ProceduralPose, OutputsAreRotationsForAnyHeadPose) {
     p[0].position = Vec3(0, 0.5 + 0.01 * i, 0);  // from deep crouch to above standing height
     TrackerFeatures(p, p, 3, x.data());
     model.Push(x.data(), out);
-    for (int j = 0; j < 22; ++j) {
+    for (int j = 0; j < smpl::kNumJoints; ++j) {
       const Eigen::Map<const Eigen::Vector3f> c0(out + 6 * j), c1(out + 6 * j + 3);
       ASSERT_TRUE(c0.allFinite() && c1.allFinite());
       EXPECT_NEAR(c0.norm(), 1.0f, 1e-5f) << i << " " << j;

@@ -8,6 +8,7 @@
 #include <vector>
 
 #include "core/error.h"
+#include "core/skeleton.h"
 #include "runtime/smoothing.h"
 
 namespace ap {
@@ -66,7 +67,7 @@ TEST(Smoothing, ParsesItsTextFormAndSaysWhatIsWrong) {
 
 TEST(Smoothing, BodyPartsCoverTheSkeletonAsNamed) {
   int count[kBodyParts] = {};
-  for (int j = 0; j < 22; ++j) ++count[static_cast<int>(BodyPartOfJoint(j))];
+  for (int j = 0; j < smpl::kNumJoints; ++j) ++count[static_cast<int>(BodyPartOfJoint(j))];
   EXPECT_EQ(count[0], 6);  // pelvis, spine1-3, neck, head
   EXPECT_EQ(count[1], 8);  // hips, knees, ankles, feet
   EXPECT_EQ(count[2], 8);  // collars, shoulders, elbows, wrists

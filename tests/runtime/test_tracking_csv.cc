@@ -4,6 +4,7 @@
 #include <cstdio>
 #include <string>
 
+#include "../file_fixtures.h"
 #include "core/error.h"
 #include "runtime/tracking_csv.h"
 
@@ -73,7 +74,7 @@ TEST(TrackingCsv, HowMuchAFileMayHold) {
         << e.what();
   }
   // A file too large to be valid is refused before it is read (a sparse 1.1 GB file).
-  const std::string big = ::testing::TempDir() + "/ap_big_tracking.csv";
+  const std::string big = test::ScratchDir() / "ap_big_tracking.csv";
   FILE* f = std::fopen(big.c_str(), "w");
   ASSERT_NE(f, nullptr);
   ASSERT_EQ(std::fseek(f, 1100L * 1000 * 1000, SEEK_SET), 0);

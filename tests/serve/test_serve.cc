@@ -14,6 +14,7 @@
 #include <map>
 #include <set>
 
+#include "../file_fixtures.h"
 #include "../runtime/network_fixture.h"
 #include "core/error.h"
 #include "core/skeleton.h"
@@ -27,6 +28,8 @@
 
 namespace ap::serve {
 namespace {
+
+constexpr int J = smpl::kNumJoints;
 
 Vec3 Forward(const Quat& q) { return q * Vec3(0, 0, 1); }
 
@@ -332,7 +335,7 @@ TEST(Server, LoopbackRoundTripFromJsonAndOsc) {
   int bones = 0;
   for (const Receiver::Msg& m : vmc.got)
     if (m.path == "/VMC/Ext/Bone/Pos") ++bones;
-  EXPECT_EQ(bones, 8 * 22);
+  EXPECT_EQ(bones, 8 * J);
 }
 
 // The local address of the UDP socket on `port` from /proc/net/udp ("0100007F": 127.0.0.1).
@@ -485,7 +488,7 @@ sockaddr_in Address(const char* ip) {
 TEST(Server, SeveralUsersEachGetTheirOwnBodyBatched) {
   NetworkConfig c = TinyConfig(Variant::kStreaming);
   c.window = 8;
-  const std::string path = ::testing::TempDir() + "/ap_serve_users.safetensors";
+  const std::string path = test::ScratchDir() / "ap_serve_users.safetensors";
   WriteTensors(path, RandomTensors(c, 7), ConfigJson(c));
   const PoseNetwork net = PoseNetwork::Load(path);
   EngineOptions eo;
@@ -516,7 +519,7 @@ TEST(Server, SeveralUsersEachGetTheirOwnBodyBatched) {
   ASSERT_EQ(server.num_users(), 3);
   ASSERT_NE(server.engine("alice"), nullptr);
   ASSERT_EQ(server.engine("carol"), nullptr);
-  for (int j = 0; j < 22; ++j) {
+  for (int j = 0; j < J; ++j) {
     EXPECT_EQ(server.engine("alice")->pose().position[j], alone_a->pose().position[j]) << j;
     EXPECT_EQ(server.engine("bob")->pose().position[j], alone_b->pose().position[j]) << j;
   }

@@ -2,10 +2,8 @@
 // reads the .gltf / .glb back (JSON, data: URI, the GLB header): the skinned armature, the ground
 // truth's, the key times; unknown output types and --gt with BVH output are refused.
 #include <gtest/gtest.h>
-#include <sys/wait.h>
 
 #include <cstdint>
-#include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <nlohmann/json.hpp>
@@ -13,6 +11,7 @@
 #include <string>
 
 #include "../motion_fixtures.h"
+#include "../run_command.h"
 #include "core/skeleton.h"
 #include "io/bvh.h"
 
@@ -21,14 +20,10 @@ namespace {
 
 using nlohmann::json;
 
-// Exit status of `avatarposer convert args`, its stderr in *err.
-int Convert(const std::string& args, const test::TempDir& dir, std::string* err) {
-  const std::string err_file = dir / "stderr";
-  const std::string cmd = "'" + std::string(AP_BIN_DIR) + "/avatarposer' convert " + args +
-                          " >/dev/null 2>'" + err_file + "'";
-  const int st = std::system(cmd.c_str());
-  *err = ap::test::Slurp(err_file);
-  return WIFEXITED(st) ? WEXITSTATUS(st) : -1;
+// `avatarposer convert args` (stdout dropped, stderr in error).
+test::CommandResult Convert(const std::string& args) {
+  return test::RunCommand("'" + std::string(AP_BIN_DIR) + "/avatarposer' convert " + args +
+                          " >/dev/null");
 }
 
 TEST(Convert, BvhToGltfAndGlbWithTheGroundTruth) {
@@ -36,8 +31,8 @@ TEST(Convert, BvhToGltfAndGlbWithTheGroundTruth) {
   const std::string pred = dir / "pred.bvh", gt = dir / "gt.bvh";
   WriteBvh(pred, test::RandomSmplMotion(20, 60.0, 1));
   WriteBvh(gt, test::RandomSmplMotion(10, 30.0, 2));
-  std::string err;
-  ASSERT_EQ(Convert("'" + pred + "' '" + (dir / "m.gltf") + "'", dir, &err), 0) << err;
+  test::CommandResult r = Convert("'" + pred + "' '" + (dir / "m.gltf") + "'");
+  ASSERT_EQ(r.exit_code, 0) << r.error;
   const json doc = json::parse(ap::test::Slurp(dir / "m.gltf"));
   EXPECT_EQ(doc["asset"]["version"], "2.0");
   EXPECT_EQ(doc["nodes"].size(), 24u);  // 22 joints, the armature, the body
@@ -48,10 +43,8 @@ TEST(Convert, BvhToGltfAndGlbWithTheGroundTruth) {
   EXPECT_EQ(doc["scenes"][0]["extras"]["fps"], 60.0);
   EXPECT_EQ(doc["accessors"][doc["animations"][0]["samplers"][0]["input"].get<int>()]["count"], 20);
 
-  ASSERT_EQ(Convert("'" + pred + "' '" + (dir / "m.glb") + "' --gt '" + gt + "' --gt-offset 1,0,0",
-                    dir, &err),
-            0)
-      << err;
+  r = Convert("'" + pred + "' '" + (dir / "m.glb") + "' --gt '" + gt + "' --gt-offset 1,0,0");
+  ASSERT_EQ(r.exit_code, 0) << r.error;
   const std::string glb = ap::test::Slurp(dir / "m.glb");
   ASSERT_GE(glb.size(), 20u);
   EXPECT_EQ(glb.substr(0, 4), "glTF");
@@ -70,11 +63,12 @@ TEST(Convert, RefusesUnknownOutputsAndGroundTruthOutsideGltf) {
   test::TempDir dir;
   const std::string pred = dir / "pred.bvh";
   WriteBvh(pred, test::RandomSmplMotion(3, 30.0, 3));
-  std::string err;
-  EXPECT_EQ(Convert("'" + pred + "' '" + (dir / "m.fbx") + "'", dir, &err), 2);
-  EXPECT_NE(err.find(".bvh, .glb, .gltf, .npz"), std::string::npos) << err;
-  EXPECT_EQ(Convert("'" + pred + "' '" + (dir / "m.bvh") + "' --gt '" + pred + "'", dir, &err), 2);
-  EXPECT_NE(err.find("--gt is for .glb and .gltf output only"), std::string::npos) << err;
+  test::CommandResult r = Convert("'" + pred + "' '" + (dir / "m.fbx") + "'");
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_NE(r.error.find(".bvh, .glb, .gltf, .npz"), std::string::npos) << r.error;
+  r = Convert("'" + pred + "' '" + (dir / "m.bvh") + "' --gt '" + pred + "'");
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_NE(r.error.find("--gt is for .glb and .gltf output only"), std::string::npos) << r.error;
   EXPECT_FALSE(std::filesystem::exists(dir / "m.fbx"));
 }
 

@@ -2,13 +2,12 @@
 // the real CMU take of assimp-testmodels in, the predicted BVH, the check PNG and the viewer page
 // written, the accuracy against the take's own body and the per-frame time printed.
 #include <gtest/gtest.h>
-#include <sys/wait.h>
 
-#include <cstdlib>
 #include <filesystem>
-#include <fstream>
 #include <regex>
-#include <sstream>
+#include <string>
+
+#include "../run_command.h"
 
 namespace {
 
@@ -18,18 +17,13 @@ TEST(Demo, WritesTheBodyAndTheViewerAndPrintsTheAccuracy) {
   const char* take = "/usr/share/assimp/models/BVH/01_01.bvh";
   ASSERT_TRUE(fs::exists(take)) << take << " is missing: apt-get install assimp-testmodels "
                                 << "(scripts/install-deps.sh does)";
-  const fs::path out = fs::path(::testing::TempDir()) / "ap_demo";
-  fs::remove_all(out);
-  const fs::path log = out.string() + ".log";
-  const std::string cmd = "BIN='" + std::string(AP_BIN_DIR) + "' OUT='" + out.string() +
-                          "' bash '" + AP_SOURCE_DIR + "/scripts/demo.sh' >'" + log.string() +
-                          "' 2>&1";
-  const int st = std::system(cmd.c_str());
-  std::ifstream in(log);
-  std::stringstream text;
-  text << in.rdbuf();
-  const std::string s = text.str();
-  ASSERT_TRUE(WIFEXITED(st) && WEXITSTATUS(st) == 0) << s;
+  const ap::test::TempDir dir("ap_demo");
+  const fs::path out = dir / "out";
+  const ap::test::CommandResult r =
+      ap::test::RunCommand("BIN='" + std::string(AP_BIN_DIR) + "' OUT='" + out.string() +
+                           "' bash '" + AP_SOURCE_DIR + "/scripts/demo.sh' 2>&1");
+  const std::string& s = r.output;
+  ASSERT_EQ(r.exit_code, 0) << s;
   for (const char* f : {"01_01-avatarposer.bvh", "01_01-avatarposer.png", "viewer.html"}) {
     EXPECT_TRUE(fs::exists(out / f)) << f << "\n" << s;
     EXPECT_GT(fs::file_size(out / f), 1000u) << f;
@@ -42,7 +36,6 @@ TEST(Demo, WritesTheBodyAndTheViewerAndPrintsTheAccuracy) {
   EXPECT_LT(mpjpe, 30.0);
   EXPECT_TRUE(std::regex_search(s, std::regex(R"([0-9.]+ us per model frame)"))) << s;
   EXPECT_TRUE(std::regex_search(s, std::regex(R"(hands ([0-9.]+) cm)"))) << s;
-  fs::remove_all(out);
 }
 
 }  // namespace

@@ -4,37 +4,26 @@
 // the filter the JSON names; PATH#train / PATH#val pick the trainer's split of the takes;
 // --precision f32 | bf16 | int8 score alike, and seal --precision sets a file's default.
 #include <gtest/gtest.h>
-#include <sys/wait.h>
-#include <unistd.h>
 
-#include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <nlohmann/json.hpp>
 #include <sstream>
 
-#include "../motion_fixtures.h"
+#include "../file_fixtures.h"
+#include "../run_command.h"
 
 namespace {
 
 const char* kTake = "/usr/share/assimp/models/BVH/01_03.bvh";
 
-struct Result {
-  int status = -1;
-  std::string out, err;
-};
+using Result = ap::test::CommandResult;
 
-// Files named by the process: CTest runs each test of this suite in its own process, in parallel.
-std::string Unique(const std::string& name) {
-  return ::testing::TempDir() + "/" + std::to_string(getpid()) + "_" + name;
-}
+// Files of this process (CTest runs each test of this suite in its own process, in parallel).
+std::string Unique(const std::string& name) { return ap::test::ScratchDir() / name; }
 
 Result Tool(const std::string& args) {
-  const std::string out = Unique("eval_methods_out.txt"), err = Unique("eval_methods_err.txt");
-  const std::string cmd =
-      std::string("'") + AP_BIN_DIR + "/avatarposer' " + args + " >'" + out + "' 2>'" + err + "'";
-  const int st = std::system(cmd.c_str());
-  return {WIFEXITED(st) ? WEXITSTATUS(st) : -1, ap::test::Slurp(out), ap::test::Slurp(err)};
+  return ap::test::RunCommand(std::string("'") + AP_BIN_DIR + "/avatarposer' " + args);
 }
 
 class EvalMethods : public ::testing::Test {
@@ -43,7 +32,7 @@ class EvalMethods : public ::testing::Test {
     if (!std::filesystem::exists(kTake)) return;
     data_ = Unique("eval_methods.apds");
     const Result r = Tool(std::string("prepare ") + kTake + " --out '" + data_ + "'");
-    ASSERT_EQ(r.status, 0) << r.err;
+    ASSERT_EQ(r.exit_code, 0) << r.error;
   }
   void SetUp() override {
     if (data_.empty()) GTEST_SKIP() << kTake << " is missing (apt-get install assimp-testmodels)";
@@ -55,7 +44,7 @@ std::string EvalMethods::data_;
 TEST_F(EvalMethods, IkOnlyScoresTheTakeWithoutAModel) {
   const std::string json = Unique("eval_ik_only.json");
   const Result r = Tool("eval --method ik-only --data '" + data_ + "' --json '" + json + "'");
-  ASSERT_EQ(r.status, 0) << r.err;
+  ASSERT_EQ(r.exit_code, 0) << r.error;
   const auto j = nlohmann::json::parse(ap::test::Slurp(json));
   EXPECT_EQ(j["method"], "ik-only");
   // The arm IK puts the hands on the trackers; the rest of the body is a guess.
@@ -68,7 +57,7 @@ TEST_F(EvalMethods, SmoothingPerBodyPartIsTheFilterThatRan) {
   const std::string json = Unique("eval_smoothing.json");
   const Result r = Tool("eval --method ik-only --smoothing '24,0,1;legs=8,0,1' --data '" + data_ +
                         "' --json '" + json + "'");
-  ASSERT_EQ(r.status, 0) << r.err;
+  ASSERT_EQ(r.exit_code, 0) << r.error;
   const auto j = nlohmann::json::parse(ap::test::Slurp(json));
   EXPECT_EQ(j["ik"]["smoothing"], "trunk=24,0,1;legs=8,0,1;arms=24,0,1");
   EXPECT_EQ(j["no_ik"]["smoothing"], "trunk=24,0,1;legs=8,0,1;arms=24,0,1");
@@ -79,7 +68,7 @@ TEST_F(EvalMethods, KnnWithTheTakeAsItsDatabaseFindsEveryFrame) {
   const Result r =
       Tool("eval --method knn --knn-data '" + data_ +
            "' --knn-stride 1 --knn-k 1 --ik off --data '" + data_ + "' --json '" + json + "'");
-  ASSERT_EQ(r.status, 0) << r.err;
+  ASSERT_EQ(r.exit_code, 0) << r.error;
   const auto j = nlohmann::json::parse(ap::test::Slurp(json));
   EXPECT_EQ(j["method"], "knn");
   EXPECT_EQ(j["knn_k"], 1);
@@ -91,29 +80,30 @@ TEST_F(EvalMethods, MissingOrBadOptionsAreErrors) {
   const std::string d = " --data '" + data_ + "'";
   // Usage (a missing or bad value): exit code 2.
   Result r = Tool("eval --method knn" + d);
-  EXPECT_EQ(r.status, 2);
-  EXPECT_NE(r.err.find("--knn-data"), std::string::npos) << r.err;
-  r = Tool("eval --method network" + d);
-  EXPECT_EQ(r.status, 2);
-  EXPECT_NE(r.err.find("--model"), std::string::npos) << r.err;
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_NE(r.error.find("--knn-data"), std::string::npos) << r.error;
+  r = Tool("eval --method network --model ''" + d);  // no weights file named
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_NE(r.error.find("--model"), std::string::npos) << r.error;
   r = Tool("eval --method gru" + d);
-  EXPECT_EQ(r.status, 2);
-  EXPECT_NE(r.err.find("--method must be"), std::string::npos) << r.err;
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_NE(r.error.find("--method: gru not in {network,ik-only,knn}"), std::string::npos)
+      << r.error;
   r = Tool("eval --method knn --knn-k 0 --knn-data '" + data_ + "'" + d);
-  EXPECT_EQ(r.status, 2);
-  EXPECT_NE(r.err.find("--knn-k: Value 0 not in range"), std::string::npos) << r.err;
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_NE(r.error.find("--knn-k: Value 0 not in range"), std::string::npos) << r.error;
   r = Tool("eval --method knn --knn-data '" + data_ + "#test'" + d);
-  EXPECT_EQ(r.status, 1);
-  EXPECT_NE(r.err.find("'train' or 'val'"), std::string::npos) << r.err;
+  EXPECT_EQ(r.exit_code, 1);
+  EXPECT_NE(r.error.find("'train' or 'val'"), std::string::npos) << r.error;
   r = Tool("eval --method ik-only --smoothing 'neck=8,0'" + d);
-  EXPECT_EQ(r.status, 2);
-  EXPECT_NE(r.err.find("--smoothing: smoothing 'neck=8,0': 'neck' is not a body part"),
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_NE(r.error.find("--smoothing: smoothing 'neck=8,0': 'neck' is not a body part"),
             std::string::npos)
-      << r.err;
+      << r.error;
   // One take: the 5% validation part is empty, which is said, not scored as zero.
   r = Tool("eval --method ik-only --data '" + data_ + "#val'");
-  EXPECT_EQ(r.status, 1);
-  EXPECT_NE(r.err.find("no sequences to evaluate"), std::string::npos) << r.err;
+  EXPECT_EQ(r.exit_code, 1);
+  EXPECT_NE(r.error.find("no sequences to evaluate"), std::string::npos) << r.error;
 }
 
 // --precision: the network's products at each precision score the take alike (the shipped
@@ -128,27 +118,27 @@ TEST_F(EvalMethods, PrecisionsScoreAlikeAndASealedPrecisionIsTheDefault) {
     const std::string json = Unique(std::string("precision_") + names[k] + ".json");
     const Result r =
         Tool("eval --model '" + model + "' --precision " + names[k] + d + " --json '" + json + "'");
-    ASSERT_EQ(r.status, 0) << r.err;
-    EXPECT_NE(r.out.find(std::string(names[k]) + " products"), std::string::npos) << r.out;
+    ASSERT_EQ(r.exit_code, 0) << r.error;
+    EXPECT_NE(r.output.find(std::string(names[k]) + " products"), std::string::npos) << r.output;
     mpjpe[k] = nlohmann::json::parse(ap::test::Slurp(json))["ik"]["mpjpe_cm"].get<double>();
   }
   EXPECT_NEAR(mpjpe[1], mpjpe[0], 0.01 * mpjpe[0]);
   EXPECT_NEAR(mpjpe[2], mpjpe[0], 0.02 * mpjpe[0]);
   const std::string sealed = Unique("sealed_int8.safetensors");
   Result r = Tool("seal '" + model + "' --out '" + sealed + "' --precision int8");
-  ASSERT_EQ(r.status, 0) << r.err;
+  ASSERT_EQ(r.exit_code, 0) << r.error;
   r = Tool("eval --model '" + sealed + "'" + d);
-  ASSERT_EQ(r.status, 0) << r.err;
+  ASSERT_EQ(r.exit_code, 0) << r.error;
   // int8 where this CPU has VNNI, else the file's precision is not fast here: float32.
-  EXPECT_TRUE(r.out.find("int8 products") != std::string::npos ||
-              r.out.find("f32 products") != std::string::npos)
-      << r.out;
+  EXPECT_TRUE(r.output.find("int8 products") != std::string::npos ||
+              r.output.find("f32 products") != std::string::npos)
+      << r.output;
   r = Tool("eval --model '" + model + "' --precision fp8" + d);
-  EXPECT_EQ(r.status, 2);
-  EXPECT_NE(r.err.find("--precision"), std::string::npos) << r.err;
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_NE(r.error.find("--precision"), std::string::npos) << r.error;
   r = Tool("seal '" + model + "' --out '" + sealed + "' --precision fp16");
-  EXPECT_EQ(r.status, 2);
-  EXPECT_NE(r.err.find("--precision"), std::string::npos) << r.err;
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_NE(r.error.find("--precision"), std::string::npos) << r.error;
 }
 
 // --floor plant: the shipped model's feet slide less on a real take than with --floor on, they
@@ -161,7 +151,7 @@ TEST_F(EvalMethods, PlantedFeetSlideLess) {
     const std::string json = Unique(std::string("floor_") + modes[k] + ".json");
     const Result r = Tool("eval --model '" + model + "' --data '" + data_ + "' --ik on --floor " +
                           modes[k] + " --json '" + json + "'");
-    ASSERT_EQ(r.status, 0) << r.err;
+    ASSERT_EQ(r.exit_code, 0) << r.error;
     const auto j = nlohmann::json::parse(ap::test::Slurp(json))["ik"];
     skate[k] = j["foot_skate_cms"].get<double>();
     floor[k] = j["floor_penetration_cm"].get<double>();
@@ -169,15 +159,15 @@ TEST_F(EvalMethods, PlantedFeetSlideLess) {
   EXPECT_LT(skate[1], 0.95 * skate[0]) << skate[0] << " -> " << skate[1];
   EXPECT_LT(floor[1], 0.01);
   const Result r = Tool("eval --model '" + model + "' --data '" + data_ + "' --floor glue");
-  EXPECT_NE(r.status, 0);
-  EXPECT_NE(r.err.find("--floor must be on, plant or off"), std::string::npos) << r.err;
+  EXPECT_NE(r.exit_code, 0);
+  EXPECT_NE(r.error.find("--floor must be on, plant or off"), std::string::npos) << r.error;
 }
 
 TEST_F(EvalMethods, TrainPartOfADatasetIsItsNonValidationTakes) {
   const std::string json = Unique("eval_train_part.json");
   const Result r =
       Tool("eval --method ik-only --ik off --data '" + data_ + "#train' --json '" + json + "'");
-  ASSERT_EQ(r.status, 0) << r.err;
+  ASSERT_EQ(r.exit_code, 0) << r.error;
   const auto j = nlohmann::json::parse(ap::test::Slurp(json));
   EXPECT_EQ(j["data"], data_ + "#train");
   EXPECT_EQ(j["no_ik"]["n_sequences"], 1);

@@ -2,30 +2,16 @@
 // (an unknown flag named first, a bad or missing value), 1 for a bad input file (missing: the
 // message names it) or a failure. Bad values are refused before any model is loaded.
 #include <gtest/gtest.h>
-#include <sys/wait.h>
-#include <unistd.h>
 
-#include <cstdio>
 #include <string>
+
+#include "../run_command.h"
 
 namespace {
 
-struct Result {
-  int status = -1;
-  std::string output;  // stdout and stderr
-};
-
-Result Run(const std::string& args) {
-  const std::string cmd = std::string("'") + AP_BIN_DIR + "/avatarposer' " + args + " 2>&1";
-  Result r;
-  FILE* p = ::popen(cmd.c_str(), "r");
-  if (!p) return r;
-  char buf[4096];
-  std::size_t n;
-  while ((n = std::fread(buf, 1, sizeof buf, p)) > 0) r.output.append(buf, n);
-  const int st = ::pclose(p);
-  r.status = WIFEXITED(st) ? WEXITSTATUS(st) : -1;
-  return r;
+// `avatarposer args`, its stdout and stderr together in output.
+ap::test::CommandResult Run(const std::string& args) {
+  return ap::test::RunCommand(std::string("'") + AP_BIN_DIR + "/avatarposer' " + args + " 2>&1");
 }
 
 struct Case {
@@ -35,8 +21,8 @@ struct Case {
 };
 
 void Check(const Case& c) {
-  const Result r = Run(c.args);
-  EXPECT_EQ(r.status, c.status) << c.args << "\n" << r.output;
+  const ap::test::CommandResult r = Run(c.args);
+  EXPECT_EQ(r.exit_code, c.status) << c.args << "\n" << r.output;
   EXPECT_NE(r.output.find(c.says), std::string::npos) << c.args << "\n" << r.output;
 }
 
@@ -57,7 +43,10 @@ TEST(ExitCodes, ABadValueIsAUsageError) {
       {"run --input /nope.csv --out /tmp/x.bvh --ik maybe", 2, "--ik must be on, off, adam or lm"},
       {"run --input /nope.csv --out /tmp/x.bvh --method magic", 2, "--method: magic not in"},
       {"eval --model /nope --data /nope.apds --ik maybe", 2, "--ik must be both"},
-      {"eval --data /nope.apds --method magic", 2, "--method must be"},
+      {"eval --data /nope.apds --method magic", 2, "--method: magic not in"},
+      {"serve --method magic", 2, "--method: magic not in"},
+      {"run --input /nope.csv --out /tmp/x.bvh --png /tmp/x.png", 2, "--png needs a BVH input"},
+      {"view /nope.gltf --gt /nope.bvh --out /tmp/x.html", 2, "--gt does not go with a .gltf"},
       {"serve --vrchat nohostport --duration 0.1", 2, "--vrchat: 'nohostport' is not HOST:PORT"},
       {"serve --arm-span 1.7 --duration 0.1", 2, "--arm-span needs --height"},
       {"serve --floor sideways --duration 0.1", 2, "--floor must be on, plant or off"},

@@ -1,11 +1,7 @@
 // `avatarposer inspect`: runs the built binary (AP_BIN_DIR) on BVH files and checks its JSON
 // and text against what the files say.
 #include <gtest/gtest.h>
-#include <sys/wait.h>
-#include <unistd.h>
 
-#include <cstdio>
-#include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <nlohmann/json.hpp>
@@ -13,34 +9,18 @@
 #include <sstream>
 #include <string>
 
-#include "../motion_fixtures.h"
+#include "../file_fixtures.h"
+#include "../run_command.h"
 
 namespace {
 
 namespace fs = std::filesystem;
 
-struct RunResult {
-  int status = -1;
-  std::string out, err;
-};
+using ap::test::CommandResult;
 
 // Runs `avatarposer args`, capturing stdout and stderr.
-RunResult Inspect(const std::string& args) {
-  const std::string err_file =
-      (fs::temp_directory_path() / ("ap_inspect_err_" + std::to_string(::getpid()))).string();
-  const std::string cmd =
-      std::string("'") + AP_BIN_DIR + "/avatarposer' " + args + " 2>'" + err_file + "'";
-  RunResult r;
-  FILE* p = ::popen(cmd.c_str(), "r");
-  if (!p) return r;
-  char buf[4096];
-  std::size_t n;
-  while ((n = std::fread(buf, 1, sizeof buf, p)) > 0) r.out.append(buf, n);
-  const int st = ::pclose(p);
-  r.status = WIFEXITED(st) ? WEXITSTATUS(st) : -1;
-  r.err = ap::test::Slurp(err_file);
-  fs::remove(err_file);
-  return r;
+CommandResult Inspect(const std::string& args) {
+  return ap::test::RunCommand(std::string("'") + AP_BIN_DIR + "/avatarposer' " + args);
 }
 
 // Independent of the parser: joint names after ROOT/JOINT, and the Frames: value.
@@ -85,9 +65,9 @@ void CheckJson(const std::string& path, const nlohmann::json& j, const Expected&
 TEST(Inspect, JsonOfCmu0101) {
   const std::string path = "/usr/share/assimp/models/BVH/01_01.bvh";
   if (!fs::exists(path)) GTEST_SKIP() << path << " not installed";
-  const RunResult r = Inspect("inspect '" + path + "' --json");
-  ASSERT_EQ(r.status, 0) << r.err;
-  const nlohmann::json j = nlohmann::json::parse(r.out);
+  const CommandResult r = Inspect("inspect '" + path + "' --json");
+  ASSERT_EQ(r.exit_code, 0) << r.error;
+  const nlohmann::json j = nlohmann::json::parse(r.output);
   const Expected e = ScanText(path);
   ASSERT_EQ(e.frames, 2752);  // the file's header
   ASSERT_EQ(e.joints.size(), 31u);
@@ -108,8 +88,6 @@ TEST(Inspect, JsonOfCmu0101) {
 class InspectFile : public ::testing::Test {
  protected:
   void SetUp() override {
-    path_ = (fs::temp_directory_path() / ("ap_inspect_" + std::to_string(::getpid()) + ".bvh"))
-                .string();
     std::ofstream(path_) << "HIERARCHY\nROOT root\n{\n OFFSET 1 2 3\n CHANNELS 6 Xposition "
                             "Yposition Zposition Zrotation Xrotation Yrotation\n JOINT child\n "
                             "{\n  OFFSET 0 10 0\n  CHANNELS 3 Zrotation Xrotation Yrotation\n  "
@@ -118,14 +96,14 @@ class InspectFile : public ::testing::Test {
                          << "0 0 0 0 0 0 0 0 0\n1 1 1 1 1 1 1 1 1\n2 2 2 2 2 2 2 2 2\n"
                             "3 3 3 3 3 3 3 3 3\n";
   }
-  void TearDown() override { fs::remove(path_); }
-  std::string path_;
+  const ap::test::TempDir dir_{"ap_inspect"};
+  const std::string path_ = dir_ / "x.bvh";
 };
 
 TEST_F(InspectFile, JsonAndFpsOverride) {
-  RunResult r = Inspect("inspect '" + path_ + "' --json");
-  ASSERT_EQ(r.status, 0) << r.err;
-  nlohmann::json j = nlohmann::json::parse(r.out);
+  CommandResult r = Inspect("inspect '" + path_ + "' --json");
+  ASSERT_EQ(r.exit_code, 0) << r.error;
+  nlohmann::json j = nlohmann::json::parse(r.output);
   CheckJson(path_, j, ScanText(path_));
   EXPECT_EQ(j.at("num_frames"), 4);
   EXPECT_DOUBLE_EQ(j.at("fps").get<double>(), 25.0);
@@ -136,8 +114,8 @@ TEST_F(InspectFile, JsonAndFpsOverride) {
   EXPECT_EQ(j.at("fps_overridden"), false);
 
   r = Inspect("inspect '" + path_ + "' --json --fps 100");
-  ASSERT_EQ(r.status, 0) << r.err;
-  j = nlohmann::json::parse(r.out);
+  ASSERT_EQ(r.exit_code, 0) << r.error;
+  j = nlohmann::json::parse(r.output);
   EXPECT_DOUBLE_EQ(j.at("fps").get<double>(), 100.0);
   EXPECT_DOUBLE_EQ(j.at("header_fps").get<double>(), 25.0);
   EXPECT_DOUBLE_EQ(j.at("duration").get<double>(), 0.04);
@@ -145,17 +123,17 @@ TEST_F(InspectFile, JsonAndFpsOverride) {
 }
 
 TEST_F(InspectFile, Text) {
-  const RunResult r = Inspect("inspect '" + path_ + "'");
-  ASSERT_EQ(r.status, 0) << r.err;
-  EXPECT_NE(r.out.find("2 joints, 9 channels per frame"), std::string::npos) << r.out;
-  EXPECT_NE(r.out.find("frames:     4\n"), std::string::npos) << r.out;
-  EXPECT_NE(r.out.find("frame rate: 25 Hz"), std::string::npos) << r.out;
-  EXPECT_NE(r.out.find("duration:   0.16 s"), std::string::npos) << r.out;
-  EXPECT_NE(r.out.find("\n  root  [6: Xposition Yposition Zposition Zrotation Xrotation "
-                       "Yrotation]  offset 1 2 3\n    child  [3: Zrotation Xrotation "
-                       "Yrotation]  offset 0 10 0\n      End Site  offset 0 5 0\n"),
+  const CommandResult r = Inspect("inspect '" + path_ + "'");
+  ASSERT_EQ(r.exit_code, 0) << r.error;
+  EXPECT_NE(r.output.find("2 joints, 9 channels per frame"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("frames:     4\n"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("frame rate: 25 Hz"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("duration:   0.16 s"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("\n  root  [6: Xposition Yposition Zposition Zrotation Xrotation "
+                          "Yrotation]  offset 1 2 3\n    child  [3: Zrotation Xrotation "
+                          "Yrotation]  offset 0 10 0\n      End Site  offset 0 5 0\n"),
             std::string::npos)
-      << r.out;
+      << r.output;
 }
 
 // Frame rates no file or device has are usage errors that name the option (1e300 once wrote
@@ -163,13 +141,14 @@ TEST_F(InspectFile, Text) {
 TEST(Inspect, RunRefusesAbsurdFrameRates) {
   const std::string in = std::string(AP_SOURCE_DIR) + "/README.md";  // never read
   for (const char* fps : {"1e300", "1e-300", "-5", "0"}) {
-    const RunResult r = Inspect("run --input '" + in + "' --out /tmp/never.bvh --fps " + fps);
-    EXPECT_EQ(r.status, 2) << fps;
-    EXPECT_NE(r.err.find("--fps"), std::string::npos) << fps << ": " << r.err;
+    const CommandResult r = Inspect("run --input '" + in + "' --out /tmp/never.bvh --fps " + fps);
+    EXPECT_EQ(r.exit_code, 2) << fps;
+    EXPECT_NE(r.error.find("--fps"), std::string::npos) << fps << ": " << r.error;
   }
-  const RunResult r = Inspect("run --input '" + in + "' --out /tmp/never.bvh --fps-override 1e9");
-  EXPECT_EQ(r.status, 2);
-  EXPECT_NE(r.err.find("--fps-override"), std::string::npos) << r.err;
+  const CommandResult r =
+      Inspect("run --input '" + in + "' --out /tmp/never.bvh --fps-override 1e9");
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_NE(r.error.find("--fps-override"), std::string::npos) << r.error;
 }
 
 // serve's body sizes are checked (0, -1 and nan were once ignored silently).
@@ -177,72 +156,64 @@ TEST(Inspect, ServeRefusesImplausibleSizes) {
   for (const char* bad :
        {"--height 0", "--height -1", "--height nan", "--height 1.8 --arm-span 9"}) {
     // --duration 1 --port 0 --osc-port 0: a size let through would end the run, not hang it.
-    const RunResult r = Inspect(
+    const CommandResult r = Inspect(
         std::string("serve --duration 1 --port 0 --osc-port 0 --no-vrchat --no-vmc ") + bad);
-    EXPECT_EQ(r.status, 2) << bad;
-    EXPECT_TRUE(r.err.find("--height") != std::string::npos ||
-                r.err.find("--arm-span") != std::string::npos)
-        << bad << ": " << r.err;
+    EXPECT_EQ(r.exit_code, 2) << bad;
+    EXPECT_TRUE(r.error.find("--height") != std::string::npos ||
+                r.error.find("--arm-span") != std::string::npos)
+        << bad << ": " << r.error;
   }
 }
 
 // Past `ulimit -f` a write is an error message and exit 1, the old file stays as it was and no
 // temporary is left (the tool died of SIGXFSZ with a 0600 OUT.tmp-XXXXXX behind).
 TEST(Inspect, AFileSizeLimitIsAnErrorNotASignal) {
-  const fs::path dir = fs::temp_directory_path() / ("ap_ulimit_" + std::to_string(::getpid()));
-  fs::remove_all(dir);
-  fs::create_directories(dir);
-  const fs::path out = dir / "r.bvh", err = dir.string() + ".err";
+  const ap::test::TempDir dir("ap_ulimit");
+  const std::string out = dir / "r.bvh";
   std::ofstream(out) << "old";
-  const std::string cmd = "ulimit -f 20; '" + std::string(AP_BIN_DIR) +
-                          "/avatarposer' retarget /usr/share/assimp/models/BVH/01_01.bvh '" +
-                          out.string() + "' 2>'" + err.string() + "'";
-  const int st = std::system(cmd.c_str());
-  ASSERT_TRUE(WIFEXITED(st)) << "killed by a signal";
-  EXPECT_EQ(WEXITSTATUS(st), 1);
-  EXPECT_NE(ap::test::Slurp(err.string()).find("File too large"), std::string::npos)
-      << ap::test::Slurp(err.string());
-  EXPECT_EQ(ap::test::Slurp(out.string()), "old");
-  EXPECT_EQ(std::distance(fs::directory_iterator(dir), fs::directory_iterator()), 1);
-  fs::remove_all(dir);
-  fs::remove(err);
+  const CommandResult r = ap::test::RunCommand(
+      "ulimit -f 20; '" + std::string(AP_BIN_DIR) +
+      "/avatarposer' retarget /usr/share/assimp/models/BVH/01_01.bvh '" + out + "'");
+  ASSERT_NE(r.exit_code, -1) << "killed by a signal";
+  EXPECT_EQ(r.exit_code, 1);
+  EXPECT_NE(r.error.find("File too large"), std::string::npos) << r.error;
+  EXPECT_EQ(ap::test::Slurp(out), "old");
+  EXPECT_EQ(std::distance(fs::directory_iterator(dir.path()), fs::directory_iterator()), 1);
 }
 
 // An unknown flag is named, even when a required option is missing too ("run --bogus" once
 // answered "--input is required"); a missing required option alone is still named.
 TEST(Inspect, AnUnknownFlagIsNamedBeforeAMissingOption) {
-  RunResult r = Inspect("run --bogus");
-  EXPECT_EQ(r.status, 2);
-  EXPECT_NE(r.err.find("--bogus"), std::string::npos) << r.err;
+  CommandResult r = Inspect("run --bogus");
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_NE(r.error.find("--bogus"), std::string::npos) << r.error;
   r = Inspect("run");
-  EXPECT_EQ(r.status, 2);
-  EXPECT_NE(r.err.find("--input is required"), std::string::npos) << r.err;
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_NE(r.error.find("--input is required"), std::string::npos) << r.error;
   r = Inspect("train --bogus 3");
-  EXPECT_EQ(r.status, 2);
-  EXPECT_NE(r.err.find("--bogus"), std::string::npos) << r.err;
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_NE(r.error.find("--bogus"), std::string::npos) << r.error;
 }
 
 TEST(Inspect, ErrorsAndHelp) {
-  RunResult r = Inspect("inspect /nonexistent/x.bvh");
-  EXPECT_EQ(r.status, 1);
-  EXPECT_NE(r.err.find("/nonexistent/x.bvh"), std::string::npos) << r.err;
+  CommandResult r = Inspect("inspect /nonexistent/x.bvh");
+  EXPECT_EQ(r.exit_code, 1);
+  EXPECT_NE(r.error.find("/nonexistent/x.bvh"), std::string::npos) << r.error;
   r = Inspect("inspect");
-  EXPECT_EQ(r.status, 2);
+  EXPECT_EQ(r.exit_code, 2);
   r = Inspect("inspect x.bvh --fps -3");
-  EXPECT_EQ(r.status, 2);
+  EXPECT_EQ(r.exit_code, 2);
   r = Inspect("inspect --help");
-  EXPECT_EQ(r.status, 0);
-  EXPECT_NE(r.out.find("--json"), std::string::npos);
-  EXPECT_NE(r.out.find("Example"), std::string::npos);
+  EXPECT_EQ(r.exit_code, 0);
+  EXPECT_NE(r.output.find("--json"), std::string::npos);
+  EXPECT_NE(r.output.find("Example"), std::string::npos);
   // A malformed file: exit 1 and the line of the problem.
-  const std::string bad =
-      (fs::temp_directory_path() / ("ap_inspect_bad_" + std::to_string(::getpid()) + ".bvh"))
-          .string();
+  const ap::test::TempDir dir("ap_inspect_bad");
+  const std::string bad = dir / "bad.bvh";
   std::ofstream(bad) << "HIERARCHY\nROOT r\n{\n OFFSET 0 0 x\n";
   r = Inspect("inspect '" + bad + "'");
-  fs::remove(bad);
-  EXPECT_EQ(r.status, 1);
-  EXPECT_NE(r.err.find(bad + ":4: bad number 'x'"), std::string::npos) << r.err;
+  EXPECT_EQ(r.exit_code, 1);
+  EXPECT_NE(r.error.find(bad + ":4: bad number 'x'"), std::string::npos) << r.error;
 }
 
 }  // namespace

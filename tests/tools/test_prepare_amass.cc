@@ -9,7 +9,6 @@
 // the generated test sets. AP_TEST_AVATARPOSER=/path/to/avatarposer tests another build's binary;
 // AP_TEST_TRAINER=/path/to/avatarposer trains with another build's (one with libtorch).
 #include <gtest/gtest.h>
-#include <sys/wait.h>
 
 #include <cmath>
 #include <cstdint>
@@ -26,6 +25,7 @@
 #include <vector>
 
 #include "../motion_fixtures.h"
+#include "../run_command.h"
 #include "io/npy.h"
 
 namespace ap {
@@ -44,22 +44,11 @@ std::string TrainerBinary() {
   return env && *env ? env : Binary();
 }
 
-struct RunResult {
-  int status = -1;
-  std::string out, err;
-};
+using test::CommandResult;
 
-// Runs `avatarposer args` with stdout and stderr captured in files of `dir`.
-RunResult RunTool(const test::TempDir& dir, const std::string& args,
-                  const std::string& binary = Binary()) {
-  const std::string out = dir / "stdout.txt", err = dir / "stderr.txt";
-  const std::string cmd = "'" + binary + "' " + args + " >'" + out + "' 2>'" + err + "'";
-  const int st = std::system(cmd.c_str());
-  RunResult r;
-  r.status = WIFEXITED(st) ? WEXITSTATUS(st) : -1;
-  r.out = ap::test::Slurp(out);
-  r.err = ap::test::Slurp(err);
-  return r;
+// Runs `avatarposer args` (or another binary), capturing stdout and stderr.
+CommandResult RunTool(const std::string& args, const std::string& binary = Binary()) {
+  return test::RunCommand("'" + binary + "' " + args);
 }
 
 // A prepared dataset read independently of offline/dataset.h (docs/dataset-format.md).
@@ -201,10 +190,10 @@ std::vector<std::string> Concat(std::vector<std::string> a, const std::vector<st
 }
 
 TEST_F(PrepareAmass, WritesP1AndTheThreeFolds) {
-  const RunResult r = RunTool(tmp_, Prepare());
-  ASSERT_EQ(r.status, 0) << r.err;
-  EXPECT_NE(r.out.find("8 listed files, 0 missing, 8 datasets written"), std::string::npos)
-      << r.out;
+  const CommandResult r = RunTool(Prepare());
+  ASSERT_EQ(r.exit_code, 0) << r.error;
+  EXPECT_NE(r.output.find("8 listed files, 0 missing, 8 datasets written"), std::string::npos)
+      << r.output;
   // AMASS-P1: the train lists of the three subsets, then their test lists, in list order.
   ExpectSet("amass-p1-train",
             Concat(Concat(Entries("CMU", "train"), Entries("BioMotionLab_NTroje", "train")),
@@ -212,10 +201,10 @@ TEST_F(PrepareAmass, WritesP1AndTheThreeFolds) {
   ExpectSet("amass-p1-test",
             Concat(Concat(Entries("CMU", "test"), Entries("BioMotionLab_NTroje", "test")),
                    Entries("MPI_HDM05", "test")));
-  EXPECT_NE(r.out.find("amass-p1-train.apds: 5 takes (BioMotionLab_NTroje 2, CMU 2, MPI_HDM05 "
-                       "1), 458 frames, 0.00 hours, 0 skipped"),
+  EXPECT_NE(r.output.find("amass-p1-train.apds: 5 takes (BioMotionLab_NTroje 2, CMU 2, MPI_HDM05 "
+                          "1), 458 frames, 0.00 hours, 0 skipped"),
             std::string::npos)
-      << r.out;
+      << r.output;
   // Each fold: train on both lists of two subsets, test on both lists of the third.
   const std::map<std::string, std::string> folds = {
       {"cmu", "CMU"}, {"bmlrub", "BioMotionLab_NTroje"}, {"hdm05", "MPI_HDM05"}};
@@ -232,9 +221,9 @@ TEST_F(PrepareAmass, WritesP1AndTheThreeFolds) {
     names.insert(te.names.begin(), te.names.end());
     EXPECT_EQ(names.size(), kTakes.size());  // together, every file once
   }
-  EXPECT_NE(r.out.find("amass-cross-hdm05-test.apds: 2 takes (MPI_HDM05 2), 211 frames"),
+  EXPECT_NE(r.output.find("amass-cross-hdm05-test.apds: 2 takes (MPI_HDM05 2), 211 frames"),
             std::string::npos)
-      << r.out;
+      << r.output;
 
   // Content: local rotations are the files' body poses at the kept frames (120 Hz: every
   // second; 60 Hz: every one), root 0 included; the head row is a rotation.
@@ -246,7 +235,7 @@ TEST_F(PrepareAmass, WritesP1AndTheThreeFolds) {
     const std::size_t step = kTakes.at(entry).fps == 120 ? 2 : 1;
     for (std::size_t f : {std::size_t{0}, std::size_t{7}, p1.frames[seq] - 1}) {
       const float* aa = p1.Row(seq, "local_aa", f);
-      for (std::size_t j = 1; j < 22; ++j)
+      for (std::size_t j = 1; j < smpl::kNumJoints; ++j)
         for (std::size_t c = 0; c < 3; ++c)
           EXPECT_NEAR(aa[3 * j + c], p[f * step * 156 + 3 * j + c], 1e-5)
               << entry << " frame " << f << " joint " << j;
@@ -260,76 +249,76 @@ TEST_F(PrepareAmass, WritesP1AndTheThreeFolds) {
 }
 
 TEST_F(PrepareAmass, OneProtocolOnlyAndFourTrackers) {
-  RunResult r = RunTool(tmp_, Prepare("--protocol amass-cross --trackers 4 -j 1"));
-  ASSERT_EQ(r.status, 0) << r.err;
-  EXPECT_NE(r.out.find("6 datasets written"), std::string::npos) << r.out;
+  CommandResult r = RunTool(Prepare("--protocol amass-cross --trackers 4 -j 1"));
+  ASSERT_EQ(r.exit_code, 0) << r.error;
+  EXPECT_NE(r.output.find("6 datasets written"), std::string::npos) << r.output;
   EXPECT_FALSE(fs::exists(out_ / "amass-p1-train.apds"));
   const Apds d = ReadApds(out_ / "amass-cross-cmu-test.apds");
   EXPECT_EQ(d.header["num_trackers"], 4);
   EXPECT_EQ(d.header["feature_dim"], 72);
-  r = RunTool(tmp_, Prepare("--protocol amass-p1"));
-  ASSERT_EQ(r.status, 0) << r.err;
-  EXPECT_NE(r.out.find("8 listed files, 0 missing, 2 datasets written"), std::string::npos)
-      << r.out;
-  r = RunTool(tmp_, Prepare("--protocol amass-p2"));
-  EXPECT_EQ(r.status, 1);
-  EXPECT_NE(r.err.find("--protocol must be amass, amass-p1 or amass-cross, not 'amass-p2'"),
+  r = RunTool(Prepare("--protocol amass-p1"));
+  ASSERT_EQ(r.exit_code, 0) << r.error;
+  EXPECT_NE(r.output.find("8 listed files, 0 missing, 2 datasets written"), std::string::npos)
+      << r.output;
+  r = RunTool(Prepare("--protocol amass-p2"));
+  EXPECT_EQ(r.exit_code, 1);
+  EXPECT_NE(r.error.find("--protocol must be amass, amass-p1 or amass-cross, not 'amass-p2'"),
             std::string::npos)
-      << r.err;
+      << r.error;
 }
 
 TEST_F(PrepareAmass, MissingRootFilesAndSubsetsAreErrorsThatSayWhichAndHowMany) {
-  RunResult r = RunTool(tmp_, "prepare --amass-root /nonexistent/amass --splits '" +
-                                  splits_.path() + "' --out-dir '" + out_.path() + "'");
-  EXPECT_EQ(r.status, 1);
-  EXPECT_NE(r.err.find("AMASS root '/nonexistent/amass' is not a folder"), std::string::npos)
-      << r.err;
+  CommandResult r = RunTool("prepare --amass-root /nonexistent/amass --splits '" + splits_.path() +
+                            "' --out-dir '" + out_.path() + "'");
+  EXPECT_EQ(r.exit_code, 1);
+  EXPECT_NE(r.error.find("AMASS root '/nonexistent/amass' is not a folder"), std::string::npos)
+      << r.error;
 
   const std::string gone = "MPI_HDM05/dg/HDM_dg_05-02_01_120_poses.npz";
   fs::remove(root_ / gone);
-  r = RunTool(tmp_, Prepare());
-  EXPECT_EQ(r.status, 1);
-  EXPECT_NE(r.err.find("1 of 8 listed AMASS files are missing under '" + root_.path() +
-                       "' (MPI_HDM05: 1 of 2); first missing: " + (root_ / gone)),
+  r = RunTool(Prepare());
+  EXPECT_EQ(r.exit_code, 1);
+  EXPECT_NE(r.error.find("1 of 8 listed AMASS files are missing under '" + root_.path() +
+                         "' (MPI_HDM05: 1 of 2); first missing: " + (root_ / gone)),
             std::string::npos)
-      << r.err;
-  EXPECT_NE(r.err.find("--allow-missing"), std::string::npos) << r.err;
+      << r.error;
+  EXPECT_NE(r.error.find("--allow-missing"), std::string::npos) << r.error;
   EXPECT_FALSE(fs::exists(out_ / "amass-p1-train.apds"));  // nothing written
 
   // --allow-missing: skipped where listed, counted in the summary.
-  r = RunTool(tmp_, Prepare("--allow-missing"));
-  ASSERT_EQ(r.status, 0) << r.err;
-  EXPECT_NE(r.out.find("8 listed files, 1 missing, 8 datasets written"), std::string::npos)
-      << r.out;
-  EXPECT_NE(r.out.find("amass-cross-hdm05-test.apds: 1 takes (MPI_HDM05 1), 121 frames, 0.00 "
-                       "hours, 1 skipped"),
+  r = RunTool(Prepare("--allow-missing"));
+  ASSERT_EQ(r.exit_code, 0) << r.error;
+  EXPECT_NE(r.output.find("8 listed files, 1 missing, 8 datasets written"), std::string::npos)
+      << r.output;
+  EXPECT_NE(r.output.find("amass-cross-hdm05-test.apds: 1 takes (MPI_HDM05 1), 121 frames, 0.00 "
+                          "hours, 1 skipped"),
             std::string::npos)
-      << r.out;
+      << r.output;
   EXPECT_EQ(ReadApds(out_ / "amass-p1-test.apds").names.size(), 2u);
 
   // A whole subset folder missing: its count and the folder names looked for.
   fs::remove_all(root_ / "MPI_HDM05");
-  r = RunTool(tmp_, Prepare());
-  EXPECT_EQ(r.status, 1);
-  EXPECT_NE(r.err.find("2 of 8 listed AMASS files are missing under '" + root_.path() +
-                       "' (MPI_HDM05: 2 of 2, no folder MPI_HDM05/ or HDM05/)"),
+  r = RunTool(Prepare());
+  EXPECT_EQ(r.exit_code, 1);
+  EXPECT_NE(r.error.find("2 of 8 listed AMASS files are missing under '" + root_.path() +
+                         "' (MPI_HDM05: 2 of 2, no folder MPI_HDM05/ or HDM05/)"),
             std::string::npos)
-      << r.err;
+      << r.error;
   // With --allow-missing the fold whose test set is empty is reported, not written.
   fs::remove(out_ / "amass-cross-hdm05-test.apds");
-  r = RunTool(tmp_, Prepare("--allow-missing"));
-  ASSERT_EQ(r.status, 0) << r.err;
-  EXPECT_NE(r.out.find("amass-cross-hdm05-test.apds: not written, no readable take"),
+  r = RunTool(Prepare("--allow-missing"));
+  ASSERT_EQ(r.exit_code, 0) << r.error;
+  EXPECT_NE(r.output.find("amass-cross-hdm05-test.apds: not written, no readable take"),
             std::string::npos)
-      << r.out;
+      << r.output;
   EXPECT_FALSE(fs::exists(out_ / "amass-cross-hdm05-test.apds"));
 }
 
 TEST_F(PrepareAmass, NewerAmassFolderNamesAreAccepted) {
   fs::rename(root_ / "BioMotionLab_NTroje", root_ / "BMLrub");
   fs::rename(root_ / "MPI_HDM05", root_ / "HDM05");
-  const RunResult r = RunTool(tmp_, Prepare("--protocol amass-p1"));
-  ASSERT_EQ(r.status, 0) << r.err;
+  const CommandResult r = RunTool(Prepare("--protocol amass-p1"));
+  ASSERT_EQ(r.exit_code, 0) << r.error;
   // Sequences keep the split-list names.
   ExpectSet("amass-p1-test",
             Concat(Concat(Entries("CMU", "test"), Entries("BioMotionLab_NTroje", "test")),
@@ -339,47 +328,46 @@ TEST_F(PrepareAmass, NewerAmassFolderNamesAreAccepted) {
 TEST_F(PrepareAmass, BadFilesAreSkippedAndListed) {
   const std::string bad = "CMU/142/142_09_poses.npz";
   std::ofstream(root_ / bad) << "not a zip";
-  const RunResult r = RunTool(tmp_, Prepare("--protocol amass-p1"));
-  ASSERT_EQ(r.status, 0) << r.err;
-  EXPECT_NE(r.out.find("amass-p1-train.apds: 4 takes (BioMotionLab_NTroje 2, CMU 1, MPI_HDM05 "
-                       "1), 358 frames, 0.00 hours, 1 skipped"),
+  const CommandResult r = RunTool(Prepare("--protocol amass-p1"));
+  ASSERT_EQ(r.exit_code, 0) << r.error;
+  EXPECT_NE(r.output.find("amass-p1-train.apds: 4 takes (BioMotionLab_NTroje 2, CMU 1, MPI_HDM05 "
+                          "1), 358 frames, 0.00 hours, 1 skipped"),
             std::string::npos)
-      << r.out;
-  EXPECT_NE(r.out.find("  skipped " + (root_ / bad) + ": "), std::string::npos) << r.out;
+      << r.output;
+  EXPECT_NE(r.output.find("  skipped " + (root_ / bad) + ": "), std::string::npos) << r.output;
 }
 
 TEST_F(PrepareAmass, OverlappingOrMissingListsAndUsageErrors) {
   // A test entry also in a train list.
   { std::ofstream(splits_ / "CMU/test_split.txt", std::ios::app) << "CMU/142/142_04_poses.npz\n"; }
-  RunResult r = RunTool(tmp_, Prepare());
-  EXPECT_EQ(r.status, 1);
+  CommandResult r = RunTool(Prepare());
+  EXPECT_EQ(r.exit_code, 1);
   EXPECT_NE(
-      r.err.find("'CMU/142/142_04_poses.npz' is listed in " + (splits_ / "CMU/train_split.txt") +
-                 " and in " + (splits_ / "CMU/test_split.txt")),
+      r.error.find("'CMU/142/142_04_poses.npz' is listed in " + (splits_ / "CMU/train_split.txt") +
+                   " and in " + (splits_ / "CMU/test_split.txt")),
       std::string::npos)
-      << r.err;
+      << r.error;
   { std::ofstream(splits_ / "CMU/test_split.txt") << "CMU/142/142_19_poses.npz\n"; }
-  ASSERT_EQ(RunTool(tmp_, Prepare()).status, 0);
+  ASSERT_EQ(RunTool(Prepare()).exit_code, 0);
   fs::remove(splits_ / "MPI_HDM05/test_split.txt");
-  r = RunTool(tmp_, Prepare());
-  EXPECT_EQ(r.status, 1);
-  EXPECT_NE(r.err.find(splits_ / "MPI_HDM05/test_split.txt" + ": cannot open split list"),
+  r = RunTool(Prepare());
+  EXPECT_EQ(r.exit_code, 1);
+  EXPECT_NE(r.error.find(splits_ / "MPI_HDM05/test_split.txt" + ": cannot open split list"),
             std::string::npos)
-      << r.err;
-  r = RunTool(tmp_,
-              "prepare --amass-root '" + root_.path() + "' --splits /nonexistent --out-dir x");
-  EXPECT_EQ(r.status, 1);
-  EXPECT_NE(r.err.find("/nonexistent: not a folder (--splits"), std::string::npos) << r.err;
+      << r.error;
+  r = RunTool("prepare --amass-root '" + root_.path() + "' --splits /nonexistent --out-dir x");
+  EXPECT_EQ(r.exit_code, 1);
+  EXPECT_NE(r.error.find("/nonexistent: not a folder (--splits"), std::string::npos) << r.error;
   // Usage: --splits and --out-dir are needed, --out and --root do not go with --amass-root.
-  EXPECT_EQ(RunTool(tmp_, "prepare --amass-root '" + root_.path() + "' --out-dir x").status, 2);
-  EXPECT_EQ(RunTool(tmp_, "prepare --amass-root '" + root_.path() + "' --splits x").status, 2);
-  EXPECT_EQ(RunTool(tmp_, Prepare("--out x.apds")).status, 2);
-  EXPECT_EQ(RunTool(tmp_, Prepare("--root x")).status, 2);
-  EXPECT_EQ(RunTool(tmp_, "prepare --splits x --out y.apds a.npz").status, 2);
-  EXPECT_EQ(RunTool(tmp_, "prepare").status, 2);
-  r = RunTool(tmp_, "prepare --help");
-  EXPECT_EQ(r.status, 0);
-  EXPECT_NE(r.out.find("--amass-root"), std::string::npos);
+  EXPECT_EQ(RunTool("prepare --amass-root '" + root_.path() + "' --out-dir x").exit_code, 2);
+  EXPECT_EQ(RunTool("prepare --amass-root '" + root_.path() + "' --splits x").exit_code, 2);
+  EXPECT_EQ(RunTool(Prepare("--out x.apds")).exit_code, 2);
+  EXPECT_EQ(RunTool(Prepare("--root x")).exit_code, 2);
+  EXPECT_EQ(RunTool("prepare --splits x --out y.apds a.npz").exit_code, 2);
+  EXPECT_EQ(RunTool("prepare").exit_code, 2);
+  r = RunTool("prepare --help");
+  EXPECT_EQ(r.exit_code, 0);
+  EXPECT_NE(r.output.find("--amass-root"), std::string::npos);
 }
 
 // The real split lists: every entry counted per subset in the error for an empty AMASS root.
@@ -393,25 +381,25 @@ TEST(PrepareAmassRealLists, SizesOfTheRealSplitLists) {
       const std::string list = ap::test::Slurp(splits + "/" + subset + "/" + part + "_split.txt");
       for (const std::string& e : entries) EXPECT_NE(list.find(e + "\n"), std::string::npos) << e;
     }
-  const RunResult r = RunTool(tmp, "prepare --amass-root '" + root.path() + "' --splits '" +
-                                       splits + "' --out-dir '" + (tmp / "out") + "'");
-  EXPECT_EQ(r.status, 1);
-  EXPECT_NE(r.err.find("5356 of 5356 listed AMASS files are missing under '" + root.path() +
-                       "' (BioMotionLab_NTroje: 3061 of 3061, no folder BioMotionLab_NTroje/ or "
-                       "BMLrub/; CMU: 2080 of 2080, no folder CMU/; MPI_HDM05: 215 of 215, no "
-                       "folder MPI_HDM05/ or HDM05/); first missing: " +
-                       root.path() + "/CMU/142/142_04_poses.npz"),
+  const CommandResult r = RunTool("prepare --amass-root '" + root.path() + "' --splits '" + splits +
+                                  "' --out-dir '" + (tmp / "out") + "'");
+  EXPECT_EQ(r.exit_code, 1);
+  EXPECT_NE(r.error.find("5356 of 5356 listed AMASS files are missing under '" + root.path() +
+                         "' (BioMotionLab_NTroje: 3061 of 3061, no folder BioMotionLab_NTroje/ or "
+                         "BMLrub/; CMU: 2080 of 2080, no folder CMU/; MPI_HDM05: 215 of 215, no "
+                         "folder MPI_HDM05/ or HDM05/); first missing: " +
+                         root.path() + "/CMU/142/142_04_poses.npz"),
             std::string::npos)
-      << r.err;
+      << r.error;
 }
 
 // `avatarposer eval` on the generated AMASS-P1 test set with the shipped model: every test
 // sequence scored, IK puts the hands on the controllers.
 void ExpectEval(const test::TempDir& tmp, const std::string& model, const std::string& data,
                 std::size_t sequences, std::size_t frames) {
-  const RunResult r = RunTool(tmp, "eval --model '" + model + "' --data '" + data + "' --json '" +
-                                       (tmp / "eval.json") + "' --per-sequence -j 1");
-  ASSERT_EQ(r.status, 0) << r.err;
+  const CommandResult r = RunTool("eval --model '" + model + "' --data '" + data + "' --json '" +
+                                  (tmp / "eval.json") + "' --per-sequence -j 1");
+  ASSERT_EQ(r.exit_code, 0) << r.error;
   const json j = json::parse(ap::test::Slurp(tmp / "eval.json"));
   for (const char* pass : {"no_ik", "ik"}) {
     SCOPED_TRACE(pass);
@@ -430,7 +418,7 @@ void ExpectEval(const test::TempDir& tmp, const std::string& model, const std::s
 TEST_F(PrepareAmass, EvalOfTheShippedModelOnTheGeneratedTestSet) {
   const std::string model = std::string(AP_SOURCE_DIR) + "/models/avatarposer.safetensors";
   if (!fs::exists(model)) GTEST_SKIP() << model << " not found";
-  ASSERT_EQ(RunTool(tmp_, Prepare("--protocol amass-p1")).status, 0);
+  ASSERT_EQ(RunTool(Prepare("--protocol amass-p1")).exit_code, 0);
   const Apds test = ReadApds(out_ / "amass-p1-test.apds");
   EXPECT_EQ(test.names.size(), 3u);
   ExpectEval(tmp_, model, out_ / "amass-p1-test.apds", 3, 75 + 70 + 90);
@@ -441,7 +429,7 @@ TEST_F(PrepareAmass, EvalOfTheShippedModelOnTheGeneratedTestSet) {
 // A tiny training on a fold's training set (a few iterations, a small network), exported
 // weights, eval on the fold's test set. Needs the trainer (libtorch).
 TEST_F(PrepareAmass, TinyTrainingOnAFoldThenEval) {
-  ASSERT_EQ(RunTool(tmp_, Prepare("--protocol amass-cross")).status, 0);
+  ASSERT_EQ(RunTool(Prepare("--protocol amass-cross")).exit_code, 0);
   const std::string run = tmp_ / "run";
   const std::string sets =
       " --set model.d_model=16 --set model.heads=2 --set model.layers=1 --set model.ff=32"
@@ -449,14 +437,13 @@ TEST_F(PrepareAmass, TinyTrainingOnAFoldThenEval) {
       " --set train.iterations=6 --set run.threads=1 --set run.device=cpu --set run.log_every=2"
       " --set run.checkpoint_every=6 --set run.progress=false --set run.out_dir='" +
       run + "' --set data.train='" + (out_ / "amass-cross-hdm05-train.apds") + "'";
-  const RunResult r = RunTool(
-      tmp_,
+  const CommandResult r = RunTool(
       "train --config '" + std::string(AP_SOURCE_DIR) + "/configs/avatarposer-paper.json'" + sets,
       TrainerBinary());
-  if (r.status != 0 && r.err.find("the trainer was not built") != std::string::npos)
+  if (r.exit_code != 0 && r.error.find("the trainer was not built") != std::string::npos)
     GTEST_SKIP() << "this build has no trainer (libtorch)";
-  ASSERT_EQ(r.status, 0) << r.err << r.out;
-  EXPECT_NE(r.out.find("trained iterations 0 -> 6"), std::string::npos) << r.out;
+  ASSERT_EQ(r.exit_code, 0) << r.error << r.output;
+  EXPECT_NE(r.output.find("trained iterations 0 -> 6"), std::string::npos) << r.output;
   ASSERT_TRUE(fs::exists(run + "/model.safetensors"));
   const std::string log = ap::test::Slurp(run + "/log.csv");
   EXPECT_NE(log.find("\n6,"), std::string::npos) << log;

@@ -8,6 +8,9 @@
 #include <filesystem>
 #include <random>
 
+#include "../file_fixtures.h"
+#include "../model_fixtures.h"
+#include "core/skeleton.h"
 #include "offline/dataset.h"
 #include "offline/train/model.h"
 #include "offline/train/trainer.h"
@@ -16,18 +19,15 @@
 namespace ap {
 namespace {
 
+constexpr int J = smpl::kNumJoints;
+
 namespace fs = std::filesystem;
 
 ModelConfig Small(Variant variant) {
-  ModelConfig m;
-  m.variant = variant;
-  m.d_model = 32;
-  m.layers = 2;
-  m.heads = 4;
-  m.ff = 64;
-  m.stabilizer_hidden = 32;
+  ModelConfig m = test::WithArch<ModelConfig>(test::SmallArch(variant));
+  // A decoder width unlike d_model's and the Stabilizer's, so that an exported or loaded head of
+  // the wrong width cannot pass for the right one.
   m.decoder_hidden = 48;
-  m.window = 12;
   return m;
 }
 
@@ -80,7 +80,7 @@ Exported Make(const ModelConfig& m, const std::string& name) {
   }
   TrainConfig cfg;
   cfg.model = m;
-  const fs::path dir = fs::path(::testing::TempDir());
+  const fs::path dir = fs::path(test::ScratchDir().path());
   e.f32 = (dir / ("ap_parity_" + name + ".safetensors")).string();
   e.f16 = (dir / ("ap_parity_" + name + "_f16.safetensors")).string();
   ExportSafetensors(e.net, cfg, 0, e.f32, false);
@@ -258,7 +258,7 @@ TEST(RuntimeParity, PredictTranslation) {
 // to the true one, it is the true pelvis orientation.
 TEST(RuntimeParity, PelvisFromHeadRecoversThePelvis) {
   torch::manual_seed(3);
-  torch::Tensor local = torch::randn({4, 22, 6});
+  torch::Tensor local = torch::randn({4, J, 6});
   torch::Tensor R = SixDToMatrixTorch(local);  // [4, 22, 3, 3]
   torch::Tensor head = R.select(1, 0);
   for (int j : {3, 6, 9, 12, 15}) head = torch::matmul(head, R.select(1, j));

@@ -9,6 +9,8 @@
 #include <functional>
 #include <random>
 
+#include "../file_fixtures.h"
+#include "../model_fixtures.h"
 #include "core/error.h"
 #include "core/safetensors.h"
 #include "core/skeleton.h"
@@ -23,23 +25,15 @@ namespace {
 
 namespace fs = std::filesystem;
 
-fs::path TempDir(const std::string& name) {
-  fs::path p = fs::path(::testing::TempDir()) / ("ap_train_" + name);
+// A path for a run's folder (not made yet) in this process's scratch folder.
+fs::path RunDir(const std::string& name) {
+  fs::path p = test::ScratchDir() / name;
   fs::remove_all(p);
   return p;
 }
 
 ModelConfig SmallModel(Variant variant = Variant::kPaper) {
-  ModelConfig m;
-  m.variant = variant;
-  m.d_model = 32;
-  m.layers = 2;
-  m.heads = 4;
-  m.ff = 64;
-  m.stabilizer_hidden = 32;
-  m.decoder_hidden = 32;
-  m.window = 12;
-  return m;
+  return test::WithArch<ModelConfig>(test::SmallArch(variant));
 }
 
 TrainConfig SmallRun(const std::string& dir, Variant variant, int iterations) {
@@ -142,7 +136,8 @@ TEST(TrainLoss, VelocityTermSeesOnlyFrameToFrameChange) {
   const int64_t B = 2, T = 5;
   TorchFk fk(torch::kCPU);
   // Targets: identity rotations (6D of I), the left elbow bending over the frames.
-  torch::Tensor target = torch::tensor({1.f, 0.f, 0.f, 0.f, 1.f, 0.f}).repeat({B * T, 22});
+  torch::Tensor target =
+      torch::tensor({1.f, 0.f, 0.f, 0.f, 1.f, 0.f}).repeat({B * T, smpl::kNumJoints});
   for (int64_t f = 0; f < B * T; ++f) {
     const double a = 0.2 * static_cast<double>(f % T);
     target[f][6 * smpl::kLeftElbow + 1] = static_cast<float>(std::sin(a));
@@ -266,7 +261,7 @@ TEST(TrainModel, SyntheticFeaturesFollowTheLayout) {
 }
 
 TEST(TrainLoop, LossDropsOnSyntheticData) {
-  const fs::path dir = TempDir("drop");
+  const fs::path dir = RunDir("drop");
   TrainConfig c = SmallRun(dir.string(), Variant::kPaper, 300);
   std::unique_ptr<WindowSource> train, val;
   OpenWindowSources(c, &train, &val);
@@ -293,7 +288,7 @@ TEST(TrainLoop, LossDropsOnSyntheticData) {
 }
 
 TEST(TrainLoop, StreamingVariantTrains) {
-  const fs::path dir = TempDir("stream");
+  const fs::path dir = RunDir("stream");
   TrainConfig c = SmallRun(dir.string(), Variant::kStreaming, 150);
   std::unique_ptr<WindowSource> train, val;
   OpenWindowSources(c, &train, &val);
@@ -309,7 +304,7 @@ TEST(TrainLoop, StreamingVariantTrains) {
 // The baselines and ablations train (the loss falls) and export files the runtime loads.
 void TrainsAndLoads(const std::string& name, Variant variant,
                     const std::function<void(TrainConfig*)>& change) {
-  const fs::path dir = TempDir(name);
+  const fs::path dir = RunDir(name);
   TrainConfig c = SmallRun(dir.string(), variant, 150);
   change(&c);
   std::unique_ptr<WindowSource> train, val;
@@ -347,7 +342,7 @@ std::map<std::string, std::vector<float>> AllTensors(const fs::path& file) {
 }
 
 TEST(TrainLoop, ResumeFromCheckpointIsExact) {
-  const fs::path a = TempDir("resume_a"), b = TempDir("resume_b");
+  const fs::path a = RunDir("resume_a"), b = RunDir("resume_b");
   TrainConfig ca = SmallRun(a.string(), Variant::kPaper, 24);
   ca.run.checkpoint_every = 8;
   ca.run.val_every = 12;
@@ -378,7 +373,7 @@ TEST(TrainLoop, ResumeFromCheckpointIsExact) {
 // train.init_from: a run of 0 iterations exports exactly the weights it started from; one that
 // trains on moves away from them; a file of another architecture is an error naming the option.
 TEST(TrainLoop, InitFromStartsFromTheGivenWeights) {
-  const fs::path first = TempDir("init_a"), second = TempDir("init_b"), third = TempDir("init_c");
+  const fs::path first = RunDir("init_a"), second = RunDir("init_b"), third = RunDir("init_c");
   std::unique_ptr<WindowSource> train, val;
   TrainConfig a = SmallRun(first.string(), Variant::kPaper, 6);
   OpenWindowSources(a, &train, &val);
@@ -405,7 +400,7 @@ TEST(TrainLoop, InitFromStartsFromTheGivenWeights) {
   // A four-input network from a three-input one: the embedding's columns move to where the
   // three trackers' features lie in the four-tracker layout, the pelvis tracker's start at zero,
   // and every other tensor is the three-input network's.
-  const fs::path fourth = TempDir("init_d");
+  const fs::path fourth = RunDir("init_d");
   TrainConfig widened = SmallRun(fourth.string(), Variant::kPaper, 0);
   widened.model.input_dim = FeatureDim(4);
   widened.data.synthetic_pelvis = true;
@@ -447,7 +442,7 @@ TEST(TrainLoop, InitFromStartsFromTheGivenWeights) {
 // iteration on (here after steps 11 and 12), the average survives a resume, and export of the
 // checkpoint gives the same average.
 TEST(TrainLoop, WeightAverageIsTheMeanOfTheLastStepsAndResumes) {
-  const fs::path plain = TempDir("avg_plain"), avg = TempDir("avg"), split = TempDir("avg_split");
+  const fs::path plain = RunDir("avg_plain"), avg = RunDir("avg"), split = RunDir("avg_split");
   std::unique_ptr<WindowSource> train, val;
   auto run = [&](const fs::path& dir, int iterations, int average_from) {
     TrainConfig c = SmallRun(dir.string(), Variant::kPaper, iterations);
@@ -569,7 +564,7 @@ std::vector<double> ReferenceForward(const SafeTensors& st, const ModelConfig& m
 }
 
 TEST(TrainExport, SafetensorsReproducesParametersAndOutputs) {
-  const fs::path dir = TempDir("export");
+  const fs::path dir = RunDir("export");
   TrainConfig c = SmallRun(dir.string(), Variant::kPaper, 10);
   std::unique_ptr<WindowSource> train, val;
   OpenWindowSources(c, &train, &val);

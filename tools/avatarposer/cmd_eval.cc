@@ -10,46 +10,20 @@
 #include "core/error.h"
 #include "engine_flags.h"
 #include "offline/evaluate.h"
-#include "offline/knn_pose.h"
-#include "runtime/network_model.h"
-#include "runtime/procedural_pose.h"
+#include "offline/pose_method.h"
 
 namespace {
 
 struct Args {
-  std::string method = "network", model, knn_data, data, json, trace;
+  std::string data, json, trace;
+  ap::tool::MethodFlags method;
   ap::tool::EngineFlags engine{"both"};
   bool per_sequence = false;
   std::size_t max = 0;
   std::uint64_t split_seed = 0;
   double twist_deg = 0;
-  int threads = 2, knn_k = ap::KnnOptions{}.k, knn_stride = ap::kKnnDefaultStride;
+  int threads = 2;
 };
-
-// The method's per-sequence model maker: one entry per method eval can score.
-ap::FrameModelFactory MakeMethod(const Args& a) {
-  if (a.method == "network") {
-    if (a.model.empty()) throw ap::tool::UsageError("--method network needs --model");
-    auto net =
-        std::make_shared<const ap::PoseNetwork>(ap::PoseNetwork::Load(a.model, a.engine.Load()));
-    std::printf("network: %s, %s products (%s kernels)\n", a.model.c_str(),
-                ap::kernels::PrecisionName(net->precision()), ap::kernels::IsaName(net->isa()));
-    return [net] { return std::make_unique<ap::NetworkFrameModel>(*net); };
-  }
-  if (a.method == "ik-only") return [] { return std::make_unique<ap::ProceduralPoseModel>(); };
-  if (a.method == "knn") {
-    if (a.knn_data.empty())
-      throw ap::tool::UsageError("--method knn needs --knn-data (e.g. TRAIN.apds#train)");
-    ap::KnnOptions o;
-    o.k = a.knn_k;
-    auto db = ap::KnnDatabase::Load(a.knn_data, a.knn_stride);
-    ap::KnnPoseModel check(db, o);  // bad options fail here, not in the workers
-    std::printf("KNN database: %zu entries from %s (every %d-th frame), k = %d\n", db->size(),
-                a.knn_data.c_str(), a.knn_stride, o.k);
-    return [db, o] { return std::make_unique<ap::KnnPoseModel>(db, o); };
-  }
-  throw ap::tool::UsageError("--method must be network, ik-only or knn, not '" + a.method + "'");
-}
 
 // The passes of --ik (both: without and with the analytic IK), named as in the JSON ("no_ik",
 // "ik"), each with the filter of --smoothing.
@@ -71,19 +45,7 @@ ap::tool::Registration reg(
     "eval", "Evaluate a model on a prepared test set (MPJRE, MPJPE, MPJVE, Jitter, ...)",
     [](CLI::App& app) {
       auto a = std::make_shared<Args>();
-      app.add_option("--method", a->method,
-                     "network, ik-only (procedural IK baseline) or knn (nearest training "
-                     "frames); docs/baselines.md")
-          ->capture_default_str();
-      app.add_option("--model", a->model, "weights file (.safetensors), for --method network");
-      app.add_option("--knn-data", a->knn_data,
-                     "--method knn: the training set, e.g. data/prepared/p1-train.apds#train");
-      app.add_option("--knn-k", a->knn_k, "--method knn: neighbours blended")
-          ->capture_default_str()
-          ->check(CLI::Range(1, 1000));
-      app.add_option("--knn-stride", a->knn_stride, "--method knn: keep every N-th training frame")
-          ->capture_default_str()
-          ->check(CLI::Range(1, 1000000));
+      a->method.Add(app);
       app.add_option("--data", a->data,
                      "prepared test set (.apds, from avatarposer prepare); PATH#val scores the "
                      "trainer's validation takes of a training set (PATH#train its training takes)")
@@ -112,7 +74,8 @@ ap::tool::Registration reg(
           "--data data/prepared/p1-train.apds#val   # validation");
       return [a] {
         const auto passes = Passes(a->engine);
-        const ap::FrameModelFactory method = MakeMethod(*a);
+        const ap::PoseMethod method = ap::MakePoseMethod(a->method.Options(a->engine.Load()));
+        std::printf("%s\n", method.description.c_str());
         const ap::DatasetPart data =
             ap::LoadDatasetPart(a->data, ap::kValidationFraction, a->split_seed);
         std::vector<ap::EngineOptions> options;
@@ -127,13 +90,14 @@ ap::tool::Registration reg(
           throw ap::Error(a->data +
                           ": no sequences to evaluate (that part of the dataset is empty)");
         eo.sequences = data.sequences;
-        const std::vector<ap::EvalResult> results = ap::Evaluate(method, options, *data.data, eo);
-        nlohmann::json json = {{"method", a->method}, {"model", a->model}, {"data", a->data}};
+        const std::vector<ap::EvalResult> results =
+            ap::Evaluate(method.make, options, *data.data, eo);
+        const ap::tool::MethodFlags& m = a->method;
+        nlohmann::json json = {{"method", m.method}, {"data", a->data}};
+        if (method.kind == ap::MethodKind::kNetwork) json["model"] = m.model;
         if (a->twist_deg != 0) json["twist_deg"] = a->twist_deg;
-        if (a->method == "knn")
-          json.update(
-              {{"knn_data", a->knn_data}, {"knn_k", a->knn_k}, {"knn_stride", a->knn_stride}});
-        const std::string who = a->method == "network" ? a->model : a->method;
+        if (method.kind == ap::MethodKind::kKnn)
+          json.update({{"knn_data", m.knn_data}, {"knn_k", m.knn_k}, {"knn_stride", m.knn_stride}});
         for (std::size_t p = 0; p < passes.size(); ++p) {
           const ap::EvalResult& r = results[p];
           const std::string how =
@@ -141,7 +105,7 @@ ap::tool::Registration reg(
                           : "without IK";
           std::printf(
               "%s on %s, %s, smoothing %s (%zu sequences, %zu frames, %.1f us/frame%s)\n",
-              who.c_str(), a->data.c_str(), how.c_str(),
+              method.label.c_str(), a->data.c_str(), how.c_str(),
               ap::SmoothingToString(r.engine.smoothing.value_or(ap::SmoothingParams{})).c_str(),
               r.sequences.size(), r.mean.frames, r.us_per_frame,
               p ? ", replayed model outputs" : "");

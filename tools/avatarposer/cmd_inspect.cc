@@ -1,8 +1,6 @@
 // `avatarposer inspect`: prints a motion file's skeleton (joint tree with channels and offsets),
 // frame count, frame rate and duration, as text or JSON, for BVH and AMASS .npz files.
 //   avatarposer inspect FILE [--json] [--fps F]
-#include <algorithm>
-#include <cctype>
 #include <cstdio>
 #include <iostream>
 #include <memory>
@@ -13,9 +11,9 @@
 
 #include "command.h"
 #include "core/error.h"
-#include "io/bvh.h"
-
 #include "io/amass.h"
+#include "io/bvh.h"
+#include "io/export.h"
 
 namespace ap::tool {
 namespace {
@@ -35,15 +33,10 @@ struct Report {
   double header_frame_time = 0;  // BVH only
   std::vector<double> betas;     // AMASS only
   std::string gender;            // AMASS only
+  int num_channels = 0;          // BVH only: values per frame line
+  BvhUnit unit{"m", 1.0};        // BVH only: the length unit its size suggests (GuessBvhUnit)
+  double rest_size = 0;          // BVH only: the rest body's extent, file units
 };
-
-bool EndsWithCI(const std::string& s, const std::string& suffix) {
-  if (s.size() < suffix.size()) return false;
-  return std::equal(suffix.rbegin(), suffix.rend(), s.rbegin(), [](char a, char b) {
-    return std::tolower(static_cast<unsigned char>(a)) ==
-           std::tolower(static_cast<unsigned char>(b));
-  });
-}
 
 std::string Num(double v) {
   char buf[32];
@@ -55,7 +48,7 @@ std::string Vec(const Vec3& v) { return Num(v.x()) + " " + Num(v.y()) + " " + Nu
 
 Report Load(const Args& a) {
   Report r;
-  if (EndsWithCI(a.file, ".npz")) {
+  if (FileExtension(a.file) == ".npz") {
     AmassSequence seq = LoadAmass(a.file);
     r.format = "amass-npz";
     r.motion = std::move(seq.motion);
@@ -65,6 +58,9 @@ Report Load(const Args& a) {
   } else {
     BvhFile b = ReadBvh(a.file);
     r.format = "bvh";
+    r.num_channels = b.num_channels();
+    r.unit = GuessBvhUnit(b);
+    r.rest_size = BvhRestExtent(b);
     r.motion = std::move(b.motion);
     r.joints = std::move(b.joints);
     r.header_fps = r.motion.fps;
@@ -99,9 +95,12 @@ void PrintJson(const Args& a, const Report& r) {
   j["fps_overridden"] = a.fps > 0;
   j["duration"] = r.motion.duration();
   j["num_joints"] = s.size();
-  int channels = 0;
-  for (const BvhJoint& bj : r.joints) channels += static_cast<int>(bj.channels.size());
-  if (r.format == "bvh") j["num_channels"] = channels;
+  if (r.format == "bvh") {
+    j["num_channels"] = r.num_channels;
+    j["unit_guess"] = r.unit.name;
+    j["metres_per_unit"] = r.unit.metres;
+    j["rest_size"] = r.rest_size;
+  }
   if (r.format == "amass-npz") {
     j["gender"] = r.gender;
     j["betas"] = r.betas;
@@ -134,11 +133,7 @@ void PrintText(const Args& a, const Report& r) {
   const Skeleton& s = r.motion.skeleton;
   std::ostringstream o;
   o << a.file << ": " << (r.format == "bvh" ? "BVH" : "AMASS npz") << ", " << s.size() << " joints";
-  if (r.format == "bvh") {
-    int channels = 0;
-    for (const BvhJoint& bj : r.joints) channels += static_cast<int>(bj.channels.size());
-    o << ", " << channels << " channels per frame";
-  }
+  if (r.format == "bvh") o << ", " << r.num_channels << " channels per frame";
   o << "\n";
   o << "frames:     " << r.motion.num_frames << "\n";
   o << "frame rate: " << Num(r.motion.fps) << " Hz";
@@ -149,6 +144,9 @@ void PrintText(const Args& a, const Report& r) {
   }
   o << "\n";
   o << "duration:   " << Num(r.motion.duration()) << " s\n";
+  if (r.format == "bvh")
+    o << "size:       " << Num(r.rest_size) << " units at rest; unit " << r.unit.name << " ("
+      << Num(r.unit.metres) << " m) makes it " << Num(r.rest_size * r.unit.metres) << " m\n";
   if (r.format == "amass-npz") {
     o << "gender:     " << (r.gender.empty() ? "(none)" : r.gender) << "\n";
     o << "betas:      " << r.betas.size() << "\n";

@@ -2,7 +2,6 @@
 // renderer of viz/render.h: front, side and top views, one row per frame.
 //   avatarposer render IN.bvh OUT.png [--frames 0,60,120] [--scale S] [--views front,side,top]
 //   avatarposer render --rest OUT.png
-#include <cmath>
 #include <iostream>
 #include <string>
 #include <vector>
@@ -15,92 +14,6 @@
 
 namespace ap::tool {
 namespace {
-
-// Units a BVH file may be in, metres per unit. "cmu-asf" is the cgspeed CMU conversion's unit
-// (the ASF length unit: 1/0.45 inch).
-struct Unit {
-  const char* name;
-  double metres;
-};
-constexpr Unit kUnits[] = {
-    {"m", 1.0}, {"cm", 0.01}, {"mm", 0.001}, {"inch", 0.0254}, {"cmu-asf", 0.0254 / 0.45}};
-
-// A "reference" root: joint 0 with exactly one child, as game rigs put a root on the floor
-// (Bandai's joint_Root) under the hips. Its bone says nothing about the body and is not drawn.
-bool HasReferenceRoot(const Skeleton& s) {
-  if (s.size() < 3) return false;
-  int children = 0;
-  for (int j = 1; j < s.size(); ++j) children += s.parents[j] == 0 ? 1 : 0;
-  return children == 1;
-}
-
-// Size of the rest body in file units: the largest extent of its bounding box (height for an
-// A- or I-pose, arm span for a T-pose; both about a body height), a reference root left out.
-double RestExtent(const BvhFile& bvh) {
-  Skeleton s = bvh.motion.skeleton;
-  const bool ref_root = HasReferenceRoot(s);
-  if (ref_root)
-    for (int j = 1; j < s.size(); ++j)
-      if (s.parents[j] == 0) s.offsets[j].setZero();
-  std::vector<Vec3> rest = s.RestPositions();
-  std::vector<Vec3> pts;
-  for (int j = ref_root ? 1 : 0; j < s.size(); ++j) {
-    pts.push_back(rest[j]);
-    if (j < static_cast<int>(bvh.joints.size()) && bvh.joints[j].has_end_site)
-      pts.push_back(rest[j] + bvh.joints[j].end_site);
-  }
-  Vec3 lo = pts.empty() ? Vec3::Zero() : pts[0], hi = lo;
-  for (const Vec3& p : pts) {
-    lo = lo.cwiseMin(p);
-    hi = hi.cwiseMax(p);
-  }
-  return (hi - lo).maxCoeff();
-}
-
-// Drops joint 0 (re-indexing parents), for a reference root.
-RenderSkeleton DropRoot(const RenderSkeleton& in) {
-  RenderSkeleton r = in;
-  r.positions.erase(r.positions.begin());
-  r.side.erase(r.side.begin());
-  r.parents.clear();
-  for (std::size_t j = 1; j < in.parents.size(); ++j)
-    r.parents.push_back(in.parents[j] <= 0 ? -1 : in.parents[j] - 1);
-  if (!r.joint_colors.empty()) r.joint_colors.erase(r.joint_colors.begin());
-  return r;
-}
-
-// The unit that makes the skeleton closest to 1.7 m (in log scale).
-Unit GuessUnit(double extent) {
-  Unit best = kUnits[0];
-  double best_err = 1e300;
-  for (const Unit& u : kUnits) {
-    const double err = std::abs(std::log(std::max(extent, 1e-9) * u.metres / 1.7));
-    if (err < best_err) {
-      best_err = err;
-      best = u;
-    }
-  }
-  return best;
-}
-
-// One frame's joints plus End Sites (as extra leaf joints), metres.
-RenderSkeleton FrameSkeleton(const BvhFile& bvh, std::size_t frame, double scale, Rgb color) {
-  const Motion& m = bvh.motion;
-  const int J = m.num_joints();
-  RenderSkeleton r = RenderSkeletonFromMotion(m, frame, color, scale);
-  std::vector<Mat3> grot(J);
-  std::vector<Vec3> gpos(J);
-  ForwardKinematicsWithTranslations(m.skeleton, m.rotations.data() + frame * J,
-                                    m.translations.data() + frame * J, 1, grot.data(), gpos.data());
-  if (bvh.joints.size() != static_cast<std::size_t>(J)) return r;
-  for (int j = 0; j < J; ++j) {
-    if (!bvh.joints[j].has_end_site) continue;
-    r.positions.push_back((gpos[j] + grot[j] * bvh.joints[j].end_site) * scale);
-    r.parents.push_back(j);
-    r.side.push_back(r.side[j]);
-  }
-  return HasReferenceRoot(m.skeleton) ? DropRoot(r) : r;
-}
 
 std::vector<View> ParseViews(const std::vector<std::string>& names) {
   std::vector<View> views;
@@ -167,13 +80,13 @@ int Run(const Args& a) {
     double scale = a.scale;
     std::string unit = "--scale";
     if (!(scale > 0)) {
-      const Unit u = GuessUnit(RestExtent(bvh));
+      const BvhUnit u = GuessBvhUnit(bvh);
       scale = u.metres;
       unit = u.name;
     }
     std::cout << a.files[0] << ": " << m.num_joints() << " joints, " << m.num_frames
               << " frames at " << m.fps << " Hz; unit " << unit << " (" << scale
-              << " m), rest size " << RestExtent(bvh) * scale << " m\n";
+              << " m), rest size " << BvhRestExtent(bvh) * scale << " m\n";
     std::vector<long> frames = a.frames.empty() ? std::vector<long>{0} : a.frames;
     for (long f : frames)
       if (f < 0 || static_cast<std::size_t>(f) >= m.num_frames)
@@ -183,7 +96,7 @@ int Run(const Args& a) {
     for (std::size_t i = 0; i < frames.size(); ++i) {
       const std::size_t f = static_cast<std::size_t>(frames[i]);
       const Rgb color = a.overlay ? PaletteColor(static_cast<int>(i)) : PaletteColor(0);
-      RenderSkeleton s = FrameSkeleton(bvh, f, scale, color);
+      RenderSkeleton s = RenderSkeletonFromBvh(bvh, f, scale, color);
       char label[64];
       std::snprintf(label, sizeof(label), "FRAME %zu  T=%.2f S", f,
                     m.fps > 0 ? static_cast<double>(f) / m.fps : 0.0);

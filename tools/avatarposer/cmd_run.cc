@@ -9,9 +9,8 @@
 #include "engine_flags.h"
 #include "io/bvh.h"
 #include "offline/metrics.h"
+#include "offline/pose_method.h"
 #include "offline/take_trackers.h"
-#include "runtime/network_model.h"
-#include "runtime/procedural_pose.h"
 #include "runtime/tracking_csv.h"
 #include "viz/render.h"
 
@@ -20,18 +19,13 @@ namespace {
 ap::tool::Registration reg(
     "run", "Turn tracker poses (CSV, or a BVH take) into a full-body BVH", [](CLI::App& app) {
       struct Args {
-        std::string model = ap::tool::DefaultModel(), method = "network", input, out, map = "auto",
-                    png;
+        std::string input, out, map = "auto", png;
+        ap::tool::MethodFlags method;
         ap::tool::EngineFlags engine;
         double fps = 0, fps_override = 0;
       };
       auto a = std::make_shared<Args>();
-      app.add_option("--method", a->method,
-                     "network, or ik-only (the procedural IK baseline: no model, "
-                     "docs/baselines.md)")
-          ->capture_default_str()
-          ->check(CLI::IsMember({"network", "ik-only"}));
-      app.add_option("--model", a->model, "weights file (--method network)")->capture_default_str();
+      a->method.Add(app);
       app.add_option("--input", a->input, "tracking CSV (docs/formats.md) or a BVH take")
           ->required();
       app.add_option("--out", a->out, "full-body BVH to write (SMPL-22, metres)")->required();
@@ -55,22 +49,20 @@ ap::tool::Registration reg(
       return [a] {
         const ap::EngineOptions o = a->engine.Options();
         const bool bvh_in = std::filesystem::path(a->input).extension() == ".bvh";
+        if (!a->png.empty() && !bvh_in)
+          throw ap::tool::UsageError("--png needs a BVH input (the take's body to draw beside)");
         ap::TakeTrackers take;
         if (bvh_in) {
           take = ap::TrackersFromBvh(a->input, a->map, a->fps_override);
         } else {
           take.tracking = ap::ReadTrackingCsv(a->input);
         }
-        std::unique_ptr<ap::PoseEngine> engine;
-        if (a->method == "network") {
-          engine = ap::MakeNetworkEngine(a->model, o, a->engine.Load());
-        } else {  // ik-only (--method is checked when parsed)
-          engine = ap::MakeProceduralEngine(o);
-        }
-        const std::string who = a->method == "network" ? a->model : a->method;
+        const ap::PoseMethod method = ap::MakePoseMethod(a->method.Options(a->engine.Load()));
+        std::unique_ptr<ap::PoseEngine> engine = ap::MakeEngine(method, o);
         if (engine->num_trackers() != take.tracking.num_trackers)
-          throw ap::Error(who + " takes " + std::to_string(engine->num_trackers()) + " trackers; " +
-                          a->input + " has " + std::to_string(take.tracking.num_trackers));
+          throw ap::Error(method.label + " takes " + std::to_string(engine->num_trackers()) +
+                          " trackers; " + a->input + " has " +
+                          std::to_string(take.tracking.num_trackers));
         ap::Motion out;
         out.skeleton = ap::Smpl22();
         out.fps = o.model_fps;
@@ -83,13 +75,7 @@ ap::tool::Registration reg(
             throw ap::Error(a->input + ": the input makes more than " +
                             std::to_string(ap::kMaxTrackingFrames) +
                             " model frames; split the recording");
-          for (const ap::BodyPose& b : engine->produced()) {
-            for (int j = 0; j < 22; ++j) {
-              out.rotations.push_back(b.local[j]);
-              out.translations.push_back(j == 0 ? b.position[0] : out.skeleton.offsets[j]);
-            }
-            ++out.num_frames;
-          }
+          for (const ap::BodyPose& b : engine->produced()) ap::AppendBodyFrame(b, &out);
         }
         if (out.num_frames == 0) throw ap::Error(a->input + ": no frames came out");
         const ap::Motion written = a->fps > 0 ? ap::Resample(out, a->fps) : out;
@@ -98,7 +84,7 @@ ap::tool::Registration reg(
             "%s: %zu frames at %g Hz from %zu input frames; %.1f us per model frame "
             "(%s, FK, IK) on one core\n",
             a->out.c_str(), written.num_frames, written.fps, take.tracking.frames.size(),
-            1e6 * seconds / static_cast<double>(out.num_frames), a->method.c_str());
+            1e6 * seconds / static_cast<double>(out.num_frames), a->method.method.c_str());
         const ap::EngineStats& st = engine->stats();
         if (st.dropped_backwards || st.invalid_samples || st.resets)
           std::printf(
@@ -107,43 +93,18 @@ ap::tool::Registration reg(
               st.dropped_backwards, st.invalid_samples, st.resets);
         if (bvh_in) {  // the take's own body is the ground truth
           const ap::Motion gt = ap::Resample(take.body, o.model_fps);
-          const std::size_t F = std::min(gt.num_frames, out.num_frames);
-          std::vector<ap::Vec3> gp, pp, ga(F * 22), pa(F * 22);
-          gt.GlobalPose(nullptr, &gp);
-          out.GlobalPose(nullptr, &pp);
-          gp.resize(F * 22);
-          pp.resize(F * 22);
-          for (std::size_t k = 0; k < F * 22; ++k) {
-            ga[k] = ap::MatrixToAxisAngle(gt.rotations[k]);
-            pa[k] = ap::MatrixToAxisAngle(out.rotations[k]);
-          }
-          const ap::SequenceMetrics m = ap::ComputeMetrics(a->input, pp, gp, pa, ga, o.model_fps);
+          const ap::SequenceMetrics m = ap::CompareMotions(a->input, out, gt);
           std::printf(
               "accuracy against the take's own body (%zu frames): MPJPE %.2f cm, MPJRE "
               "%.2f deg, MPJVE %.2f cm/s, hands %.2f cm, lower body %.2f cm, jitter %.2f "
               "(take %.2f)\n",
-              F, m.mpjpe_cm, m.mpjre_deg, m.mpjve_cms, m.hpe_cm, m.lpe_cm, m.jitter, m.jitter_gt);
+              m.frames, m.mpjpe_cm, m.mpjre_deg, m.mpjve_cms, m.hpe_cm, m.lpe_cm, m.jitter,
+              m.jitter_gt);
           if (!a->png.empty()) {
-            std::vector<std::vector<ap::RenderSkeleton>> rows;
-            std::vector<std::string> labels;
-            for (int i = 0; i < 4; ++i) {
-              const std::size_t f = F * (2 * i + 1) / 8;
-              ap::RenderSkeleton p = ap::RenderSkeletonFromMotion(out, f, {40, 100, 200});
-              const ap::RenderSkeleton g = ap::RenderSkeletonFromMotion(gt, f, {230, 120, 30});
-              double err = 0;
-              for (int j = 0; j < 22; ++j) {
-                const double e = (p.positions[j] - g.positions[j]).norm();
-                p.joint_colors.push_back(ap::ErrorColor(e, 0.10));
-                err += e / 22;
-              }
-              rows.push_back({g, p});
-              char label[96];
-              std::snprintf(label, sizeof label, "frame %zu  MPJPE %.1f cm", f, 100 * err);
-              labels.push_back(label);
-            }
             ap::RenderOptions ro;
             ro.caption = a->input + ": prediction (blue, joints by error) and take (orange)";
-            ap::WritePng(a->png, ap::RenderFilmstrip(rows, ro, labels));
+            ro.recenter_each_row = true;  // the take walks about: each row on its body
+            ap::WritePng(a->png, ap::RenderComparisonFilmstrip(out, gt, 4, ro));
             std::printf("wrote %s\n", a->png.c_str());
           }
         }

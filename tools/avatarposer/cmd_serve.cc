@@ -4,14 +4,12 @@
 #include <atomic>
 #include <csignal>
 #include <cstdio>
-#include <filesystem>
 
 #include "command.h"
 #include "core/error.h"
 #include "engine_flags.h"
+#include "offline/pose_method.h"
 #include "runtime/calibration.h"
-#include "runtime/engine_group.h"
-#include "runtime/network.h"
 #include "serve/osc_out.h"
 #include "serve/server.h"
 
@@ -24,9 +22,9 @@ ap::tool::Registration reg(
     "serve", "Stream tracker poses in (UDP JSON lines / OSC), body out (VRChat OSC, VMC)",
     [](CLI::App& app) {
       struct Args {
-        std::string model = ap::tool::DefaultModel(), listen = "127.0.0.1",
-                    vrchat = "127.0.0.1:9000", vmc = "127.0.0.1:39539", coords = "openxr",
-                    out_coords = "unity", calibration;
+        std::string listen = "127.0.0.1", vrchat = "127.0.0.1:9000", vmc = "127.0.0.1:39539",
+                    coords = "openxr", out_coords = "unity", calibration;
+        ap::tool::MethodFlags method;
         ap::tool::EngineFlags engine;
         int port = 9100, osc_port = 9101;
         double duration = 0, log_every = 5, tpose = 0, user_timeout = 10;
@@ -36,7 +34,7 @@ ap::tool::Registration reg(
         double stature = 0, arm_span = 0;
       };
       auto a = std::make_shared<Args>();
-      app.add_option("--model", a->model, "weights file (safetensors)")->capture_default_str();
+      a->method.Add(app);
       app.add_option("--port", a->port, "UDP port for JSON-lines frames")->capture_default_str();
       app.add_option("--osc-port", a->osc_port, "UDP port for OSC frames (-1: none)")
           ->capture_default_str();
@@ -97,6 +95,7 @@ ap::tool::Registration reg(
         o.osc_port = a->osc_port;
         o.vrchat = a->no_vrchat ? "" : a->vrchat;
         o.vmc = a->no_vmc ? "" : a->vmc;
+        const ap::MethodOptions mo = a->method.Options(a->engine.Load());
         std::string host;  // the addresses are checked before the model is loaded
         int port = 0;
         for (const auto& [flag, value] : {std::pair{"--vrchat", o.vrchat}, {"--vmc", o.vmc}}) {
@@ -125,12 +124,9 @@ ap::tool::Registration reg(
         ap::EngineOptions eo = a->engine.Options();
         eo.floor_y = cal.floor_height;
         eo.calibration = cal;
-        if (!std::filesystem::exists(a->model))
-          throw ap::Error(a->model + ": no such weights file (train one: avatarposer train)");
-        auto users = std::make_unique<ap::EngineGroup>(
-            ap::PoseNetwork::Load(a->model, a->engine.Load()), a->max_users, eo);
-        std::fprintf(stderr, "serve: model %s\n", a->model.c_str());
-        ap::serve::Server server(std::move(users), o);
+        const ap::PoseMethod method = ap::MakePoseMethod(mo);
+        std::fprintf(stderr, "serve: %s\n", method.description.c_str());
+        ap::serve::Server server(ap::MakeEngineGroup(method, a->max_users, eo), o);
         g_stop.store(false);
         std::signal(SIGINT, OnSignal);
         std::signal(SIGTERM, OnSignal);

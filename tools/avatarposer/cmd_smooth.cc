@@ -7,8 +7,8 @@
 #include "command.h"
 #include "core/atomic_file.h"
 #include "core/error.h"
+#include "offline/pose_method.h"
 #include "offline/smoothing_search.h"
-#include "runtime/network_model.h"
 
 namespace {
 
@@ -85,15 +85,16 @@ ap::tool::Registration reg(
           "--data data/prepared/p1-train.apds#val --out models/avatarposer.safetensors");
       return [a] {
         if (a->uniform) a->search.part_cutoffs_hz.clear();
-        auto net = std::make_shared<const ap::PoseNetwork>(ap::PoseNetwork::Load(a->model));
+        ap::MethodOptions mo;  // the network at the precision its file asks for
+        mo.model = a->model;
+        const ap::PoseMethod method = ap::MakePoseMethod(mo);
         const ap::DatasetPart data =
             ap::LoadDatasetPart(a->data, ap::kValidationFraction, a->split_seed);
         if (data.sequences.empty())
           throw ap::Error(a->data +
                           ": no sequences to evaluate (that part of the dataset is empty)");
         const ap::SmoothingSearchResult r =
-            ap::SearchSmoothing([net] { return std::make_unique<ap::NetworkFrameModel>(*net); },
-                                *data.data, data.sequences, a->search);
+            ap::SearchSmoothing(method.make, *data.data, data.sequences, a->search);
         std::cout << ap::SmoothingSearchTable(r, a->search);
         const ap::SmoothingParams& best = r.candidates[r.best].params;
         std::printf(

@@ -27,20 +27,12 @@ constexpr const char* kNotBuilt =
     "the trainer was not built (needs libtorch: scripts/install-deps.sh installs libtorch-dev; "
     "rebuild without -DAP_WITH_TORCH=OFF)";
 
-// This program's own path (for the ranks of --nproc, and to find avatarposer-train).
-std::string SelfPath() {
-  char buf[4096];
-  const ssize_t n = ::readlink("/proc/self/exe", buf, sizeof buf - 1);
-  if (n <= 0) throw ap::Error("cannot find this program's path (/proc/self/exe)");
-  return std::string(buf, static_cast<std::size_t>(n));
-}
-
 #ifndef AP_HAVE_TORCH
 // Replaces this process by avatarposer-train (beside this program) running `args`; returns 1
 // with the reason when it cannot.
 int HandOver(const std::string& command, const std::vector<std::string>& args) {
   const std::string trainer =
-      (std::filesystem::path(SelfPath()).parent_path() / "avatarposer-train").string();
+      (std::filesystem::path(ap::tool::SelfPath()).parent_path() / "avatarposer-train").string();
   if (!std::filesystem::exists(trainer)) {
     std::cerr << "avatarposer " << command << ": " << kNotBuilt << "\n";
     return 1;
@@ -76,7 +68,7 @@ ap::tool::Registration train_reg(
                 "either with torchrun's variables or with --nproc, not both");
           // Checked once here, so that a bad config fails before any rank starts.
           ap::TrainConfig::FromFile(*config, *sets).Validate();
-          std::vector<std::string> args = {SelfPath(), "train", "--config", *config};
+          std::vector<std::string> args = {ap::tool::SelfPath(), "train", "--config", *config};
           for (const std::string& s : *sets) args.insert(args.end(), {"--set", s});
           return ap::RunLocalRanks(args, *nproc);
         }

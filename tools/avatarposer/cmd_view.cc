@@ -2,25 +2,25 @@
 // opens from disk in any browser: the prediction, optionally the ground truth (side by side or
 // overlaid, joints coloured by error, per-frame MPJPE), the head and wrist trackers.
 //   avatarposer view PRED.bvh [--gt GT.bvh] --out page.html [--title T] [--overlay]
-//   avatarposer view MOTION.glb --out page.html       (a .glb from `avatarposer convert`)
+//   avatarposer view MOTION.glb --out page.html       (a .glb or .gltf from `avatarposer convert`)
 #include <cmath>
 #include <cstdio>
-#include <fstream>
 #include <memory>
-#include <sstream>
 #include <string>
 
 #include "command.h"
+#include "core/atomic_file.h"
 #include "core/error.h"
 #include "core/motion.h"
 #include "io/export.h"
+#include "offline/metrics.h"
 #include "viz/viewer_page.h"
 
 namespace ap::tool {
 namespace {
 
 struct Args {
-  double scale = 1.0;
+  double scale = 0;  // 0: guess each BVH file's unit
   std::string in, gt, out, title;
   bool overlay = false;
   bool no_trackers = false;
@@ -28,41 +28,18 @@ struct Args {
   double full_red_cm = 10.0;
 };
 
-std::string ReadBytes(const std::string& path) {
-  std::ifstream f(path, std::ios::binary);
-  if (!f) throw Error(path + ": cannot open");
-  std::ostringstream s;
-  s << f.rdbuf();
-  if (f.bad()) throw Error(path + ": cannot read");
-  return s.str();
-}
-
-// Mean per-joint position error over the frames both motions have (same fps assumed), metres.
-double MeanMpjpe(const Motion& pred, const Motion& gt) {
-  std::vector<Mat3> r;
-  std::vector<Vec3> p, g;
-  pred.GlobalPose(&r, &p);
-  gt.GlobalPose(&r, &g);
-  const std::size_t n = std::min(p.size(), g.size());
-  double sum = 0;
-  for (std::size_t i = 0; i < n; ++i) sum += (p[i] - g[i]).norm();
-  return n ? sum / static_cast<double>(n) : 0.0;
-}
-
 int Run(const Args& a) {
   ViewerPageOptions o;
   o.side_by_side = !a.overlay;
   o.error_full_red_m = a.full_red_cm / 100.0;
   const std::string ext = FileExtension(a.in);
-  if (ext == ".glb") {
-    if (!a.gt.empty()) {
-      std::fprintf(stderr,
-                   "avatarposer view: --gt does not go with a .glb (put the ground truth "
-                   "in it: avatarposer convert PRED GT.glb --gt GT)\n");
-      return 2;
-    }
+  if (ext == ".glb" || ext == ".gltf") {
+    if (!a.gt.empty())
+      throw UsageError("--gt does not go with a " + ext +
+                       " (put the ground truth in it: avatarposer convert PRED OUT" + ext +
+                       " --gt GT)");
     o.title = a.title.empty() ? ap::tool::BaseName(a.in) : a.title;
-    WriteGlbViewerPage(a.out, ReadBytes(a.in), o);
+    WriteGltfViewerPage(a.out, ReadFile(a.in), o);
     std::printf("wrote %s: %s through GLTFLoader\n", a.out.c_str(), a.in.c_str());
     return 0;
   }
@@ -84,7 +61,11 @@ int Run(const Args& a) {
   WriteViewerPage(a.out, pred, gtp, trackers, o);
   std::printf("wrote %s: %zu frames at %g Hz, %d joints", a.out.c_str(), pred.num_frames, pred.fps,
               pred.num_joints());
-  if (gtp) std::printf(", mean MPJPE %.2f cm", 100.0 * MeanMpjpe(pred, gt));
+  if (gtp && IsSmpl22Skeleton(pred.skeleton) && IsSmpl22Skeleton(gt.skeleton)) {
+    const SequenceMetrics m = CompareMotions(a.in, pred, gt);
+    std::printf(", MPJPE %.2f cm, MPJRE %.2f deg over %zu frames", m.mpjpe_cm, m.mpjre_deg,
+                m.frames);
+  }
   std::printf("\n");
   return 0;
 }
@@ -93,10 +74,12 @@ Registration reg(
     "view", "Write a self-contained HTML page that plays a motion (and its ground truth)",
     [](CLI::App& app) {
       auto a = std::make_shared<Args>();
-      app.add_option("input", a->in, "prediction: .bvh (SMPL-22 for trackers), AMASS .npz or .glb")
+      app.add_option("input", a->in,
+                     "prediction: .bvh (SMPL-22 for trackers), AMASS .npz, .glb or .gltf")
           ->required();
       app.add_option("--scale", a->scale,
-                     "metres per BVH unit (0.01 for centimetres; CMU-ASF takes: 0.0564)")
+                     "metres per BVH unit (0.01 for centimetres; default: guessed from the "
+                     "skeleton's size among m, cm, mm, inch and the CMU-ASF unit)")
           ->check(ap::tool::FiniteRange(1e-300, 1e300));
       app.add_option("--gt", a->gt, "ground truth (.bvh or .npz, same skeleton)");
       app.add_option("--out,-o", a->out, "HTML page to write")->required();

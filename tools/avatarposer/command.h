@@ -6,7 +6,9 @@
 // flag or subcommand, a missing or bad value: CLI11's errors and UsageError).
 #pragma once
 
+#include <unistd.h>
 #include <CLI/CLI.hpp>
+
 #include <cstdio>
 #include <functional>
 #include <string>
@@ -25,6 +27,14 @@ struct UsageError : Error {
 inline std::string BaseName(const std::string& path) {
   const std::size_t slash = path.find_last_of('/');
   return slash == std::string::npos ? path : path.substr(slash + 1);
+}
+
+// This program's own path (/proc/self/exe): the trainer and the installed models sit beside it.
+inline std::string SelfPath() {
+  char buf[4096];
+  const ssize_t n = ::readlink("/proc/self/exe", buf, sizeof buf - 1);
+  if (n <= 0) throw Error("cannot find this program's path (/proc/self/exe)");
+  return std::string(buf, static_cast<std::size_t>(n));
 }
 
 // A number as a person reads it: 6 significant digits (1e+300, not 300 digits).

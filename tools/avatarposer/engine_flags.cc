@@ -10,9 +10,46 @@
 namespace ap::tool {
 
 std::string DefaultModel() {
-  if (std::filesystem::exists("models/avatarposer.safetensors"))
-    return "models/avatarposer.safetensors";
+  const std::string file = "avatarposer.safetensors";
+  if (std::filesystem::exists("models/" + file)) return "models/" + file;
+  const std::filesystem::path installed =  // PREFIX/bin/avatarposer: PREFIX/share/avatarposer
+      std::filesystem::path(SelfPath()).parent_path().parent_path() / "share" / "avatarposer" /
+      "models" / file;
+  if (std::filesystem::exists(installed)) return installed.lexically_normal().string();
   return AP_DEFAULT_MODEL;
+}
+
+void MethodFlags::Add(CLI::App& app) {
+  app.add_option("--method", method,
+                 "network (the trained model), ik-only (the procedural IK baseline) or knn "
+                 "(nearest training frames); docs/baselines.md")
+      ->capture_default_str()
+      ->check(CLI::IsMember(MethodNames()));
+  app.add_option("--model", model, "--method network: the weights file")->capture_default_str();
+  app.add_option("--knn-data", knn_data,
+                 "--method knn: the training set, e.g. data/prepared/p1-train.apds#train");
+  app.add_option("--knn-k", knn_k, "--method knn: neighbours blended")
+      ->capture_default_str()
+      ->check(CLI::Range(1, 1000));
+  app.add_option("--knn-stride", knn_stride, "--method knn: keep every N-th training frame")
+      ->capture_default_str()
+      ->check(CLI::Range(1, 1000000));
+}
+
+MethodOptions MethodFlags::Options(const LoadOptions& load) const {
+  MethodOptions o;
+  if (!ParseMethod(method, &o.kind))
+    throw UsageError("--method must be network, ik-only or knn, not '" + Printable(method) + "'");
+  if (o.kind == MethodKind::kNetwork && model.empty())
+    throw UsageError("--method network needs --model");
+  if (o.kind == MethodKind::kKnn && knn_data.empty())
+    throw UsageError("--method knn needs --knn-data (e.g. TRAIN.apds#train)");
+  o.model = model;
+  o.load = load;
+  o.knn_data = knn_data;
+  o.knn_stride = knn_stride;
+  o.knn.k = knn_k;
+  return o;
 }
 
 void EngineFlags::Add(CLI::App& app, const std::string& ik_help) {

@@ -2,12 +2,12 @@
 // malloc tuning: the torch-free part of the trainer (trainer.h).
 #include <malloc.h>
 
-#include <fstream>
 #include <limits>
 #include <nlohmann/json.hpp>
 #include <sstream>
 #include <type_traits>
 
+#include "core/atomic_file.h"
 #include "core/error.h"
 #include "offline/dataset.h"
 #include "offline/train/synthetic_source.h"
@@ -247,11 +247,7 @@ TrainConfig TrainConfig::FromJson(const std::string& text, const std::vector<std
 }
 
 TrainConfig TrainConfig::FromFile(const std::string& path, const std::vector<std::string>& sets) {
-  std::ifstream in(path);
-  if (!in) throw Error(path + ": cannot open config file");
-  std::stringstream ss;
-  ss << in.rdbuf();
-  return FromJson(ss.str(), sets, path);
+  return FromJson(ReadFile(path, "config file"), sets, path);
 }
 
 void TrainConfig::Validate() const {

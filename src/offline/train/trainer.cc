@@ -12,8 +12,8 @@
 #include <fstream>
 #include <iostream>
 #include <nlohmann/json.hpp>
-#include <sstream>
 
+#include "core/atomic_file.h"
 #include "core/error.h"
 #include "core/skeleton.h"
 #include "offline/train/distributed.h"
@@ -53,21 +53,6 @@ double LearningRate(const OptimConfig& o, long long it) {
     drops = it / o.lr_step;
   }
   return o.lr * std::pow(o.lr_gamma, static_cast<double>(drops));
-}
-
-std::string ReadFile(const fs::path& p) {
-  std::ifstream in(p, std::ios::binary);
-  if (!in) throw Error(p.string() + ": cannot open");
-  std::stringstream ss;
-  ss << in.rdbuf();
-  return ss.str();
-}
-
-void WriteFile(const fs::path& p, const std::string& s) {
-  std::ofstream out(p, std::ios::binary | std::ios::trunc);
-  out << s;
-  out.flush();
-  if (!out) throw Error(p.string() + ": write failed");
 }
 
 std::string FormatDuration(double s) {
@@ -204,7 +189,7 @@ void SaveCheckpoint(const fs::path& dir, const TrainConfig& cfg, AvatarPoserNet&
   const fs::path tmp = dir.string() + ".tmp", old = dir.string() + ".old";
   fs::remove_all(tmp);
   fs::create_directories(tmp);
-  WriteFile(tmp / "config.json", cfg.ToJson());
+  WriteFileAtomic((tmp / "config.json").string(), cfg.ToJson());
   torch::save(model, (tmp / "model.pt").string());
   torch::save(opt, (tmp / "optimizer.pt").string());
   {
@@ -222,7 +207,7 @@ void SaveCheckpoint(const fs::path& dir, const TrainConfig& cfg, AvatarPoserNet&
                       {"wall_s", st.wall_s},
                       {"averaged", st.averaged},
                       {"world_size", st.world}};
-  WriteFile(tmp / "state.json", j.dump(2));
+  WriteFileAtomic((tmp / "state.json").string(), j.dump(2));
   fs::remove_all(old);
   if (fs::exists(dir)) fs::rename(dir, old);
   fs::rename(tmp, dir);
@@ -254,7 +239,7 @@ CheckpointState LoadCheckpoint(const fs::path& dir, const TrainConfig& cfg, Avat
     std::lock_guard<std::mutex> lock(gen.mutex());
     gen.set_state(rng);
   }
-  nlohmann::json j = nlohmann::json::parse(ReadFile(dir / "state.json"), nullptr, false);
+  nlohmann::json j = nlohmann::json::parse(ReadFile((dir / "state.json").string()), nullptr, false);
   if (j.is_discarded() || !j.contains("iteration"))
     throw Error((dir / "state.json").string() + ": not a trainer state file");
   CheckpointState st;
@@ -529,7 +514,8 @@ void ExportCheckpoint(const std::string& checkpoint_dir, const std::string& out_
   const TrainConfig cfg = TrainConfig::FromFile((dir / "config.json").string());
   long long iteration = 0, averaged = 0;
   if (fs::exists(dir / "state.json")) {
-    nlohmann::json j = nlohmann::json::parse(ReadFile(dir / "state.json"), nullptr, false);
+    nlohmann::json j =
+        nlohmann::json::parse(ReadFile((dir / "state.json").string()), nullptr, false);
     if (!j.is_discarded()) {
       iteration = j.value("iteration", 0LL);
       averaged = j.value("averaged", 0LL);

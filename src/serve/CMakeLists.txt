@@ -1,9 +1,14 @@
 # ap_serve: `avatarposer serve`'s live I/O: JSON-lines and OSC input, VRChat OSC and VMC output
 # (liblo). Kept out of ap_runtime so the runtime core never depends on liblo.
+# Part of the product: a build without it is asked for (-DAP_WITH_SERVE=OFF), never silent.
+if(NOT AP_WITH_SERVE)
+  return()
+endif()
 pkg_check_modules(LIBLO IMPORTED_TARGET GLOBAL liblo)
 if(NOT LIBLO_FOUND)
-  message(STATUS "liblo not found (scripts/install-deps.sh installs liblo-dev): no avatarposer serve")
-  return()
+  message(FATAL_ERROR "avatarposer: liblo not found: run scripts/install-deps.sh (it installs "
+                      "liblo-dev), or configure with -DAP_WITH_SERVE=OFF for a build without "
+                      "avatarposer serve")
 endif()
 file(GLOB AP_SERVE_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*.cc)
 add_library(ap_serve STATIC ${AP_SERVE_SOURCES})

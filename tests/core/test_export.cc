@@ -6,7 +6,6 @@
 
 #include <cmath>
 #include <fstream>
-#include <sstream>
 
 #include "../motion_fixtures.h"
 #include "core/error.h"
@@ -106,10 +105,7 @@ TEST(AmassExport, RejectsNonSmplAndMalformedMotionsAndKeepsTheOldFile) {
   bad.translations[0].x() = INFINITY;
   EXPECT_THROW(WriteAmassNpz(path, bad), Error);
   EXPECT_THROW(WriteAmassNpz(dir / "missing/dir/x.npz", m), Error);
-  std::ifstream f(path);
-  std::stringstream s;
-  s << f.rdbuf();
-  EXPECT_EQ(s.str(), "old");
+  EXPECT_EQ(test::Slurp(path), "old");
 }
 
 TEST(AmassExport, ReadMotionFileByExtension) {

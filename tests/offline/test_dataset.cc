@@ -63,8 +63,7 @@ TEST(Dataset, RoundTripKeepsEveryArray) {
 
 TEST(Dataset, BadFilesGiveClearErrors) {
   const std::string path = WriteSmall("bad.apds");
-  std::ifstream in(path, std::ios::binary);
-  std::string bytes((std::istreambuf_iterator<char>(in)), {});
+  const std::string bytes = test::Slurp(path);
   auto write = [](const std::string& p, const std::string& b) {
     std::ofstream(p, std::ios::binary) << b;
   };
@@ -100,8 +99,7 @@ TEST(Dataset, BadFilesGiveClearErrors) {
 // never a read outside the data (an offset that wraps past 2^64 once crashed eval).
 TEST(Dataset, LyingHeadersAreRefused) {
   const std::string path = WriteSmall("lying.apds");
-  std::ifstream in(path, std::ios::binary);
-  const std::string bytes((std::istreambuf_iterator<char>(in)), {});
+  const std::string bytes = test::Slurp(path);
   std::uint64_t len = 0;
   std::memcpy(&len, bytes.data() + 8, 8);
   const nlohmann::json header = nlohmann::json::parse(bytes.substr(16, len));

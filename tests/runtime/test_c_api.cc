@@ -78,8 +78,7 @@ TEST(CApi, MisuseReturnsErrors) {
   // A truncated weights file.
   const std::string good = SmallModel(), bad = test::ScratchDir() / "ap_c_api_trunc.safetensors";
   {
-    std::ifstream in(good, std::ios::binary);
-    std::string bytes((std::istreambuf_iterator<char>(in)), {});
+    const std::string bytes = test::Slurp(good);
     std::ofstream(bad, std::ios::binary) << bytes.substr(0, bytes.size() / 2);
   }
   EXPECT_EQ(ap_engine_create(bad.c_str(), nullptr, err, sizeof err), nullptr);

@@ -112,6 +112,9 @@ TEST_F(InspectFile, JsonAndFpsOverride) {
   EXPECT_EQ(j.at("joints")[1].at("end_site"), nlohmann::json({0.0, 5.0, 0.0}));
   EXPECT_EQ(j.at("joints")[0].at("offset"), nlohmann::json({1.0, 2.0, 3.0}));
   EXPECT_EQ(j.at("fps_overridden"), false);
+  EXPECT_EQ(j.at("unit_guess"), "cmu-asf");
+  EXPECT_DOUBLE_EQ(j.at("rest_size").get<double>(), 15.0);
+  EXPECT_DOUBLE_EQ(j.at("metres_per_unit").get<double>(), 0.0254 / 0.45);
 
   r = Inspect("inspect '" + path_ + "' --json --fps 100");
   ASSERT_EQ(r.exit_code, 0) << r.error;
@@ -129,6 +132,12 @@ TEST_F(InspectFile, Text) {
   EXPECT_NE(r.output.find("frames:     4\n"), std::string::npos) << r.output;
   EXPECT_NE(r.output.find("frame rate: 25 Hz"), std::string::npos) << r.output;
   EXPECT_NE(r.output.find("duration:   0.16 s"), std::string::npos) << r.output;
+  // 15 units from the root to the End Site: of the units the guess knows, the CMU-ASF one comes
+  // nearest a person's size.
+  EXPECT_NE(r.output.find("size:       15 units at rest; unit cmu-asf (0.0564444 m) makes it "
+                          "0.846667 m\n"),
+            std::string::npos)
+      << r.output;
   EXPECT_NE(r.output.find("\n  root  [6: Xposition Yposition Zposition Zrotation Xrotation "
                           "Yrotation]  offset 1 2 3\n    child  [3: Zrotation Xrotation "
                           "Yrotation]  offset 0 10 0\n      End Site  offset 0 5 0\n"),

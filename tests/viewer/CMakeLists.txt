@@ -1,7 +1,10 @@
-# The viewer page in headless Chromium (run.sh): registered only where /usr/bin/chromium and
-# node exist (scripts/install-deps.sh installs both) and the avatarposer tool is built.
+# The viewer page in headless Chromium (run.sh), wherever the avatarposer tool is built: without
+# chromium or node (scripts/install-deps.sh installs both) the test fails and says so.
 find_program(AP_NODE node)
-if(EXISTS /usr/bin/chromium AND AP_NODE AND TARGET avatarposer)
+if(NOT AP_NODE)
+  set(AP_NODE node)
+endif()
+if(TARGET avatarposer)
   add_test(NAME viewer_chromium
     COMMAND ${CMAKE_COMMAND} -E env NODE=${AP_NODE}
       bash ${CMAKE_CURRENT_SOURCE_DIR}/run.sh $<TARGET_FILE_DIR:avatarposer>

@@ -27,6 +27,9 @@ fail() {
 }
 
 [ -x "$AP" ] || fail "$AP not built"
+command -v "$NODE" >/dev/null || fail "node not found (scripts/install-deps.sh installs nodejs)"
+[ -x "${CHROMIUM:-/usr/bin/chromium}" ] ||
+  fail "${CHROMIUM:-/usr/bin/chromium} not found (scripts/install-deps.sh installs chromium)"
 [ -r "$TAKE" ] || fail "$TAKE missing (Debian package assimp-testmodels)"
 timeout 60 "$AP" retarget "$TAKE" "$OUT/take.bvh" >/dev/null
 timeout 30 "$AP" convert "$OUT/take.bvh" "$OUT/gt.bvh" --fps 60

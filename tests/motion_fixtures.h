@@ -59,6 +59,20 @@ inline std::vector<Vec3> JointPositions(const Motion& m) {
   return p;
 }
 
+// SMPL-22 standing in its rest pose for `frames` frames at `fps`: identity rotations, every
+// translation the skeleton's offset (the root at its rest position).
+inline Motion RestMotion(std::size_t frames, double fps = 60) {
+  Motion m;
+  m.skeleton = Smpl22();
+  m.fps = fps;
+  m.num_frames = frames;
+  m.rotations.assign(frames * smpl::kNumJoints, Mat3::Identity());
+  for (std::size_t f = 0; f < frames; ++f)
+    m.translations.insert(m.translations.end(), m.skeleton.offsets.begin(),
+                          m.skeleton.offsets.end());
+  return m;
+}
+
 // A synthetic SMPL-22 walk, `frames` frames at `fps`, its clock starting at `phase` s: the root
 // walks forward on a curve (the heading turns, offset by `phase` too) and bobs, the legs and arms
 // swing, a knee and an elbow bend, the head nods.

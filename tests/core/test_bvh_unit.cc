@@ -7,6 +7,7 @@
 #include <filesystem>
 #include <string>
 
+#include "../motion_fixtures.h"
 #include "core/error.h"
 #include "core/skeleton.h"
 #include "io/bvh.h"
@@ -20,14 +21,7 @@ const char* kCmuTake = "/usr/share/assimp/models/BVH/01_01.bvh";
 
 // The SMPL-22 rest pose as a one-frame BVH in a unit of `metres` per unit.
 BvhFile SmplIn(double metres) {
-  Motion m;
-  m.skeleton = Smpl22();
-  m.fps = 60;
-  m.num_frames = 1;
-  for (int j = 0; j < m.num_joints(); ++j) {
-    m.rotations.push_back(Mat3::Identity());
-    m.translations.push_back(m.skeleton.offsets[j]);
-  }
+  const Motion m = test::RestMotion(1);
   BvhWriteOptions o;
   o.scale = 1.0 / metres;
   return ParseBvh(FormatBvh(m, o));

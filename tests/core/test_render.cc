@@ -270,15 +270,8 @@ TEST(Render, SidesFromNames) {
 }
 
 TEST(Render, SkeletonFromMotionFrame) {
-  Motion m;
-  m.skeleton = Smpl22();
-  m.fps = 30;
-  m.num_frames = 2;
   const int J = smpl::kNumJoints;
-  m.rotations.assign(2 * J, Mat3::Identity());
-  m.translations.resize(2 * J);
-  for (int f = 0; f < 2; ++f)
-    for (int j = 0; j < J; ++j) m.translations[f * J + j] = m.skeleton.offsets[j];
+  Motion m = test::RestMotion(2, 30);
   m.translations[J] = Vec3(1.0, 0.5, -2.0);  // frame 1 root position
   const RenderSkeleton r = RenderSkeletonFromMotion(m, 1, Rgb{1, 1, 1}, 2.0);
   const auto rest = Smpl22().RestPositions();

@@ -3,6 +3,7 @@
 
 #include <random>
 
+#include "../motion_fixtures.h"
 #include "core/error.h"
 #include "core/motion.h"
 #include "core/skeleton.h"
@@ -86,13 +87,7 @@ TEST(Skeleton, ValidateReportsWhatIsWrong) {
 }
 
 TEST(Motion, GlobalPoseUsesPerFrameTranslations) {
-  Motion m;
-  m.skeleton = Smpl22();
-  m.num_frames = 2;
-  m.rotations.assign(2 * J, Mat3::Identity());
-  m.translations.resize(2 * J);
-  for (int f = 0; f < 2; ++f)
-    for (int j = 0; j < J; ++j) m.translations[f * J + j] = m.skeleton.offsets[j];
+  Motion m = test::RestMotion(2);
   m.translations[J + 0] += Vec3(1, 0, 0);  // frame 1: root moves 1 m along x
   std::vector<Vec3> pos;
   m.GlobalPose(nullptr, &pos);
@@ -106,14 +101,8 @@ namespace ap {
 namespace {
 
 TEST(Motion, ResampleInterpolatesRotationsAndTranslations) {
-  Motion m;
-  m.skeleton = Smpl22();
-  m.fps = 30;
-  m.num_frames = 3;
-  m.rotations.assign(3 * J, Mat3::Identity());
-  m.translations.resize(3 * J);
+  Motion m = test::RestMotion(3, 30);
   for (int f = 0; f < 3; ++f) {
-    for (int j = 0; j < J; ++j) m.translations[f * J + j] = m.skeleton.offsets[j];
     m.rotations[f * J + 18] = Eigen::AngleAxisd(0.3 * f, Vec3::UnitY()).toRotationMatrix();
     m.translations[f * J] = Vec3(0.1 * f, 1, 0);
   }

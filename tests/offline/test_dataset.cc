@@ -9,7 +9,7 @@
 #include <limits>
 #include <nlohmann/json.hpp>
 
-#include "../file_fixtures.h"
+#include "../motion_fixtures.h"
 #include "core/error.h"
 #include "core/skeleton.h"
 #include "offline/dataset.h"
@@ -21,14 +21,8 @@ namespace {
 constexpr int kJoints = smpl::kNumJoints;
 
 Motion Wave(std::size_t frames) {
-  Motion m;
-  m.skeleton = Smpl22();
-  m.fps = 60;
-  m.num_frames = frames;
-  m.rotations.assign(frames * kJoints, Mat3::Identity());
-  m.translations.resize(frames * kJoints);
+  Motion m = test::RestMotion(frames);
   for (std::size_t f = 0; f < frames; ++f) {
-    for (int j = 0; j < kJoints; ++j) m.translations[f * kJoints + j] = m.skeleton.offsets[j];
     m.translations[f * kJoints] = Vec3(0.01 * static_cast<double>(f), 0.9, 0);
     m.rotations[f * kJoints + 16] = AxisRotation(2, 0.02 * static_cast<double>(f));
   }

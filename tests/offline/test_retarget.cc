@@ -7,7 +7,7 @@
 #include <filesystem>
 #include <random>
 
-#include "../file_fixtures.h"
+#include "../motion_fixtures.h"
 #include "core/error.h"
 #include "io/bvh.h"
 #include "offline/retarget.h"
@@ -211,12 +211,7 @@ TEST(Retarget, RefusesAMirroredJointMap) {
 }
 
 TEST(Retarget, RejectsAMapNamingMissingJoints) {
-  Motion m;
-  m.skeleton = Smpl22();  // has none of Bandai's names
-  m.num_frames = 1;
-  m.fps = 30;
-  m.rotations.assign(kJoints, Mat3::Identity());
-  m.translations = m.skeleton.offsets;
+  Motion m = test::RestMotion(1, 30);  // SMPL-22 has none of Bandai's names
   EXPECT_THROW(Retarget(m, JointMap::BuiltIn("bandai")), Error);
   EXPECT_EQ(JointMap::Detect(m.skeleton).name, "smpl");
   m.skeleton.names[0] = "root";  // no built-in map fits any more

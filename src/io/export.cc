@@ -5,6 +5,7 @@
 #include <cmath>
 #include <cstdio>
 #include <cstring>
+#include <utility>
 #include <vector>
 
 #include "core/error.h"
@@ -164,10 +165,11 @@ Motion ReadMotionFile(const std::string& path, double fps_override, double bvh_s
     BvhReadOptions o;
     o.fps_override = fps_override;
     o.scale = bvh_scale > 0 ? bvh_scale : 1.0;
-    const BvhFile bvh = ReadBvh(path, o);
-    Motion m = bvh.motion;
-    if (!(bvh_scale > 0)) {  // the unit that makes the body about 1.7 m
-      const double s = GuessBvhUnit(bvh).metres;
+    BvhFile bvh = ReadBvh(path, o);
+    // Without a scale, the unit that makes the body about 1.7 m.
+    const double s = bvh_scale > 0 ? 1.0 : GuessBvhUnit(bvh).metres;
+    Motion m = std::move(bvh.motion);
+    if (s != 1.0) {
       for (Vec3& v : m.skeleton.offsets) v *= s;
       for (Vec3& v : m.translations) v *= s;
     }

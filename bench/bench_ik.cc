@@ -1,4 +1,5 @@
-// Arm IK cost per frame (both arms, one core) of each method, and the wrist error it reaches, on
+// Arm IK cost per frame (both arms, one core) of each method (and the pelvis-tracker placement,
+// SpineIkJob), and the wrist error it reaches, on
 // a network-like case: random poses with lowered arms and bent elbows as the truth, and a
 // "prediction" whose spine3, collars, shoulders and elbows are off by a few degrees so the
 // wrists miss the truth wrists (the targets) by about 5 cm on average.
@@ -188,6 +189,59 @@ void BM_IkLevenbergMarquardt(benchmark::State& state) {
         [&](ap::ArmIkJob* job, const Frame&) { job->lm_iterations = iterations; });
 }
 BENCHMARK(BM_IkLevenbergMarquardt)->ArgName("max_iters")->Arg(3)->Arg(10);
+
+// The pelvis-tracker placement (SpineIkJob) on the same frames: the targets are the truth pose's
+// pelvis and head, the prediction's spine is off by a few degrees. Counter: pelvis_err_mm, the
+// mean distance the pelvis is left from its target (the difference in spine reach).
+void BM_SpineIk(benchmark::State& state) {
+  const std::vector<Frame>& frames = Frames();
+  std::mt19937 rng(3);
+  std::normal_distribution<double> n(0, 0.1);
+  struct Targets {
+    Vec3 pelvis, head;
+    Mat3 pelvis_rot;
+  };
+  std::vector<Targets> targets;
+  for (const Frame& f : frames) {
+    std::vector<Mat3> truth = f.net;
+    for (int j : {0, 3, 6, 9})
+      truth[j] = ap::AxisAngleToMatrix(Vec3(n(rng), n(rng), n(rng))) * truth[j];
+    std::vector<Mat3> R(22);
+    std::vector<Vec3> p(22);
+    ap::ForwardKinematics(ap::Smpl22(), truth.data(), &f.root, 1, R.data(), p.data());
+    targets.push_back({p[0], p[15], R[0]});
+  }
+  Mat3 L[22];
+  Vec3 root;
+  const auto job_for = [&](std::size_t k) {
+    std::copy(frames[k].net.begin(), frames[k].net.end(), L);
+    ap::SpineIkJob job;
+    job.skeleton = &ap::Smpl22();
+    job.local_rotations = L;
+    job.root_translation = &root;
+    job.target_pelvis = targets[k].pelvis;
+    job.target_pelvis_rotation = targets[k].pelvis_rot;
+    job.target_head = targets[k].head;
+    return job;
+  };
+  std::size_t i = 0;
+  for (auto _ : state) {
+    const ap::SpineIkJob job = job_for(i++ % frames.size());
+    benchmark::DoNotOptimize(job.Run());
+    benchmark::DoNotOptimize(L[3]);
+  }
+  double err = 0;
+  for (std::size_t k = 0; k < frames.size(); ++k) {
+    double e = 0;
+    if (!job_for(k).Run(&e)) {
+      state.SkipWithError("SpineIkJob::Run failed");
+      return;
+    }
+    err += e;
+  }
+  state.counters["pelvis_err_mm"] = 1e3 * err / static_cast<double>(frames.size());
+}
+BENCHMARK(BM_SpineIk);
 
 }  // namespace
 

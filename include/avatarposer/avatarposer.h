@@ -5,7 +5,9 @@
  * leaves a message in ap_engine_last_error (or in the create call's error buffer).
  *
  * Coordinates: metres, right-handed, +Y up (OpenXR's stage space). Quaternions are (w, x, y, z).
- * Trackers, in order: head, left wrist, right wrist (then pelvis for a four-input model). Without
+ * Trackers, in order: head, left wrist, right wrist (then pelvis for a four-input model, which
+ * then places the body on the pelvis tracker and bends the spine to the head's, unless ik is
+ * AP_IK_OFF; a T-pose capture measures how that tracker is worn). Without
  * a calibration they are the poses of those joints, of an SMPL-sized body; with one
  * (ap_engine_set_calibration, or a T-pose capture: ap_engine_begin_tpose) they are the poses of
  * the devices (headset, controllers) of a user of any size.

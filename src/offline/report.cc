@@ -417,7 +417,8 @@ std::string ReportMarkdown(const ReportData& d, const std::vector<ReportPlot>& p
        "`../shared/data/PROTOCOLS.md`, each test take replayed as a live stream through the "
        "runtime pipeline (growing windows at the start, no look-ahead, the body placed under "
        "the tracked head), averaged over takes. IK `analytic` pulls the arms onto the tracked "
-       "wrists (`docs/ik.md`); `off` is the method's pose alone. Best of each column in bold "
+       "wrists, and a four-input method's body onto its tracked pelvis (`docs/ik.md`); `off` is "
+       "the method's pose alone. Best of each column in bold "
        "(for Jitter: closest to the ground truth's); a method that reads more trackers than the "
        "head and both hands is listed but not ranked. Budgets and commands are at the end.\n";
   const std::string dir = image_dir.empty() ? "" : image_dir + "/";

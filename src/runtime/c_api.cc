@@ -66,6 +66,7 @@ std::pair<ap::EngineOptions, ap::LoadOptions> Options(const ap_options* options,
                 : o.ik == AP_IK_LM ? ap::IkMethod::kLevenbergMarquardt
                                    : ap::IkMethod::kAnalytic;
   e.ik_wrist_rotation = o.ik_wrist_rotation != 0;
+  e.pelvis_ik = e.ik;  // AP_IK_OFF: the network's pose alone, as in the tools
   e.ease_s = o.ease_s;
   e.reset_gap_s = o.reset_gap_s;
   if (!(e.ease_s > 0) || !(e.reset_gap_s > 0 && e.reset_gap_s <= 60))

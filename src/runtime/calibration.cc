@@ -166,49 +166,97 @@ void CalibrateFromTPose(const std::vector<TrackerFrame>& device_frames, Calibrat
   cal->user.wrist_span = span;
 }
 
-void CalibrateOrientationsFromTPose(const std::vector<TrackerFrame>& device_frames,
-                                    Calibration* cal) {
-  Vec3 lateral = Vec3::Zero();
-  std::array<Eigen::Vector4d, 3> q_sum;
-  for (auto& q : q_sum) q.setZero();
-  int n = 0;
-  for (const TrackerFrame& f : device_frames) {
-    if (!f.trackers[0].valid || !f.trackers[1].valid || !f.trackers[2].valid) continue;
-    bool finite = true;
-    for (int i = 0; i < 3; ++i)
-      finite = finite && f.trackers[i].position.allFinite() &&
-               f.trackers[i].rotation.coeffs().allFinite();
-    if (!finite) continue;
-    lateral += f.trackers[1].position - f.trackers[2].position;
-    for (int i = 0; i < 3; ++i) {  // quaternion mean, signs aligned with the first frame
-      Eigen::Vector4d q = f.trackers[i].rotation.normalized().coeffs();
-      if (n > 0 && q.dot(q_sum[i]) < 0) q = -q;
-      q_sum[i] += q;
-    }
-    ++n;
+namespace {
+
+// The frames of a T-pose capture with the first `trackers` devices tracked and finite.
+std::vector<const TrackerFrame*> UsableTPoseFrames(const std::vector<TrackerFrame>& frames,
+                                                   int trackers) {
+  std::vector<const TrackerFrame*> out;
+  for (const TrackerFrame& f : frames) {
+    bool ok = true;
+    for (int i = 0; i < trackers; ++i)
+      ok = ok && f.trackers[i].valid && f.trackers[i].position.allFinite() &&
+           f.trackers[i].rotation.coeffs().allFinite();
+    if (ok) out.push_back(&f);
   }
-  if (n == 0) throw Error("T-pose calibration: no frame with the head and both hands tracked");
+  return out;
+}
+
+// Mean rotation of device i over the frames (quaternion mean, signs aligned with the first).
+Quat MeanRotation(const std::vector<const TrackerFrame*>& frames, int i) {
+  Eigen::Vector4d sum = Eigen::Vector4d::Zero();
+  for (const TrackerFrame* f : frames) {
+    Eigen::Vector4d q = f->trackers[i].rotation.normalized().coeffs();
+    if (q.dot(sum) < 0) q = -q;
+    sum += q;
+  }
+  return Quat(Eigen::Vector4d(sum.normalized()));
+}
+
+// The body's yaw in a T-pose: the turn about +Y taking SMPL's rest right-to-left wrist line
+// onto the user's (SMPL's is 0.13 deg off +X).
+Mat3 TPoseYaw(const std::vector<const TrackerFrame*>& frames) {
+  Vec3 lateral = Vec3::Zero();
+  for (const TrackerFrame* f : frames) lateral += f->trackers[1].position - f->trackers[2].position;
   lateral.y() = 0;
-  if (!(lateral.norm() > 0.3))
-    throw Error("T-pose calibration: the hands are " + std::to_string(lateral.norm()) +
+  if (!(lateral.norm() > 0.3 * static_cast<double>(frames.size())))
+    throw Error("T-pose calibration: the hands are " +
+                std::to_string(lateral.norm() / static_cast<double>(frames.size())) +
                 " m apart sideways; not a T-pose (arms straight out to the sides)");
-  // The body's yaw: the turn about +Y taking SMPL's rest right-to-left wrist line onto the
-  // user's (SMPL's is 0.13 deg off +X).
   const std::vector<Vec3> rest = Smpl22().RestPositions();
   const Vec3 smpl_line = rest[smpl::kLeftWrist] - rest[smpl::kRightWrist];
   const double angle =
       std::atan2(-lateral.z(), lateral.x()) - std::atan2(-smpl_line.z(), smpl_line.x());
-  const Mat3 yaw = Eigen::AngleAxisd(angle, Vec3::UnitY()).toRotationMatrix();
-  for (int i = 0; i < 3; ++i) {
-    const Quat device(Eigen::Vector4d(q_sum[i].normalized()));
-    cal->devices[i].rotation = Quat(device.toRotationMatrix().transpose() * yaw).normalized();
-  }
+  return Eigen::AngleAxisd(angle, Vec3::UnitY()).toRotationMatrix();
 }
 
-void CalibrateFromTPoseCapture(const std::vector<TrackerFrame>& device_frames, Calibration* cal) {
+}  // namespace
+
+void CalibrateOrientationsFromTPose(const std::vector<TrackerFrame>& device_frames,
+                                    Calibration* cal) {
+  const auto frames = UsableTPoseFrames(device_frames, 3);
+  if (frames.empty())
+    throw Error("T-pose calibration: no frame with the head and both hands tracked");
+  const Mat3 yaw = TPoseYaw(frames);
+  for (int i = 0; i < 3; ++i)
+    cal->devices[i].rotation =
+        Quat(MeanRotation(frames, i).toRotationMatrix().transpose() * yaw).normalized();
+}
+
+void CalibratePelvisFromTPose(const std::vector<TrackerFrame>& device_frames, Calibration* cal) {
+  const auto frames = UsableTPoseFrames(device_frames, 4);
+  if (frames.empty())
+    throw Error(
+        "T-pose calibration: no frame with the head, both hands and the pelvis tracker tracked");
+  const Mat3 yaw = TPoseYaw(frames);
+  Calibration c = *cal;
+  c.devices[3].rotation =
+      Quat(MeanRotation(frames, 3).toRotationMatrix().transpose() * yaw).normalized();
+  c.devices[3].offset = Vec3::Zero();
+  // Where the pelvis joint is: below the head joint as in SMPL's rest pose, at the user's size.
+  const std::vector<Vec3> rest = Smpl22().RestPositions();
+  const Vec3 head_to_pelvis = c.BodyScale() * (rest[smpl::kPelvis] - rest[smpl::kHead]);
+  Vec3 offset = Vec3::Zero();
+  for (const TrackerFrame* f : frames) {
+    const TrackerFrame joints = c.DevicesToJoints(*f);
+    const Vec3 pelvis = joints.trackers[0].position + yaw * head_to_pelvis;
+    offset += joints.trackers[3].rotation.conjugate() * (pelvis - f->trackers[3].position);
+  }
+  offset /= static_cast<double>(frames.size());
+  if (!(offset.norm() < 0.5))
+    throw Error("T-pose calibration: the pelvis tracker is " + std::to_string(offset.norm()) +
+                " m from where the pelvis joint should be (below the head); is it worn at the "
+                "hips?");
+  c.devices[3].offset = offset;
+  *cal = c;
+}
+
+void CalibrateFromTPoseCapture(const std::vector<TrackerFrame>& device_frames, Calibration* cal,
+                               int num_trackers) {
   Calibration c = *cal;
   CalibrateOrientationsFromTPose(device_frames, &c);
   CalibrateFromTPose(device_frames, &c);
+  if (num_trackers > 3) CalibratePelvisFromTPose(device_frames, &c);
   *cal = c;
 }
 

@@ -90,10 +90,20 @@ void CalibrateFromTPose(const std::vector<TrackerFrame>& device_frames, Calibrat
 void CalibrateOrientationsFromTPose(const std::vector<TrackerFrame>& device_frames,
                                     Calibration* cal);
 
-// Both T-pose measurements, as the pose engine's capture runs them: the device rotations
-// (CalibrateOrientationsFromTPose), then the size through them (CalibrateFromTPose). On failure
-// (ap::Error) *cal is left as it was.
-void CalibrateFromTPoseCapture(const std::vector<TrackerFrame>& device_frames, Calibration* cal);
+// Sets cal->devices[3] (the pelvis tracker: a Vive or SlimeVR tracker worn at the hips, strapped
+// on at any angle) from the same T-pose capture, after the head's offsets and the user's size are
+// known: its rotation so that the pelvis joint's is the body's yaw, and its offset to where the
+// pelvis joint is, below the head joint as in SMPL's rest pose at the user's size. Frames
+// without all four devices tracked are skipped; throws ap::Error when none is left or the
+// tracker is implausibly far (0.5 m) from the pelvis. On failure *cal is left as it was.
+void CalibratePelvisFromTPose(const std::vector<TrackerFrame>& device_frames, Calibration* cal);
+
+// The T-pose measurements, as the pose engine's capture runs them: the device rotations
+// (CalibrateOrientationsFromTPose), then the size through them (CalibrateFromTPose), then, with
+// four trackers, the pelvis tracker (CalibratePelvisFromTPose). On failure (ap::Error) *cal is
+// left as it was.
+void CalibrateFromTPoseCapture(const std::vector<TrackerFrame>& device_frames, Calibration* cal,
+                               int num_trackers = 3);
 
 // Reads a calibration JSON file (configs/calibration.json documents every key); keys it does
 // not know (other than "_comment"-style keys starting with '_') are errors.

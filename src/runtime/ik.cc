@@ -249,8 +249,8 @@ int SolveArmLm(const ArmModel& m, const Vec3& target, const ArmIkJob& job, Mat3*
   return Finish(m, x, L, it);
 }
 
-bool Fail(std::string* why, const std::string& msg) {
-  if (why) *why = "ArmIkJob: " + msg;
+bool Fail(std::string* why, const char* job, const std::string& msg) {
+  if (why) *why = std::string(job) + ": " + msg;
   return false;
 }
 
@@ -332,77 +332,81 @@ Vec3 ArmModel::Wrist(const double* theta, double* jacobian, Mat3* last_rotation)
 }
 
 bool ArmIkJob::Validate(std::string* why) const {
-  if (!skeleton) return Fail(why, "skeleton is null");
-  if (!local_rotations) return Fail(why, "local_rotations is null");
+  if (!skeleton) return Fail(why, "ArmIkJob", "skeleton is null");
+  if (!local_rotations) return Fail(why, "ArmIkJob", "local_rotations is null");
   const Skeleton& s = *skeleton;
   if (s.parents.size() != kJ || s.offsets.size() != kJ) {
     std::ostringstream os;
     os << "skeleton has " << s.parents.size() << " parents and " << s.offsets.size()
        << " offsets; the arm IK needs the 22-joint SMPL topology";
-    return Fail(why, os.str());
+    return Fail(why, "ArmIkJob", os.str());
   }
-  if (s.parents[0] != -1) return Fail(why, "skeleton joint 0 is not the root");
+  if (s.parents[0] != -1) return Fail(why, "ArmIkJob", "skeleton joint 0 is not the root");
   for (int j = 1; j < kJ; ++j)
     if (s.parents[j] < 0 || s.parents[j] >= j) {
       std::ostringstream os;
       os << "skeleton joint " << j << " has parent " << s.parents[j]
          << "; parents must come before their children";
-      return Fail(why, os.str());
+      return Fail(why, "ArmIkJob", os.str());
     }
   for (int side = 0; side < 2; ++side) {
     const ArmJoints a = SmplArm(side);
     if (s.parents[a.shoulder] != a.collar || s.parents[a.elbow] != a.shoulder ||
         s.parents[a.wrist] != a.elbow)
-      return Fail(why, std::string("skeleton's ") + (side ? "right" : "left") +
-                           " arm is not collar -> shoulder -> elbow -> wrist as in SMPL-22");
+      return Fail(why, "ArmIkJob",
+                  std::string("skeleton's ") + (side ? "right" : "left") +
+                      " arm is not collar -> shoulder -> elbow -> wrist as in SMPL-22");
     for (int j : {a.collar, a.shoulder, a.elbow, a.wrist})
-      if (!Finite(s.offsets[j])) return Fail(why, "skeleton offsets are not finite");
+      if (!Finite(s.offsets[j])) return Fail(why, "ArmIkJob", "skeleton offsets are not finite");
     if (!(s.offsets[a.elbow].norm() > 1e-6) || !(s.offsets[a.wrist].norm() > 1e-6))
-      return Fail(why, std::string("skeleton's ") + (side ? "right" : "left") +
-                           " upper arm or forearm has zero length");
+      return Fail(why, "ArmIkJob",
+                  std::string("skeleton's ") + (side ? "right" : "left") +
+                      " upper arm or forearm has zero length");
   }
   for (int j = 0; j < kJ; ++j)
     if (!Finite(local_rotations[j]) || !Finite(s.offsets[j])) {
       std::ostringstream os;
       os << "local rotation or offset of joint " << j << " is not finite";
-      return Fail(why, os.str());
+      return Fail(why, "ArmIkJob", os.str());
     }
-  if (!Finite(root_translation)) return Fail(why, "root_translation is not finite");
+  if (!Finite(root_translation)) return Fail(why, "ArmIkJob", "root_translation is not finite");
   for (int side = 0; side < 2; ++side) {
     const char* name = side ? "right" : "left";
     if (!Finite(target_wrist[side]))
-      return Fail(why, std::string("target_wrist[") + std::to_string(side) + "] (" + name +
-                           ") is not finite");
+      return Fail(
+          why, "ArmIkJob",
+          std::string("target_wrist[") + std::to_string(side) + "] (" + name + ") is not finite");
     if (const Mat3* R = target_wrist_rotation[side]) {
       if (!Finite(*R) || !((R->transpose() * *R - Mat3::Identity()).norm() < 1e-3) ||
           !(R->determinant() > 0))
-        return Fail(why, std::string("target_wrist_rotation[") + std::to_string(side) + "] (" +
-                             name + ") is not a rotation matrix");
+        return Fail(why, "ArmIkJob",
+                    std::string("target_wrist_rotation[") + std::to_string(side) + "] (" + name +
+                        ") is not a rotation matrix");
     }
   }
   switch (method) {
     case IkMethod::kAnalytic:
       if (!(max_extension > 0.5 && max_extension <= 1.0))
-        return Fail(why, "max_extension must be in (0.5, 1]");
+        return Fail(why, "ArmIkJob", "max_extension must be in (0.5, 1]");
       if (use_collars && !(max_collar_angle >= 0 && max_collar_angle <= kPi))
-        return Fail(why, "max_collar_angle must be in [0, pi]");
+        return Fail(why, "ArmIkJob", "max_collar_angle must be in [0, pi]");
       break;
     case IkMethod::kAdam:
       if (iterations < 0 || iterations > 1000000)
-        return Fail(why, "iterations must be in [0, 1e6]");
+        return Fail(why, "ArmIkJob", "iterations must be in [0, 1e6]");
       if (!(learning_rate > 0 && std::isfinite(learning_rate)))
-        return Fail(why, "learning_rate must be positive and finite");
+        return Fail(why, "ArmIkJob", "learning_rate must be positive and finite");
       break;
     case IkMethod::kLevenbergMarquardt:
       if (lm_iterations < 0 || lm_iterations > 1000000)
-        return Fail(why, "lm_iterations must be in [0, 1e6]");
+        return Fail(why, "ArmIkJob", "lm_iterations must be in [0, 1e6]");
       if (!(lm_regularization >= 0 && std::isfinite(lm_regularization)))
-        return Fail(why, "lm_regularization must be non-negative and finite");
+        return Fail(why, "ArmIkJob", "lm_regularization must be non-negative and finite");
       if (!(lm_tolerance >= 0 && std::isfinite(lm_tolerance)))
-        return Fail(why, "lm_tolerance must be non-negative and finite");
+        return Fail(why, "ArmIkJob", "lm_tolerance must be non-negative and finite");
       break;
     default:
-      return Fail(why, "unknown method");
+      return Fail(why, "ArmIkJob", "unknown method");
   }
   return true;
 }
@@ -461,23 +465,25 @@ bool ArmIkJob::Run(IkResult* result) const {
 }
 
 bool FloorIkJob::Validate(std::string* why) const {
-  if (!skeleton) return Fail(why, "skeleton is null");
-  if (!local_rotations) return Fail(why, "local_rotations is null");
+  if (!skeleton) return Fail(why, "FloorIkJob", "skeleton is null");
+  if (!local_rotations) return Fail(why, "FloorIkJob", "local_rotations is null");
   const Skeleton& s = *skeleton;
   if (s.parents.size() != kJ || s.offsets.size() != kJ || s.parents != Smpl22().parents)
-    return Fail(why, "the floor IK needs the 22-joint SMPL topology");
+    return Fail(why, "FloorIkJob", "the floor IK needs the 22-joint SMPL topology");
   for (int j = 0; j < kJ; ++j)
     if (!Finite(local_rotations[j]) || !Finite(s.offsets[j]))
-      return Fail(why, "local rotation or offset of joint " + std::to_string(j) + " is not finite");
+      return Fail(why, "FloorIkJob",
+                  "local rotation or offset of joint " + std::to_string(j) + " is not finite");
   for (int side = 0; side < 2; ++side)
     for (int j : {smpl::kLeftKnee + side, smpl::kLeftAnkle + side})
       if (!(s.offsets[j].norm() > 1e-6))
-        return Fail(why, std::string("skeleton's ") + (side ? "right" : "left") +
-                             " thigh or shin has zero length");
-  if (!Finite(root_translation)) return Fail(why, "root_translation is not finite");
+        return Fail(why, "FloorIkJob",
+                    std::string("skeleton's ") + (side ? "right" : "left") +
+                        " thigh or shin has zero length");
+  if (!Finite(root_translation)) return Fail(why, "FloorIkJob", "root_translation is not finite");
   if (!std::isfinite(floor_y) || !std::isfinite(min_ankle_height) ||
       !std::isfinite(min_foot_height) || min_ankle_height < 0 || min_foot_height < 0)
-    return Fail(why, "floor_y and the minimum heights must be finite (heights >= 0)");
+    return Fail(why, "FloorIkJob", "floor_y and the minimum heights must be finite (heights >= 0)");
   return true;
 }
 
@@ -504,15 +510,87 @@ bool FloorIkJob::Run(double lifted[2]) const {
   return true;
 }
 
+bool SpineIkJob::Validate(std::string* why) const {
+  if (!skeleton) return Fail(why, "SpineIkJob", "skeleton is null");
+  if (!local_rotations) return Fail(why, "SpineIkJob", "local_rotations is null");
+  if (!root_translation) return Fail(why, "SpineIkJob", "root_translation is null");
+  const Skeleton& s = *skeleton;
+  if (s.parents.size() != kJ || s.offsets.size() != kJ || s.parents != Smpl22().parents)
+    return Fail(why, "SpineIkJob", "the spine IK needs the 22-joint SMPL topology");
+  for (int j = 0; j < kJ; ++j)
+    if (!Finite(local_rotations[j]) || !Finite(s.offsets[j]))
+      return Fail(why, "SpineIkJob",
+                  "local rotation or offset of joint " + std::to_string(j) + " is not finite");
+  if (!Finite(target_pelvis) || !Finite(target_head))
+    return Fail(why, "SpineIkJob", "target_pelvis or target_head is not finite");
+  if (!Finite(target_pelvis_rotation) ||
+      !((target_pelvis_rotation.transpose() * target_pelvis_rotation - Mat3::Identity())
+            .cwiseAbs()
+            .maxCoeff() < 1e-3))
+    return Fail(why, "SpineIkJob", "target_pelvis_rotation is not a rotation");
+  return true;
+}
+
+bool SpineIkJob::Run(double* pelvis_error) const {
+  if (!Validate(nullptr)) return false;
+  const Skeleton& skel = *skeleton;
+  Mat3* L = local_rotations;
+  Pose pose;
+  Fk(skel, L, Vec3::Zero(), &pose);
+  // Kept from the pose: the chest's orientation (as the start of the spine's turn), and the
+  // head's, the thighs' and the upper arms' (exactly).
+  const Mat3 chest_global = pose.R[smpl::kSpine3], head_global = pose.R[smpl::kHead];
+  const Mat3 thigh_global[2] = {pose.R[smpl::kLeftHip], pose.R[smpl::kRightHip]};
+  const Mat3 arm_global[2] = {pose.R[smpl::kLeftShoulder], pose.R[smpl::kRightShoulder]};
+  L[smpl::kPelvis] = Orthonormalized(target_pelvis_rotation);
+  for (int side = 0; side < 2; ++side)
+    L[smpl::kLeftHip + side] = L[smpl::kPelvis].transpose() * thigh_global[side];
+  const Vec3 root = target_pelvis - skel.offsets[0];
+  Fk(skel, L, root, &pose);
+  // Turns joint j in the world frame by the part `share` of `full`; pose follows.
+  const auto turn_joint = [&](int j, const Eigen::AngleAxisd& full, double share) {
+    const Mat3 turn = Eigen::AngleAxisd(share * full.angle(), full.axis()).toRotationMatrix();
+    const Mat3& Rp = pose.R[skel.parents[j]];
+    L[j] = Rp.transpose() * turn * Rp * L[j];
+    Fk(skel, L, root, &pose);
+  };
+  const int spine[3] = {smpl::kSpine1, smpl::kSpine2, smpl::kSpine3};
+  const double share[3] = {1.0 / 3, 1.0 / 2, 1.0};  // of what is left: a third of the turn each
+  // 1. The chest back to the pose's orientation.
+  for (int k = 0; k < 3; ++k)
+    turn_joint(spine[k], Eigen::AngleAxisd(chest_global * pose.R[smpl::kSpine3].transpose()),
+               share[k]);
+  // 2. The swing of spine1 -> head onto spine1 -> target head, shared the same way; then spine1
+  // makes up what the turns about the upper joints left off the line.
+  for (int k = 0; k < 4; ++k) {
+    const Vec3 from = pose.p[smpl::kHead] - pose.p[smpl::kSpine1];
+    const Vec3 to = target_head - pose.p[smpl::kSpine1];
+    if (!(from.norm() > 1e-6) || !(to.norm() > 1e-6)) break;
+    turn_joint(k < 3 ? spine[k] : smpl::kSpine1, Eigen::AngleAxisd(Quat::FromTwoVectors(from, to)),
+               k < 3 ? share[k] : 1.0);
+  }
+  L[smpl::kHead] = pose.R[smpl::kNeck].transpose() * head_global;
+  for (int side = 0; side < 2; ++side) {
+    const ArmJoints arm = SmplArm(side);
+    L[arm.shoulder] = pose.R[arm.collar].transpose() * arm_global[side];
+  }
+  Fk(skel, L, root, &pose);
+  // The head onto its target along the line; the pelvis moves with it.
+  *root_translation = root + (target_head - pose.p[smpl::kHead]);
+  if (pelvis_error) *pelvis_error = (*root_translation - root).norm();
+  return true;
+}
+
 bool FootPlantJob::Validate(std::string* why) const {
-  if (!state) return Fail(why, "state is null");
+  if (!state) return Fail(why, "FootPlantJob", "state is null");
   if (!legs.Validate(why)) return false;
-  if (!(dt > 0 && dt <= 10)) return Fail(why, "dt must be in (0, 10] seconds");
+  if (!(dt > 0 && dt <= 10)) return Fail(why, "FootPlantJob", "dt must be in (0, 10] seconds");
   for (double v : {contact_height, contact_speed, release_height, release_distance, ease_s})
     if (!(v >= 0 && std::isfinite(v)))
-      return Fail(why, "the contact and release thresholds must be finite and >= 0");
+      return Fail(why, "FootPlantJob",
+                  "the contact and release thresholds must be finite and >= 0");
   if (release_height < contact_height)
-    return Fail(why, "release_height must be at least contact_height");
+    return Fail(why, "FootPlantJob", "release_height must be at least contact_height");
   return true;
 }
 

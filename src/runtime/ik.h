@@ -85,6 +85,31 @@ struct FloorIkJob {
   bool Run(double lifted[2] = nullptr) const;
 };
 
+// Pelvis and spine IK for a body with a tracked pelvis (the four-input model; before the arm
+// IK): the pelvis takes the target pelvis pose; spine1-3 first turn the chest back to the
+// orientation the pose gave it, then swing (a third of the turn each, then spine1 makes up the
+// rest) so that the head joint lies on the line from spine1 to the target head. The head, both
+// thighs and both upper arms keep the global orientations the pose gave them: a network places
+// the limbs well in the world (it sees the hands and the head) and the trunk less well, so only
+// the trunk is moved onto the trackers. The pelvis-to-head distance stays the pose's own; where
+// the targets are farther apart or closer, the whole body moves along that line by the
+// difference, so the head is always on its target (the user's view) and the pelvis is off its
+// target by that difference alone. docs/ik.md "A pelvis tracker" has the measurements.
+struct SpineIkJob {
+  const Skeleton* skeleton = nullptr;  // SMPL-22, or one with the same topology
+  // In/out, 22 entries (local[0] = pelvis global rotation): only the pelvis, hips, spine1-3, head
+  // and shoulders change.
+  Mat3* local_rotations = nullptr;
+  Vec3* root_translation = nullptr;   // out, as ForwardKinematics takes it
+  Vec3 target_pelvis = Vec3::Zero();  // world position of the pelvis joint
+  Mat3 target_pelvis_rotation = Mat3::Identity();
+  Vec3 target_head = Vec3::Zero();  // world position of the head joint
+  bool Validate(std::string* why) const;
+  // Solves in place; false (nothing changed) when Validate fails. pelvis_error, when not null,
+  // receives the pelvis's distance from its target afterwards, metres.
+  bool Run(double* pelvis_error = nullptr) const;
+};
+
 // Foot planting (after FloorIkJob, one frame of a stream): a foot the pose puts on the floor and
 // nearly still is held where it landed, by the same two-bone leg solve, until the pose lifts it
 // or carries it away; it is then eased back onto the pose's foot. This removes the sliding of

@@ -86,7 +86,7 @@ bool PoseEngine::CaptureTPose(const TrackerFrame& frame) {
   Calibration c = calibration_ ? *calibration_ : Calibration::JointPoses();
   c.floor_height = options_.floor_y;
   try {
-    CalibrateFromTPoseCapture(tpose_frames_, &c);
+    CalibrateFromTPoseCapture(tpose_frames_, &c, model_->num_trackers());
     SetCalibration(c);
     tpose_.state = TPoseState::kDone;
     tpose_.message = "T-pose calibration from " + std::to_string(tpose_frames_.size()) +
@@ -94,7 +94,8 @@ bool PoseEngine::CaptureTPose(const TrackerFrame& frame) {
                      " m above the floor, wrists " + std::to_string(c.user.wrist_span) +
                      " m apart -> body scale " + std::to_string(c.BodyScale()) + ", arm factor " +
                      std::to_string(c.ArmFactor()) +
-                     "; device rotations measured (palms down = identity wrists)";
+                     "; device rotations measured (palms down = identity wrists)" +
+                     (model_->num_trackers() > 3 ? "; pelvis tracker measured" : "");
   } catch (const Error& e) {
     tpose_.state = TPoseState::kFailed;
     tpose_.message = e.what();
@@ -108,6 +109,7 @@ void PoseEngine::Reset() {
   model_->Reset();
   smoother_.Reset();
   plant_ = {};
+  pelvis_weight_ = -1;
   started_ = false;
   have_prev_tick_ = false;
   held_ = {};
@@ -238,6 +240,7 @@ void PoseEngine::BeginTick(double t, const std::array<TrackerSample, 4>& tracker
     prev[i].rotation = p.rotation.toRotationMatrix();
     prev[i].position = p.position;
   }
+  tick.pelvis_tracked = n > 3 && held_[3].have && !held_[3].lost;  // tracked, or easing back
   prev_tick_ = trackers;
   have_prev_tick_ = true;
 
@@ -263,6 +266,28 @@ void PoseEngine::CompleteTick(int k, const float* model_out) {
   if (model_->output_dim() > kTargetDim)  // the model's own pelvis position relative to the head
     b.root_translation +=
         Vec3(out[132], out[133], out[134]) - (b.position[smpl::kPelvis] - b.position[smpl::kHead]);
+  if (options_.pelvis_ik && model_->num_trackers() > 3) {
+    // The pelvis tracker's share of the placement eases in and out as it is found and lost.
+    const double step = options_.ease_s > 0 ? 1.0 / (options_.model_fps * options_.ease_s) : 1.0;
+    const double to = p.pelvis_tracked ? 1.0 : 0.0;
+    pelvis_weight_ =
+        pelvis_weight_ < 0 ? to : std::clamp(to, pelvis_weight_ - step, pelvis_weight_ + step);
+    if (pelvis_weight_ > 0) {
+      const double w = pelvis_weight_;
+      ForwardKinematics(skel, b.local.data(), &b.root_translation, 1, b.global.data(),
+                        b.position.data());
+      SpineIkJob spine;
+      spine.skeleton = &skel;
+      spine.local_rotations = b.local.data();
+      spine.root_translation = &b.root_translation;
+      spine.target_pelvis = (1 - w) * b.position[smpl::kPelvis] + w * cur[3].position;
+      spine.target_pelvis_rotation =
+          Slerp(MatrixToQuaternion(b.local[0]), MatrixToQuaternion(cur[3].rotation), w)
+              .toRotationMatrix();
+      spine.target_head = cur[0].position;
+      spine.Run();  // Validate only fails on non-finite input, which Sanitize removed
+    }
+  }
   if (options_.ik) {
     ArmIkJob job;
     job.skeleton = &skel;

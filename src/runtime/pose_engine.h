@@ -56,6 +56,10 @@ struct EngineOptions {
   // With floor_ik: also plant the feet while they stand (FootPlantJob: held where they landed
   // until the pose lifts or carries them away), so they do not slide.
   bool foot_plant = false;
+  // Four-input models: place the body by the tracked pelvis (SpineIkJob, before the arm IK), so
+  // the pelvis sits on its tracker and the spine bends to reach the tracked head. A lost pelvis
+  // tracker hands the placement back to the head over ease_s, and a returning one takes it again.
+  bool pelvis_ik = true;
   double ease_s = 0.25;  // a tracker that returns is blended in over this time
   // No input for longer than this restarts the stream, as does a clock that jumps back by more
   // than this (a restarted client; a smaller step back is dropped).
@@ -149,6 +153,7 @@ class PoseEngine {
     double t = 0;
     std::array<TrackerPose, 4> cur;
     bool tracking = true;
+    bool pelvis_tracked = false;  // a four-input model's pelvis tracker is tracked (or easing)
     float features[18 * 4] = {};
   };
   void UseCalibration(const std::optional<Calibration>& calibration);
@@ -167,6 +172,7 @@ class PoseEngine {
   SmoothingParams smoothing_;
   OutputSmoother smoother_;
   FootPlantState plant_;
+  double pelvis_weight_ = -1;  // how far the tracked pelvis places the body (0-1; < 0: not yet)
   EngineStats stats_;
   std::array<Held, 4> held_;
   bool started_ = false;

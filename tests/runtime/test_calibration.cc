@@ -205,6 +205,75 @@ TEST(Calibration, TPoseWithPalmsDownGivesIdentityWristsWhateverTheHold) {
   EXPECT_THROW(CalibrateOrientationsFromTPose(together, &c), Error);
 }
 
+// A hip tracker strapped on at any angle, 12 cm in front of the pelvis joint: the T-pose
+// capture of a 1.15x user measures its rotation and offset, so the calibrated tracker gives the
+// pelvis joint's pose (the body's yaw, the joint's position) in the T-pose and the same turn
+// when the hips turn. Three-tracker captures leave it alone; a lost hip tracker or one far from
+// the hips fails and keeps the calibration.
+TEST(Calibration, TPoseCaptureMeasuresTheHipTracker) {
+  const double scale = 1.15;
+  const std::vector<Vec3> rest = Smpl22().RestPositions();
+  const double y0 = rest[15].y() - Smpl22Size().head_height;                  // SMPL's floor
+  const Quat mount(Eigen::AngleAxisd(2.1, Vec3(0.3, -1, 0.4).normalized()));  // joint = dev * mount
+  for (const double yaw_deg : {0.0, -70.0}) {
+    const Mat3 yaw = Eigen::AngleAxisd(Deg2Rad(yaw_deg), Vec3::UnitY()).toRotationMatrix();
+    const auto user = [&](int j) { return Vec3(yaw * (scale * (rest[j] - Vec3(0, y0, 0)))); };
+    std::vector<TrackerFrame> frames(5);
+    for (int k = 0; k < 5; ++k) {
+      TrackerFrame& f = frames[k];
+      f.time = k / 60.0;
+      const int joints[3] = {15, 20, 21};
+      for (int i = 0; i < 3; ++i) {
+        f.trackers[i].position = user(joints[i]);
+        f.trackers[i].rotation = Quat(yaw);
+      }
+      f.trackers[3].position = user(0) + yaw * Vec3(0, 0.03, 0.12);
+      f.trackers[3].rotation = Quat(yaw) * mount.conjugate();
+    }
+    Calibration c = Calibration::JointPoses();
+    CalibrateFromTPoseCapture(frames, &c, 4);
+    EXPECT_NEAR(c.BodyScale(), scale, 1e-9);
+    const TrackerSample p = c.DevicesToJoints(frames[2]).trackers[3];
+    EXPECT_LT((p.position - user(0)).norm(), 1e-9) << "yaw " << yaw_deg;
+    EXPECT_LT(p.rotation.angularDistance(Quat(yaw)), 1e-9);
+    // The hips turn 30 deg about their own vertical: the calibrated joint turns with them and
+    // stays where the joint is.
+    const Quat turn(Eigen::AngleAxisd(Deg2Rad(30), Vec3::UnitY()));
+    TrackerFrame turned = frames[2];
+    const Vec3 joint = user(0);
+    turned.trackers[3].rotation = turn * Quat(yaw) * mount.conjugate();
+    turned.trackers[3].position = joint + turn * (yaw * Vec3(0, 0.03, 0.12));
+    const TrackerSample t = c.DevicesToJoints(turned).trackers[3];
+    EXPECT_LT((t.position - joint).norm(), 1e-9);
+    EXPECT_LT(t.rotation.angularDistance(turn * Quat(yaw)), 1e-9);
+    // Three trackers: the hip tracker's calibration is not touched.
+    Calibration three = Calibration::JointPoses();
+    CalibrateFromTPoseCapture(frames, &three);
+    EXPECT_EQ(three.devices[3].offset, Vec3::Zero());
+    // Lost in every frame, or worn a metre from the hips: an error, the calibration kept.
+    std::vector<TrackerFrame> bad = frames;
+    for (TrackerFrame& f : bad) f.trackers[3].valid = false;
+    Calibration kept = c;
+    try {
+      CalibrateFromTPoseCapture(bad, &kept, 4);
+      ADD_FAILURE() << "a capture without the hip tracker succeeded";
+    } catch (const Error& e) {
+      EXPECT_NE(std::string(e.what()).find("pelvis tracker"), std::string::npos) << e.what();
+    }
+    for (TrackerFrame& f : bad) {
+      f.trackers[3].valid = true;
+      f.trackers[3].position += Vec3(0, 0, 1.0);
+    }
+    try {
+      CalibrateFromTPoseCapture(bad, &kept, 4);
+      ADD_FAILURE() << "a hip tracker a metre away was taken";
+    } catch (const Error& e) {
+      EXPECT_NE(std::string(e.what()).find("worn at the hips"), std::string::npos) << e.what();
+    }
+    EXPECT_EQ(kept.devices[3].offset, c.devices[3].offset);
+  }
+}
+
 TEST(Calibration, UnknownSizeMeansNoScaling) {
   Calibration c;
   EXPECT_EQ(c.BodyScale(), 1.0);

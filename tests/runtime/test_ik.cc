@@ -149,6 +149,84 @@ TEST(FloorIk, LiftsSunkFeetOntoTheFloorAndLeavesTheRestAlone) {
   EXPECT_NE(why.find("floor_y"), std::string::npos) << why;
 }
 
+// Spine IK: targets taken from another pose that differs in the pelvis and the spine (a tracked
+// pelvis and head): the head lands exactly on its target, the head, thighs and upper arms keep
+// their global orientations, the pelvis takes its target rotation and is off its target
+// position only by the difference in spine1-to-head reach; only the pelvis, hips, spine, head
+// and shoulders change. A pose that already meets its targets stays as it was.
+TEST(SpineIk, PinsThePelvisAndBendsTheSpineOntoTheHead) {
+  std::mt19937 rng(5);
+  std::normal_distribution<double> n(0, 0.25);
+  double worst = 0;
+  for (int trial = 0; trial < 50; ++trial) {
+    std::vector<Mat3> L = RandomPose(rng, 0.15);
+    std::vector<Mat3> truth = L;
+    for (int j : {0, 3, 6, 9}) truth[j] = AxisAngleToMatrix(Vec3(n(rng), n(rng), n(rng))) * L[j];
+    const Vec3 root(n(rng), 0.9 + n(rng), n(rng));
+    const Fk22 want = RunFk(truth, root);
+    const Fk22 before = RunFk(L, Vec3(0.5, 0, 0.3));
+    const std::vector<Mat3> original = L;
+    SpineIkJob job;
+    job.skeleton = &Smpl22();
+    job.local_rotations = L.data();
+    Vec3 placed = Vec3::Constant(std::nan(""));
+    job.root_translation = &placed;
+    job.target_pelvis = want.p[0];
+    job.target_pelvis_rotation = want.R[0];
+    job.target_head = want.p[15];
+    double pelvis_error = -1;
+    ASSERT_TRUE(job.Run(&pelvis_error));
+    const Fk22 after = RunFk(L, placed);
+    EXPECT_LT((after.p[15] - want.p[15]).norm(), 1e-9) << "trial " << trial;
+    for (int j : {15, 1, 2, 16, 17})  // head, thighs, upper arms: the pose's orientations
+      EXPECT_LT(MaxDiff(after.R[j], before.R[j]), 1e-9) << "joint " << j;
+    EXPECT_LT(MaxDiff(L[0], want.R[0]), 1e-9);
+    EXPECT_NEAR((after.p[0] - want.p[0]).norm(), pelvis_error, 1e-9);
+    // The pelvis is off only along the spine1 -> head line, by the difference in reach.
+    const double reach_pose = (after.p[15] - after.p[3]).norm();
+    const double reach_want = (want.p[15] - (want.p[0] + want.R[0] * Smpl22().offsets[3])).norm();
+    EXPECT_NEAR(pelvis_error, std::abs(reach_want - reach_pose), 1e-9);
+    worst = std::max(worst, pelvis_error);
+    for (int j = 0; j < kJ; ++j)
+      if (j != 0 && j != 1 && j != 2 && j != 3 && j != 6 && j != 9 && j != 15 && j != 16 &&
+          j != 17) {
+        EXPECT_EQ(L[j], original[j]) << "joint " << j;
+      }
+  }
+  EXPECT_LT(worst, 0.05);  // spine bends of this size change its reach by centimetres
+  // A pose that meets its targets is left as it was.
+  std::vector<Mat3> L = RandomPose(rng, 0.15);
+  const std::vector<Mat3> original = L;
+  const Vec3 root(0.2, 0.95, -0.1);
+  const Fk22 f = RunFk(L, root);
+  SpineIkJob job;
+  job.skeleton = &Smpl22();
+  job.local_rotations = L.data();
+  Vec3 placed;
+  job.root_translation = &placed;
+  job.target_pelvis = f.p[0];
+  job.target_pelvis_rotation = f.R[0];
+  job.target_head = f.p[15];
+  ASSERT_TRUE(job.Run());
+  EXPECT_LT((placed - root).norm(), 1e-9);
+  for (int j = 0; j < kJ; ++j) EXPECT_LT(MaxDiff(L[j], original[j]), 1e-9) << "joint " << j;
+  // What Validate refuses, in words.
+  std::string why;
+  job.target_head.x() = std::nan("");
+  EXPECT_FALSE(job.Validate(&why));
+  EXPECT_NE(why.find("SpineIkJob: target_pelvis or target_head is not finite"), std::string::npos)
+      << why;
+  EXPECT_FALSE(job.Run());
+  job.target_head = f.p[15];
+  job.target_pelvis_rotation = 2.0 * f.R[0];
+  EXPECT_FALSE(job.Validate(&why));
+  EXPECT_NE(why.find("not a rotation"), std::string::npos) << why;
+  job.target_pelvis_rotation = f.R[0];
+  job.root_translation = nullptr;
+  EXPECT_FALSE(job.Validate(&why));
+  EXPECT_NE(why.find("root_translation is null"), std::string::npos) << why;
+}
+
 TEST(ArmIk, AnalyticHitsReachableTargetsAndOnlyArmJointsChange) {
   std::mt19937 rng(7);
   double worst = 0;

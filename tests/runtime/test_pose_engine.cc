@@ -79,6 +79,63 @@ TEST(PoseEngine, AModelsOwnPelvisPositionPlacesTheBody) {
   EXPECT_GT((engine.pose().position[15] - f.trackers[0].position).norm(), 0.01);
 }
 
+// A four-input stand-in (head, wrists, pelvis): the rest pose as RestModel predicts it.
+class FourInputModel : public RestModel {
+ public:
+  int num_trackers() const override { return 4; }
+};
+
+// Trackers of a body 5 cm behind its rest pelvis, turned 20 degrees, under a rest head.
+TrackerFrame FourTrackers(double t, const Vec3& shift) {
+  TrackerFrame f = RestTrackers(t, shift);
+  f.trackers[3].position = Smpl22().RestPositions()[0] + shift + Vec3(0, 0.01, -0.05);
+  f.trackers[3].rotation = Quat(Eigen::AngleAxisd(0.35, Vec3::UnitY()));
+  return f;
+}
+
+// With a pelvis tracker the body stands on it: the pelvis at the tracked pelvis (to within what
+// the spine's length allows) with its orientation, the head still exactly on the head tracker.
+// --pelvis off hangs the body under the head as with three inputs. A lost pelvis tracker hands
+// the placement back to the head gradually, and a returning one takes it again.
+TEST(PoseEngine, APelvisTrackerPlacesTheBody) {
+  const Vec3 shift(0.3, 0.0, -0.4);
+  for (bool pin : {true, false}) {
+    EngineOptions o;
+    o.pelvis_ik = pin;
+    PoseEngine engine(std::make_unique<FourInputModel>(), o);
+    const TrackerFrame f = FourTrackers(0.0, shift);
+    ASSERT_EQ(engine.Push(f), 1);
+    const BodyPose& b = engine.pose();
+    EXPECT_LT((b.position[15] - f.trackers[0].position).norm(), 1e-9);
+    const double off = (b.position[0] - f.trackers[3].position).norm();
+    if (pin) {
+      EXPECT_LT(off, 0.01);
+      EXPECT_LT((b.global[0] - f.trackers[3].rotation.toRotationMatrix()).cwiseAbs().maxCoeff(),
+                1e-9);
+    } else {
+      EXPECT_GT(off, 0.04);
+    }
+  }
+  EngineOptions o;
+  o.ease_s = 0.25;
+  PoseEngine engine(std::make_unique<FourInputModel>(), o);
+  int k = 0;
+  for (; k < 5; ++k) engine.Push(FourTrackers(k / 60.0, shift));
+  const Vec3 pinned = engine.pose().position[0];
+  Vec3 last = pinned;
+  for (int i = 0; i < 20; ++i, ++k) {  // the pelvis tracker lost: back under the head, gradually
+    TrackerFrame f = FourTrackers(k / 60.0, shift);
+    f.trackers[3].valid = false;
+    engine.Push(f);
+    EXPECT_LT((engine.pose().position[0] - last).norm(), 0.06 / 14) << "frame " << i;
+    EXPECT_LT((engine.pose().position[15] - f.trackers[0].position).norm(), 1e-9);
+    last = engine.pose().position[0];
+  }
+  EXPECT_GT((last - pinned).norm(), 0.04);  // under the head now
+  for (int i = 0; i < 20; ++i, ++k) engine.Push(FourTrackers(k / 60.0, shift));
+  EXPECT_LT((engine.pose().position[0] - pinned).norm(), 1e-9);  // and back on the tracker
+}
+
 TEST(PoseEngine, WithoutIkTheArmsAreTheModels) {
   EngineOptions o;
   o.ik = false;

@@ -66,6 +66,12 @@ void EngineFlags::Add(CLI::App& app, const std::string& ik_help) {
                  "pose lifts it (no sliding); off (with --ik on only: --ik off is the method's "
                  "pose alone)")
       ->capture_default_str();
+  app.add_option("--pelvis", pelvis,
+                 "four-input models, with --ik on: on: the body is placed by the tracked pelvis "
+                 "and the spine bends to meet the tracked head; off: the body hangs under the "
+                 "head as with three inputs")
+      ->capture_default_str()
+      ->check(CLI::IsMember({"on", "off"}));
   app.add_option("--precision", precision,
                  "the network's matrix products: auto (the precision the weights file was "
                  "validated at, else f32), f32, bf16 or int8 (docs/runtime.md)")
@@ -99,6 +105,7 @@ EngineOptions EngineFlags::Options() const {
     throw ap::tool::UsageError("--floor must be on, plant or off, not '" + floor + "'");
   o.floor_ik = floor != "off" && o.ik;  // --ik off: the method's pose alone
   o.foot_plant = floor == "plant" && o.ik;
+  o.pelvis_ik = pelvis == "on" && o.ik;
   if (smoothing != "model") {
     try {
       o.smoothing = ParseSmoothing(smoothing);

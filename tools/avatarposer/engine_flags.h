@@ -3,7 +3,8 @@
 // lm),
 // --smoothing (model: the weights file's own output filter, off, or MIN_HZ,BETA[,D_CUTOFF_HZ])
 // --floor (on: the feet kept at or above the floor at y = 0, with --ik on; plant: also held
-// while they stand; off) and --precision
+// while they stand; off), --pelvis (four-input models: on, the body placed by the tracked
+// pelvis; off) and --precision
 // (the network's: auto, f32, bf16 or int8; docs/runtime.md "Precisions").
 #pragma once
 
@@ -31,8 +32,8 @@ struct MethodFlags {
 };
 
 struct EngineFlags {
-  std::string ik = "on", smoothing = "model", floor = "on", precision = "auto";
-  // Adds --ik (described by ik_help), --smoothing, --floor and --precision.
+  std::string ik = "on", smoothing = "model", floor = "on", pelvis = "on", precision = "auto";
+  // Adds --ik (described by ik_help), --smoothing, --floor, --pelvis and --precision.
   void Add(CLI::App& app, const std::string& ik_help = "on (analytic), off, adam or lm");
   // Throws ap::Error naming the flag and the value when one is not understood.
   EngineOptions Options() const;

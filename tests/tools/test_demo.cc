@@ -38,4 +38,26 @@ TEST(Demo, WritesTheBodyAndTheViewerAndPrintsTheAccuracy) {
   EXPECT_TRUE(std::regex_search(s, std::regex(R"(hands ([0-9.]+) cm)"))) << s;
 }
 
+// A four-input model on a BVH take reads the take's pelvis as its fourth tracker, and standing
+// the body on it (--pelvis on, the default) brings it closer to the take's than hanging it under
+// the head (off): 4.5 against 7.1 cm when this test was written.
+TEST(Demo, AFourInputModelStandsOnTheTakesPelvis) {
+  const char* take = "/usr/share/assimp/models/BVH/01_01.bvh";
+  ASSERT_TRUE(fs::exists(take)) << take << " is missing: apt-get install assimp-testmodels";
+  const ap::test::TempDir dir("ap_demo4");
+  double mpjpe[2] = {0, 0};
+  for (int off = 0; off < 2; ++off) {
+    const ap::test::CommandResult r = ap::test::RunCommand(
+        "'" + std::string(AP_BIN_DIR) + "/avatarposer' run --model '" + AP_SOURCE_DIR +
+        "/models/avatarposer-4input.safetensors' --input " + take + " --pelvis " +
+        (off ? "off" : "on") + " --out '" + std::string(dir / "out.bvh") + "' 2>&1");
+    ASSERT_EQ(r.exit_code, 0) << r.output;
+    std::smatch m;
+    ASSERT_TRUE(std::regex_search(r.output, m, std::regex(R"(MPJPE ([0-9.]+) cm)"))) << r.output;
+    mpjpe[off] = std::stod(m[1]);
+  }
+  EXPECT_GT(mpjpe[0], 0.5);
+  EXPECT_LT(mpjpe[0], 0.8 * mpjpe[1]) << "pelvis on " << mpjpe[0] << " cm, off " << mpjpe[1];
+}
+
 }  // namespace

@@ -51,14 +51,14 @@ ap::tool::Registration reg(
         const bool bvh_in = std::filesystem::path(a->input).extension() == ".bvh";
         if (!a->png.empty() && !bvh_in)
           throw ap::tool::UsageError("--png needs a BVH input (the take's body to draw beside)");
+        const ap::PoseMethod method = ap::MakePoseMethod(a->method.Options(a->engine.Load()));
+        std::unique_ptr<ap::PoseEngine> engine = ap::MakeEngine(method, o);
         ap::TakeTrackers take;
-        if (bvh_in) {
-          take = ap::TrackersFromBvh(a->input, a->map, a->fps_override);
+        if (bvh_in) {  // the trackers the method reads (a four-input model's pelvis too)
+          take = ap::TrackersFromBvh(a->input, a->map, a->fps_override, engine->num_trackers());
         } else {
           take.tracking = ap::ReadTrackingCsv(a->input);
         }
-        const ap::PoseMethod method = ap::MakePoseMethod(a->method.Options(a->engine.Load()));
-        std::unique_ptr<ap::PoseEngine> engine = ap::MakeEngine(method, o);
         if (engine->num_trackers() != take.tracking.num_trackers)
           throw ap::Error(method.label + " takes " + std::to_string(engine->num_trackers()) +
                           " trackers; " + a->input + " has " +

@@ -180,9 +180,11 @@ model-augmented: build prepared
 	  --out models/avatarposer-augmented.safetensors --json models/validation/smoothing-augmented.json --uniform
 
 # The four-input variant (head, wrists and a pelvis tracker; models/avatarposer-4input.safetensors):
-# the shipped three-input model widened to 72 inputs (zero pelvis columns, train.init_from) and
-# fine-tuned 1,000 iterations on the four-tracker P1 takes with the stage-2 settings; about 50
-# minutes here, then its filter.
+# the augmented three-input model widened to 72 inputs (zero pelvis columns, train.init_from) and
+# fine-tuned 1,000 iterations on the four-tracker P1 takes with the stage-2 settings and every
+# augmentation; about 20 minutes here, then its filter. cmu-debian-4.apds is its cross-source
+# validation set (models/validation/4input-augmented-decision-rule.txt).
+MODEL_AUGMENTED ?= models/avatarposer-augmented.safetensors
 $(PREP)/p1-train-4.apds: | build data
 	@mkdir -p $(PREP)
 	$(BIN)/avatarposer prepare --root $(DATA)/bandai-namco --list $(SPLITS)/bandai-namco/train.txt --trackers 4 --out $@
@@ -192,13 +194,14 @@ $(PREP)/p1-test-4.apds: | build data
 $(PREP)/p2-cmu-4.apds: | build data
 	@mkdir -p $(PREP)
 	$(BIN)/avatarposer prepare --root $(DATA)/cmu-subset --fps-override salsa/=60 --trackers 4 --out $@
-prepared-4: $(PREP)/p1-train-4.apds $(PREP)/p1-test-4.apds $(PREP)/p2-cmu-4.apds
+$(PREP)/cmu-debian-4.apds: | build data
+	@mkdir -p $(PREP)
+	$(BIN)/avatarposer prepare /usr/share/assimp/models/BVH/01_01.bvh /usr/share/assimp/models/BVH/01_03.bvh --trackers 4 --out $@
+prepared-4: $(PREP)/p1-train-4.apds $(PREP)/p1-test-4.apds $(PREP)/p2-cmu-4.apds $(PREP)/cmu-debian-4.apds
 model-4input: build prepared-4
 	$(subst p1-train.apds,p1-train-4.apds,$(subst runs/p1-model,runs/p1-4input,$(MODEL_TRAIN))) \
-	  --set model.input_dim=72 --set train.lr=1.5e-4 --set 'train.lr_milestones=[600]' \
-	  --set train.iterations=1000 --set data.twist_deg=$(MODEL_TWIST_DEG) \
-	  --set data.twist_rate_dps=$(MODEL_TWIST_RATE_DPS) --set loss.w_vel=$(MODEL_W_VEL) \
-	  --set train.average_from=600 --set train.init_from=$(MODEL_SHIPPED)
+	  $(AUGMENT_SETS) --set model.input_dim=72 --set train.lr=1.5e-4 --set 'train.lr_milestones=[600]' \
+	  --set train.iterations=1000 --set train.average_from=600 --set train.init_from=$(MODEL_AUGMENTED)
 	build/bin/avatarposer export --checkpoint runs/p1-4input/checkpoint --out models/avatarposer-4input.safetensors --fp16
 	build/bin/avatarposer smooth --model models/avatarposer-4input.safetensors --data $(PREP)/p1-train-4.apds\#val \
 	  --out models/avatarposer-4input.safetensors --json models/validation/smoothing-4input.json --uniform

@@ -129,7 +129,7 @@ for m in $ALL; do
       train_cmd="make model-augmented  # models/README.md"
       model_file=models/avatarposer-augmented.safetensors ;;
     four-input)
-      budget="the shipped model widened to 72 inputs + 1,000 iterations (models/README.md)"
+      budget="the augmented model widened to 72 inputs + 1,000 iterations with every augmentation (models/README.md)"
       train_cmd="make model-4input  # models/README.md"
       model_file=models/avatarposer-4input.safetensors ;;
     knn) budget="none: an index of the P1 training windows (p1-train.apds#train)" ;;

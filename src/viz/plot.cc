@@ -11,7 +11,9 @@ namespace ap {
 
 std::vector<double> NiceTicks(double lo, double hi, int target) {
   if (!std::isfinite(lo) || !std::isfinite(hi) || hi < lo) throw Error("chart: bad axis range");
-  if (hi - lo < 1e-12) hi = lo + (lo == 0 ? 1.0 : std::abs(lo) * 0.1);
+  // A range that only rounding makes (an exact IK's 1e-12 cm) gets the axis of a flat one.
+  const double scale = std::max(std::abs(lo), std::abs(hi));
+  if (hi - lo < 1e-6 * std::max(1.0, scale)) hi = lo + (scale < 1e-6 ? 1.0 : std::abs(lo) * 0.1);
   const double raw = (hi - lo) / std::max(1, target);
   const double p = std::pow(10.0, std::floor(std::log10(raw)));
   double step = 10 * p;

@@ -18,7 +18,7 @@ TEST(Plot, NiceTicksUseStepsOfOneTwoOrFive) {
   const auto u = NiceTicks(-3, 14);  // step 5, covering the range
   EXPECT_EQ(u.front(), -5);
   EXPECT_EQ(u.back(), 15);
-  EXPECT_EQ(NiceTicks(0, 0).size(), 6u);  // a flat range still gets an axis
+  EXPECT_EQ(NiceTicks(0, 0).size(), 6u);              // a flat range still gets an axis
   EXPECT_EQ(NiceTicks(0, 1.8e-12), NiceTicks(0, 0));  // as does one of rounding alone
   EXPECT_THROW(NiceTicks(1, 0), Error);
 }

@@ -18,7 +18,7 @@ DEPS_FLAGS :=
 TORCH_FLAGS := -DAP_WITH_TORCH=ON
 endif
 
-.PHONY: model model-canonical model-augmented model-4input prepared-4 results prepared prepared-amass all deps build build-asan build-fuzz data test test-fast test-asan fuzz fuzz-long format format-check demo bench clean
+.PHONY: model model-unaugmented model-canonical model-augmented model-4input prepared-4 results prepared prepared-amass all deps build build-asan build-fuzz data test test-fast test-asan fuzz fuzz-long format format-check demo bench clean
 
 all: build
 
@@ -105,14 +105,17 @@ test: format-check test-fast test-asan fuzz
 demo: build data
 	@bash scripts/demo.sh
 
-# The shipped weights from ../shared/data (models/README.md): the streaming variant, 8,000
-# iterations (learning rate halved at MODEL_LR_MILESTONES), then 2,000 more with the head and
-# wrist trackers twisted by up to MODEL_TWIST_DEG, turning at up to MODEL_TWIST_RATE_DPS
-# (data.twist_deg, data.twist_rate_dps), a velocity loss of weight MODEL_W_VEL, and the weights
-# averaged from MODEL_AVERAGE_FROM on (train.average_from); 2 threads, about 1 hour 55 minutes on
-# this idle 2-core machine. Then the output filter is chosen on the validation takes
-# (avatarposer smooth, 6 minutes) and written into the weights' metadata. Resumes from
-# runs/p1-model/checkpoint when interrupted (a finished first stage is then skipped).
+# The shipped weights from ../shared/data (models/README.md), in two parts. First the
+# unaugmented model (models/avatarposer-unaugmented.safetensors, make model-unaugmented): the
+# streaming variant, 8,000 iterations (learning rate halved at MODEL_LR_MILESTONES), then 2,000
+# more with the head and wrist trackers twisted by up to MODEL_TWIST_DEG, turning at up to
+# MODEL_TWIST_RATE_DPS (data.twist_deg, data.twist_rate_dps), a velocity loss of weight
+# MODEL_W_VEL, and the weights averaged from MODEL_AVERAGE_FROM on (train.average_from); 2
+# threads, about 1 hour 55 minutes on an idle 2-core machine; then its output filter is chosen on
+# the validation takes (avatarposer smooth, 6 minutes). Resumes from runs/p1-model/checkpoint
+# when interrupted (a finished first stage is then skipped). Then the default,
+# models/avatarposer.safetensors (make model-augmented, below): that model fine-tuned with every
+# augmentation for people and devices the takes never show.
 MODEL_BASE_ITERATIONS ?= 8000
 MODEL_ITERATIONS ?= 10000
 MODEL_TWIST_DEG ?= 60
@@ -120,23 +123,26 @@ MODEL_TWIST_RATE_DPS ?= 120
 MODEL_W_VEL ?= 1
 MODEL_AVERAGE_FROM ?= 9000
 MODEL_LR_MILESTONES ?= [6000,7200]
+MODEL_UNAUGMENTED ?= models/avatarposer-unaugmented.safetensors
 MODEL_TRAIN = build/bin/avatarposer train --config configs/avatarposer-streaming.json \
 	  --set data.train=data/prepared/p1-train.apds\#train --set data.val=data/prepared/p1-train.apds\#val \
 	  --set data.augment=true --set run.out_dir=runs/p1-model --set run.threads=2 \
 	  --set train.batch=128 --set train.lr=3e-4 --set train.lr_step=1000000 \
 	  --set 'train.lr_milestones=$(MODEL_LR_MILESTONES)' \
 	  --set run.val_every=200 --set run.val_windows=512 --set run.checkpoint_every=100 --set run.log_every=20
-model: build prepared
+model: model-unaugmented
+	$(MAKE) model-augmented
+model-unaugmented: build prepared
 	$(MODEL_TRAIN) --set train.iterations=$(MODEL_BASE_ITERATIONS)
 	$(MODEL_TRAIN) --set train.iterations=$(MODEL_ITERATIONS) --set data.twist_deg=$(MODEL_TWIST_DEG) \
 	  --set data.twist_rate_dps=$(MODEL_TWIST_RATE_DPS) --set loss.w_vel=$(MODEL_W_VEL) \
 	  --set train.average_from=$(MODEL_AVERAGE_FROM)
-	build/bin/avatarposer export --checkpoint runs/p1-model/checkpoint --out models/avatarposer.safetensors --fp16
-	build/bin/avatarposer smooth --model models/avatarposer.safetensors --data data/prepared/p1-train.apds\#val \
-	  --out models/avatarposer.safetensors --json models/validation/smoothing.json
+	build/bin/avatarposer export --checkpoint runs/p1-model/checkpoint --out $(MODEL_UNAUGMENTED) --fp16
+	build/bin/avatarposer smooth --model $(MODEL_UNAUGMENTED) --data data/prepared/p1-train.apds\#val \
+	  --out $(MODEL_UNAUGMENTED) --json models/validation/smoothing.json
 
-# The shipped weights in SMPL's canonical joint frames (models/README.md): the previous shipped
-# model (trained on the rig-frame retargeting, commit 3de3b03; MODEL_INIT) fine-tuned on the
+# How the shipped unaugmented file was made instead (models/README.md): the rig-frame model
+# (trained on the rig-frame retargeting, commit 3de3b03; MODEL_INIT) fine-tuned on the
 # canonical-frame takes for 1,600 iterations with the stage-2 settings above (learning rate
 # 1.5e-4 halved at 1,000, weights averaged from 1,000), then the output filter chosen again.
 # About 72 minutes of training on this 2-core machine (0.37 iterations/s) plus the filter.
@@ -148,19 +154,18 @@ model-canonical: build prepared $(MODEL_INIT)
 	  --set 'train.lr_milestones=[1000]' --set train.iterations=1600 --set data.twist_deg=$(MODEL_TWIST_DEG) \
 	  --set data.twist_rate_dps=$(MODEL_TWIST_RATE_DPS) --set loss.w_vel=$(MODEL_W_VEL) \
 	  --set train.average_from=1000 --set train.init_from=$(MODEL_INIT)
-	build/bin/avatarposer export --checkpoint runs/p1-canonical/checkpoint --out models/avatarposer.safetensors --fp16
-	build/bin/avatarposer smooth --model models/avatarposer.safetensors --data data/prepared/p1-train.apds\#val \
-	  --out models/avatarposer.safetensors --json models/validation/smoothing.json --uniform
+	build/bin/avatarposer export --checkpoint runs/p1-canonical/checkpoint --out $(MODEL_UNAUGMENTED) --fp16
+	build/bin/avatarposer smooth --model $(MODEL_UNAUGMENTED) --data data/prepared/p1-train.apds\#val \
+	  --out $(MODEL_UNAUGMENTED) --json models/validation/smoothing.json --uniform
 
-# The augmented variant (models/avatarposer-augmented.safetensors, models/README.md): the shipped
-# canonical model fine-tuned with every augmentation for people and devices the takes never show
-# (mirroring, speed, stature and limb proportions, held offsets, noise, dropouts;
-# docs/training.md), in two runs: 1,000 iterations (lr 1e-4 halved at 700, averaged from 600),
-# then 1,500 more from its export (lr 5e-5 halved at 1,000, averaged from 500); then the output
-# filter is chosen on validation. About 50 + 50 minutes here. Not the default: the shipped model
-# is better on the P1 validation takes (the rules fixed before each run), this one across
-# datasets (P2).
-MODEL_SHIPPED ?= models/avatarposer.safetensors
+# The default, models/avatarposer.safetensors (models/README.md): the unaugmented model
+# fine-tuned with every augmentation for people and devices the takes never show (mirroring,
+# speed, stature and limb proportions, held offsets, noise, dropouts; docs/training.md), in two
+# runs: 1,000 iterations (lr 1e-4 halved at 700, averaged from 600), then 1,500 more from its
+# export (lr 5e-5 halved at 1,000, averaged from 500); then the output filter is chosen on
+# validation. About 45 minutes here (0.9 iterations/s at one thread). It is the default because
+# it is better on the cross-source validation takes (cmu-debian.apds; models/README.md,
+# session 14).
 AUGMENT_SETS = --set data.twist_deg=$(MODEL_TWIST_DEG) --set data.twist_rate_dps=$(MODEL_TWIST_RATE_DPS) \
 	  --set loss.w_vel=$(MODEL_W_VEL) --set data.mirror=true \
 	  --set data.speed_min=0.8 --set data.speed_max=1.25 --set data.stature_min_m=1.60 \
@@ -170,21 +175,21 @@ AUGMENT_SETS = --set data.twist_deg=$(MODEL_TWIST_DEG) --set data.twist_rate_dps
 model-augmented: build prepared
 	$(subst runs/p1-model,runs/p1-augmented,$(MODEL_TRAIN)) $(AUGMENT_SETS) --set train.lr=1e-4 \
 	  --set 'train.lr_milestones=[700]' --set train.iterations=1000 \
-	  --set train.average_from=600 --set train.init_from=$(MODEL_SHIPPED)
+	  --set train.average_from=600 --set train.init_from=$(MODEL_UNAUGMENTED)
 	build/bin/avatarposer export --checkpoint runs/p1-augmented/checkpoint --out runs/p1-augmented/stage1.safetensors --fp16
 	$(subst runs/p1-model,runs/p1-augmented2,$(MODEL_TRAIN)) $(AUGMENT_SETS) --set train.lr=5e-5 \
 	  --set 'train.lr_milestones=[1000]' --set train.iterations=1500 \
 	  --set train.average_from=500 --set train.init_from=runs/p1-augmented/stage1.safetensors
-	build/bin/avatarposer export --checkpoint runs/p1-augmented2/checkpoint --out models/avatarposer-augmented.safetensors --fp16
-	build/bin/avatarposer smooth --model models/avatarposer-augmented.safetensors --data data/prepared/p1-train.apds\#val \
-	  --out models/avatarposer-augmented.safetensors --json models/validation/smoothing-augmented.json --uniform
+	build/bin/avatarposer export --checkpoint runs/p1-augmented2/checkpoint --out models/avatarposer.safetensors --fp16
+	build/bin/avatarposer smooth --model models/avatarposer.safetensors --data data/prepared/p1-train.apds\#val \
+	  --out models/avatarposer.safetensors --json models/validation/smoothing-augmented.json --uniform
 
 # The four-input variant (head, wrists and a pelvis tracker; models/avatarposer-4input.safetensors):
 # the augmented three-input model widened to 72 inputs (zero pelvis columns, train.init_from) and
 # fine-tuned 1,000 iterations on the four-tracker P1 takes with the stage-2 settings and every
 # augmentation; about 20 minutes here, then its filter. cmu-debian-4.apds is its cross-source
 # validation set (models/validation/4input-augmented-decision-rule.txt).
-MODEL_AUGMENTED ?= models/avatarposer-augmented.safetensors
+MODEL_AUGMENTED ?= models/avatarposer.safetensors
 $(PREP)/p1-train-4.apds: | build data
 	@mkdir -p $(PREP)
 	$(BIN)/avatarposer prepare --root $(DATA)/bandai-namco --list $(SPLITS)/bandai-namco/train.txt --trackers 4 --out $@

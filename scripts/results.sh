@@ -20,7 +20,7 @@ THREADS=${THREADS:-2}
 RESULTS=${RESULTS:-results}
 OUT=${OUT:-docs/results.md}
 IMAGES=${IMAGES:-docs/images}
-ALL="shipped augmented four-input avatarposer ik-only knn gru vae-hmd no-stabilizer pelvis-regression no-fk-loss streaming"
+ALL="shipped unaugmented four-input avatarposer ik-only knn gru vae-hmd no-stabilizer pelvis-regression no-fk-loss streaming"
 METHODS=${METHODS:-$ALL}
 
 # The training budget of every learned method of the table (the paper model, the learned
@@ -32,7 +32,7 @@ TRAIN_SETS="--set train.iterations=1300 --set train.batch=128 --set train.lr=3e-
 TRAIN_SETS+=" --set train.lr_step=1000000 --set data.augment=true --set run.threads=1"
 TRAIN_SETS+=" --set run.val_every=200 --set run.val_windows=512 --set run.checkpoint_every=100"
 TRAIN_SETS+=" --set run.log_every=20"
-SHIPPED_BUDGET=${SHIPPED_BUDGET:-"the rig-frame model of commit 3de3b03 (10,000 iterations, Adam lr 3e-4 halved at 6,000 and 7,200, twist and velocity loss from 8,000, weights averaged over the last 1,000) fine-tuned on the canonical-frame takes for 1,600 iterations of batch 128 (204,800 windows), Adam lr 1.5e-4 halved at 1,000, yaw/shift augmentation, head and wrist twist of up to 60 deg turning at up to 120 deg/s, velocity loss of weight 1, weights averaged from 1,000, 2 CPU threads (make model-canonical); output filter chosen on validation"}
+UNAUGMENTED_BUDGET=${UNAUGMENTED_BUDGET:-"the rig-frame model of commit 3de3b03 (10,000 iterations, Adam lr 3e-4 halved at 6,000 and 7,200, twist and velocity loss from 8,000, weights averaged over the last 1,000) fine-tuned on the canonical-frame takes for 1,600 iterations of batch 128 (204,800 windows), Adam lr 1.5e-4 halved at 1,000, yaw/shift augmentation, head and wrist twist of up to 60 deg turning at up to 120 deg/s, velocity loss of weight 1, weights averaged from 1,000, 2 CPU threads (make model-canonical); output filter chosen on validation"}
 TRAIN_SETS+=" --set data.train=data/prepared/p1-train.apds#train"
 TRAIN_SETS+=" --set data.val=data/prepared/p1-train.apds#val"
 
@@ -58,8 +58,8 @@ trace_of() { case $1 in p1) echo "$P1_TRACE" ;; p2) echo "$P2_TRACE" ;; esac; }
 method() {
   local P=configs/avatarposer-paper.json
   case $1 in
-    shipped) echo "AvatarPoser, shipped (streaming, canonical frames)|ours||--model models/avatarposer.safetensors|||" ;;
-    augmented) echo "AvatarPoser, augmented (people and devices; not the default)|ours||--model models/avatarposer-augmented.safetensors|||" ;;
+    shipped) echo "AvatarPoser, shipped (streaming, augmented for people and devices)|ours||--model models/avatarposer.safetensors|||" ;;
+    unaugmented) echo "AvatarPoser, unaugmented (best on its own source; not the default)|ours||--model models/avatarposer-unaugmented.safetensors|||" ;;
     four-input) echo "AvatarPoser, four inputs (+ pelvis tracker; not ranked)|ours||--model models/avatarposer-4input.safetensors|||4" ;;
     avatarposer) echo "AvatarPoser (paper model)|ours|$P||||" ;;
     ik-only) echo "IK only (Final IK's role)|baseline||--method ik-only|||" ;;
@@ -121,13 +121,13 @@ for m in $ALL; do
   model_file=""
   case $m in
     shipped)
-      budget=$SHIPPED_BUDGET
-      train_cmd="make model-canonical  # models/README.md"
+      budget="the unaugmented model + 2,500 iterations with every augmentation, in two runs (1,000, then 1,500 at lr 5e-5); output filter chosen on validation (models/README.md)"
+      train_cmd="make model  # = make model-unaugmented, then make model-augmented; models/README.md"
       model_file=models/avatarposer.safetensors ;;
-    augmented)
-      budget="the shipped model + 2,500 iterations with every augmentation, in two runs (1,000, then 1,500 at lr 5e-5); output filter chosen on validation (models/README.md)"
-      train_cmd="make model-augmented  # models/README.md"
-      model_file=models/avatarposer-augmented.safetensors ;;
+    unaugmented)
+      budget=$UNAUGMENTED_BUDGET
+      train_cmd="make model-canonical  # models/README.md"
+      model_file=models/avatarposer-unaugmented.safetensors ;;
     four-input)
       budget="the augmented model widened to 72 inputs + 1,000 iterations with every augmentation (models/README.md)"
       train_cmd="make model-4input  # models/README.md"

@@ -464,16 +464,29 @@ bool ArmIkJob::Run(IkResult* result) const {
   return true;
 }
 
-bool FloorIkJob::Validate(std::string* why) const {
-  if (!skeleton) return Fail(why, "FloorIkJob", "skeleton is null");
-  if (!local_rotations) return Fail(why, "FloorIkJob", "local_rotations is null");
+namespace {
+
+// The checks the leg and spine jobs share: a skeleton of SMPL-22's topology, finite offsets and a
+// finite pose.
+bool ValidSmplPose(const Skeleton* skeleton, const Mat3* local_rotations, const char* job,
+                   std::string* why) {
+  if (!skeleton) return Fail(why, job, "skeleton is null");
+  if (!local_rotations) return Fail(why, job, "local_rotations is null");
   const Skeleton& s = *skeleton;
   if (s.parents.size() != kJ || s.offsets.size() != kJ || s.parents != Smpl22().parents)
-    return Fail(why, "FloorIkJob", "the floor IK needs the 22-joint SMPL topology");
+    return Fail(why, job, "the skeleton must have the 22-joint SMPL topology");
   for (int j = 0; j < kJ; ++j)
     if (!Finite(local_rotations[j]) || !Finite(s.offsets[j]))
-      return Fail(why, "FloorIkJob",
+      return Fail(why, job,
                   "local rotation or offset of joint " + std::to_string(j) + " is not finite");
+  return true;
+}
+
+}  // namespace
+
+bool FloorIkJob::Validate(std::string* why) const {
+  if (!ValidSmplPose(skeleton, local_rotations, "FloorIkJob", why)) return false;
+  const Skeleton& s = *skeleton;
   for (int side = 0; side < 2; ++side)
     for (int j : {smpl::kLeftKnee + side, smpl::kLeftAnkle + side})
       if (!(s.offsets[j].norm() > 1e-6))
@@ -511,16 +524,8 @@ bool FloorIkJob::Run(double lifted[2]) const {
 }
 
 bool SpineIkJob::Validate(std::string* why) const {
-  if (!skeleton) return Fail(why, "SpineIkJob", "skeleton is null");
-  if (!local_rotations) return Fail(why, "SpineIkJob", "local_rotations is null");
+  if (!ValidSmplPose(skeleton, local_rotations, "SpineIkJob", why)) return false;
   if (!root_translation) return Fail(why, "SpineIkJob", "root_translation is null");
-  const Skeleton& s = *skeleton;
-  if (s.parents.size() != kJ || s.offsets.size() != kJ || s.parents != Smpl22().parents)
-    return Fail(why, "SpineIkJob", "the spine IK needs the 22-joint SMPL topology");
-  for (int j = 0; j < kJ; ++j)
-    if (!Finite(local_rotations[j]) || !Finite(s.offsets[j]))
-      return Fail(why, "SpineIkJob",
-                  "local rotation or offset of joint " + std::to_string(j) + " is not finite");
   if (!Finite(target_pelvis) || !Finite(target_head))
     return Fail(why, "SpineIkJob", "target_pelvis or target_head is not finite");
   if (!Finite(target_pelvis_rotation) ||

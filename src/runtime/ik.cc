@@ -33,6 +33,10 @@ void Fk(const Skeleton& skel, const Mat3* L, const Vec3& root, Pose* out) {
 
 bool Finite(const Vec3& v) { return v.allFinite(); }
 bool Finite(const Mat3& m) { return m.allFinite(); }
+// A rotation up to float rounding: finite, orthonormal within 1e-3, not a reflection.
+bool IsRotation(const Mat3& R) {
+  return Finite(R) && (R.transpose() * R - Mat3::Identity()).norm() < 1e-3 && R.determinant() > 0;
+}
 
 // Closest rotation for a tracked wrist orientation that is a rotation up to float rounding.
 Mat3 Orthonormalized(const Mat3& m) { return QuaternionToMatrix(MatrixToQuaternion(m)); }
@@ -377,8 +381,7 @@ bool ArmIkJob::Validate(std::string* why) const {
           why, "ArmIkJob",
           std::string("target_wrist[") + std::to_string(side) + "] (" + name + ") is not finite");
     if (const Mat3* R = target_wrist_rotation[side]) {
-      if (!Finite(*R) || !((R->transpose() * *R - Mat3::Identity()).norm() < 1e-3) ||
-          !(R->determinant() > 0))
+      if (!IsRotation(*R))
         return Fail(why, "ArmIkJob",
                     std::string("target_wrist_rotation[") + std::to_string(side) + "] (" + name +
                         ") is not a rotation matrix");
@@ -528,10 +531,7 @@ bool SpineIkJob::Validate(std::string* why) const {
   if (!root_translation) return Fail(why, "SpineIkJob", "root_translation is null");
   if (!Finite(target_pelvis) || !Finite(target_head))
     return Fail(why, "SpineIkJob", "target_pelvis or target_head is not finite");
-  if (!Finite(target_pelvis_rotation) ||
-      !((target_pelvis_rotation.transpose() * target_pelvis_rotation - Mat3::Identity())
-            .cwiseAbs()
-            .maxCoeff() < 1e-3))
+  if (!IsRotation(target_pelvis_rotation))
     return Fail(why, "SpineIkJob", "target_pelvis_rotation is not a rotation");
   return true;
 }

@@ -40,7 +40,7 @@ TEST(Demo, WritesTheBodyAndTheViewerAndPrintsTheAccuracy) {
 
 // A four-input model on a BVH take reads the take's pelvis as its fourth tracker, and standing
 // the body on it (--pelvis on, the default) brings it closer to the take's than hanging it under
-// the head (off): 4.5 against 7.1 cm when this test was written.
+// the head (off): 4.3 against 7.2 cm when this test was written.
 TEST(Demo, AFourInputModelStandsOnTheTakesPelvis) {
   const char* take = "/usr/share/assimp/models/BVH/01_01.bvh";
   ASSERT_TRUE(fs::exists(take)) << take << " is missing: apt-get install assimp-testmodels";

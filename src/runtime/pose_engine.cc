@@ -274,13 +274,12 @@ void PoseEngine::CompleteTick(int k, const float* model_out) {
         pelvis_weight_ < 0 ? to : std::clamp(to, pelvis_weight_ - step, pelvis_weight_ + step);
     if (pelvis_weight_ > 0) {
       const double w = pelvis_weight_;
-      ForwardKinematics(skel, b.local.data(), &b.root_translation, 1, b.global.data(),
-                        b.position.data());
+      const Vec3 placed_pelvis = b.root_translation + skel.offsets[smpl::kPelvis];  // FK's root
       SpineIkJob spine;
       spine.skeleton = &skel;
       spine.local_rotations = b.local.data();
       spine.root_translation = &b.root_translation;
-      spine.target_pelvis = (1 - w) * b.position[smpl::kPelvis] + w * cur[3].position;
+      spine.target_pelvis = (1 - w) * placed_pelvis + w * cur[3].position;
       spine.target_pelvis_rotation =
           Slerp(MatrixToQuaternion(b.local[0]), MatrixToQuaternion(cur[3].rotation), w)
               .toRotationMatrix();

@@ -25,7 +25,7 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
   o.vrchat = outputs ? "127.0.0.1:9" : "";
   o.vmc = outputs ? "127.0.0.1:9" : "";
   o.tpose_s = in.ConsumeBool() ? in.ConsumeFloatingPointInRange<double>(0, 1) : 0;
-  o.in = in.ConsumeBool() ? ap::serve::Coords::kOpenXr : ap::serve::Coords::kUnity;
+  o.in = in.ConsumeBool() ? ap::Coords::kOpenXr : ap::Coords::kUnity;
   o.log_every_s = 0;
   o.log = [](const std::string&) {};
   ap::serve::Server server(ap::MakeProceduralEngine(), o);

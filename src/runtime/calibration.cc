@@ -110,6 +110,18 @@ TrackerFrame Calibration::DevicesToJoints(const TrackerFrame& in) const {
   return out;
 }
 
+TrackerFrame Calibration::JointsToDevices(const TrackerFrame& in) const {
+  TrackerFrame out = in;
+  for (int i = 0; i < 4; ++i) {
+    TrackerSample& s = out.trackers[i];
+    if (!s.valid) continue;
+    const Quat joint = s.rotation.normalized();
+    s.position = s.position - joint * devices[i].offset;
+    s.rotation = (joint * devices[i].rotation.inverse()).normalized();
+  }
+  return out;
+}
+
 TrackerFrame Calibration::JointsToModel(const TrackerFrame& in) const {
   TrackerFrame out = in;
   const Vec3 floor(0.0, floor_height, 0.0);

@@ -62,6 +62,9 @@ struct Calibration {
 
   // Device poses -> joint poses at the user's size (lost trackers pass through unchanged).
   TrackerFrame DevicesToJoints(const TrackerFrame& device_poses) const;
+  // Its inverse: the device poses that give these joint poses (what a headset and controllers
+  // worn on a recorded body would report: `avatarposer trackers --devices`, the WebXR test).
+  TrackerFrame JointsToDevices(const TrackerFrame& joint_poses) const;
   // Joint poses at the user's size -> SMPL size: positions relative to the floor point scaled
   // by 1 / BodyScale(), then each wrist's offset from the estimated shoulder centre (below and
   // behind the head, turned with the head's yaw) scaled by ArmFactor().

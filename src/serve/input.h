@@ -18,8 +18,8 @@
 #include <array>
 #include <string>
 
+#include "runtime/coords.h"
 #include "runtime/pose_engine.h"
-#include "serve/coords.h"
 
 namespace ap::serve {
 

@@ -15,8 +15,8 @@
 #include <string>
 #include <vector>
 
+#include "runtime/coords.h"
 #include "runtime/pose_engine.h"
-#include "serve/coords.h"
 
 namespace ap::serve {
 

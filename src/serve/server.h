@@ -14,9 +14,9 @@
 #include <vector>
 
 #include "runtime/calibration.h"
+#include "runtime/coords.h"
 #include "runtime/engine_group.h"
 #include "runtime/pose_engine.h"
-#include "serve/coords.h"
 
 struct sockaddr_in;
 

@@ -46,6 +46,29 @@ TEST(Calibration, HeadJointSitsBelowAndBehindTheEyesInTheHmdFrame) {
   EXPECT_TRUE(j.trackers[0].rotation.isApprox(f.trackers[0].rotation, 1e-12));
 }
 
+TEST(Calibration, JointsToDevicesUndoesDevicesToJoints) {
+  Calibration c;  // the default XR devices: offsets and turned grips on every tracker
+  TrackerFrame joints;
+  joints.time = 1.5;
+  joints.trackers[0] = {Vec3(0.1, 1.6, 0.2), Quat(AxisRotation(1, 0.7)), true};
+  joints.trackers[1] = {Vec3(0.5, 1.2, 0.3), Quat(AxisRotation(0, -1.1)), true};
+  joints.trackers[2] = {Vec3(-0.4, 1.0, 0.1), Quat(AxisRotation(2, 2.0)), true};
+  joints.trackers[3].valid = false;  // a lost tracker passes through
+  joints.trackers[3].position = Vec3(9, 9, 9);
+  const TrackerFrame devices = c.JointsToDevices(joints);
+  // The devices are elsewhere: the head 9 cm in front of the head joint, the grips turned.
+  EXPECT_GT((devices.trackers[0].position - joints.trackers[0].position).norm(), 0.05);
+  EXPECT_GT(devices.trackers[1].rotation.angularDistance(joints.trackers[1].rotation), 0.5);
+  const TrackerFrame back = c.DevicesToJoints(devices);
+  EXPECT_EQ(back.time, 1.5);
+  for (int i = 0; i < 3; ++i) {
+    EXPECT_LT((back.trackers[i].position - joints.trackers[i].position).norm(), 1e-12) << i;
+    EXPECT_LT(back.trackers[i].rotation.angularDistance(joints.trackers[i].rotation), 1e-9) << i;
+  }
+  EXPECT_FALSE(back.trackers[3].valid);
+  EXPECT_EQ(back.trackers[3].position, Vec3(9, 9, 9));
+}
+
 TEST(Calibration, GripInTheNeutralHoldGivesAnatomicalWristAxes) {
   // Forearms level and forward, palms facing in, fists closed: the OpenXR grip frame has +X to
   // the user's right, -Z (towards the thumb) up, so +Y points back: Rx(+90deg) in OpenXR,

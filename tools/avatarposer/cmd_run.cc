@@ -5,21 +5,36 @@
 #include <filesystem>
 
 #include "command.h"
+#include "core/atomic_file.h"
 #include "core/error.h"
 #include "engine_flags.h"
 #include "io/bvh.h"
 #include "offline/metrics.h"
 #include "offline/pose_method.h"
 #include "offline/take_trackers.h"
+#include "runtime/calibration.h"
 #include "runtime/tracking_csv.h"
 #include "viz/render.h"
 
 namespace {
 
+// One line of --positions: the body's time, then x, y, z of each joint.
+void AppendPositionsLine(const ap::BodyPose& b, std::string* text) {
+  char buf[32];
+  std::snprintf(buf, sizeof buf, "%.6f", b.time);
+  *text += buf;
+  for (const ap::Vec3& p : b.position)
+    for (int k = 0; k < 3; ++k) {
+      std::snprintf(buf, sizeof buf, ",%.7g", p[k]);
+      *text += buf;
+    }
+  *text += "\n";
+}
+
 ap::tool::Registration reg(
     "run", "Turn tracker poses (CSV, or a BVH take) into a full-body BVH", [](CLI::App& app) {
       struct Args {
-        std::string input, out, map = "auto", png;
+        std::string input, out, map = "auto", png, calibration, positions;
         ap::tool::MethodFlags method;
         ap::tool::EngineFlags engine;
         double fps = 0, fps_override = 0;
@@ -38,6 +53,13 @@ ap::tool::Registration reg(
       app.add_option("--fps-override", a->fps_override,
                      "frame rate of a BVH input whose header is wrong")
           ->check(ap::tool::FiniteRange(1.0, 1000.0));
+      app.add_option("--calibration", a->calibration,
+                     "a CSV input holds device poses: xr (an OpenXR headset and controller "
+                     "grips, ap_calibration_xr_devices) or a calibration JSON "
+                     "(configs/calibration.json)");
+      app.add_option("--positions", a->positions,
+                     "also write the joint positions as CSV: time, then x, y, z of the 22 "
+                     "joints (metres), one line per model frame");
       app.add_option("--png", a->png,
                      "BVH input: draw prediction (joints coloured by error, red = 10 cm) next "
                      "to the take's body (orange) at four frames");
@@ -47,8 +69,14 @@ ap::tool::Registration reg(
           "  avatarposer run --method ik-only --input 01_01.bvh --out ik.bvh --png ik.png\n"
           "  avatarposer run --input session.csv --out body.bvh --fps 30");
       return [a] {
-        const ap::EngineOptions o = a->engine.Options();
+        ap::EngineOptions o = a->engine.Options();
+        if (a->calibration == "xr")
+          o.calibration = ap::Calibration{};
+        else if (!a->calibration.empty())
+          o.calibration = ap::LoadCalibration(a->calibration);
         const bool bvh_in = std::filesystem::path(a->input).extension() == ".bvh";
+        if (!a->calibration.empty() && bvh_in)
+          throw ap::tool::UsageError("--calibration needs a CSV input of device poses");
         if (!a->png.empty() && !bvh_in)
           throw ap::tool::UsageError("--png needs a BVH input (the take's body to draw beside)");
         const ap::PoseMethod method = ap::MakePoseMethod(a->method.Options(a->engine.Load()));
@@ -63,6 +91,10 @@ ap::tool::Registration reg(
           throw ap::Error(method.label + " takes " + std::to_string(engine->num_trackers()) +
                           " trackers; " + a->input + " has " +
                           std::to_string(take.tracking.num_trackers));
+        std::string positions_csv = "time";
+        for (const std::string& name : ap::Smpl22().names)
+          for (const char* c : {"_x", "_y", "_z"}) positions_csv += "," + name + c;
+        positions_csv += "\n";
         ap::Motion out;
         out.skeleton = ap::Smpl22();
         out.fps = o.model_fps;
@@ -75,11 +107,15 @@ ap::tool::Registration reg(
             throw ap::Error(a->input + ": the input makes more than " +
                             std::to_string(ap::kMaxTrackingFrames) +
                             " model frames; split the recording");
-          for (const ap::BodyPose& b : engine->produced()) ap::AppendBodyFrame(b, &out);
+          for (const ap::BodyPose& b : engine->produced()) {
+            ap::AppendBodyFrame(b, &out);
+            if (!a->positions.empty()) AppendPositionsLine(b, &positions_csv);
+          }
         }
         if (out.num_frames == 0) throw ap::Error(a->input + ": no frames came out");
         const ap::Motion written = a->fps > 0 ? ap::Resample(out, a->fps) : out;
         ap::WriteBvh(a->out, written);
+        if (!a->positions.empty()) ap::WriteFileAtomic(a->positions, positions_csv);
         std::printf(
             "%s: %zu frames at %g Hz from %zu input frames; %.1f us per model frame "
             "(%s, FK, IK) on one core\n",

@@ -107,8 +107,8 @@ ap::tool::Registration reg(
         }
         o.user_timeout_s = a->user_timeout;
         o.vrchat_head = !a->no_head;
-        o.in = ap::serve::ParseCoords(a->coords);
-        o.out = ap::serve::ParseCoords(a->out_coords);
+        o.in = ap::ParseCoords(a->coords);
+        o.out = ap::ParseCoords(a->out_coords);
         ap::Calibration cal;  // the default devices, size unknown
         if (!a->calibration.empty()) cal = ap::LoadCalibration(a->calibration);
         if (a->stature > 0) {

@@ -1,9 +1,9 @@
 // Coordinate conversions (see coords.h).
-#include "serve/coords.h"
+#include "runtime/coords.h"
 
 #include "core/error.h"
 
-namespace ap::serve {
+namespace ap {
 
 Coords ParseCoords(const std::string& name) {
   if (name == "openxr") return Coords::kOpenXr;
@@ -72,4 +72,4 @@ Vec3 UnityEulerDegrees(const Mat3& R) {
   return Vec3(deg(e[1]), deg(e[0]), deg(e[2]));
 }
 
-}  // namespace ap::serve
+}  // namespace ap

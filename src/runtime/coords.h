@@ -1,4 +1,4 @@
-// Coordinate conventions of serve's input and output and the conversions to and from the
+// Coordinate conventions of tracker input and body output (serve, the C API, the web page) and the
 // project frame (right-handed, +Y up, metres; a body at rest faces +Z, its left along +X):
 //   openxr: right-handed, +Y up, -Z forward. A 180 degree turn about +Y: p -> (-x, y, -z),
 //           q (w, x, y, z) -> (w, -x, y, -z) (the device frame turns with the world, so an
@@ -14,7 +14,7 @@
 
 #include "core/rotation.h"
 
-namespace ap::serve {
+namespace ap {
 
 enum class Coords { kOpenXr, kUnity, kSmpl };
 
@@ -31,4 +31,4 @@ Mat3 ConvertRotation(Coords c, const Mat3& R);
 // Angles in (-180, 180], x in [-90, 90]. VRChat's /tracking/trackers/N/rotation takes these.
 Vec3 UnityEulerDegrees(const Mat3& R_unity);
 
-}  // namespace ap::serve
+}  // namespace ap

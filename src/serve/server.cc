@@ -23,26 +23,31 @@
 
 namespace ap::serve {
 
-double ServeStats::LatencyMean() const {
-  if (latency_us.empty()) return 0;
-  return std::accumulate(latency_us.begin(), latency_us.end(), 0.0) /
-         static_cast<double>(latency_us.size());
+namespace {
+
+double Mean(const std::vector<float>& v) {
+  if (v.empty()) return 0;
+  return std::accumulate(v.begin(), v.end(), 0.0) / static_cast<double>(v.size());
 }
 
-double ServeStats::LatencyMax() const {
-  if (latency_us.empty()) return 0;
-  return *std::max_element(latency_us.begin(), latency_us.end());
+double Max(const std::vector<float>& v) {
+  return v.empty() ? 0 : *std::max_element(v.begin(), v.end());
 }
 
-double ServeStats::LatencyPercentile(double p) const {
-  if (latency_us.empty()) return 0;
-  std::vector<float> v = latency_us;
+double Percentile(std::vector<float> v, double p) {
+  if (v.empty()) return 0;
   const std::size_t k = std::min(
       v.size() - 1,
       static_cast<std::size_t>(std::lround(p / 100.0 * static_cast<double>(v.size() - 1))));
   std::nth_element(v.begin(), v.begin() + static_cast<long>(k), v.end());
   return v[k];
 }
+
+}  // namespace
+
+double ServeStats::LatencyMean() const { return Mean(latency_us); }
+double ServeStats::LatencyMax() const { return Max(latency_us); }
+double ServeStats::LatencyPercentile(double p) const { return Percentile(latency_us, p); }
 
 namespace {
 
@@ -97,6 +102,7 @@ struct Server::User {
   Clock::time_point last_seen;
   sockaddr_in from{};
   bool has_from = false;
+  long connection = 0;  // the web bridge's WebSocket its frames came over last (0: none)
   std::unique_ptr<OscSender> vrchat, vmc;  // to its own address, for "sender" targets
 };
 
@@ -127,6 +133,8 @@ struct Server::Impl {
   std::vector<int> batch_users;
   std::vector<TrackerFrame> batch_frames;
   const sockaddr_in* from = nullptr;  // the address of the OSC datagram being dispatched
+  std::unique_ptr<WebBridge> web;
+  std::vector<WebBridge::Event> web_events;
 };
 
 namespace {
@@ -256,10 +264,21 @@ Server::Server(std::unique_ptr<EngineGroup> users, ServeOptions options)
       lo_server_add_method(impl_->osc, "/avatarposer/frame", types, OnFrame, data);
     lo_server_add_method(impl_->osc, nullptr, nullptr, OnUnknown, data);
   }
+  if (options_.web.port >= 0) {
+    try {
+      impl_->web = std::make_unique<WebBridge>(options_.listen_host, options_.web);
+    } catch (...) {
+      if (impl_->osc) lo_server_free(impl_->osc);
+      close(json_fd_);
+      if (osc_fd_ >= 0) close(osc_fd_);
+      throw;
+    }
+  }
   start_ = window_start_ = Clock::now();
 }
 
 Server::~Server() {
+  if (impl_) impl_->web.reset();
   if (impl_ && impl_->osc) lo_server_free(impl_->osc);
   if (json_fd_ >= 0) close(json_fd_);
   if (osc_fd_ >= 0) close(osc_fd_);
@@ -291,10 +310,15 @@ const PoseEngine* Server::engine(const std::string& user) const {
 
 int Server::num_users() const { return static_cast<int>(impl_->place_of.size()); }
 
-int Server::Place(const std::string& user, Clock::time_point now, const sockaddr_in* from) {
+int Server::web_port() const { return impl_->web ? impl_->web->port() : -1; }
+const WebBridge* Server::web() const { return impl_->web.get(); }
+
+int Server::Place(const std::string& user, Clock::time_point now, const sockaddr_in* from,
+                  long connection) {
   if (const auto it = impl_->place_of.find(user); it != impl_->place_of.end()) {
     User& u = impl_->users[static_cast<std::size_t>(it->second)];
     u.last_seen = now;
+    u.connection = connection;
     const bool moved = from && (!u.has_from || u.from.sin_addr.s_addr != from->sin_addr.s_addr);
     if (from) u.from = *from;
     u.has_from = u.has_from || from;
@@ -329,7 +353,7 @@ int Server::Place(const std::string& user, Clock::time_point now, const sockaddr
       (options_.tpose_s > 0 ? "; T-pose capture for " + Fixed(options_.tpose_s, 1) +
                                   " s: stand upright, arms straight out to the sides, palms down"
                             : ""));
-  Place(user, now, from);  // address and outputs
+  Place(user, now, from, connection);  // address and outputs
   return place;
 }
 
@@ -354,23 +378,27 @@ void Server::ExpireUsers(Clock::time_point now) {
 }
 
 bool Server::HandleFrame(TrackerFrame devices, bool has_time, Clock::time_point received,
-                         const char* source, const std::string& user, const sockaddr_in* from) {
+                         const char* source, const std::string& user, const sockaddr_in* from,
+                         long connection) {
   Flush();
-  Queue(user, devices, has_time, received, source, from);
+  Queue(user, devices, has_time, received, source, from, connection);
   return Flush() > 0;
 }
 
 void Server::Queue(const std::string& user, TrackerFrame devices, bool has_time,
-                   Clock::time_point received, const char* source, const sockaddr_in* from) {
+                   Clock::time_point received, const char* source, const sockaddr_in* from,
+                   long connection) {
   if (!has_time) devices.time = std::chrono::duration<double>(received - start_).count();
   ++frames_in_;
   ++window_frames_;
   if (std::strcmp(source, "osc") == 0) {
     ++stats_.osc_frames;
+  } else if (connection > 0) {
+    ++stats_.web_frames;
   } else {
     ++stats_.json_frames;
   }
-  const int place = Place(user, received, from);
+  const int place = Place(user, received, from, connection);
   if (place < 0) {
     ++stats_.frames_refused;
     return;
@@ -418,6 +446,10 @@ void Server::Send(int place, const BodyPose& body, Clock::time_point received, c
   User& u = impl_->users[static_cast<std::size_t>(place)];
   OscSender* vrchat = impl_->vrchat.fixed ? impl_->vrchat.fixed.get() : u.vrchat.get();
   OscSender* vmc = impl_->vmc.fixed ? impl_->vmc.fixed.get() : u.vmc.get();
+  // The page's body first: queueing it is quick, and the bridge's thread writes it while the
+  // OSC messages go out.
+  if (impl_->web && u.connection > 0)
+    impl_->web->SendBody(u.connection, BodyMessage(u.name, body, options_.in), received);
   if (vrchat)
     stats_.vrchat_messages +=
         vrchat->Send(VrchatMessages(body, options_.out, options_.vrchat_head), false);
@@ -474,7 +506,7 @@ void Server::OscFrame(const std::string& user, bool has_time, double t) {
     return BadMessage("OSC /avatarposer/frame: " + bad);
   if (const std::string bad = has_time ? CheckTime(t) : ""; !bad.empty())
     return BadMessage("OSC /avatarposer/frame: " + bad);
-  Queue(user, f, has_time, received, "osc", impl_->from);
+  Queue(user, f, has_time, received, "osc", impl_->from, 0);
 }
 
 // The socket readers queue what every waiting datagram holds; Run flushes it as one batch.
@@ -528,19 +560,19 @@ void Server::ReadJson() {
         BadMessage(std::string("JSON socket: ") + std::strerror(errno));
       return;
     }
-    QueueJsonDatagram(buf, static_cast<std::size_t>(n), Clock::now(), &from);
+    QueueJsonDatagram(buf, static_cast<std::size_t>(n), Clock::now(), &from, 0);
     if (options_.max_frames > 0 && frames_in_ >= options_.max_frames) return;
   }
 }
 
 void Server::HandleJsonDatagram(const char* data, std::size_t size, Clock::time_point received,
-                                const sockaddr_in* from) {
-  QueueJsonDatagram(data, size, received, from);
+                                const sockaddr_in* from, long connection) {
+  QueueJsonDatagram(data, size, received, from, connection);
   Flush();
 }
 
 void Server::QueueJsonDatagram(const char* data, std::size_t size, Clock::time_point received,
-                               const sockaddr_in* from) {
+                               const sockaddr_in* from, long connection) {
   std::size_t start = 0;
   while (start < size) {
     std::size_t end = start;
@@ -551,11 +583,30 @@ void Server::QueueJsonDatagram(const char* data, std::size_t size, Clock::time_p
     if (first == std::string::npos) continue;
     try {
       ParsedFrame f = ParseJsonFrame(line, options_.in);
-      Queue(f.user, f.frame, f.has_time, received, "json", from);
+      Queue(f.user, f.frame, f.has_time, received, connection > 0 ? "websocket" : "json", from,
+            connection);
     } catch (const Error& e) {
-      BadMessage(std::string("JSON line: ") + e.what());
+      BadMessage(std::string(connection > 0 ? "WebSocket" : "JSON") + " line: " + e.what());
     }
     if (options_.max_frames > 0 && frames_in_ >= options_.max_frames) return;
+  }
+}
+
+void Server::ReadWeb() {
+  impl_->web->Take(&impl_->web_events);
+  for (const WebBridge::Event& e : impl_->web_events) {
+    switch (e.kind) {
+      case WebBridge::Event::Kind::kLog:
+        Log(e.text);
+        break;
+      case WebBridge::Event::Kind::kBinary:
+        BadMessage("WebSocket connection " + std::to_string(e.connection) + ": a binary message (" +
+                   std::to_string(e.text.size()) + " bytes); send JSON lines as text");
+        break;
+      case WebBridge::Event::Kind::kText:
+        QueueJsonDatagram(e.text.data(), e.text.size(), e.received, &e.peer, e.connection);
+        break;
+    }
   }
 }
 
@@ -565,14 +616,31 @@ void Server::StatusLine(bool final) {
   std::string s =
       "serve: " + std::string(final ? "done after " : "") + Fixed(t, 1) + " s: received " +
       std::to_string(frames_in_) + " frames (json " + std::to_string(stats_.json_frames) +
-      ", osc " + std::to_string(stats_.osc_frames) + ", bad messages " +
-      std::to_string(stats_.bad_messages) + ", dropped for their time " +
+      ", osc " + std::to_string(stats_.osc_frames) +
+      (impl_->web ? ", websocket " + std::to_string(stats_.web_frames) : std::string()) +
+      ", bad messages " + std::to_string(stats_.bad_messages) + ", dropped for their time " +
       std::to_string(stats_.engine_dropped) + "), sent " + std::to_string(stats_.poses_sent) +
       " poses (" + std::to_string(stats_.vrchat_messages) + " VRChat + " +
       std::to_string(stats_.vmc_messages) + " VMC messages, " + std::to_string(stats_.send_errors) +
       " send errors); users " + std::to_string(num_users()) + " (joined " +
       std::to_string(stats_.users_joined) + ", left " + std::to_string(stats_.users_left) +
       ", frames refused " + std::to_string(stats_.frames_refused) + ")";
+  if (impl_->web) {
+    const WebStats& w = stats_.web = impl_->web->stats();
+    s += "; web: " + std::to_string(w.http_requests) + " page requests (" +
+         std::to_string(w.http_refused) + " refused), " + std::to_string(w.connections) +
+         " WebSocket connections (" + std::to_string(w.connections_open) + " open, " +
+         std::to_string(w.connections_refused) + " refused), " + std::to_string(w.messages) +
+         " messages (" + std::to_string(w.oversized) + " too large, " +
+         std::to_string(w.rate_limited) + " over the rate, " + std::to_string(w.idle_closed) +
+         " idle closed), " + std::to_string(w.bodies_sent) + " bodies sent (" +
+         std::to_string(w.bodies_dropped) + " dropped)";
+    if (final && !w.latency_us.empty())
+      s += "; WebSocket message -> body written: mean " + Fixed(Mean(w.latency_us), 1) +
+           " us, p50 " + Fixed(Percentile(w.latency_us, 50), 1) + " us, p99 " +
+           Fixed(Percentile(w.latency_us, 99), 1) + " us, max " + Fixed(Max(w.latency_us), 1) +
+           " us";
+  }
   if (final) {
     if (stats_.poses_sent > 0)
       s += "; recv->send latency over " + std::to_string(stats_.latency_us.size()) +
@@ -605,6 +673,7 @@ const ServeStats& Server::Run(const std::atomic<bool>* stop) {
       Fixed(group_->engine(0).options().model_fps, 0) + " Hz for up to " +
       std::to_string(group_->max_users()) + (group_->max_users() == 1 ? " user" : " users") +
       "; body scale " + Fixed(c.BodyScale(), 3) + ", arm factor " + Fixed(c.ArmFactor(), 3));
+  if (impl_->web) Log("serve: " + impl_->web->Description());
   start_ = window_start_ = Clock::now();
   auto next_status = start_ + std::chrono::duration_cast<Clock::duration>(
                                   std::chrono::duration<double>(options_.log_every_s));
@@ -626,20 +695,19 @@ const ServeStats& Server::Run(const std::atomic<bool>* stop) {
     if (options_.duration_s > 0)
       wait = std::min(wait, std::chrono::duration_cast<std::chrono::milliseconds>(deadline - now) +
                                 std::chrono::milliseconds(1));
-    pollfd fds[2] = {{json_fd_, POLLIN, 0}, {-1, POLLIN, 0}};
-    nfds_t nfds = 1;
-    if (osc_fd_ >= 0) {
-      fds[1].fd = osc_fd_;
-      nfds = 2;
-    }
-    const int rc = poll(fds, nfds, static_cast<int>(std::max<long>(0, wait.count())));
+    // JSON, OSC (-1: none, poll skips it), the web bridge's wake-up (-1: none).
+    pollfd fds[3] = {{json_fd_, POLLIN, 0},
+                     {osc_fd_, POLLIN, 0},
+                     {impl_->web ? impl_->web->wake_fd() : -1, POLLIN, 0}};
+    const int rc = poll(fds, 3, static_cast<int>(std::max<long>(0, wait.count())));
     if (rc < 0) {
       if (errno == EINTR) continue;
       g_lo_error = nullptr;
       throw Error(std::string("serve: poll: ") + std::strerror(errno));
     }
     if (fds[0].revents & POLLIN) ReadJson();
-    if (nfds == 2 && (fds[1].revents & POLLIN)) ReadOsc();
+    if (fds[1].revents & POLLIN) ReadOsc();
+    if (fds[2].revents & POLLIN) ReadWeb();
     Flush();  // every user's frame that arrived: one batch
     if (Clock::now() >= next_expiry) {
       ExpireUsers(Clock::now());

@@ -1,9 +1,10 @@
 // `avatarposer serve`'s loop: tracker frames in over UDP (JSON lines on one port, OSC with
-// liblo's server on another), through each user's pose engine (calibration, network, IK), out as
-// VRChat OSC trackers and VMC bones (liblo). Several users (named in the input) share one
-// EngineGroup: the frames that arrive together run through the network as one batch. One
-// thread, poll() on both sockets; bounded by a duration, a frame count or a stop flag. Logs
-// received/sent counts and receive->send latency (docs/serve.md).
+// liblo's server on another) and, with --web, over a WebSocket (web_bridge.h), through each
+// user's pose engine (calibration, network, IK), out as VRChat OSC trackers and VMC bones
+// (liblo) and, to a WebSocket user, as body messages. Several users (named in the input) share
+// one EngineGroup: the frames that arrive together run through the network as one batch. One
+// thread, poll() on the sockets and the web bridge's wake-up fd; bounded by a duration, a frame
+// count or a stop flag. Logs received/sent counts and receive->send latency (docs/serve.md).
 #pragma once
 
 #include <atomic>
@@ -17,8 +18,7 @@
 #include "runtime/coords.h"
 #include "runtime/engine_group.h"
 #include "runtime/pose_engine.h"
-
-struct sockaddr_in;
+#include "serve/web_bridge.h"
 
 namespace ap::serve {
 
@@ -44,11 +44,13 @@ struct ServeOptions {
   long max_frames = 0;       // stop after this many input frames (0: no limit)
   double log_every_s = 5.0;  // a status line this often (0: none)
   bool log_frames = false;   // one line per pose sent, with its receive->send time
+  WebOptions web;            // the web bridge (--web): off unless web.port >= 0
   std::function<void(const std::string&)> log;  // default: stderr
 };
 
 struct ServeStats {
-  long json_frames = 0, osc_frames = 0;  // input frames accepted
+  long json_frames = 0, osc_frames = 0;  // input frames accepted (UDP JSON lines, OSC)
+  long web_frames = 0;                   // JSON lines that came over the web bridge
   long bad_messages = 0;                 // JSON lines or OSC messages rejected
   long engine_dropped = 0;  // frames the engine dropped (time not increasing, or out of range)
   long poses_sent = 0;      // poses sent (one per input frame that made one)
@@ -56,6 +58,7 @@ struct ServeStats {
   long users_joined = 0, users_left = 0;
   long frames_refused = 0;        // frames of users who found every place taken
   std::vector<float> latency_us;  // receive -> send, one per pose sent (the first 1e6)
+  WebStats web;  // the web bridge's counts (updated with each status line and at the end)
   double LatencyMean() const;
   double LatencyMax() const;
   double LatencyPercentile(double p) const;  // p in [0, 100]
@@ -77,6 +80,8 @@ class Server {
 
   int json_port() const { return json_port_; }
   int osc_port() const { return osc_port_; }
+  int web_port() const;  // -1 without the web bridge
+  const WebBridge* web() const;
   // Runs until the duration or frame count is reached or *stop turns true.
   const ServeStats& Run(const std::atomic<bool>* stop = nullptr);
   const ServeStats& stats() const { return stats_; }
@@ -86,16 +91,18 @@ class Server {
 
   // One input frame of `user` (device poses in the project frame), received at `received` from
   // `from` (nullptr: unknown); used by the socket handlers and by tests. Returns true when a
-  // pose was sent for it.
+  // pose was sent for it. `connection` (> 0) is the web bridge's WebSocket the frame came over:
+  // the user's bodies also go back there (BodyMessage).
   bool HandleFrame(TrackerFrame devices, bool has_time, Clock::time_point received,
                    const char* source, const std::string& user = "",
-                   const sockaddr_in* from = nullptr);
+                   const sockaddr_in* from = nullptr, long connection = 0);
   void BadMessage(const std::string& what);
   // One received datagram: JSON lines (several per datagram) or an OSC packet (a message or a
   // bundle; liblo decodes it in place). The frames they hold are pushed together, as one batch;
-  // what is wrong goes through BadMessage.
+  // what is wrong goes through BadMessage. A WebSocket message is a JSON datagram of its
+  // `connection`.
   void HandleJsonDatagram(const char* data, std::size_t size, Clock::time_point received,
-                          const sockaddr_in* from = nullptr);
+                          const sockaddr_in* from = nullptr, long connection = 0);
   void HandleOscDatagram(char* data, std::size_t size, const sockaddr_in* from = nullptr);
 
   // The OSC handlers' entry points (liblo calls them while a datagram is dispatched).
@@ -108,19 +115,22 @@ class Server {
   struct User;
   // Queues a frame for the next Flush (flushing first when the user already has one queued).
   void Queue(const std::string& user, TrackerFrame devices, bool has_time,
-             Clock::time_point received, const char* source, const sockaddr_in* from);
+             Clock::time_point received, const char* source, const sockaddr_in* from,
+             long connection);
   // Pushes the queued frames, one batch, and sends the bodies; returns the poses sent.
   int Flush();
   // The user's place, joining when new (-1 when every place is taken).
-  int Place(const std::string& user, Clock::time_point now, const sockaddr_in* from);
+  int Place(const std::string& user, Clock::time_point now, const sockaddr_in* from,
+            long connection);
   void Leave(int place, const char* why);
   void ExpireUsers(Clock::time_point now);
   void Send(int place, const BodyPose& body, Clock::time_point received, const char* source);
   void QueueJsonDatagram(const char* data, std::size_t size, Clock::time_point received,
-                         const sockaddr_in* from);
+                         const sockaddr_in* from, long connection);
   void QueueOscDatagram(char* data, std::size_t size, const sockaddr_in* from);
   void ReadJson();
   void ReadOsc();
+  void ReadWeb();
   void StatusLine(bool final);
   void Log(const std::string& s) const;
 

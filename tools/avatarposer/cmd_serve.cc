@@ -1,9 +1,11 @@
-// avatarposer serve: live tracker poses in over UDP (JSON lines, OSC), full-body pose out as
-// VRChat OSC trackers and VMC bones (docs/serve.md). Built when liblo is (src/serve).
+// avatarposer serve: live tracker poses in over UDP (JSON lines, OSC) and, with --web, from the
+// WebXR page over a WebSocket; full-body pose out as VRChat OSC trackers and VMC bones, and back
+// to the page (docs/serve.md). Built with src/serve.
 #ifdef AP_HAVE_SERVE
 #include <atomic>
 #include <csignal>
 #include <cstdio>
+#include <filesystem>
 
 #include "command.h"
 #include "core/error.h"
@@ -16,6 +18,17 @@
 namespace {
 
 std::atomic<bool> g_stop{false};
+
+// The page's folder when --web-root names none: installed, <prefix>/share/avatarposer/web beside
+// bin/; in the build tree (build/bin/avatarposer), build-web/ beside build/ (make web fills it).
+std::string DefaultWebRoot() {
+  const std::filesystem::path bin = std::filesystem::path(ap::tool::SelfPath()).parent_path();
+  const std::filesystem::path installed = bin / ".." / "share" / "avatarposer" / "web";
+  std::error_code ec;
+  if (std::filesystem::is_directory(installed, ec)) return installed.lexically_normal().string();
+  return (bin / ".." / ".." / "build-web").lexically_normal().string();
+}
+
 extern "C" void OnSignal(int) { g_stop.store(true); }
 
 ap::tool::Registration reg(
@@ -31,6 +44,10 @@ ap::tool::Registration reg(
         int max_users = 16;
         long max_frames = 0;
         bool log_frames = false, no_vrchat = false, no_vmc = false, no_head = false;
+        int web = -1;
+        std::string web_root, cert, key;
+        bool web_plain = false;
+        ap::serve::WebOptions web_limits;
         double stature = 0, arm_span = 0;
       };
       auto a = std::make_shared<Args>();
@@ -74,6 +91,35 @@ ap::tool::Registration reg(
                      "a user who sends nothing for S seconds leaves, freeing its place")
           ->capture_default_str()
           ->check(ap::tool::FiniteRange(0.1, 86400));
+      app.add_option("--web", a->web,
+                     "serve the WebXR page (HTTPS) and its WebSocket (/ws) on this TCP port of "
+                     "--listen's address")
+          ->check(CLI::Range(0, 65535));
+      app.add_option("--web-root", a->web_root,
+                     "the page's folder (default: share/avatarposer/web when installed, else "
+                     "build-web/ of the build tree)");
+      app.add_flag("--web-plain,--no-tls", a->web_plain,
+                   "plain HTTP and WS (a secure context only as http://localhost, e.g. with adb "
+                   "reverse)");
+      app.add_option("--cert", a->cert,
+                     "TLS certificate (PEM) for --web (default: a self-signed one, made once)");
+      app.add_option("--key", a->key, "its private key (PEM)");
+      app.add_option("--web-max-clients", a->web_limits.max_clients,
+                     "WebSocket connections at once")
+          ->capture_default_str()
+          ->check(CLI::Range(1, 256));
+      app.add_option("--web-max-message", a->web_limits.max_message,
+                     "largest WebSocket message in bytes (a larger one closes the connection)")
+          ->capture_default_str()
+          ->check(CLI::Range(64, 1 << 20));
+      app.add_option("--web-max-rate", a->web_limits.max_rate,
+                     "WebSocket messages a second per connection (the rest are dropped)")
+          ->capture_default_str()
+          ->check(ap::tool::FiniteRange(1, 100000));
+      app.add_option("--web-idle-timeout", a->web_limits.idle_timeout_s,
+                     "close a WebSocket that sends nothing for S seconds")
+          ->capture_default_str()
+          ->check(ap::tool::FiniteRange(0.1, 86400));
       a->engine.Add(app);
       app.add_option("--duration", a->duration, "stop after S seconds (0: run until Ctrl-C)");
       app.add_option("--max-frames", a->max_frames, "stop after N input frames");
@@ -87,7 +133,11 @@ ap::tool::Registration reg(
           "Examples:\n"
           "  avatarposer serve --calibration configs/calibration.json --height 1.80\n"
           "  avatarposer serve --coords unity --vrchat 192.168.1.20:9000 --no-vmc\n"
-          "  avatarposer serve --listen 0.0.0.0 --vrchat sender:9000 --vmc sender:39539 --tpose 3");
+          "  avatarposer serve --listen 0.0.0.0 --vrchat sender:9000 --vmc sender:39539 --tpose 3\n"
+          "  avatarposer serve --listen 0.0.0.0 --web 8443 --vrchat sender:9000   (the page: "
+          "https://THIS-PC:8443/)\n"
+          "  avatarposer serve --web 8080 --web-plain   (adb reverse tcp:8080 tcp:8080; "
+          "http://localhost:8080/)");
       return [a] {
         ap::serve::ServeOptions o;
         o.listen_host = a->listen;
@@ -121,6 +171,20 @@ ap::tool::Registration reg(
         o.max_frames = a->max_frames;
         o.log_every_s = a->log_every;
         o.log_frames = a->log_frames;
+        if (a->web >= 0) {
+          if (a->cert.empty() != a->key.empty())
+            throw ap::tool::UsageError("--cert and --key go together");
+          if (a->web_plain && !a->cert.empty())
+            throw ap::tool::UsageError("--web-plain serves no TLS: leave out --cert and --key");
+          o.web = a->web_limits;
+          o.web.port = a->web;
+          o.web.root = a->web_root.empty() ? DefaultWebRoot() : a->web_root;
+          o.web.plain = a->web_plain;
+          o.web.cert = a->cert;
+          o.web.key = a->key;
+        } else if (!a->web_root.empty() || !a->cert.empty() || !a->key.empty() || a->web_plain) {
+          throw ap::tool::UsageError("--web-root, --cert, --key and --web-plain need --web PORT");
+        }
         ap::EngineOptions eo = a->engine.Options();
         eo.floor_y = cal.floor_height;
         eo.calibration = cal;

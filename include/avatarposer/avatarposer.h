@@ -42,8 +42,8 @@ extern "C" {
 #endif
 
 /* 2: ap_options.smoothing; 3: ap_options.precision, ap_multi; 4: struct_size fields,
- * ap_calibration, T-pose capture */
-#define AP_API_VERSION 4
+ * ap_calibration, T-pose capture; 5: ap_coords, ap_convert_trackers, ap_convert_pose */
+#define AP_API_VERSION 5
 #define AP_NUM_JOINTS 22
 
 typedef struct ap_engine ap_engine;
@@ -115,6 +115,10 @@ AP_API void ap_calibration_default(ap_calibration* calibration);
  * OpenXR view pose, the wrists 10 cm from an OpenXR grip pose (/input/grip/pose) towards the
  * elbow, the grip's axes turned onto the wrist's; size unknown. */
 AP_API void ap_calibration_xr_devices(ap_calibration* calibration);
+/* The same head, with tracked hands instead of controllers: the wrists are the OpenXR / WebXR
+ * hand joint "wrist" poses (XR_EXT_hand_tracking, XRHand), turned onto SMPL's wrist axes, no
+ * offset; size unknown. */
+AP_API void ap_calibration_xr_hands(ap_calibration* calibration);
 /* Sets the size from a standing height and a fingertip-to-fingertip arm span (0: unknown).
  * Returns 0, or -1 (nothing changed) for a height outside (0.5, 3) m or a span outside
  * (0.5, 3.5) m. */
@@ -195,6 +199,26 @@ AP_API int ap_multi_set_calibration(ap_multi* multi, int user, const ap_calibrat
 AP_API int ap_multi_get_calibration(const ap_multi* multi, int user, ap_calibration* calibration);
 AP_API int ap_multi_begin_tpose(ap_multi* multi, int user, double seconds);
 AP_API ap_tpose_state ap_multi_tpose_state(const ap_multi* multi, int user, const char** message);
+
+/* Other coordinate conventions for the input and the output (the API frame is SMPL's, above):
+ *   AP_COORDS_SMPL:   the API frame itself (no change);
+ *   AP_COORDS_OPENXR: right-handed, +Y up, -Z forward: a half turn about +Y, p -> (-x, y, -z),
+ *                     q -> (w, -x, y, -z) (an HMD with identity orientation looks along the API
+ *                     frame's +Z, the way a body at rest faces);
+ *   AP_COORDS_UNITY:  left-handed, +Y up, +Z forward: a mirror of X, p -> (-x, y, z),
+ *                     q -> (w, x, -y, -z).
+ * Each map is its own inverse: the same call converts into the API frame and out of it. */
+typedef enum ap_coords { AP_COORDS_SMPL = 0, AP_COORDS_OPENXR = 1, AP_COORDS_UNITY = 2 } ap_coords;
+/* Converts count trackers in place between `coords` and the API frame (positions as points,
+ * rotations by the same map; valid unchanged). Returns 0, or -1 (nothing changed) for an unknown
+ * coords, trackers NULL with count > 0, or count < 0. */
+AP_API int ap_convert_trackers(ap_coords coords, ap_tracker* trackers, int count);
+/* Converts a body in place between the API frame and `coords`: the joint positions and
+ * root_translation as points, every local and global rotation by the same map (the local
+ * rotations still compose to the global ones). pelvis = trans + rest pelvis holds in the API
+ * frame; converted, the rest pelvis is converted too. Returns 0, or -1 (nothing changed) for an
+ * unknown coords or pose NULL. */
+AP_API int ap_convert_pose(ap_coords coords, ap_pose* pose);
 
 /* SMPL-22 joint name of index 0..21 ("pelvis", ..., "right_wrist"), NULL outside. */
 AP_API const char* ap_joint_name(int index);

@@ -12,6 +12,7 @@
 #include "core/error.h"
 #include "core/skeleton.h"
 #include "runtime/calibration.h"
+#include "runtime/coords.h"
 #include "runtime/engine_group.h"
 #include "runtime/network_model.h"
 
@@ -206,6 +207,32 @@ ap_tpose_state TPoseState(const ap::PoseEngine& e, const char** message) {
   return AP_TPOSE_NONE;
 }
 
+// The ap_coords as an ap::Coords; false for a value outside the enum.
+bool ToCoords(ap_coords in, ap::Coords* out) {
+  switch (in) {
+    case AP_COORDS_SMPL:
+      *out = ap::Coords::kSmpl;
+      return true;
+    case AP_COORDS_OPENXR:
+      *out = ap::Coords::kOpenXr;
+      return true;
+    case AP_COORDS_UNITY:
+      *out = ap::Coords::kUnity;
+      return true;
+  }
+  return false;
+}
+
+void ConvertPoint(ap::Coords c, float* p) {
+  const ap::Vec3 v = ap::ConvertPosition(c, ap::Vec3(p[0], p[1], p[2]));
+  for (int a = 0; a < 3; ++a) p[a] = static_cast<float>(v[a]);
+}
+
+// w, x, y, z in place; the map only flips signs, so the floats are exact.
+void ConvertQuat(ap::Coords c, float* q) {
+  Store(ap::ConvertRotation(c, ap::Quat(q[0], q[1], q[2], q[3])), q);
+}
+
 bool HasUser(const ap_multi* multi, int user) {
   return multi && user >= 0 && user < multi->group->max_users();
 }
@@ -315,6 +342,10 @@ void ap_calibration_xr_devices(ap_calibration* c) {
   if (c) ToC(ap::Calibration{}, c);
 }
 
+void ap_calibration_xr_hands(ap_calibration* c) {
+  if (c) ToC(ap::Calibration::XrHands(), c);
+}
+
 int ap_calibration_set_stature(ap_calibration* c, double stature_m, double arm_span_m) {
   if (!c) return -1;
   try {
@@ -410,6 +441,28 @@ ap_tpose_state ap_multi_tpose_state(const ap_multi* multi, int user, const char*
     return AP_TPOSE_NONE;
   }
   return TPoseState(multi->group->engine(user), message);
+}
+
+int ap_convert_trackers(ap_coords coords, ap_tracker* trackers, int count) {
+  ap::Coords c{};
+  if (!ToCoords(coords, &c) || count < 0 || (count > 0 && !trackers)) return -1;
+  for (int i = 0; i < count; ++i) {
+    ConvertPoint(c, trackers[i].position);
+    ConvertQuat(c, trackers[i].rotation);
+  }
+  return 0;
+}
+
+int ap_convert_pose(ap_coords coords, ap_pose* pose) {
+  ap::Coords c{};
+  if (!ToCoords(coords, &c) || !pose) return -1;
+  for (int j = 0; j < AP_NUM_JOINTS; ++j) {
+    ConvertPoint(c, pose->position[j]);
+    ConvertQuat(c, pose->local_rotation[j]);
+    ConvertQuat(c, pose->global_rotation[j]);
+  }
+  ConvertPoint(c, pose->root_translation);
+  return 0;
 }
 
 const char* ap_joint_name(int index) {

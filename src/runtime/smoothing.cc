@@ -2,13 +2,13 @@
 #include "runtime/smoothing.h"
 
 #include <algorithm>
-#include <charconv>
 #include <cmath>
 #include <cstdio>
 #include <sstream>
 
 #include "core/error.h"
 #include "core/rotation.h"
+#include "runtime/parse_double.h"
 
 namespace ap {
 
@@ -32,9 +32,7 @@ OneEuroParams ParseOneEuro(const std::string& item, const std::string& text) {
   std::string num;
   while (std::getline(ss, num, ',')) {
     double x = 0;
-    const char* end = num.data() + num.size();
-    const auto r = std::from_chars(num.data(), end, x);
-    if (num.empty() || r.ec != std::errc() || r.ptr != end)
+    if (num.empty() || !ParseDouble(num, &x))
       throw Error("smoothing '" + text + "': '" + num + "' is not a number (" + kForm + ")");
     v.push_back(x);
   }

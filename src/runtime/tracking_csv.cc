@@ -2,7 +2,6 @@
 #include "runtime/tracking_csv.h"
 
 #include <algorithm>
-#include <charconv>
 #include <cmath>
 #include <cstdint>
 #include <cstdio>
@@ -11,6 +10,7 @@
 #include <sstream>
 
 #include "core/error.h"
+#include "runtime/parse_double.h"
 
 namespace ap {
 
@@ -24,8 +24,7 @@ bool ParseField(std::string_view s, double* out) {
     return true;
   }
   if (s.front() == '+') s.remove_prefix(1);
-  const auto r = std::from_chars(s.data(), s.data() + s.size(), *out);
-  return r.ec == std::errc() && r.ptr == s.data() + s.size();
+  return ParseDouble(s, out);
 }
 }  // namespace
 

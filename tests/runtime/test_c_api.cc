@@ -2,6 +2,7 @@
 // to misuse it returns an error instead of crashing.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <fstream>
@@ -9,6 +10,7 @@
 
 #include "../file_fixtures.h"
 #include "avatarposer/avatarposer.h"
+#include "core/rotation.h"
 #include "network_fixture.h"
 
 namespace ap {
@@ -142,6 +144,80 @@ TEST(CApi, OptionsOfAnotherSizeAreRefused) {
   EXPECT_NE(std::string(err).find("ap_options_default"), std::string::npos) << err;
 }
 
+// The coordinate conventions: each map as coords.h defines it, its own inverse, and a body
+// read in OpenXR's convention from OpenXR trackers stands under the OpenXR head tracker, its
+// local rotations composing to its global ones.
+TEST(CApi, CoordsConvertTrackersAndPoses) {
+  ap_tracker t[2];
+  for (int i = 0; i < 2; ++i) {
+    const float p[3] = {0.1f, 1.5f, -0.3f}, q[4] = {0.5f, 0.1f, -0.7f, 0.5f};
+    std::copy(p, p + 3, t[i].position);
+    std::copy(q, q + 4, t[i].rotation);
+    t[i].valid = i;
+  }
+  ASSERT_EQ(ap_convert_trackers(AP_COORDS_OPENXR, t, 1), 0);  // the first only
+  EXPECT_EQ(t[0].position[0], -0.1f);
+  EXPECT_EQ(t[0].position[1], 1.5f);
+  EXPECT_EQ(t[0].position[2], 0.3f);
+  EXPECT_EQ(t[0].rotation[0], 0.5f);
+  EXPECT_EQ(t[0].rotation[1], -0.1f);
+  EXPECT_EQ(t[0].rotation[2], -0.7f);
+  EXPECT_EQ(t[0].rotation[3], -0.5f);
+  EXPECT_EQ(t[0].valid, 0);
+  EXPECT_EQ(t[1].position[0], 0.1f);
+  ASSERT_EQ(ap_convert_trackers(AP_COORDS_UNITY, t + 1, 1), 0);
+  EXPECT_EQ(t[1].position[0], -0.1f);
+  EXPECT_EQ(t[1].position[2], -0.3f);
+  EXPECT_EQ(t[1].rotation[1], 0.1f);
+  EXPECT_EQ(t[1].rotation[2], 0.7f);
+  EXPECT_EQ(t[1].rotation[3], -0.5f);
+  ASSERT_EQ(ap_convert_trackers(AP_COORDS_UNITY, t + 1, 1), 0);  // back
+  EXPECT_EQ(t[1].position[0], 0.1f);
+  EXPECT_EQ(t[1].rotation[2], -0.7f);
+  ASSERT_EQ(ap_convert_trackers(AP_COORDS_SMPL, t, 2), 0);
+  EXPECT_EQ(t[0].position[0], -0.1f);
+  EXPECT_EQ(ap_convert_trackers(static_cast<ap_coords>(3), t, 1), -1);
+  EXPECT_EQ(t[0].position[0], -0.1f);
+  EXPECT_EQ(ap_convert_trackers(AP_COORDS_OPENXR, t, -1), -1);
+  EXPECT_EQ(ap_convert_trackers(AP_COORDS_OPENXR, nullptr, 1), -1);
+  EXPECT_EQ(ap_convert_trackers(AP_COORDS_OPENXR, nullptr, 0), 0);
+  EXPECT_EQ(ap_convert_pose(AP_COORDS_OPENXR, nullptr), -1);
+
+  char err[256];
+  ap_engine* e = ap_engine_create(SmallModel().c_str(), nullptr, err, sizeof err);
+  ASSERT_NE(e, nullptr) << err;
+  ap_tracker xr[3];
+  for (int k = 0; k < 30; ++k) {
+    RestTrackers(xr, 0.01f * static_cast<float>(k));
+    ASSERT_EQ(ap_convert_trackers(AP_COORDS_OPENXR, xr, 3), 0);  // now OpenXR trackers
+    ap_tracker in[3];
+    std::copy(xr, xr + 3, in);
+    ASSERT_EQ(ap_convert_trackers(AP_COORDS_OPENXR, in, 3), 0);
+    ASSERT_GE(ap_engine_push(e, k / 60.0, in, 3), 0) << ap_engine_last_error(e);
+  }
+  ap_pose api, pose;
+  ASSERT_EQ(ap_engine_get_pose(e, &api), 0);
+  pose = api;
+  ASSERT_EQ(ap_convert_pose(static_cast<ap_coords>(3), &pose), -1);
+  EXPECT_EQ(pose.position[15][0], api.position[15][0]);
+  ASSERT_EQ(ap_convert_pose(AP_COORDS_OPENXR, &pose), 0);
+  for (int c = 0; c < 3; ++c) EXPECT_NEAR(pose.position[15][c], xr[0].position[c], 1e-5f);
+  EXPECT_EQ(pose.root_translation[0], -api.root_translation[0]);
+  EXPECT_EQ(pose.root_translation[2], -api.root_translation[2]);
+  auto quat = [](const float* q) { return Quat(q[0], q[1], q[2], q[3]); };
+  for (int j = 0; j < AP_NUM_JOINTS; ++j) {
+    const int parent = ap_joint_parent(j);
+    const Quat composed = parent < 0
+                              ? quat(pose.local_rotation[j])
+                              : quat(pose.global_rotation[parent]) * quat(pose.local_rotation[j]);
+    EXPECT_NEAR(std::abs(composed.dot(quat(pose.global_rotation[j]))), 1.0, 1e-5) << j;
+  }
+  ASSERT_EQ(ap_convert_pose(AP_COORDS_OPENXR, &pose), 0);  // back: the API's pose again
+  for (int j = 0; j < AP_NUM_JOINTS; ++j)
+    for (int c = 0; c < 4; ++c) EXPECT_EQ(pose.global_rotation[j][c], api.global_rotation[j][c]);
+  ap_engine_destroy(e);
+}
+
 // Calibration through the C API: the values go in and come back, a bad one is refused, and a
 // T-pose capture measures the user (here: joint poses of a body whose head is 1.5 m high).
 TEST(CApi, CalibrationAndTPoseCapture) {
@@ -163,6 +239,12 @@ TEST(CApi, CalibrationAndTPoseCapture) {
   EXPECT_NEAR(xr.device_offset[0][1], -0.07f, 1e-7f);
   EXPECT_NEAR(xr.device_offset[0][2], -0.09f, 1e-7f);
   EXPECT_NEAR(xr.device_offset[1][0], -0.10f, 1e-7f);
+  ap_calibration hands;
+  ap_calibration_xr_hands(&hands);
+  EXPECT_NEAR(hands.device_offset[0][2], -0.09f, 1e-7f);  // the same headset
+  EXPECT_EQ(hands.device_offset[1][0], 0.0f);             // the wrist joint is the wrist
+  EXPECT_NEAR(hands.device_rotation[1][2], -std::sqrt(0.5f), 1e-7f);  // Ry(-90deg)
+  EXPECT_NEAR(hands.device_rotation[2][2], std::sqrt(0.5f), 1e-7f);   // Ry(+90deg)
 
   ap_calibration bad = xr;
   bad.device_offset[1][0] = 5;

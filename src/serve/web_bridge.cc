@@ -227,7 +227,10 @@ int WebBridge::Impl::Callback(lws* wsi, lws_callback_reasons reason, void* user,
       char uri[128] = "";
       if (lws_hdr_copy(wsi, uri, sizeof uri, WSI_TOKEN_GET_URI) < 0 ||
           std::strcmp(uri, "/ws") != 0) {
-        Count([](WebStats& s) { ++s.http_refused; });
+        Count([](WebStats& s) {
+          ++s.http_requests;
+          ++s.http_refused;
+        });
         LogRefusal("refused a WebSocket on " + Printable(uri, 100) + " from " + Peer(wsi) +
                    " (the WebSocket is /ws)");
         return 1;
@@ -306,8 +309,9 @@ int WebBridge::Impl::Callback(lws* wsi, lws_callback_reasons reason, void* user,
         return 0;
       }
       Count([](WebStats& s) { ++s.idle_closed; });
-      Log("connection " + std::to_string(c->id) + " closed: nothing received for " +
-          std::to_string(static_cast<long>(std::lround(o.idle_timeout_s))) +
+      char seconds[32];
+      std::snprintf(seconds, sizeof seconds, "%g", o.idle_timeout_s);
+      Log("connection " + std::to_string(c->id) + " closed: nothing received for " + seconds +
           " s (--web-idle-timeout)");
       static const char kWhy[] = "idle";
       lws_close_reason(wsi, LWS_CLOSE_STATUS_GOINGAWAY,

@@ -1,10 +1,12 @@
 # serve's tests: test_serve (gtest: coordinates, input parsing, VRChat/VMC messages, a liblo
-# loopback round trip) and serve_e2e (avatarposer serve with oscsend/oscdump, bounded in time).
+# loopback round trip, the web bridge with an OpenSSL client) and serve_e2e, serve_web_e2e
+# (avatarposer serve with oscsend/oscdump, and --web with a python3 WebSocket client; bounded in
+# time).
 file(GLOB AP_SERVE_TEST_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*.cc)
 add_executable(test_serve ${AP_SERVE_TEST_SOURCES})
 ap_target_defaults(test_serve)
 target_link_libraries(test_serve PRIVATE ap_serve ap_runtime ap_core PkgConfig::LIBLO
-  GTest::gtest_main)
+  PkgConfig::OPENSSL nlohmann_json::nlohmann_json Threads::Threads GTest::gtest_main)
 target_compile_definitions(test_serve PRIVATE AP_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 gtest_discover_tests(test_serve DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 60)
 

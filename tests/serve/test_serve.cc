@@ -18,6 +18,7 @@
 #include "../runtime/network_fixture.h"
 #include "core/error.h"
 #include "core/skeleton.h"
+#include "osc_receiver.h"
 #include "runtime/coords.h"
 #include "runtime/engine_group.h"
 #include "runtime/network_model.h"
@@ -224,37 +225,6 @@ TEST(Output, HostPort) {
   for (const char* bad : {"9000", ":9000", "host:", "host:70000", "host:9x"})
     EXPECT_THROW(ParseHostPort(bad, &h, &p), Error) << bad;
 }
-
-// A liblo receiver on an ephemeral loopback port that records every message.
-struct Receiver {
-  struct Msg {
-    std::string path, types, str;
-    std::vector<float> f;
-  };
-  Receiver() {
-    server = lo_server_new_with_proto(nullptr, LO_UDP, nullptr);
-    lo_server_add_method(server, nullptr, nullptr, &Receiver::Handle, this);
-  }
-  ~Receiver() { lo_server_free(server); }
-  static int Handle(const char* path, const char* types, lo_arg** argv, int argc, lo_message,
-                    void* user) {
-    auto* r = static_cast<Receiver*>(user);
-    Msg m{path, types, "", {}};
-    for (int i = 0; i < argc; ++i) {
-      if (types[i] == 's') m.str = &argv[i]->s;
-      if (types[i] == 'f') m.f.push_back(argv[i]->f);
-    }
-    r->got.push_back(m);
-    return 0;
-  }
-  void Drain() {
-    while (lo_server_recv_noblock(server, 200) > 0) {
-    }
-  }
-  std::string hostport() const { return "127.0.0.1:" + std::to_string(lo_server_get_port(server)); }
-  lo_server server;
-  std::vector<Msg> got;
-};
 
 TEST(Server, LoopbackRoundTripFromJsonAndOsc) {
   Receiver vrchat, vmc;

@@ -64,6 +64,17 @@ std::array<DeviceToJoint, 4> Calibration::DefaultDevices() {
   return d;
 }
 
+Calibration Calibration::XrHands() {
+  Calibration c;
+  // The WebXR / OpenXR hand joint "wrist" (XR_HAND_JOINT_WRIST_EXT): -Z along the hand towards
+  // the fingers, +Y out of the back of the hand, origin at the wrist. In a T-pose with the palms
+  // down it is Ry(+90deg) (left) / Ry(-90deg) (right) in OpenXR, the same in the project frame
+  // (a turn about +Y commutes with the conversion), where SMPL's wrists are the identity.
+  c.devices[1] = {Rot(1, -90), Vec3::Zero()};
+  c.devices[2] = {Rot(1, 90), Vec3::Zero()};
+  return c;
+}
+
 Calibration Calibration::JointPoses() {
   Calibration c;
   c.devices = {};

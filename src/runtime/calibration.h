@@ -46,6 +46,9 @@ struct Calibration {
   // frame; wrists: 0.10 m from the grip towards the elbow, with the grip's axes (OpenXR
   // /input/grip/pose) turned onto SMPL's wrist axes; pelvis: none. All estimates (docs/serve.md).
   static std::array<DeviceToJoint, 4> DefaultDevices();
+  // The default head, with tracked hands instead of controllers: the wrists are the hand
+  // joints' "wrist" poses (WebXR XRHand, OpenXR XR_EXT_hand_tracking), turned onto SMPL's axes.
+  static Calibration XrHands();
   // No device offsets and an SMPL-sized user: the trackers already are the joints' poses (what
   // the pose engine assumes without a calibration; a T-pose capture then starts from this).
   static Calibration JointPoses();

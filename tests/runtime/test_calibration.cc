@@ -8,6 +8,7 @@
 #include "core/error.h"
 #include "core/skeleton.h"
 #include "runtime/calibration.h"
+#include "runtime/coords.h"
 
 namespace ap {
 namespace {
@@ -44,6 +45,29 @@ TEST(Calibration, HeadJointSitsBelowAndBehindTheEyesInTheHmdFrame) {
   j = c.DevicesToJoints(f);
   EXPECT_LT((j.trackers[0].position - Vec3(-0.09, 1.63, 0.0)).norm(), 1e-12);
   EXPECT_TRUE(j.trackers[0].rotation.isApprox(f.trackers[0].rotation, 1e-12));
+}
+
+TEST(Calibration, TrackedHandsInATPoseGiveSmplsRestWrists) {
+  // The XRHand wrist frame in OpenXR (user facing -Z, left along -X): -Z towards the fingers, +Y
+  // out of the back of the hand. T-pose, palms down: the left fingers point along -X, the right
+  // ones along +X, the backs of the hands up.
+  const auto hand = [](const Vec3& fingers) {
+    Mat3 m;
+    m.col(2) = -fingers;
+    m.col(1) = Vec3(0, 1, 0);
+    m.col(0) = m.col(1).cross(m.col(2));
+    return ConvertRotation(Coords::kOpenXr, Quat(m));
+  };
+  TrackerFrame f;
+  f.trackers[1] = {Vec3(0.7, 1.4, 0), hand(Vec3(-1, 0, 0)), true};
+  f.trackers[2] = {Vec3(-0.7, 1.4, 0), hand(Vec3(1, 0, 0)), true};
+  const TrackerFrame j = Calibration::XrHands().DevicesToJoints(f);
+  for (int i = 1; i <= 2; ++i) {
+    EXPECT_LT(j.trackers[i].rotation.angularDistance(Quat::Identity()), 1e-9) << i;
+    EXPECT_EQ(j.trackers[i].position, f.trackers[i].position) << i;
+  }
+  // The head keeps the headset's offsets.
+  EXPECT_EQ(Calibration::XrHands().devices[0].offset, Calibration{}.devices[0].offset);
 }
 
 TEST(Calibration, JointsToDevicesUndoesDevicesToJoints) {

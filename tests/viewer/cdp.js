@@ -33,7 +33,10 @@ const proc = spawn(
     '--headless', '--no-sandbox', '--disable-gpu', '--enable-unsafe-swiftshader', '--disable-quic',
     '--no-first-run', '--disable-background-networking', '--disable-component-update',
     '--disable-sync', '--disable-extensions', '--mute-audio', `--user-data-dir=${profile}`,
-    `--window-size=${width},${height}`, '--remote-debugging-pipe', 'about:blank',
+    `--window-size=${width},${height}`, '--remote-debugging-pipe',
+    // More flags from the environment (the WebXR test: --ignore-certificate-errors for serve's
+    // self-signed certificate).
+    ...(process.env.CHROMIUM_EXTRA_FLAGS || '').split(' ').filter(Boolean), 'about:blank',
   ],
   { stdio: ['ignore', 'ignore', 'pipe', 'pipe', 'pipe'] },
 );

@@ -40,8 +40,9 @@ OUT=$(cd "$OUT" && pwd)
 SITE="$OUT/site-$MODE"
 rm -rf "$SITE"
 mkdir -p "$SITE"
-# The page's files, and the take's device poses beside them.
-for f in "$WEB"/*; do ln -s "$(cd "$(dirname "$f")" && pwd)/$(basename "$f")" "$SITE/"; done
+# The page's files, and the take's device poses beside them
+# (copies: serve refuses symbolic links that lead out of its folder)
+cp -r "$WEB"/index.html "$WEB"/*.js "$WEB"/chunks "$WEB"/avatarposer.* "$SITE/"
 pids=()
 cleanup() {
   for p in "${pids[@]}"; do kill "$p" 2>/dev/null || true; done
@@ -56,12 +57,12 @@ cut_take() {
 }
 timeout 60 "$AP" trackers "$TAKE" --devices xr --coords openxr --out "$OUT/devices-xr.csv" >/dev/null
 timeout 60 "$AP" trackers "$TAKE" --devices xr --out "$OUT/devices.csv" >/dev/null
-cut_take "$OUT/devices-xr.csv" >"$SITE/take-xr.csv"
+cut_take "$OUT/devices-xr.csv" >"$SITE/take-xr.txt"
 cut_take "$OUT/devices.csv" >"$OUT/take.csv"
 # The reference: the native engine with the page's options (the C API's defaults with the floor
 # on, analytic IK, the model's filter), on the same device poses through the same calibration.
 timeout 60 "$AP" run --input "$OUT/take.csv" --calibration xr --floor on --out "$OUT/ref.bvh" \
-  --positions "$SITE/take-ref.csv" >/dev/null
+  --positions "$SITE/take-ref.txt" >/dev/null
 
 free_port() { python3 -c 'import socket; s = socket.socket(); s.bind(("127.0.0.1", 0)); print(s.getsockname()[1])'; }
 PORT=$(free_port)
@@ -69,16 +70,16 @@ flags=""
 if [ "$MODE" = local ]; then
   python3 -m http.server --bind 127.0.0.1 --directory "$SITE" "$PORT" >"$OUT/http.log" 2>&1 &
   pids+=($!)
-  URL="http://127.0.0.1:$PORT/index.html?selftest=take-xr.csv&ref=take-ref.csv"
+  URL="http://127.0.0.1:$PORT/index.html?selftest=take-xr.txt&ref=take-ref.txt"
 else
   command -v oscdump >/dev/null || fail "oscdump not found (Debian liblo-tools)"
   OSC=$(free_port)
   oscdump -L "$OSC" >"$OUT/oscdump.log" 2>&1 &
   pids+=($!)
-  HOME="$OUT/home" timeout 120 "$AP" serve --web "$PORT" --web-root "$SITE" --port 0 --osc-port -1 \
+  XDG_CONFIG_HOME="$OUT/config" timeout 120 "$AP" serve --web "$PORT" --web-root "$SITE" --port 0 --osc-port -1 \
     --vrchat "127.0.0.1:$OSC" --no-vmc --floor on --duration 100 --log-every 0 >"$OUT/serve.log" 2>&1 &
   pids+=($!)
-  URL="https://127.0.0.1:$PORT/index.html?selftest=take-xr.csv&ref=take-ref.csv&send"
+  URL="https://127.0.0.1:$PORT/index.html?selftest=take-xr.txt&ref=take-ref.txt&send"
   flags="--ignore-certificate-errors"
 fi
 for _ in $(seq 100); do

@@ -26,6 +26,7 @@ const char* WebMimeType(const std::string& path) {
                 {".svg", "image/svg+xml"},
                 {".ico", "image/x-icon"},
                 {".txt", "text/plain; charset=utf-8"},
+                {".csv", "text/csv; charset=utf-8"},
                 {".map", "application/json"},
                 {".safetensors", "application/octet-stream"}};
   const std::size_t slash = path.rfind('/');

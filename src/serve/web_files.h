@@ -16,7 +16,7 @@ struct WebFile {
 };
 
 // The MIME type of a page file by its extension (.html, .js, .mjs, .wasm, .json, .css, .png,
-// .svg, .ico, .txt, .map, .safetensors), or nullptr for any other (not served).
+// .svg, .ico, .txt, .csv, .map, .safetensors), or nullptr for any other (not served).
 const char* WebMimeType(const std::string& path);
 
 // `root` is the page's folder as CanonicalWebRoot gives it; `url_path` the request's path, already

@@ -8,7 +8,8 @@ ap_target_defaults(test_serve)
 target_link_libraries(test_serve PRIVATE ap_serve ap_runtime ap_core PkgConfig::LIBLO
   PkgConfig::OPENSSL nlohmann_json::nlohmann_json Threads::Threads GTest::gtest_main)
 target_compile_definitions(test_serve PRIVATE AP_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
-gtest_discover_tests(test_serve DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 60)
+# Named serve.Suite.Test, so that ctest -R serve runs every serve test.
+gtest_discover_tests(test_serve TEST_PREFIX serve. DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 60)
 
 find_program(AP_OSCSEND oscsend)
 find_program(AP_OSCDUMP oscdump)
@@ -20,4 +21,12 @@ if(AP_OSCSEND AND AP_OSCDUMP AND AP_PYTHON3)
   set_tests_properties(serve_e2e PROPERTIES TIMEOUT 60 SKIP_RETURN_CODE 77)
 else()
   message(STATUS "oscsend/oscdump/python3 missing (apt-get install liblo-tools): serve_e2e skipped")
+endif()
+if(AP_OSCDUMP AND AP_PYTHON3)
+  add_test(NAME serve_web_e2e
+    COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/serve_web_e2e.sh $<TARGET_FILE:avatarposer>
+            ${PROJECT_SOURCE_DIR})
+  set_tests_properties(serve_web_e2e PROPERTIES TIMEOUT 60 SKIP_RETURN_CODE 77)
+else()
+  message(STATUS "oscdump/python3 missing (apt-get install liblo-tools): serve_web_e2e skipped")
 endif()

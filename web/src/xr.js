@@ -295,7 +295,7 @@ async function setUpXr() {
   if (!params.has('selftest')) {
     // The dev UI (its own three.js and React) only for people: a separate bundle.
     const { DevUI } = await import('./devui.js');
-    new DevUI(device);
+    device.installDevUI(DevUI);
   }
   return { device };
 }

@@ -29,6 +29,12 @@
 #else
 #define AP_HAVE_AVX512_KERNELS 0
 #endif
+#if defined(__wasm_simd128__)
+#define AP_HAVE_SIMD128_KERNELS 1
+#include <wasm_simd128.h>
+#else
+#define AP_HAVE_SIMD128_KERNELS 0
+#endif
 
 namespace ap {
 namespace kernels {
@@ -46,7 +52,10 @@ bool CpuHasAvx512() {
 }
 
 bool CpuHas(Precision p) {
-#if AP_HAVE_AVX512_KERNELS
+#if AP_HAVE_SIMD128_KERNELS
+  (void)p;
+  return true;  // every precision has SIMD128 kernels
+#elif AP_HAVE_AVX512_KERNELS
   if (!CpuHasAvx512()) return false;
   if (p == Precision::kBF16)
     return __builtin_cpu_supports("avx512bw") && __builtin_cpu_supports("avx512bf16");
@@ -268,6 +277,24 @@ void LinearInt8Portable(const std::uint32_t* a, const float* ascale, int m, cons
     }
 }
 
+// One product's operands, as the AVX-512 and SIMD128 kernels below read them: A's rows (float32, or
+// 32-bit groups of converted activations with their scales), the panels from `panel` on, the
+// epilogue's.
+struct Block {
+  const float* a;           // kF32: rows of floats, stride lda
+  const std::uint32_t* aq;  // kBF16 / kInt8: rows of groups, stride lda
+  const float* ascale;      // kInt8: the rows' scales
+  int lda;
+  const PackedLinear* w;
+  int panel, kg;  // first panel; k (kF32) or groups of k
+  float* c;
+  int ldc;
+  const float* r;
+  int ldr;
+  bool relu;
+  int ncols;
+};
+
 // ---------------------------------------------------------------------------------------------
 // AVX-512 implementation.
 
@@ -305,23 +332,6 @@ AP_AVX512 __attribute__((always_inline)) inline void StoreBlock(__m512 (&acc)[MR
     }
   }
 }
-
-// One product's operands, as the kernels below read them: A's rows (float32, or 32-bit groups
-// of converted activations with their scales), the panels from `panel` on, the epilogue's.
-struct Block {
-  const float* a;           // kF32: rows of floats, stride lda
-  const std::uint32_t* aq;  // kBF16 / kInt8: rows of groups, stride lda
-  const float* ascale;      // kInt8: the rows' scales
-  int lda;
-  const PackedLinear* w;
-  int panel, kg;  // first panel; k (kF32) or groups of k
-  float* c;
-  int ldc;
-  const float* r;
-  int ldr;
-  bool relu;
-  int ncols;
-};
 
 // C[0..MR, 0..16 NP) for NP consecutive panels, float32.
 template <int MR, int NP>
@@ -687,10 +697,213 @@ AP_AVX512 void LayerNormAvx512(float* x, int ld, int m, int d, const float* g, c
 
 #endif  // AP_HAVE_AVX512_KERNELS
 
+// ---------------------------------------------------------------------------------------------
+// WebAssembly SIMD128 implementation (the module's build has -msimd128): the AVX-512 path's
+// panels with 128-bit vectors and without FMA. Float32 sums are each product rounded, then
+// added, in order of k. bf16 and int8 give the portable loops' bits: the same products summed
+// in the same order (bf16) or exactly (int8), and the same epilogue (Finish; int8's std::fma).
+
+#if AP_HAVE_SIMD128_KERNELS
+
+// The epilogue of MR rows of 16 NP float32 sums (acc[i][4 p + v]: columns 16 p + 4 v ..+ 4):
+// y = acc + bias (+ R), then ReLU as std::max (pmax), the first `ncols` columns stored.
+template <int MR, int NP>
+__attribute__((always_inline)) inline void StoreSimd(v128_t (&acc)[MR][4 * NP], const float* bias,
+                                                     float* c, int ldc, const float* r, int ldr,
+                                                     bool relu, int ncols) {
+  const v128_t zero = wasm_f32x4_splat(0.f);
+  for (int v = 0; v < 4 * NP; ++v) {
+    const int valid = ncols - 4 * v;
+    if (valid <= 0) break;
+    const v128_t bb = wasm_v128_load(bias + 4 * v);
+    for (int i = 0; i < MR; ++i) {
+      v128_t y = wasm_f32x4_add(acc[i][v], bb);
+      float* ci = c + i * ldc + 4 * v;
+      const float* ri = r ? r + i * ldr + 4 * v : nullptr;
+      if (valid >= 4) {
+        if (ri) y = wasm_f32x4_add(y, wasm_v128_load(ri));
+        if (relu) y = wasm_f32x4_pmax(y, zero);
+        wasm_v128_store(ci, y);
+      } else {
+        float t[4];
+        wasm_v128_store(t, y);
+        for (int e = 0; e < valid; ++e) ci[e] = Finish(t[e], ri ? ri + e : nullptr, relu);
+      }
+    }
+  }
+}
+
+// C[0..MR, 0..16 NP) for NP consecutive panels, float32.
+template <int MR, int NP>
+void MicroF32Simd(const Block& q) {
+  const std::size_t ps = static_cast<std::size_t>(q.kg) * kP;
+  const float* b = q.w->w() + q.panel * ps;
+  v128_t acc[MR][4 * NP];
+  for (int i = 0; i < MR; ++i)
+    for (int v = 0; v < 4 * NP; ++v) acc[i][v] = wasm_f32x4_splat(0.f);
+  for (int l = 0; l < q.kg; ++l) {
+    v128_t bv[4 * NP];
+    for (int p = 0; p < NP; ++p)
+      for (int v = 0; v < 4; ++v) bv[4 * p + v] = wasm_v128_load(b + p * ps + l * kP + 4 * v);
+    for (int i = 0; i < MR; ++i) {
+      const v128_t av = wasm_f32x4_splat(q.a[i * q.lda + l]);
+      for (int v = 0; v < 4 * NP; ++v)
+        acc[i][v] = wasm_f32x4_add(acc[i][v], wasm_f32x4_mul(av, bv[v]));
+    }
+  }
+  StoreSimd<MR, NP>(acc, q.w->bias() + q.panel * kP, q.c, q.ldc, q.r, q.ldr, q.relu, q.ncols);
+}
+
+// The same with bfloat16 pairs (a 32-bit word: the even k in the low half): a bfloat16 is the
+// high half of its float32, so each half becomes a float exactly; the odd product is added
+// first, as LinearBf16Portable (and vdpbf16ps) do.
+template <int MR, int NP>
+void MicroBf16Simd(const Block& q) {
+  const std::size_t ps = static_cast<std::size_t>(q.kg) * kP * 2;
+  const std::uint16_t* b = q.w->w_bf16() + q.panel * ps;
+  const v128_t high = wasm_i32x4_splat(static_cast<int>(0xffff0000u));
+  v128_t acc[MR][4 * NP];
+  for (int i = 0; i < MR; ++i)
+    for (int v = 0; v < 4 * NP; ++v) acc[i][v] = wasm_f32x4_splat(0.f);
+  for (int l = 0; l < q.kg; ++l) {
+    v128_t lo[4 * NP], hi[4 * NP];
+    for (int p = 0; p < NP; ++p)
+      for (int v = 0; v < 4; ++v) {
+        const v128_t raw = wasm_v128_load(b + p * ps + l * kP * 2 + 8 * v);
+        lo[4 * p + v] = wasm_i32x4_shl(raw, 16);
+        hi[4 * p + v] = wasm_v128_and(raw, high);
+      }
+    for (int i = 0; i < MR; ++i) {
+      const v128_t word = wasm_i32x4_splat(static_cast<int>(q.aq[i * q.lda + l]));
+      const v128_t alo = wasm_i32x4_shl(word, 16), ahi = wasm_v128_and(word, high);
+      for (int v = 0; v < 4 * NP; ++v) {
+        acc[i][v] = wasm_f32x4_add(acc[i][v], wasm_f32x4_mul(ahi, hi[v]));
+        acc[i][v] = wasm_f32x4_add(acc[i][v], wasm_f32x4_mul(alo, lo[v]));
+      }
+    }
+  }
+  StoreSimd<MR, NP>(acc, q.w->bias() + q.panel * kP, q.c, q.ldc, q.r, q.ldr, q.relu, q.ncols);
+}
+
+// The same with int8 quadruples: 16 bytes of a panel's group are 4 columns x 4 k; widened to
+// 16 bits, each half (2 columns) meets the row's 4 unsigned bytes (repeated) in i32x4.dot_i16x8_s,
+// which leaves two partial sums per column, added after the loop. Then LinearInt8Portable's
+// epilogue: the offset of 128 removed, std::fma with the scales and the bias, Finish.
+template <int MR, int NP>
+void MicroInt8Simd(const Block& q) {
+  const std::size_t ps = static_cast<std::size_t>(q.kg) * kP * 4;
+  const std::int8_t* b = q.w->w_int8() + q.panel * ps;
+  v128_t acc[MR][8 * NP];
+  for (int i = 0; i < MR; ++i)
+    for (int v = 0; v < 8 * NP; ++v) acc[i][v] = wasm_i32x4_splat(0);
+  for (int l = 0; l < q.kg; ++l) {
+    v128_t wv[8 * NP];
+    for (int p = 0; p < NP; ++p)
+      for (int v = 0; v < 4; ++v) {
+        const v128_t raw = wasm_v128_load(b + p * ps + l * kP * 4 + 16 * v);
+        wv[8 * p + 2 * v] = wasm_i16x8_extend_low_i8x16(raw);
+        wv[8 * p + 2 * v + 1] = wasm_i16x8_extend_high_i8x16(raw);
+      }
+    for (int i = 0; i < MR; ++i) {
+      const v128_t av =
+          wasm_u16x8_extend_low_u8x16(wasm_i32x4_splat(static_cast<int>(q.aq[i * q.lda + l])));
+      for (int v = 0; v < 8 * NP; ++v)
+        acc[i][v] = wasm_i32x4_add(acc[i][v], wasm_i32x4_dot_i16x8(wv[v], av));
+    }
+  }
+  for (int p = 0; p < NP; ++p) {
+    const int col = (q.panel + p) * kP;
+    for (int v = 0; v < 4; ++v) {
+      const int valid = std::min(4, q.ncols - 16 * p - 4 * v);
+      if (valid <= 0) break;
+      const int j0 = col + 4 * v;
+      for (int i = 0; i < MR; ++i) {
+        const v128_t x = acc[i][8 * p + 2 * v], y = acc[i][8 * p + 2 * v + 1];
+        const v128_t sum = wasm_i32x4_add(wasm_i32x4_shuffle(x, y, 0, 2, 4, 6),
+                                          wasm_i32x4_shuffle(x, y, 1, 3, 5, 7));
+        std::int32_t s[4];
+        wasm_v128_store(s, sum);
+        float* ci = q.c + i * q.ldc + 16 * p + 4 * v;
+        const float* ri = q.r ? q.r + i * q.ldr + 16 * p + 4 * v : nullptr;
+        for (int e = 0; e < valid; ++e) {
+          const int j = j0 + e;
+          const float yj = std::fma(static_cast<float>(s[e] - q.w->offsets()[j]),
+                                    q.ascale[i] * q.w->scales()[j], q.w->bias()[j]);
+          ci[e] = Finish(yj, ri ? ri + e : nullptr, q.relu);
+        }
+      }
+    }
+  }
+}
+
+template <int MR, int NP>
+struct RunF32Simd {
+  static void Run(const Block& q) { MicroF32Simd<MR, NP>(q); }
+};
+template <int MR, int NP>
+struct RunBf16Simd {
+  static void Run(const Block& q) { MicroBf16Simd<MR, NP>(q); }
+};
+template <int MR, int NP>
+struct RunInt8Simd {
+  static void Run(const Block& q) { MicroInt8Simd<MR, NP>(q); }
+};
+
+// Runs Micro<mr, NP> for mr in 1..3.
+template <template <int, int> class Micro, int NP>
+void RowsOfSimd(int mr, const Block& q) {
+  switch (mr) {
+    case 1:
+      return Micro<1, NP>::Run(q);
+    case 2:
+      return Micro<2, NP>::Run(q);
+    case 3:
+      return Micro<3, NP>::Run(q);
+    default:
+      break;
+  }
+}
+
+// The blocking: one row against kOneRowPanels panels at a time, or up to kRows rows against one
+// panel (about 8 to 12 accumulators: V8 keeps 16 vector registers on x86-64); every output
+// element is summed over k in order by one lane, whatever the blocking.
+template <template <int, int> class Micro, int kOneRowPanels, int kRows>
+void LinearSimd128(Block q, int m) {
+  const int n = q.w->n(), panels = (n + kP - 1) / kP;
+  const int group = m == 1 ? kOneRowPanels : 1, mr_max = m == 1 ? 1 : kRows;
+  const float* a0 = q.a;
+  const std::uint32_t* aq0 = q.aq;
+  const float* as0 = q.ascale;
+  float* c0 = q.c;
+  const float* r0 = q.r;
+  for (int p = 0; p < panels;) {
+    const int np = std::min(group, panels - p);
+    q.panel = p;
+    q.ncols = std::min(n - p * kP, np * kP);
+    for (int i0 = 0; i0 < m; i0 += mr_max) {
+      const int mr = std::min(mr_max, m - i0);
+      if (a0) q.a = a0 + i0 * q.lda;
+      if (aq0) q.aq = aq0 + i0 * q.lda;
+      if (as0) q.ascale = as0 + i0;
+      q.c = c0 + i0 * q.ldc + p * kP;
+      q.r = r0 ? r0 + i0 * q.ldr + p * kP : nullptr;
+      if (np == 2)
+        RowsOfSimd<Micro, 2>(mr, q);
+      else
+        RowsOfSimd<Micro, 1>(mr, q);
+    }
+    p += np;
+  }
+}
+
+#endif  // AP_HAVE_SIMD128_KERNELS
+
 }  // namespace
 
 Isa BestIsa() {
-  static const Isa best = CpuHasAvx512() ? Isa::kAvx512 : Isa::kPortable;
+  static const Isa best = AP_HAVE_SIMD128_KERNELS ? Isa::kSimd128
+                          : CpuHasAvx512()        ? Isa::kAvx512
+                                                  : Isa::kPortable;
   return best;
 }
 
@@ -699,10 +912,14 @@ Isa DefaultIsa() { return DefaultIsaRef(); }
 void SetDefaultIsa(Isa isa) {
   if (isa == Isa::kAvx512 && BestIsa() != Isa::kAvx512)
     throw Error("runtime kernels: this CPU has no AVX-512 (F, VL, DQ); use the portable kernels");
+  if (isa == Isa::kSimd128 && BestIsa() != Isa::kSimd128)
+    throw Error("runtime kernels: the SIMD128 kernels are WebAssembly's; use the portable kernels");
   DefaultIsaRef() = isa;
 }
 
-const char* IsaName(Isa isa) { return isa == Isa::kAvx512 ? "avx512" : "portable"; }
+const char* IsaName(Isa isa) {
+  return isa == Isa::kAvx512 ? "avx512" : isa == Isa::kSimd128 ? "simd128" : "portable";
+}
 
 const char* PrecisionName(Precision p) {
   return p == Precision::kBF16 ? "bf16" : p == Precision::kInt8 ? "int8" : "f32";
@@ -736,8 +953,8 @@ void AlignedFree(void* p) { std::free(p); }
 void PackedLinear::Pack(const float* w, const float* bias, int n, int k, Isa isa,
                         Precision precision) {
   if (precision == Precision::kInt8 && k > kMaxInt8K) precision = Precision::kF32;
-  if (isa == Isa::kAvx512 && BestIsa() != Isa::kAvx512) isa = Isa::kPortable;
-  if (isa == Isa::kAvx512 && !HasFastPrecision(precision)) isa = Isa::kPortable;
+  if (isa != Isa::kPortable && isa != BestIsa()) isa = Isa::kPortable;
+  if (isa != Isa::kPortable && !HasFastPrecision(precision)) isa = Isa::kPortable;
   isa_ = isa;
   precision_ = precision;
   n_ = n;
@@ -808,7 +1025,7 @@ namespace {
 // product runs on AVX-512 (the same bits either way).
 const std::uint32_t* ConvertRows(const float* a, int lda, int m, const PackedLinear& w) {
   const int k = w.k(), g = (k + GroupOf(w.precision()) - 1) / GroupOf(w.precision());
-  const bool avx = AP_HAVE_AVX512_KERNELS && w.isa() == Isa::kAvx512;
+  [[maybe_unused]] const bool avx = AP_HAVE_AVX512_KERNELS && w.isa() == Isa::kAvx512;
   ConvertedRows& t = ThreadRows();
   const std::size_t need = static_cast<std::size_t>(m) * static_cast<std::size_t>(g);
   if (t.words.size() < need) t.words.resize(need);
@@ -877,6 +1094,33 @@ void Linear(const float* a, int lda, int m, const PackedLinear& w, float* c, int
         q.ascale = ascale;
         q.lda = q.kg = (w.k() + 3) / 4;
         return LinearAvx512<RunInt8, 16>(q, m);
+    }
+  }
+#endif
+#if AP_HAVE_SIMD128_KERNELS
+  if (w.isa() == Isa::kSimd128) {
+    Block q{};
+    q.w = &w;
+    q.c = c;
+    q.ldc = ldc;
+    q.r = r;
+    q.ldr = ldr;
+    q.relu = relu;
+    switch (w.precision()) {
+      case Precision::kF32:
+        q.a = a;
+        q.lda = lda;
+        q.kg = w.k();
+        return LinearSimd128<RunF32Simd, 2, 3>(q, m);
+      case Precision::kBF16:
+        q.aq = aq;
+        q.lda = q.kg = (w.k() + 1) / 2;
+        return LinearSimd128<RunBf16Simd, 2, 3>(q, m);
+      case Precision::kInt8:
+        q.aq = aq;
+        q.ascale = ascale;
+        q.lda = q.kg = (w.k() + 3) / 4;
+        return LinearSimd128<RunInt8Simd, 1, 2>(q, m);
     }
   }
 #endif

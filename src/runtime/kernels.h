@@ -1,9 +1,12 @@
 // Single-core kernels of the runtime network (network.h): matrix products against pre-packed
 // weights with a fused bias / residual / ReLU epilogue, multi-head attention with a fused
-// softmax, and LayerNorm. Two implementations, chosen when the weights are packed:
+// softmax, and LayerNorm. Three implementations, chosen when the weights are packed:
 //   kAvx512:   hand-written AVX-512 (function-level target attributes only, chosen at run time
 //              when the CPU has AVX-512F/VL/DQ, and BF16 / VNNI for those precisions; the rest
 //              of the project keeps its global flags),
+//   kSimd128:  WebAssembly SIMD128 matrix products at every precision (the build for the web,
+//              web/wasm, compiles with -msimd128; attention and LayerNorm, a few percent of a
+//              step there, stay portable),
 //   kPortable: Eigen products and plain loops, compiled with the project's default flags.
 // Matrix products run at one of three weight precisions (Precision, docs/runtime.md). Nothing
 // here allocates, except the bf16 / int8 products' per-thread buffer of converted activations,
@@ -18,7 +21,7 @@
 namespace ap {
 namespace kernels {
 
-enum class Isa { kPortable, kAvx512 };
+enum class Isa { kPortable, kAvx512, kSimd128 };
 
 // The precision of a matrix product (docs/runtime.md, "Precisions"):
 //   kF32:  float32 weights and activations (the reference);
@@ -32,10 +35,11 @@ const char* PrecisionName(Precision p);  // "f32", "bf16", "int8"
 // Parses a PrecisionName; false for anything else.
 bool ParsePrecision(const std::string& name, Precision* out);
 // Whether this CPU runs `p` with its own instructions (the portable loops run it otherwise, and
-// much slower than float32).
+// much slower than float32); in the WebAssembly build, every precision (SIMD128).
 bool HasFastPrecision(Precision p);
 
-// The fastest implementation this CPU runs.
+// The fastest implementation this CPU runs (kSimd128 in the WebAssembly build, which has no
+// other fast one).
 Isa BestIsa();
 // The implementation newly packed weights use: BestIsa() unless overridden (tests, benchmarks).
 Isa DefaultIsa();
@@ -72,7 +76,8 @@ using AlignedFloats = AlignedArray<float>;
 
 // A Linear layer's weight W [n, k] (PyTorch layout: y = x W^T + b) and bias [n], stored for
 // one implementation and precision:
-//   kF32, kAvx512: W^T in panels of 16 output columns, [ceil(n/16)][k][16] (zero-padded);
+//   kF32, kAvx512 / kSimd128: W^T in panels of 16 output columns, [ceil(n/16)][k][16]
+//     (zero-padded);
 //   kF32, kPortable: W row-major for Eigen;
 //   kBF16 (both): [ceil(n/16)][ceil(k/2)][16][2] bfloat16, pairs of k side by side;
 //   kInt8 (both): [ceil(n/16)][ceil(k/4)][16][4] int8, quadruples of k side by side, with the
@@ -108,9 +113,10 @@ class PackedLinear {
 
 // C[i, j] = sum_l A[i, l] W[j, l] + b[j] (+ R[i, j] when r is not null), then ReLU when asked;
 // rows i < m, columns j < w.n(). Row strides lda, ldc, ldr in floats. R may equal C, A may not.
-// Each row's result depends on that row alone (not on m or the other rows) on the AVX-512
-// paths and at kBF16 / kInt8 on both: batching rows changes no bit there. (kF32 portable is
-// Eigen's, whose summation order may differ between one row and many.)
+// Each row's result depends on that row alone (not on m or the other rows) on the AVX-512 and
+// SIMD128 paths and at kBF16 / kInt8 on all: batching rows changes no bit there. (kF32 portable
+// is Eigen's, whose summation order may differ between one row and many.) At kBF16 / kInt8 the
+// SIMD128 products are the portable ones bit for bit.
 void Linear(const float* a, int lda, int m, const PackedLinear& w, float* c, int ldc,
             const float* r, int ldr, bool relu);
 

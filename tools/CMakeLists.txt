@@ -33,3 +33,8 @@ file(GLOB AP_SHIPPED_MODELS CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/models/*.saf
 install(FILES ${AP_SHIPPED_MODELS} ${PROJECT_SOURCE_DIR}/models/README.md
   DESTINATION ${CMAKE_INSTALL_DATADIR}/avatarposer/models)
 install(DIRECTORY ${PROJECT_SOURCE_DIR}/configs/ DESTINATION ${CMAKE_INSTALL_DATADIR}/avatarposer/configs)
+# The WebXR page that `make web` builds into build-web/ (docs/webxr.md), where `serve --web`
+# looks for it: PREFIX/share/avatarposer/web. Installed when it has been built.
+install(DIRECTORY ${PROJECT_SOURCE_DIR}/build-web/ DESTINATION ${CMAKE_INSTALL_DATADIR}/avatarposer/web
+  OPTIONAL FILES_MATCHING PATTERN "*.html" PATTERN "*.js" PATTERN "*.mjs" PATTERN "*.wasm"
+  PATTERN "*.safetensors" PATTERN "CMakeFiles" EXCLUDE PATTERN "third_party" EXCLUDE)

@@ -18,7 +18,7 @@ DEPS_FLAGS :=
 TORCH_FLAGS := -DAP_WITH_TORCH=ON
 endif
 
-.PHONY: model model-unaugmented model-canonical model-augmented model-4input prepared-4 results prepared prepared-amass all deps build build-asan build-fuzz data test test-fast test-asan fuzz fuzz-long format format-check demo bench clean
+.PHONY: model model-unaugmented model-canonical model-augmented model-4input prepared-4 results prepared prepared-amass all deps build build-asan build-fuzz web-runtime data test test-fast test-asan fuzz fuzz-long format format-check demo bench clean
 
 all: build
 
@@ -28,6 +28,16 @@ deps:
 build: deps
 	@cmake -S . -B build -G Ninja -DCMAKE_BUILD_TYPE=Release $(TORCH_FLAGS) $(CMAKE_FLAGS) >/dev/null
 	@cmake --build build -j $(JOBS)
+
+# The runtime in WebAssembly (web/wasm/CMakeLists.txt, docs/runtime.md): build-web/avatarposer.mjs
+# and avatarposer.wasm, with Debian's emscripten. NODE_PATH lets its tools find Debian's acorn
+# from NodeSource's node; EM_CACHE stays unset (the package's frozen system-library cache).
+WEB_BUILD := build-web
+WEB_ENV := env -u EM_CACHE NODE_PATH=/usr/share/nodejs
+web-runtime: deps
+	@$(WEB_ENV) emcmake cmake -S web/wasm -B $(WEB_BUILD) -G Ninja -DCMAKE_BUILD_TYPE=Release \
+	  >/dev/null 2> >(grep -v "^configure: " >&2)
+	@$(WEB_ENV) cmake --build $(WEB_BUILD) -j $(JOBS)
 
 # Core and runtime tests under AddressSanitizer and UndefinedBehaviorSanitizer.
 build-asan: deps

@@ -10,7 +10,9 @@
 #  5. data-parallel training: 1 process x 2 threads against 2 processes x 1 thread
 #     (scripts/bench-data-parallel.sh);
 #  6. start-up: `avatarposer --version` and `inspect` (no libtorch), and the trainer binary's
-#     --version (the one that links libtorch), best of 20 runs, with their peak memory.
+#     --version (the one that links libtorch), best of 20 runs, with their peak memory;
+#  7. the runtime in WebAssembly (make web-runtime) in node against the native one, the shipped
+#     model on one core: the network step and the engine's frame at f32 and int8, and the ratio.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 BIN=${BIN:-build/bin}
@@ -61,4 +63,22 @@ startup "avatarposer --version" "$BIN/avatarposer" --version
 startup "avatarposer inspect 01_01.bvh" "$BIN/avatarposer" inspect /usr/share/assimp/models/BVH/01_01.bvh
 if [ -x "$BIN/avatarposer-train" ]; then
   startup "avatarposer-train --version (libtorch)" "$BIN/avatarposer-train" --version
+fi
+echo
+echo "== 7. the runtime in WebAssembly (node, one core) vs native, $MODEL, ms per model frame"
+WEB=${WEB:-build-web}
+if [ ! -f "$WEB/avatarposer.mjs" ] || [ ! -f "$WEB/bench.mjs" ]; then
+  echo "  $WEB/avatarposer.mjs is missing: run make web-runtime first"
+else
+  # web/wasm/network_step.cc natively, web/wasm/bench.mjs in node: the same steps, best of 5.
+  native=$(taskset -c 0 "$BIN/web_network_step" "$MODEL")
+  wasm=$(taskset -c 0 node --no-experimental-fetch "$WEB/bench.mjs" "$MODEL")
+  printf '  %-22s %10s %10s %8s\n' "" "native" "wasm" "ratio"
+  for what in network-step engine-frame; do
+    for p in f32 int8; do
+      n=$(awk -v w="$what" -v p="$p" '$2 == w && $3 == p { print $4 }' <<<"$native")
+      m=$(awk -v w="$what" -v p="$p" '$2 == w && $3 == p { print $4 }' <<<"$wasm")
+      printf '  %-22s %7.3f ms %7.3f ms %7.2fx\n' "$what $p" "$n" "$m" "$(awk -v a="$m" -v b="$n" 'BEGIN { print a / b }')"
+    done
+  done
 fi

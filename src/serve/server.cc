@@ -594,19 +594,26 @@ void Server::QueueJsonDatagram(const char* data, std::size_t size, Clock::time_p
 
 void Server::ReadWeb() {
   impl_->web->Take(&impl_->web_events);
-  for (const WebBridge::Event& e : impl_->web_events) {
-    switch (e.kind) {
-      case WebBridge::Event::Kind::kLog:
-        Log(e.text);
-        break;
-      case WebBridge::Event::Kind::kBinary:
-        BadMessage("WebSocket connection " + std::to_string(e.connection) + ": a binary message (" +
-                   std::to_string(e.text.size()) + " bytes); send JSON lines as text");
-        break;
-      case WebBridge::Event::Kind::kText:
-        QueueJsonDatagram(e.text.data(), e.text.size(), e.received, &e.peer, e.connection);
-        break;
-    }
+  for (const WebBridge::Event& e : impl_->web_events) QueueWebEvent(e);
+}
+
+void Server::HandleWebEvent(const WebBridge::Event& event) {
+  QueueWebEvent(event);
+  Flush();
+}
+
+void Server::QueueWebEvent(const WebBridge::Event& e) {
+  switch (e.kind) {
+    case WebBridge::Event::Kind::kLog:
+      Log(e.text);
+      break;
+    case WebBridge::Event::Kind::kBinary:
+      BadMessage("WebSocket connection " + std::to_string(e.connection) + ": a binary message (" +
+                 std::to_string(e.text.size()) + " bytes); send JSON lines as text");
+      break;
+    case WebBridge::Event::Kind::kText:
+      QueueJsonDatagram(e.text.data(), e.text.size(), e.received, &e.peer, e.connection);
+      break;
   }
 }
 

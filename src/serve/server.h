@@ -104,6 +104,9 @@ class Server {
   void HandleJsonDatagram(const char* data, std::size_t size, Clock::time_point received,
                           const sockaddr_in* from = nullptr, long connection = 0);
   void HandleOscDatagram(char* data, std::size_t size, const sockaddr_in* from = nullptr);
+  // One event of the web bridge: a text message is a JSON datagram of its connection, a binary
+  // one a bad message, a log line is logged.
+  void HandleWebEvent(const WebBridge::Event& event);
 
   // The OSC handlers' entry points (liblo calls them while a datagram is dispatched).
   void OscTracker(const std::string& user, const std::string& name, const Vec3& p, const Quat& q);
@@ -131,6 +134,7 @@ class Server {
   void ReadJson();
   void ReadOsc();
   void ReadWeb();
+  void QueueWebEvent(const WebBridge::Event& event);
   void StatusLine(bool final);
   void Log(const std::string& s) const;
 

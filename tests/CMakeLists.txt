@@ -28,7 +28,7 @@ if(NOT AP_SANITIZE)
   if(TARGET ap_train)
     ap_add_test_dir(train ap_train ap_offline ap_runtime ap_core)
   endif()
-  ap_add_test_dir(tools ap_viz ap_io ap_core)
+  ap_add_test_dir(tools ap_viz ap_io ap_runtime ap_core)
   # The installed libavatarposer from a user's side (package/): cmake --install into a temporary
   # prefix, examples/c with the README's pkg-config lines, examples/cmake with find_package.
   add_test(NAME install_consumers

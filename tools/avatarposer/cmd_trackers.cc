@@ -30,6 +30,7 @@ ap::tool::Registration reg(
                      "(ap_calibration_xr_devices); FILE: a calibration JSON's devices")
           ->capture_default_str();
       app.add_option("--coords", a->coords, "convention of the output: smpl, openxr or unity")
+          ->check(CLI::IsMember({"smpl", "openxr", "unity"}))
           ->capture_default_str();
       app.add_option("--trackers", a->trackers, "3 (head, wrists) or 4 (and the pelvis)")
           ->check(CLI::IsMember({3, 4}))

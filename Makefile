@@ -18,7 +18,7 @@ DEPS_FLAGS :=
 TORCH_FLAGS := -DAP_WITH_TORCH=ON
 endif
 
-.PHONY: model model-unaugmented model-canonical model-augmented model-4input prepared-4 results prepared prepared-amass all deps build build-asan build-fuzz web-runtime data test test-fast test-asan fuzz fuzz-long format format-check demo bench clean
+.PHONY: model model-unaugmented model-canonical model-augmented model-4input prepared-4 results prepared prepared-amass all deps build build-asan build-fuzz web-runtime web data test test-fast test-asan fuzz fuzz-long format format-check demo bench clean
 
 all: build
 
@@ -38,6 +38,11 @@ web-runtime: deps
 	@$(WEB_ENV) emcmake cmake -S web/wasm -B $(WEB_BUILD) -G Ninja -DCMAKE_BUILD_TYPE=Release \
 	  >/dev/null 2> >(grep -v "^configure: " >&2)
 	@$(WEB_ENV) cmake --build $(WEB_BUILD) -j $(JOBS)
+
+# The WebXR page (web/, docs/webxr.md) beside the runtime in build-web/: xr.js and its chunks
+# (three.js, IWER and its dev UI from viewer/package-lock.json), index.html and the shipped model.
+web: web-runtime
+	@bash web/build.sh $(WEB_BUILD) >/dev/null
 
 # Core and runtime tests under AddressSanitizer and UndefinedBehaviorSanitizer.
 build-asan: deps
@@ -87,7 +92,7 @@ endif
 prepared-amass: | build
 	$(BIN)/avatarposer prepare --amass-root $(AMASS) --splits $(SPLITS)/amass-protocol1 --out-dir $(PREP) $(AMASS_FLAGS)
 
-test-fast: build data
+test-fast: build web data
 	@cd build && ctest --output-on-failure -j $(JOBS)
 
 test-asan: build-asan data
@@ -225,7 +230,7 @@ model-4input: build prepared-4
 results: build prepared
 	bash scripts/results.sh
 
-bench: build data
+bench: build web data
 	@bash scripts/bench.sh
 
 clean:

@@ -12,6 +12,7 @@
 import { createEngine, loadRuntime } from './avatarposer.mjs';
 
 const kPrecisions = { f32: 1, int8: 3 };  // ap_precision
+const kNodeFs = 'node:fs';  // a variable: bundlers for the page leave the node-only import alone
 
 function swinging(k) {
   const s = Math.sin(k / 20), c = Math.cos(k / 25);
@@ -57,7 +58,7 @@ export async function bench(weightsBytes, { steps = 1000, wasmBinary } = {}) {
 }
 
 if (typeof process !== 'undefined' && process.argv && import.meta.url.endsWith(process.argv[1])) {
-  const fs = await import('node:fs');
+  const fs = await import(kNodeFs);
   const here = new URL('.', import.meta.url);
   const model = process.argv[2] || new URL('../models/avatarposer.safetensors', here);
   const r = await bench(fs.readFileSync(model), {

@@ -19,7 +19,7 @@ NODE_PATH="$viewer/node_modules" "$viewer/node_modules/.bin/esbuild" "$root/web/
   --bundle --splitting --format=esm --minify --target=es2020 --charset=utf8 --legal-comments=none \
   --log-level=warning --external:./avatarposer.mjs --entry-names='[name]' \
   --chunk-names='chunks/[name]-[hash]' --outdir="$out"
-cp "$root/web/src/index.html" "$out/index.html"
+cp "$root/web/src/index.html" "$root/web/src/bench.html" "$out/"
 cp "$root/models/avatarposer.safetensors" "$out/avatarposer.safetensors"
 echo "web/build.sh: $out: page $(du -sk "$out/xr.js" | cut -f1) KB + chunks" \
   "$(du -sk "$out/chunks" | cut -f1) KB (three $(node -p "require('$viewer/node_modules/three/package.json').version"))"

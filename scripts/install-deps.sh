@@ -2,19 +2,21 @@
 # Installs the Debian 12 packages the build, tests and demo need, skipping those present, and the
 # npm glTF validator the tests run.
 # Usage: scripts/install-deps.sh [--no-torch]   (--no-torch skips the trainer's libtorch-dev and
-# libgloo-dev, the headers of libtorch's data-parallel Gloo backend)
+# libgloo-dev, the headers of libtorch's data-parallel Gloo backend, and python3-torch, which the
+# PyTorch model definition and the ONNX export use)
 set -euo pipefail
 pkgs=(cmake ninja-build g++ clang libclang-rt-14-dev libfuzzer-14-dev libeigen3-dev libzip-dev
   libpng-dev zlib1g-dev libcli11-dev nlohmann-json3-dev libgtest-dev libgmock-dev
   libbenchmark-dev assimp-testmodels xz-utils liblo-dev liblo-tools
   chromium nodejs libtorch-dev libgloo-dev time
-  emscripten libfast-float-dev libwebsockets-dev libssl-dev openssl)
+  emscripten libfast-float-dev libwebsockets-dev libssl-dev openssl
+  python3-pybind11 python3-numpy python3-dev python3-torch python3-onnx mono-mcs mono-runtime)
 # npm installs the glTF validator (below) and rebuilds the viewer bundle (viewer/build.sh);
 # NodeSource's nodejs ships its own npm.
 command -v npm >/dev/null 2>&1 || pkgs+=(npm)
 for a in "$@"; do
   case "$a" in
-    --no-torch) pkgs=("${pkgs[@]/libtorch-dev}") pkgs=("${pkgs[@]/libgloo-dev}") ;;
+    --no-torch) pkgs=("${pkgs[@]/libtorch-dev}") pkgs=("${pkgs[@]/libgloo-dev}") pkgs=("${pkgs[@]/python3-torch}") ;;
     *) echo "install-deps.sh: unknown option '$a' (known: --no-torch)" >&2; exit 2 ;;
   esac
 done

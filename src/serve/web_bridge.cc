@@ -96,6 +96,13 @@ std::string AddressText(const sockaddr_in& a) {
   return std::string(ip) + ":" + std::to_string(ntohs(a.sin_port));
 }
 
+sockaddr_in PeerAddress(lws* wsi) {
+  sockaddr_in a{};
+  socklen_t len = sizeof a;
+  getpeername(lws_get_socket_fd(wsi), reinterpret_cast<sockaddr*>(&a), &len);
+  return a;
+}
+
 // The listen address as a numeric IPv4 address ("" for every interface).
 std::string NumericHost(const std::string& host) {
   addrinfo hints{}, *res = nullptr;
@@ -173,12 +180,6 @@ struct WebBridge::Impl {
     std::lock_guard<std::mutex> lock(mutex);
     f(stats);
   }
-  std::string Peer(lws* wsi) const {
-    sockaddr_in a{};
-    socklen_t len = sizeof a;
-    getpeername(lws_get_socket_fd(wsi), reinterpret_cast<sockaddr*>(&a), &len);
-    return AddressText(a);
-  }
   int Http(lws* wsi, const std::string& uri);
   int Callback(lws* wsi, lws_callback_reasons reason, void* user, void* in, std::size_t len);
 };
@@ -196,7 +197,7 @@ int WebBridge::Impl::Http(lws* wsi, const std::string& uri) {
     if (f.status != 200) ++s.http_refused;
   });
   if (f.status != 200) {
-    LogRefusal("refused " + Printable(uri, 200) + " from " + Peer(wsi) + " (" +
+    LogRefusal("refused " + Printable(uri, 200) + " from " + AddressText(PeerAddress(wsi)) + " (" +
                std::to_string(f.status) + ": " + f.why + ")");
     lws_return_http_status(wsi, static_cast<unsigned>(f.status), nullptr);
     return lws_http_transaction_completed(wsi) ? -1 : 0;
@@ -231,13 +232,13 @@ int WebBridge::Impl::Callback(lws* wsi, lws_callback_reasons reason, void* user,
           ++s.http_requests;
           ++s.http_refused;
         });
-        LogRefusal("refused a WebSocket on " + Printable(uri, 100) + " from " + Peer(wsi) +
-                   " (the WebSocket is /ws)");
+        LogRefusal("refused a WebSocket on " + Printable(uri, 100) + " from " +
+                   AddressText(PeerAddress(wsi)) + " (the WebSocket is /ws)");
         return 1;
       }
       if (static_cast<int>(connections.size()) >= o.max_clients) {
         Count([](WebStats& s) { ++s.connections_refused; });
-        LogRefusal("refused a WebSocket from " + Peer(wsi) + ": all " +
+        LogRefusal("refused a WebSocket from " + AddressText(PeerAddress(wsi)) + ": all " +
                    std::to_string(o.max_clients) + " connections are taken (--web-max-clients)");
         return 1;
       }
@@ -247,8 +248,7 @@ int WebBridge::Impl::Callback(lws* wsi, lws_callback_reasons reason, void* user,
       auto conn = std::make_unique<Connection>(o);
       conn->id = next_id++;
       conn->wsi = wsi;
-      socklen_t plen = sizeof conn->peer;
-      getpeername(lws_get_socket_fd(wsi), reinterpret_cast<sockaddr*>(&conn->peer), &plen);
+      conn->peer = PeerAddress(wsi);
       conn->last_rx = now;
       *slot = conn.get();
       Log("connection " + std::to_string(conn->id) + " from " + AddressText(conn->peer) + " (" +

@@ -238,8 +238,11 @@ TEST(WebServe, PathsOutOfTheFolderAreRefused) {
     EXPECT_TRUE(r.status == 403 || r.status == 404 || r.status == 400) << path << ": " << r.status;
     EXPECT_EQ(r.body.find("secret"), std::string::npos) << path;
   }
+  // GET only.
+  WebClient post(s.server.web_port(), true);
+  EXPECT_EQ(post.Get("/index.html", "POST").status, 405);
   const ServeStats& st = s.Stop();
-  EXPECT_GE(st.web.http_refused, 12) << log;
+  EXPECT_GE(st.web.http_refused, 13) << log;
 }
 
 TEST(WebServe, TheCertificateIsMadeOnceAndReusedOnTheNextStart) {

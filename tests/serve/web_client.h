@@ -86,10 +86,11 @@ class WebClient {
     int status = 0;
     std::string type, body, head;
   };
-  // One request with Connection: close; the whole response.
-  Response Get(const std::string& path) {
+  // One request with Connection: close (and no body); the whole response.
+  Response Get(const std::string& path, const std::string& method = "GET") {
     Response r;
-    if (!Write("GET " + path + " HTTP/1.1\r\nHost: localhost\r\nConnection: close\r\n\r\n"))
+    if (!Write(method + " " + path +
+               " HTTP/1.1\r\nHost: localhost\r\nContent-Length: 0\r\nConnection: close\r\n\r\n"))
       return r;
     while (Fill(Clock::now() + std::chrono::seconds(5))) {
     }

@@ -132,7 +132,7 @@ const kOptions = ['ik', 'ikWristRotation', 'smoothing', 'floor', 'floorY', 'mode
                   'resetGapS', 'precision', 'coords', 'wasmBinary', 'locateFile'];
 
 function writeCalibration(M, L, at, cal, who) {
-  if (typeof cal !== 'object') throw new Error(`${who}: the calibration must be an object or null`);
+  if (!cal || typeof cal !== 'object') throw new Error(`${who}: the calibration must be an object`);
   const rot = cal.deviceRotation, off = cal.deviceOffset;
   const ok = (a, n) => Array.isArray(a) && a.length === 4 && a.every((r) => r && r.length === n);
   if (!ok(rot, 4) || !ok(off, 3)) {

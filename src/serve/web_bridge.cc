@@ -17,7 +17,9 @@
 #include <sys/socket.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <atomic>
+#include <cctype>
 #include <cerrno>
 #include <cmath>
 #include <cstdio>
@@ -94,6 +96,27 @@ std::string AddressText(const sockaddr_in& a) {
   char ip[INET_ADDRSTRLEN] = "?";
   inet_ntop(AF_INET, &a.sin_addr, ip, sizeof ip);
   return std::string(ip) + ":" + std::to_string(ntohs(a.sin_port));
+}
+
+// A header's value ("" when absent or over 255 bytes).
+std::string Header(lws* wsi, lws_token_indexes h) {
+  char b[256] = "";
+  return lws_hdr_copy(wsi, b, sizeof b, h) < 0 ? std::string() : std::string(b);
+}
+
+// Whether a WebSocket's Origin is a page of the server it connects to: the origin's host and
+// port, after its scheme, are the request's Host (compared without case). No Origin (not a
+// browser) passes: only browsers are made to send one, and they cannot leave it out.
+bool SameOrigin(const std::string& origin, const std::string& host) {
+  if (origin.empty()) return true;
+  const std::size_t scheme = origin.find("://");
+  if (scheme == std::string::npos) return false;
+  const std::string o = origin.substr(scheme + 3);
+  return o.size() == host.size() &&
+         std::equal(o.begin(), o.end(), host.begin(), [](char a, char b) {
+           return std::tolower(static_cast<unsigned char>(a)) ==
+                  std::tolower(static_cast<unsigned char>(b));
+         });
 }
 
 sockaddr_in PeerAddress(lws* wsi) {
@@ -225,15 +248,22 @@ int WebBridge::Impl::Callback(lws* wsi, lws_callback_reasons reason, void* user,
     case LWS_CALLBACK_HTTP_FILE_COMPLETION:
       return lws_http_transaction_completed(wsi) ? -1 : 0;
     case LWS_CALLBACK_FILTER_PROTOCOL_CONNECTION: {
-      char uri[128] = "";
-      if (lws_hdr_copy(wsi, uri, sizeof uri, WSI_TOKEN_GET_URI) < 0 ||
-          std::strcmp(uri, "/ws") != 0) {
+      const std::string uri = Header(wsi, WSI_TOKEN_GET_URI);
+      if (uri != "/ws") {
         Count([](WebStats& s) {
           ++s.http_requests;
           ++s.http_refused;
         });
         LogRefusal("refused a WebSocket on " + Printable(uri, 100) + " from " +
                    AddressText(PeerAddress(wsi)) + " (the WebSocket is /ws)");
+        return 1;
+      }
+      if (const std::string origin = Header(wsi, WSI_TOKEN_ORIGIN);
+          !o.any_origin && !SameOrigin(origin, Header(wsi, WSI_TOKEN_HOST))) {
+        Count([](WebStats& s) { ++s.connections_refused; });
+        LogRefusal("refused a WebSocket from " + AddressText(PeerAddress(wsi)) +
+                   ": its page is from " + Printable(origin, 100) +
+                   ", not this server (--web-any-origin accepts it)");
         return 1;
       }
       if (static_cast<int>(connections.size()) >= o.max_clients) {

@@ -31,12 +31,17 @@ struct WebOptions {
   double max_rate = 500;            // messages a second per connection (burst: as many); the
                                     // rest are dropped and counted
   double idle_timeout_s = 30;       // a connection that sends nothing this long is closed
+  // false: a browser's WebSocket is accepted only from a page of this server (its Origin's host
+  // and port are the Host it connects to), so another site open in a browser on the PC cannot
+  // send poses; true (--web-any-origin): from any page.
+  bool any_origin = false;
 };
 
 struct WebStats {
   long http_requests = 0, http_refused = 0;  // page requests, and those refused (403/404/405)
-  long connections = 0, connections_refused = 0, connections_open = 0;
-  long messages = 0;  // WebSocket messages handed to the server
+  long connections = 0, connections_open = 0;
+  long connections_refused = 0;  // over --web-max-clients, or from another site's page
+  long messages = 0;             // WebSocket messages handed to the server
   long oversized = 0, rate_limited = 0, idle_closed = 0;
   long bodies_sent = 0, bodies_dropped = 0;  // dropped: the connection closed or fell behind
   std::vector<float> latency_us;  // message received -> its body written to the socket (1e6)

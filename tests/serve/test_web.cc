@@ -415,6 +415,33 @@ TEST(WebServe, BadBinaryAndOversizedMessagesAreCountedAndTheLastCloses) {
   EXPECT_NE(log.find("closed: a message over 1024 bytes"), std::string::npos);
 }
 
+TEST(WebServe, AWebSocketFromAnotherSitesPageIsRefused) {
+  PageFolder page;
+  std::string log;
+  ServeOptions o = WebOptionsFor(page, page.dir / "cert", &log);
+  {
+    WebServer s(o);
+    const int port = s.server.web_port();
+    // The client says Host: localhost; a browser's page from this server says Origin
+    // https://localhost (its scheme, host and port).
+    for (const char* origin : {"https://localhost", "http://LocalHost"}) {
+      WebClient c(port, true);
+      EXPECT_TRUE(c.Upgrade("/ws", origin)) << origin;
+    }
+    for (const char* origin :
+         {"https://evil.example", "https://localhost:1", "null", "https://localhost.evil"}) {
+      WebClient c(port, true);
+      EXPECT_FALSE(c.Upgrade("/ws", origin)) << origin;
+    }
+    EXPECT_EQ(s.Stop().web.connections_refused, 4);
+    EXPECT_NE(log.find("its page is from https://evil.example"), std::string::npos) << log;
+  }
+  o.web.any_origin = true;  // --web-any-origin
+  WebServer s(o);
+  WebClient c(s.server.web_port(), true);
+  EXPECT_TRUE(c.Upgrade("/ws", "https://evil.example"));
+}
+
 TEST(WebServe, ConnectionsRateAndIdleTimeAreBounded) {
   PageFolder page;
   std::string log;

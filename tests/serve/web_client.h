@@ -110,9 +110,11 @@ class WebClient {
   }
 
   // The WebSocket handshake on `path`; true when the server switched protocols (101).
-  bool Upgrade(const std::string& path = "/ws") {
+  // `origin`: the Origin a browser would send ("": none), with Host: localhost.
+  bool Upgrade(const std::string& path = "/ws", const std::string& origin = "") {
     if (!Write("GET " + path +
-               " HTTP/1.1\r\nHost: localhost\r\nUpgrade: websocket\r\nConnection: Upgrade\r\n"
+               " HTTP/1.1\r\nHost: localhost\r\nUpgrade: websocket\r\nConnection: Upgrade\r\n" +
+               (origin.empty() ? "" : "Origin: " + origin + "\r\n") +
                "Sec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==\r\nSec-WebSocket-Version: 13\r\n\r\n"))
       return false;
     const auto deadline = Clock::now() + std::chrono::seconds(5);

@@ -104,6 +104,9 @@ ap::tool::Registration reg(
       app.add_option("--cert", a->cert,
                      "TLS certificate (PEM) for --web (default: a self-signed one, made once)");
       app.add_option("--key", a->key, "its private key (PEM)");
+      app.add_flag("--web-any-origin", a->web_limits.any_origin,
+                   "accept the WebSocket from pages of other sites too (default: only from the "
+                   "page this port serves)");
       app.add_option("--web-max-clients", a->web_limits.max_clients,
                      "WebSocket connections at once")
           ->capture_default_str()

@@ -14,8 +14,9 @@
 //
 // Exports:
 //   loadRuntime({wasmBinary, locateFile} = {}) -> Promise of emscripten's module object:
-//     instantiates the module once (the first call's options count; createEngine calls it with
-//     its own). The exports below but createEngine need it done.
+//     instantiates the module once (the first call's options count, until a load fails: then the
+//     next call tries again; createEngine calls it with its own). The exports below but
+//     createEngine need it done.
 //   createEngine(weightsBytes, options = {}) -> Promise<Engine>: weightsBytes is the
 //     .safetensors file (Uint8Array, ArrayBuffer or another ArrayBufferView); ap_engine_create.
 //     options (each optional, the C API's defaults):
@@ -89,17 +90,20 @@ function instantiate(options) {
     if (options.locateFile) config.locateFile = options.locateFile;
     runtime = createAvatarposerModule(config).then((M) => {
       const L = readLayout(M);
-      // One module-wide scratch: a calibration and a pointer slot.
-      L.scratch = M._malloc(L.calibration + 8);
+      L.scratch = M._malloc(L.calibration);  // the module-wide calibration calls' struct
       if (!L.scratch) throw new Error('avatarposer: out of WebAssembly memory');
-      jointNames = [];
-      jointParents = [];
-      for (let j = 0; j < 22; ++j) {
-        jointNames.push(M.UTF8ToString(M._ap_joint_name(j)));
-        jointParents.push(M._ap_joint_parent(j));
+      const names = [], parents = [];
+      for (let j = 0; M._ap_joint_name(j); ++j) {
+        names.push(M.UTF8ToString(M._ap_joint_name(j)));
+        parents.push(M._ap_joint_parent(j));
       }
+      jointNames = names;
+      jointParents = parents;
       ready = { M, L };
       return ready;
+    }, (e) => {
+      runtime = null;  // a later call may try again (with a wasmBinary, another locateFile)
+      throw e;
     });
   }
   return runtime;

@@ -11,7 +11,7 @@
 #     (scripts/bench-data-parallel.sh);
 #  6. start-up: `avatarposer --version` and `inspect` (no libtorch), and the trainer binary's
 #     --version (the one that links libtorch), best of 20 runs, with their peak memory;
-#  7. the runtime in WebAssembly (make web-runtime) in node against the native one, the shipped
+#  7. the runtime in WebAssembly (make web) in node and headless Chromium against the native one, the shipped
 #     model on one core: the network step and the engine's frame at f32 and int8, and the ratio.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -65,20 +65,36 @@ if [ -x "$BIN/avatarposer-train" ]; then
   startup "avatarposer-train --version (libtorch)" "$BIN/avatarposer-train" --version
 fi
 echo
-echo "== 7. the runtime in WebAssembly (node, one core) vs native, $MODEL, ms per model frame"
+echo "== 7. the runtime in WebAssembly (node and headless Chromium, one core) vs native, $MODEL, ms per model frame"
 WEB=${WEB:-build-web}
-if [ ! -f "$WEB/avatarposer.mjs" ] || [ ! -f "$WEB/bench.mjs" ]; then
-  echo "  $WEB/avatarposer.mjs is missing: run make web-runtime first"
+if [ ! -f "$WEB/avatarposer.mjs" ] || [ ! -f "$WEB/bench.mjs" ] || [ ! -f "$WEB/bench.html" ]; then
+  echo "  $WEB/avatarposer.mjs, bench.mjs or bench.html is missing: run make web first"
 else
-  # web/wasm/network_step.cc natively, web/wasm/bench.mjs in node: the same steps, best of 5.
+  # web/wasm/network_step.cc natively, web/wasm/bench.mjs in node and in Chromium (bench.html,
+  # served by python3's http.server, driven by tests/viewer/cdp.js): the same steps, best of 5.
   native=$(taskset -c 0 "$BIN/web_network_step" "$MODEL")
   wasm=$(taskset -c 0 node --no-experimental-fetch "$WEB/bench.mjs" "$MODEL")
-  printf '  %-22s %10s %10s %8s\n' "" "native" "wasm" "ratio"
+  port=$(python3 -c 'import socket; s = socket.socket(); s.bind(("127.0.0.1", 0)); print(s.getsockname()[1])')
+  python3 -m http.server --bind 127.0.0.1 --directory "$WEB" "$port" >/dev/null 2>&1 &
+  http=$!
+  sleep 1
+  shot=$(mktemp --suffix=.png)
+  # "title: ok network-step f32 MS int8 MS engine-frame f32 MS int8 MS"
+  chromium=$(taskset -c 0 node tests/viewer/cdp.js --timeout 170 "http://127.0.0.1:$port/bench.html" "$shot" |
+    sed -n 's/^title: ok //p' | awk '{ print "wasm", $1, $2, $3; print "wasm", $1, $4, $5;
+      print "wasm", $6, $7, $8; print "wasm", $6, $9, $10 }')
+  kill "$http" 2>/dev/null || true
+  rm -f "$shot"
+  printf '  %-22s %10s %10s %8s %10s %8s\n' "" "native" "node" "ratio" "chromium" "ratio"
   for what in network-step engine-frame; do
     for p in f32 int8; do
       n=$(awk -v w="$what" -v p="$p" '$2 == w && $3 == p { print $4 }' <<<"$native")
       m=$(awk -v w="$what" -v p="$p" '$2 == w && $3 == p { print $4 }' <<<"$wasm")
-      printf '  %-22s %7.3f ms %7.3f ms %7.2fx\n' "$what $p" "$n" "$m" "$(awk -v a="$m" -v b="$n" 'BEGIN { print a / b }')"
+      c=$(awk -v w="$what" -v p="$p" '$2 == w && $3 == p { print $4 }' <<<"$chromium")
+      printf '  %-22s %7.3f ms %7.3f ms %7.2fx %7.3f ms %7.2fx\n' "$what $p" "$n" "$m" \
+        "$(awk -v a="$m" -v b="$n" 'BEGIN { print a / b }')" "${c:-0}" \
+        "$(awk -v a="${c:-0}" -v b="$n" 'BEGIN { print a / b }')"
     done
   done
+  echo "  goal: <= 0.5 ms per model frame (the engine frame at the page's f32) on one core of this machine"
 fi

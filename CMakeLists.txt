@@ -22,6 +22,7 @@ option(AP_SANITIZE "Build core and runtime tests with AddressSanitizer and UBSan
 option(AP_FUZZ "Build libFuzzer targets (needs clang)" OFF)
 option(AP_WITH_TORCH "Build the libtorch trainer (offline/train)" ON)
 option(AP_WITH_SERVE "Build avatarposer serve (src/serve: liblo)" ON)
+option(AP_WITH_PYTHON "Build the Python module (bindings/python: pybind11)" ON)
 option(AP_BENCH "Build benchmarks" ON)
 
 find_package(Eigen3 3.4 REQUIRED NO_MODULE)
@@ -73,6 +74,8 @@ if(NOT AP_SANITIZE AND NOT AP_FUZZ)
   add_subdirectory(tools)
   # libavatarposer (shared and static), its install rules, CMake package and pkg-config files.
   add_subdirectory(package)
+  # import avatarposer: the pybind11 module (docs/python.md).
+  add_subdirectory(bindings/python)
 endif()
 
 if(AP_FUZZ)

@@ -44,4 +44,6 @@ if(NOT AP_SANITIZE)
   if(TARGET avatarposer_python)
     add_subdirectory(python)
   endif()
+  # The C# bindings (bindings/csharp) and the Unity package (bindings/unity) under Mono.
+  add_subdirectory(csharp)
 endif()

@@ -260,8 +260,8 @@ static class Tests
     }
 
     // Float precision: the tool reads the CSV as doubles, the C API takes floats, and ref.csv
-    // has 7 significant digits.
-    const double Tolerance = 2e-4; // metres
+    // has 7 significant digits (measured: 1.2e-6 m at most on 01_01).
+    const double Tolerance = 1e-5; // metres
 
     static void CompareBodies(List<double[]> got, List<double[]> want, string what)
     {

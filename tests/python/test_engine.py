@@ -3,6 +3,7 @@ against push_many, lost trackers, coordinate conventions, calibration and the T-
 the GIL released while the engine works."""
 
 import re
+import tempfile
 import threading
 import time
 import unittest
@@ -10,7 +11,7 @@ import unittest
 import numpy as np
 
 import avatarposer as ap
-from aptest import TAKE, run_take
+from aptest import TAKE, run_take, tool
 
 
 class EngineTest(unittest.TestCase):
@@ -107,6 +108,18 @@ class EngineTest(unittest.TestCase):
         dots = (b["global_rotations"] * ref["global_rotations"] * flip_q).sum(-1)
         np.testing.assert_allclose(np.abs(dots), 1, atol=1e-9)
         self.assertEqual(ap.Engine(coords="openxr").coords, "openxr")
+
+    def test_xr_devices_give_the_joint_bodies(self):
+        # avatarposer trackers --devices xr: the OpenXR headset and grips worn on the take's body;
+        # through the XR calibration, the body of the joint poses comes back (in OpenXR's frame).
+        with tempfile.TemporaryDirectory() as d:
+            tool("trackers", TAKE, "--devices", "xr", "--coords", "openxr", "--out", f"{d}/xr.csv")
+            rows = np.loadtxt(f"{d}/xr.csv", delimiter=",", skiprows=1)
+        e = ap.Engine(coords="openxr")
+        e.set_calibration(ap.calibration_xr_devices())
+        b = e.push_many(rows[:, 0], rows[:, 1:].reshape(-1, 3, 7))
+        ref = self.bodies()
+        self.assertLess(np.abs(b["positions"] - ref["positions"] * [-1, 1, -1]).max(), 1e-4)
 
     def test_calibration(self):
         e = ap.Engine()

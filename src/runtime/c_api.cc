@@ -23,7 +23,7 @@ struct ap_engine {
 
 struct ap_multi {
   std::unique_ptr<ap::EngineGroup> group;
-  std::string error;
+  mutable std::string error;             // also set by the const calls that fail
   std::vector<ap::TrackerFrame> frames;  // sized once: max_users
 };
 
@@ -237,6 +237,15 @@ bool HasUser(const ap_multi* multi, int user) {
   return multi && user >= 0 && user < multi->group->max_users();
 }
 
+// HasUser, leaving the reason in the multi's last error when it is false.
+bool CheckUser(const ap_multi* multi, int user, const char* who) {
+  if (HasUser(multi, user)) return true;
+  if (multi)
+    multi->error = std::string(who) + ": user " + std::to_string(user) + " is outside 0.." +
+                   std::to_string(multi->group->max_users() - 1);
+  return false;
+}
+
 void StorePose(const ap::BodyPose& b, ap_pose* pose) {
   pose->time = b.time;
   for (int j = 0; j < AP_NUM_JOINTS; ++j) {
@@ -421,17 +430,19 @@ const char* ap_multi_last_error(const ap_multi* multi) {
 }
 
 int ap_multi_set_calibration(ap_multi* multi, int user, const ap_calibration* calibration) {
-  if (!HasUser(multi, user)) return -1;
+  if (!CheckUser(multi, user, "ap_multi_set_calibration")) return -1;
   return SetCalibration(multi->group->engine(user), calibration, &multi->error,
                         "ap_multi_set_calibration");
 }
 
 int ap_multi_get_calibration(const ap_multi* multi, int user, ap_calibration* calibration) {
-  return HasUser(multi, user) ? GetCalibration(multi->group->engine(user), calibration) : -1;
+  return CheckUser(multi, user, "ap_multi_get_calibration")
+             ? GetCalibration(multi->group->engine(user), calibration)
+             : -1;
 }
 
 int ap_multi_begin_tpose(ap_multi* multi, int user, double seconds) {
-  if (!HasUser(multi, user)) return -1;
+  if (!CheckUser(multi, user, "ap_multi_begin_tpose")) return -1;
   return BeginTPose(multi->group->engine(user), seconds, &multi->error);
 }
 

@@ -199,11 +199,18 @@ TEST(CApiMulti, PushesManyUsersAndMatchesSingleEngines) {
   EXPECT_EQ(ap_multi_begin_tpose(m, 2, 0.5), 0);
   EXPECT_EQ(ap_multi_tpose_state(m, 2, nullptr), AP_TPOSE_CAPTURING);
   EXPECT_EQ(ap_multi_begin_tpose(m, 3, 0.5), -1);
+  EXPECT_NE(
+      std::string(ap_multi_last_error(m)).find("ap_multi_begin_tpose: user 3 is outside 0..2"),
+      std::string::npos)
+      << ap_multi_last_error(m);
   const char* message = nullptr;
   EXPECT_EQ(ap_multi_tpose_state(m, 7, &message), AP_TPOSE_NONE);
   EXPECT_STREQ(message, "no such user");
   EXPECT_EQ(ap_multi_set_calibration(m, -1, &cal), -1);
+  EXPECT_NE(std::string(ap_multi_last_error(m)).find("user -1"), std::string::npos);
   EXPECT_EQ(ap_multi_get_calibration(m, 5, &got), -1);
+  EXPECT_NE(std::string(ap_multi_last_error(m)).find("ap_multi_get_calibration: user 5"),
+            std::string::npos);
 
   // Misuse: an error, not a crash.
   const int bad[2] = {0, 0};

@@ -438,11 +438,6 @@ class PyMotion {
   ap::Motion m_;
 };
 
-std::string CheckedPath(const std::string& path, const std::string& who) {
-  if (!std::filesystem::exists(path)) FileNotFound(who + ": '" + path + "' does not exist");
-  return path;
-}
-
 PyMotion LoadMotion(const std::string& path, const std::string& map, double fps_override) {
   const std::string ext = ap::FileExtension(path);
   if (ext != ".bvh" && ext != ".npz")
@@ -454,7 +449,7 @@ PyMotion LoadMotion(const std::string& path, const std::string& map, double fps_
         std::to_string(fps_override));
   if (ext == ".npz" && map != "auto")
     throw py::value_error("load_motion: map is for BVH takes; '" + path + "' is an AMASS .npz");
-  CheckedPath(path, "load_motion");
+  if (!std::filesystem::exists(path)) FileNotFound("load_motion: '" + path + "' does not exist");
   py::gil_scoped_release release;
   if (ext == ".bvh" && map != "none")  // as `run` reads a take: retargeted to SMPL-22
     return PyMotion(ap::TrackersFromBvh(path, map, fps_override).body);

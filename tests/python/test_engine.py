@@ -68,6 +68,9 @@ class EngineTest(unittest.TestCase):
         self.assertEqual(e.stats()["frames_in"], n)
         e.reset()
         self.assertEqual(e.push(self.times[n], self.trackers[n]), 1)
+        none = e.push_many(np.zeros(0), np.zeros((0, 3, 7)))
+        self.assertEqual(none["positions"].shape, (0, 22, 3))
+        self.assertEqual(none["tracking"].shape, (0,))
 
     def test_rotations_are_unit_and_compose(self):
         b = self.bodies()

@@ -21,7 +21,7 @@ set(CMAKE_ARCHIVE_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/lib)
 option(AP_SANITIZE "Build core and runtime tests with AddressSanitizer and UBSan only" OFF)
 option(AP_FUZZ "Build libFuzzer targets (needs clang)" OFF)
 option(AP_WITH_TORCH "Build the libtorch trainer (offline/train)" ON)
-option(AP_WITH_SERVE "Build avatarposer serve (src/serve: liblo)" ON)
+option(AP_WITH_SERVE "Build avatarposer serve (src/serve: liblo, libwebsockets, OpenSSL)" ON)
 option(AP_WITH_PYTHON "Build the Python module (bindings/python: pybind11)" ON)
 option(AP_BENCH "Build benchmarks" ON)
 

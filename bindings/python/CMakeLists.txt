@@ -35,7 +35,8 @@ message(STATUS "avatarposer: the Python module for ${Python3_EXECUTABLE} "
                "(Python ${Python3_VERSION}, pybind11 ${pybind11_VERSION})")
 
 set(AP_PYTHON_PACKAGE_DIR ${CMAKE_BINARY_DIR}/python/avatarposer)
-pybind11_add_module(avatarposer_python MODULE module.cc)
+# NO_EXTRAS: no link-time optimisation of this one file (the engine is in the static libraries).
+pybind11_add_module(avatarposer_python MODULE NO_EXTRAS module.cc)
 ap_target_defaults(avatarposer_python)
 target_link_libraries(avatarposer_python PRIVATE ap_offline ap_io ap_runtime ap_core
   nlohmann_json::nlohmann_json)

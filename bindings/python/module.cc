@@ -194,8 +194,8 @@ struct Bodies {
 class Engine {
  public:
   Engine(const std::optional<std::string>& weights_path, const std::string& ik, bool smoothing,
-         const std::string& floor, double floor_y, const std::string& precision,
-         const std::string& coords)
+         const std::string& floor, const std::string& precision, const std::string& coords,
+         double floor_y)
       : weights_(weights_path ? *weights_path : DefaultModel()) {
     ap::EngineOptions o;
     if (ik == "off") {
@@ -553,17 +553,18 @@ PYBIND11_MODULE(_avatarposer, m) {
                      "devices'. One thread at a time uses an engine (calls are serialised); long "
                      "calls release the GIL.")
       .def(py::init<const std::optional<std::string>&, const std::string&, bool, const std::string&,
-                    double, const std::string&, const std::string&>(),
+                    const std::string&, const std::string&, double>(),
            py::arg("weights_path") = py::none(), py::arg("ik") = "analytic",
-           py::arg("smoothing") = true, py::arg("floor") = "off", py::arg("floor_y") = 0.0,
-           py::arg("precision") = "auto", py::arg("coords") = "smpl",
+           py::arg("smoothing") = true, py::arg("floor") = "off", py::arg("precision") = "auto",
+           py::arg("coords") = "smpl", py::arg("floor_y") = 0.0,
            "Loads a weights file (None: default_model()).\n\n"
            "ik: 'analytic', 'adam', 'lm' or 'off' (the network's pose alone).\n"
            "smoothing: the weights file's own output filter (True) or none.\n"
            "floor: 'off', 'on' (feet kept at or above y = floor_y) or 'plant' (and held where\n"
            "they stand). precision: 'auto', 'f32', 'bf16' or 'int8'.\n"
            "coords: the trackers' and bodies' convention: 'smpl' (+Z forward), 'openxr'\n"
-           "(-Z forward) or 'unity' (left-handed).")
+           "(-Z forward) or 'unity' (left-handed).\n"
+           "floor_y: the floor's height in the input frame, metres (0 in an OpenXR STAGE).")
       .def_property_readonly("num_trackers", &Engine::num_trackers,
                              "Trackers the model takes (3, or 4 with the pelvis).")
       .def_property_readonly("weights_path", &Engine::weights_path, "The weights file loaded.")

@@ -11,7 +11,7 @@ import unittest
 import numpy as np
 
 import avatarposer as ap
-from aptest import TAKE, run_take, tool
+from aptest import SOURCE, TAKE, run_take, tool
 
 
 class EngineTest(unittest.TestCase):
@@ -42,6 +42,14 @@ class EngineTest(unittest.TestCase):
         for key, value in zip(keys, printed):
             self.assertAlmostEqual(m[key], value, delta=0.0051, msg=key)
         self.assertEqual(m["n_frames"], int(line.group(1)))
+
+    def test_four_input_model_is_runs(self):
+        model = str(SOURCE / "models" / "avatarposer-4input.safetensors")
+        _, _, run_positions = run_take("--model", model)
+        e = ap.Engine(model, floor="on")
+        self.assertEqual(e.num_trackers, 4)
+        b = e.push_many(*ap.take_trackers(self.take, 4))
+        self.assertLess(100 * np.linalg.norm(b["positions"] - run_positions, axis=-1).mean(), 0.01)
 
     def test_options_change_the_bodies_as_run_flags_do(self):
         _, _, run_no_ik = run_take("--ik", "off", "--smoothing", "off")

@@ -30,9 +30,9 @@ class Engine:
         ik: str = "analytic",
         smoothing: bool = True,
         floor: str = "off",
-        floor_y: float = 0.0,
         precision: str = "auto",
         coords: str = "smpl",
+        floor_y: float = 0.0,
     ) -> None: ...
     @property
     def num_trackers(self) -> int: ...

@@ -40,3 +40,12 @@ if [ ! -f "$validator/node_modules/gltf-validator/package.json" ]; then
   echo "install-deps.sh: installing the glTF validator into $validator/node_modules"
   (cd "$validator" && npm ci --no-audit --no-fund --loglevel=error)
 fi
+# onnxruntime (npm onnxruntime-node, pinned in tools/onnxruntime/package-lock.json) that the
+# ONNX export's tests and make bench run, into tools/onnxruntime/node_modules (git-ignored).
+# --ignore-scripts: its install script fetches CUDA provider files from a host out of reach; the
+# CPU library for linux x64 is inside the package.
+ort="$(cd "$(dirname "$0")/.." && pwd)/tools/onnxruntime"
+if [ ! -f "$ort/node_modules/onnxruntime-node/package.json" ]; then
+  echo "install-deps.sh: installing onnxruntime-node into $ort/node_modules"
+  (cd "$ort" && npm ci --ignore-scripts --no-audit --no-fund --loglevel=error)
+fi

@@ -183,6 +183,32 @@ class EngineTest(unittest.TestCase):
         self.assertEqual(e.tpose_state()[0], "failed")
         self.assertEqual(e.get_calibration()["head_height"], cal["head_height"])
 
+    def test_threads(self):
+        # Engines on two threads at once give the bodies they give alone; two threads on one
+        # engine take turns (every frame counted, nothing torn).
+        ref = self.bodies()
+        engines = [ap.Engine(), ap.Engine()]
+        results = [None, None]
+
+        def run(i):
+            results[i] = engines[i].push_many(self.times, self.trackers)
+
+        threads = [threading.Thread(target=run, args=(i,)) for i in range(2)]
+        for t in threads:
+            t.start()
+        for t in threads:
+            t.join()
+        for r in results:
+            np.testing.assert_array_equal(r["positions"], ref["positions"])
+        shared = ap.Engine()
+        halves = [(self.times[:1000], self.trackers[:1000]), (self.times[1000:2000], self.trackers[1000:2000])]
+        threads = [threading.Thread(target=shared.push_many, args=h) for h in halves]
+        for t in threads:
+            t.start()
+        for t in threads:
+            t.join()
+        self.assertEqual(shared.stats()["frames_in"], 2000)
+
     def test_push_many_releases_the_gil(self):
         e = ap.Engine()
         done = threading.Event()

@@ -107,9 +107,12 @@ ap::Calibration CalibrationFromDict(const py::dict& d, const std::string& who) {
   for (const auto& item : d) {
     const std::string key = py::str(item.first);
     if (key == "head_height" || key == "wrist_span") {
-      if (!py::isinstance<py::float_>(item.second) && !py::isinstance<py::int_>(item.second))
+      try {
+        (key == "head_height" ? k.user.head_height : k.user.wrist_span) =
+            item.second.cast<double>();
+      } catch (const py::cast_error&) {
         throw py::value_error(who + ": '" + key + "' must be a number of metres");
-      (key == "head_height" ? k.user.head_height : k.user.wrist_span) = item.second.cast<double>();
+      }
     } else if (key == "device_rotation" || key == "device_offset") {
       const bool rot = key == "device_rotation";
       const Array a = Array::ensure(item.second);

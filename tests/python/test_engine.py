@@ -153,8 +153,8 @@ class EngineTest(unittest.TestCase):
         e.set_calibration(None)
         self.assertIsNone(e.get_calibration())
         # A partial dict: the rest is no calibration (the trackers are the joints).
-        e.set_calibration({"head_height": 1.45})
-        self.assertEqual(e.get_calibration()["head_height"], 1.45)
+        e.set_calibration({"head_height": np.float32(1.45)})
+        self.assertAlmostEqual(e.get_calibration()["head_height"], 1.45, places=6)
         np.testing.assert_allclose(e.get_calibration()["device_offset"], 0)
 
     def test_tpose_capture(self):

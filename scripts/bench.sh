@@ -12,7 +12,9 @@
 #  6. start-up: `avatarposer --version` and `inspect` (no libtorch), and the trainer binary's
 #     --version (the one that links libtorch), best of 20 runs, with their peak memory;
 #  7. the runtime in WebAssembly (make web) in node and headless Chromium against the native one, the shipped
-#     model on one core: the network step and the engine's frame at f32 and int8, and the ratio.
+#     model on one core: the network step and the engine's frame at f32 and int8, and the ratio;
+#  8. the ONNX export (avatarposer onnx, docs/onnx.md) in onnxruntime (node, one thread) against
+#     our engine: the full window and the streaming step, ms per model frame, and the ratios.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 BIN=${BIN:-build/bin}
@@ -97,4 +99,43 @@ else
     done
   done
   echo "  goal: <= 0.5 ms per model frame (the engine frame at the page's f32) on one core of this machine"
+fi
+echo
+echo "== 8. ONNX export in onnxruntime (node, intra_op 1) vs our engine, $MODEL, ms per model frame"
+ORT=tools/onnxruntime/node_modules
+PY=""
+for p in python3 /usr/bin/python3; do
+  if "$p" -c "import torch, onnx" 2>/dev/null; then PY=$p && break; fi
+done
+if [ ! -x "$BIN/onnx_reference" ] || [ ! -d "$ORT/onnxruntime-node" ] || [ -z "$PY" ]; then
+  echo "  needs $BIN/onnx_reference, $ORT (scripts/install-deps.sh) and python3 with torch and onnx"
+else
+  # The same take's frames for both (onnx_reference dump), the graphs of `avatarposer onnx`, and
+  # graphs that compute nothing between the same inputs and outputs: node's floor per call.
+  onnx_dir=$(mktemp -d)
+  "$BIN/onnx_reference" dump "$MODEL" "$onnx_dir" >/dev/null
+  AVATARPOSER_PYTHON=$PY "$BIN/avatarposer" onnx "$MODEL" "$onnx_dir/full.onnx" >/dev/null
+  AVATARPOSER_PYTHON=$PY "$BIN/avatarposer" onnx "$MODEL" "$onnx_dir/step.onnx" --streaming >/dev/null
+  "$PY" tests/onnx/io_only_graph.py "$onnx_dir"
+  # Three rounds, ours and onnxruntime in turn, the best of each (a busy machine varies).
+  ours="" ort=""
+  for round in 1 2 3; do
+    ours+=$(taskset -c 0 "$BIN/onnx_reference" bench "$MODEL")$'\n'
+    for graph in full step io_full io_step; do
+      ort+="$graph $(taskset -c 0 node tests/onnx/ort.mjs bench "$ORT" "$onnx_dir/$graph.onnx" "$onnx_dir" | awk '{ print $2 }')"$'\n'
+    done
+  done
+  best() { awk -v a="$1" -v b="${2:-}" '$1 == a && (b == "" || $2 == b) { v = $NF; if (m == "" || v < m) m = v } END { print m }'; }
+  printf '  %-16s %10s %12s %8s %14s %10s %10s\n' "" "ours f32" "onnxruntime" "ratio" "ort io floor" "ours bf16" "ours int8"
+  for what in full-window streaming-step; do
+    graph=full && [ "$what" = streaming-step ] && graph=step
+    f32=$(best "$what" f32 <<<"$ours")
+    o=$(best "$graph" <<<"$ort")
+    # A precision this CPU does not run fast is not timed: "-".
+    mine() { v=$(best "$what" "$1" <<<"$ours"); [ -n "$v" ] && printf '%.3f ms' "$v" || echo "-"; }
+    printf '  %-16s %7.3f ms %9.3f ms %7.2fx %11.3f ms %10s %10s\n' "$what" "$f32" "$o" \
+      "$(awk -v a="$o" -v b="$f32" 'BEGIN { print a / b }')" "$(best "io_$graph" <<<"$ort")" \
+      "$(mine bf16)" "$(mine int8)"
+  done
+  rm -rf "$onnx_dir"
 fi

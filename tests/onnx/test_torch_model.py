@@ -180,6 +180,22 @@ class BadInput(unittest.TestCase):
             g.write((4).to_bytes(8, "little") + b"{{{{")
         self.refused(path, "not JSON")
 
+    def raw(self, name, header, body=b""):
+        path = os.path.join(self.tmp, name)
+        text = json.dumps(header).encode()
+        with open(path, "wb") as g:
+            g.write(len(text).to_bytes(8, "little") + text + body)
+        return path
+
+    def test_bad_tensor_entries(self):
+        self.refused(self.raw("dtype.safetensors", {"a": {"dtype": "I32", "shape": [1],
+                                                           "data_offsets": [0, 4]}}, b"xxxx"),
+                     "'a': dtype must be F32 or F16")
+        self.refused(self.raw("range.safetensors", {"a": {"dtype": "F32", "shape": [2],
+                                                           "data_offsets": [0, 8]}}, b"xxxx"),
+                     "'a': data_offsets \\[0, 8\\] do not fit F32 x \\[2\\]")
+        self.refused(self.raw("list.safetensors", []), "not a JSON object")
+
     def test_no_config(self):
         meta = {k: v for k, v in self.meta.items() if k != "config"}
         self.refused(self.write("noconfig.safetensors", meta=meta), "no training config")

@@ -59,6 +59,9 @@ def export(model, out, streaming=False, opset=17):
                               dynamic_axes=axes, opset_version=opset, do_constant_folding=True)
         graph = onnx.load(tmp)
         onnx.checker.check_model(graph, full_check=True)
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)  # mkstemp's file is private; the result is an ordinary one
         os.replace(tmp, out)
     finally:
         if os.path.exists(tmp):
@@ -90,7 +93,8 @@ def main(argv=None):
         print(f"avatarposer onnx: {e}", file=sys.stderr)
         return 1
     kind = "streaming step" if args.streaming else "full window"
-    print(f"wrote {args.out}: {kind} of {args.model} ({model.arch['variant']}), opset {args.opset}, "
+    print(f"wrote {args.out}: {kind} of {args.model} ({model.arch['variant']}), "
+          f"opset {args.opset}, "
           f"checked (onnx.checker full); operators: {' '.join(ops)}")
     return 0
 

@@ -18,7 +18,7 @@ import numpy as np
 import torch
 from torch import nn
 
-_DTYPES = {"F32": np.float32, "F16": np.float16}
+_DTYPES = {"F32": np.float32, "F16": np.float16}  # what the trainer's export writes
 _LN_EPS = 1e-5  # nn.LayerNorm's, as the trainer's and the runtime's
 
 
@@ -34,7 +34,7 @@ def read_safetensors(path):
     except OSError as e:
         raise WeightsError(f"{path}: cannot read: {e.strerror}") from None
     if len(data) < 8:
-        raise WeightsError(f"{path}: not a safetensors file (shorter than its 8-byte header length)")
+        raise WeightsError(f"{path}: not a safetensors file (shorter than its header length)")
     (n,) = struct.unpack("<Q", data[:8])
     if n > len(data) - 8:
         raise WeightsError(f"{path}: header of {n} bytes announced, the file is {len(data)} bytes")
@@ -55,7 +55,8 @@ def read_safetensors(path):
         except (KeyError, TypeError, ValueError):
             raise WeightsError(f"{path}: tensor '{name}': dtype must be F32 or F16, with shape "
                                "and data_offsets") from None
-        if not 0 <= begin <= end <= len(body) or end - begin != np.dtype(dtype).itemsize * math.prod(shape):
+        size = np.dtype(dtype).itemsize * math.prod(shape)
+        if not 0 <= begin <= end <= len(body) or end - begin != size:
             raise WeightsError(f"{path}: tensor '{name}': data_offsets [{begin}, {end}] do not "
                                f"fit {info['dtype']} x {shape} in the data section")
         tensors[name] = np.frombuffer(body[begin:end], dtype).reshape(shape).astype(np.float32)
@@ -137,7 +138,8 @@ class EncoderLayer(nn.Module):
         """x [B, T, D]; only the last `queries` frames query (their outputs [B, queries, D])."""
         xq = x[:, -queries:]
         a = self.self_attn
-        return self.feed_forward(xq, a.attend(a.project(xq, 0), a.project(x, 1), a.project(x, 2), mask))
+        attn = a.attend(a.project(xq, 0), a.project(x, 1), a.project(x, 2), mask)
+        return self.feed_forward(xq, attn)
 
     def step(self, x, past_k, past_v, mask):
         """One new frame x [B, 1, D] attending to cached keys/values [B, P, D] and itself."""
@@ -167,7 +169,8 @@ class AvatarPoser(nn.Module):
         if not arch.get("stabilizer", True):
             raise WeightsError("the no-Stabilizer ablation is not in the PyTorch model")
         if arch["d_model"] % arch["heads"]:
-            raise WeightsError(f"d_model {arch['d_model']} is not a multiple of heads {arch['heads']}")
+            raise WeightsError(f"d_model {arch['d_model']} is not a multiple of heads "
+                               f"{arch['heads']}")
         self.arch = dict(arch)
         self.causal = arch["variant"] == "streaming"
         d = arch["d_model"]
@@ -217,7 +220,8 @@ class AvatarPoser(nn.Module):
         p = past_keys.shape[2]
         # Cache slot j is visible when j >= P - past_frames; the new frame (slot P) always is.
         hidden = torch.arange(p).unsqueeze(0) < (p - past_frames).unsqueeze(1)  # [B, P]
-        mask = torch.cat([hidden.float() * -1e30, torch.zeros_like(hidden[:, :1], dtype=torch.float)], 1)
+        itself = torch.zeros_like(hidden[:, :1], dtype=torch.float)
+        mask = torch.cat([hidden.float() * -1e30, itself], 1)
         mask = mask[:, None, None, :]  # [B, 1, 1, P + 1] over heads and the one query
         h = self.linear_embedding(x).unsqueeze(1)
         keys, values = [], []
@@ -232,7 +236,8 @@ class AvatarPoser(nn.Module):
         """The self-check's outputs (docs/weights-format.md): the last frame's on the probe
         window, frame f feature k = 0.5 sin(0.7 k + 1.3 f)."""
         w, f = self.arch["window"], self.arch["input_dim"]
-        probe = 0.5 * torch.sin(0.7 * torch.arange(f).double() + 1.3 * torch.arange(w).double()[:, None])
+        k, frame = torch.arange(f).double(), torch.arange(w).double()[:, None]
+        probe = 0.5 * torch.sin(0.7 * k + 1.3 * frame)
         training = self.training
         with torch.no_grad():
             out = self.eval().forward(probe.float()[None], last_only=True)[0]
@@ -256,7 +261,8 @@ class AvatarPoser(nn.Module):
         own = model.state_dict()
         missing, unexpected = sorted(set(own) - set(tensors)), sorted(set(tensors) - set(own))
         if missing or unexpected:
-            raise WeightsError(f"{path}: tensors missing {missing[:3]}, unexpected {unexpected[:3]}")
+            raise WeightsError(f"{path}: tensors missing {missing[:3]}, "
+                               f"unexpected {unexpected[:3]}")
         for name, value in tensors.items():
             if tuple(own[name].shape) != value.shape:
                 raise WeightsError(f"{path}: tensor '{name}' has shape {list(value.shape)}, the "
@@ -273,12 +279,14 @@ class AvatarPoser(nn.Module):
         if not stored:
             return
         if stored[0] != "v1" or len(stored) != self.output_dim + 1:
-            raise WeightsError(f"{origin}: metadata 'self_check' is not v1 and {self.output_dim} numbers")
+            raise WeightsError(f"{origin}: metadata 'self_check' is not v1 and "
+                               f"{self.output_dim} numbers")
         want = torch.tensor([float(v) for v in stored[1:]])
         worst = (self.probe_outputs() - want).abs().max().item()
         if not worst <= 1e-3 * max(1.0, want.abs().max().item()):
-            raise WeightsError(f"{origin}: the self-check fails (outputs differ by {worst:.3g} on "
-                               "the probe window): the PyTorch model does not compute this file's network")
+            raise WeightsError(f"{origin}: the self-check fails (outputs differ by {worst:.3g} "
+                               "on the probe window): this is not the network the file was "
+                               "exported as (config, dtype or tensors changed)")
 
     def save(self, path, iteration=None):
         """Writes the weights (F32) with the loaded file's metadata and a fresh self-check, so

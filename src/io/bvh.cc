@@ -578,7 +578,21 @@ class Writer {
     }
   }
 
+  // The whole file: the hierarchy, the MOTION header and every frame of the motion.
   std::string Format(const std::vector<BvhJoint>& joints) {
+    std::string out;
+    out.reserve(static_cast<std::size_t>(m_.skeleton.size()) * 200 +
+                m_.num_frames * 12 * m_.skeleton.size() * 6 + 256);
+    out += Hierarchy(joints);
+    out += MotionHeader(m_.num_frames);
+    const std::size_t Js = static_cast<std::size_t>(m_.skeleton.size());
+    for (std::size_t f = 0; f < m_.num_frames; ++f)
+      AppendFrame(&m_.rotations[f * Js], &m_.translations[f * Js], f, out);
+    return out;
+  }
+
+  // "HIERARCHY" and the joints; plans the frame lines of this layout for AppendFrame.
+  std::string Hierarchy(const std::vector<BvhJoint>& joints) {
     const Skeleton& s = m_.skeleton;
     const int J = s.size();
     std::vector<std::vector<int>> children(J);
@@ -587,11 +601,9 @@ class Writer {
       children[s.parents[j]].push_back(j);
       depth[j] = depth[s.parents[j]] + 1;
     }
-    std::string out;
-    out.reserve(static_cast<std::size_t>(J) * 200 + m_.num_frames * 12 * J * 6 + 256);
-    out += "HIERARCHY\n";
-    std::vector<int> order;  // joints in file (depth-first) order
-    order.reserve(J);
+    std::string out = "HIERARCHY\n";
+    order_.clear();  // joints in file (depth-first) order
+    order_.reserve(J);
     struct Item {
       int joint;
       bool close;
@@ -603,7 +615,7 @@ class Writer {
       const int j = it.joint;
       const std::string ind(depth[j], '\t');
       if (!it.close) {
-        order.push_back(j);
+        order_.push_back(j);
         out += ind;
         out += j == 0 ? "ROOT " : "JOINT ";
         out += s.names[j];
@@ -627,64 +639,62 @@ class Writer {
         out += ind + "}\n";
       }
     }
-    out += "MOTION\nFrames: " + std::to_string(m_.num_frames) + "\nFrame Time: ";
-    out += Num(frame_time_, std::max(precision_, 9));
-    out += '\n';
 
     // Per joint: the full Euler order whose leading axes are the rotation channels, and
     // where each channel takes its value from.
-    struct Out {
-      EulerOrder order;
-      std::vector<std::pair<bool, int>> src;  // (is position, axis or Euler index)
-    };
-    std::vector<Out> plan(J);
+    plan_.assign(J, Out{});
     for (int j = 0; j < J; ++j) {
       int n = 0;
       bool used[3] = {false, false, false};
       for (BvhChannel c : joints[j].channels) {
         if (IsPositionChannel(c)) {
-          plan[j].src.push_back({true, ChannelAxis(c)});
+          plan_[j].src.push_back({true, ChannelAxis(c)});
         } else {
-          plan[j].order.axis[n] = ChannelAxis(c);
+          plan_[j].order.axis[n] = ChannelAxis(c);
           used[ChannelAxis(c)] = true;
-          plan[j].src.push_back({false, n++});
+          plan_[j].src.push_back({false, n++});
         }
       }
       for (int a = 0; a < 3 && n < 3; ++a)
-        if (!used[a]) plan[j].order.axis[n++] = a;
-    }
-    const std::size_t Js = static_cast<std::size_t>(J);
-    for (std::size_t f = 0; f < m_.num_frames; ++f) {
-      bool first = true;
-      for (int j : order) {
-        const Out& pj = plan[j];
-        if (pj.src.empty()) continue;
-        const Vec3& t = m_.translations[f * Js + j];
-        const Mat3& R = m_.rotations[f * Js + j];
-        if (!t.allFinite() || !R.allFinite())
-          throw Error("cannot write BVH: frame " + std::to_string(f) + ", joint " + s.names[j] +
-                      " has a non-finite value");
-        Vec3 e = Vec3::Zero();
-        bool have_e = false;
-        for (const auto& [is_pos, k] : pj.src) {
-          if (!first) out += ' ';
-          first = false;
-          if (is_pos) {
-            AppendNum(out, t[k] * o_.scale, precision_);
-          } else {
-            if (!have_e) {
-              e = MatrixToEuler(R, pj.order);
-              have_e = true;
-            }
-            const double deg = Rad2Deg(e[k]);
-            // Round-off of an exact zero (1e-15 degrees) is written as 0.
-            AppendNum(out, std::abs(deg) < 1e-10 ? 0.0 : deg, precision_);
-          }
-        }
-      }
-      out += '\n';
+        if (!used[a]) plan_[j].order.axis[n++] = a;
     }
     return out;
+  }
+
+  // "MOTION", the frame count and the frame time.
+  std::string MotionHeader(std::size_t num_frames) const {
+    return "MOTION\nFrames: " + std::to_string(num_frames) +
+           "\nFrame Time: " + Num(frame_time_, std::max(precision_, 9)) + "\n";
+  }
+
+  // Frame `f`'s line (after Hierarchy): its joints' local rotations `R` and translations `t`.
+  void AppendFrame(const Mat3* R, const Vec3* t, std::size_t f, std::string& out) const {
+    bool first = true;
+    for (int j : order_) {
+      const Out& pj = plan_[j];
+      if (pj.src.empty()) continue;
+      if (!t[j].allFinite() || !R[j].allFinite())
+        throw Error("cannot write BVH: frame " + std::to_string(f) + ", joint " +
+                    m_.skeleton.names[j] + " has a non-finite value");
+      Vec3 e = Vec3::Zero();
+      bool have_e = false;
+      for (const auto& [is_pos, k] : pj.src) {
+        if (!first) out += ' ';
+        first = false;
+        if (is_pos) {
+          AppendNum(out, t[j][k] * o_.scale, precision_);
+        } else {
+          if (!have_e) {
+            e = MatrixToEuler(R[j], pj.order);
+            have_e = true;
+          }
+          const double deg = Rad2Deg(e[k]);
+          // Round-off of an exact zero (1e-15 degrees) is written as 0.
+          AppendNum(out, std::abs(deg) < 1e-10 ? 0.0 : deg, precision_);
+        }
+      }
+    }
+    out += '\n';
   }
 
   // The default layout for a plain Motion.
@@ -734,10 +744,18 @@ class Writer {
     }
   }
 
+  // Where each channel of a joint's line takes its value from (Hierarchy plans them).
+  struct Out {
+    EulerOrder order;                       // the full order whose leading axes are the channels
+    std::vector<std::pair<bool, int>> src;  // (is position, axis or Euler index)
+  };
+
   const Motion& m_;
   const BvhWriteOptions& o_;
   int precision_ = 6;
   double frame_time_ = 0;
+  std::vector<int> order_;  // joints in file (depth-first) order
+  std::vector<Out> plan_;
 };
 
 }  // namespace
@@ -832,6 +850,122 @@ void WriteBvh(const std::string& path, const Motion& motion, const BvhWriteOptio
     throw Error(path + ": " + e.what());
   }
   WriteFileAtomic(path, text);
+}
+
+struct BvhStreamWriter::Impl {
+  Impl(const std::string& p, const Skeleton& skeleton, double fps, const BvhWriteOptions& o)
+      : path(p), options(o), layout(Layout(skeleton, fps)), writer(layout, options) {}
+  ~Impl() {
+    if (fd >= 0) ::close(fd);
+  }
+  static Motion Layout(const Skeleton& skeleton, double fps) {
+    Motion m;
+    m.skeleton = skeleton;
+    m.fps = fps;
+    return m;
+  }
+  [[noreturn]] void Fail(const char* what, int err) const {
+    throw Error(path + ": cannot write (" + what + ": " + std::strerror(err) + ")");
+  }
+  // Moves the frame lines held so far into the temporary file.
+  void Flush() {
+    std::size_t done = 0;
+    while (done < lines.size()) {
+      const ssize_t w = ::write(fd, lines.data() + done, lines.size() - done);
+      if (w < 0) {
+        if (errno == EINTR) continue;
+        Fail("write", errno);
+      }
+      done += static_cast<std::size_t>(w);
+    }
+    lines.clear();
+  }
+
+  static constexpr std::size_t kBuffer = 1 << 20;  // bytes of frame lines held before a write
+  std::string path;
+  BvhWriteOptions options;
+  Motion layout;  // the skeleton and frame rate, no frames
+  Writer writer;
+  std::string hierarchy;
+  std::string lines;
+  std::size_t frames = 0;
+  int fd = -1;  // the temporary file of the frame lines, already unlinked
+  bool committed = false;
+};
+
+BvhStreamWriter::BvhStreamWriter(const std::string& path, const Skeleton& skeleton, double fps,
+                                 const BvhWriteOptions& options) {
+  if (options.positions == BvhPositionChannels::kAnimated)
+    throw Error(path +
+                ": cannot write BVH: a streamed BVH needs kRootOnly or kAll position channels "
+                "(kAnimated must see every frame before the header)");
+  try {
+    impl_ = std::make_unique<Impl>(path, skeleton, fps, options);
+    impl_->hierarchy = impl_->writer.Hierarchy(impl_->writer.DefaultLayout());
+  } catch (const Error& e) {
+    throw Error(path + ": " + e.what());
+  }
+  // A target that cannot be written (a missing folder, no permission) fails now, with
+  // AtomicFile's messages, not after the whole take.
+  { AtomicFile probe(path); }
+  const std::string tmpl = path + ".frames-XXXXXX";
+  std::vector<char> name(tmpl.begin(), tmpl.end());
+  name.push_back('\0');
+  impl_->fd = ::mkstemp(name.data());
+  if (impl_->fd < 0) impl_->Fail("creating a temporary file failed", errno);
+  ::unlink(name.data());
+  impl_->lines.reserve(Impl::kBuffer + 4096);
+}
+
+BvhStreamWriter::~BvhStreamWriter() = default;
+
+void BvhStreamWriter::Append(const Motion& frames) {
+  Impl& d = *impl_;
+  if (d.committed) throw Error(d.path + ": cannot write (the file was already committed)");
+  const std::size_t J = d.layout.skeleton.names.size();
+  const std::size_t n = frames.num_frames * J;
+  if (frames.skeleton.names.size() != J || frames.rotations.size() != n ||
+      frames.translations.size() != n)
+    throw Error(d.path + ": cannot write BVH: " + std::to_string(frames.num_frames) +
+                " frames of " + std::to_string(frames.skeleton.names.size()) + " joints (" +
+                std::to_string(frames.rotations.size()) + " rotations, " +
+                std::to_string(frames.translations.size()) +
+                " translations) appended to a skeleton of " + std::to_string(J) + " joints");
+  for (std::size_t f = 0; f < frames.num_frames; ++f) {
+    try {
+      d.writer.AppendFrame(&frames.rotations[f * J], &frames.translations[f * J], d.frames,
+                           d.lines);
+    } catch (const Error& e) {
+      throw Error(d.path + ": " + e.what());
+    }
+    ++d.frames;
+    if (d.lines.size() >= Impl::kBuffer) d.Flush();
+  }
+}
+
+std::size_t BvhStreamWriter::num_frames() const { return impl_->frames; }
+
+void BvhStreamWriter::Commit() {
+  Impl& d = *impl_;
+  if (d.committed) throw Error(d.path + ": cannot write (the file was already committed)");
+  d.Flush();
+  AtomicFile out(d.path);
+  out.Write(d.hierarchy);
+  out.Write(d.writer.MotionHeader(d.frames));
+  if (::lseek(d.fd, 0, SEEK_SET) != 0) d.Fail("seek", errno);
+  d.lines.resize(Impl::kBuffer);
+  while (true) {
+    const ssize_t r = ::read(d.fd, d.lines.data(), d.lines.size());
+    if (r < 0) {
+      if (errno == EINTR) continue;
+      d.Fail("reading the temporary file back", errno);
+    }
+    if (r == 0) break;
+    out.Write(d.lines.data(), static_cast<std::size_t>(r));
+  }
+  d.lines.clear();
+  out.Commit();
+  d.committed = true;
 }
 
 }  // namespace ap

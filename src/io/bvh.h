@@ -4,6 +4,7 @@
 #pragma once
 
 #include <cstdint>
+#include <memory>
 #include <string>
 #include <string_view>
 #include <vector>
@@ -115,5 +116,34 @@ std::string FormatBvh(const Motion& motion, const BvhWriteOptions& options = {})
 // existing file untouched. Throw ap::Error naming the path.
 void WriteBvh(const std::string& path, const BvhFile& bvh, const BvhWriteOptions& options = {});
 void WriteBvh(const std::string& path, const Motion& motion, const BvhWriteOptions& options = {});
+
+// A plain Motion's BVH written as its frames come, for takes too long to hold in memory (`run`):
+//   BvhStreamWriter w(path, skeleton, fps, options); w.Append(frames); ...; w.Commit();
+// gives the bytes of WriteBvh(path, <all the frames>, options). The frame lines go to a
+// temporary file beside the target, unlinked as soon as it is made (nothing is left behind, not
+// even by a killed process); Commit writes the header with the final frame count and copies the
+// frames after it through an AtomicFile. Until Commit an existing file is untouched, and
+// destroying the writer without Commit (an exception on the way) discards everything. The
+// channels are fixed before the first frame, so options.positions must be kRootOnly or kAll
+// (kAnimated needs every frame first). Errors are ap::Error naming the path.
+class BvhStreamWriter {
+ public:
+  // Checks the skeleton, the frame rate and the options, and that `path` can be written.
+  BvhStreamWriter(const std::string& path, const Skeleton& skeleton, double fps,
+                  const BvhWriteOptions& options = {});
+  ~BvhStreamWriter();
+  BvhStreamWriter(const BvhStreamWriter&) = delete;
+  BvhStreamWriter& operator=(const BvhStreamWriter&) = delete;
+
+  // Appends every frame of `frames`, a motion on the constructor's skeleton.
+  void Append(const Motion& frames);
+  std::size_t num_frames() const;
+  // Writes the file and replaces the target.
+  void Commit();
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
 
 }  // namespace ap

@@ -5,6 +5,7 @@
 // a lost tracker. 22 columns for three trackers, 29 for four. docs/formats.md has an example.
 #pragma once
 
+#include <memory>
 #include <string>
 #include <string_view>
 #include <vector>
@@ -26,5 +27,24 @@ constexpr std::size_t kMaxTrackingFrames = 1000000;
 TrackingData ParseTrackingCsv(std::string_view text, const std::string& name = "<memory>");
 TrackingData ReadTrackingCsv(const std::string& path);
 std::string FormatTrackingCsv(const TrackingData& data);
+
+// A tracking CSV read frame by frame, for recordings too long to hold (`run`): the rules and
+// errors of ReadTrackingCsv, with a block of the file in memory (lines of at most 1 MB).
+class TrackingCsvReader {
+ public:
+  explicit TrackingCsvReader(const std::string& path);  // throws when it cannot open the file
+  ~TrackingCsvReader();
+  TrackingCsvReader(const TrackingCsvReader&) = delete;
+  TrackingCsvReader& operator=(const TrackingCsvReader&) = delete;
+
+  // The next frame into *frame; false after the last one (an error where there was none).
+  bool Next(TrackerFrame* frame);
+  // 3 or 4, known from the first frame on.
+  int num_trackers() const;
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
 
 }  // namespace ap

@@ -1,8 +1,10 @@
 // avatarposer run: a tracking file (CSV, or a BVH take whose head and hands become the
-// trackers) through the runtime pipeline to a full-body SMPL-22 BVH.
+// trackers) through the runtime pipeline to a full-body SMPL-22 BVH, written as it comes.
 #include <chrono>
 #include <cstdio>
 #include <filesystem>
+#include <memory>
+#include <optional>
 
 #include "command.h"
 #include "core/atomic_file.h"
@@ -18,18 +20,42 @@
 
 namespace {
 
-// One line of --positions: the body's time, then x, y, z of each joint.
-void AppendPositionsLine(const ap::BodyPose& b, std::string* text) {
-  char buf[32];
-  std::snprintf(buf, sizeof buf, "%.6f", b.time);
-  *text += buf;
-  for (const ap::Vec3& p : b.position)
-    for (int k = 0; k < 3; ++k) {
-      std::snprintf(buf, sizeof buf, ",%.7g", p[k]);
-      *text += buf;
-    }
-  *text += "\n";
-}
+// --positions written as the frames come: the header, then a line per body (the body's time,
+// then x, y, z of each joint), through an AtomicFile in blocks.
+class PositionsCsv {
+ public:
+  explicit PositionsCsv(const std::string& path) : file_(path) {
+    text_ = "time";
+    for (const std::string& name : ap::Smpl22().names)
+      for (const char* c : {"_x", "_y", "_z"}) text_ += "," + name + c;
+    text_ += "\n";
+  }
+  void Append(const ap::BodyPose& b) {
+    char buf[32];
+    std::snprintf(buf, sizeof buf, "%.6f", b.time);
+    text_ += buf;
+    for (const ap::Vec3& p : b.position)
+      for (int k = 0; k < 3; ++k) {
+        std::snprintf(buf, sizeof buf, ",%.7g", p[k]);
+        text_ += buf;
+      }
+    text_ += "\n";
+    if (text_.size() >= kBlock) Flush();
+  }
+  void Commit() {
+    Flush();
+    file_.Commit();
+  }
+
+ private:
+  static constexpr std::size_t kBlock = 1 << 20;
+  void Flush() {
+    file_.Write(text_);
+    text_.clear();
+  }
+  ap::AtomicFile file_;
+  std::string text_;
+};
 
 ap::tool::Registration reg(
     "run", "Turn tracker poses (CSV, or a BVH take) into a full-body BVH", [](CLI::App& app) {
@@ -81,46 +107,91 @@ ap::tool::Registration reg(
           throw ap::tool::UsageError("--png needs a BVH input (the take's body to draw beside)");
         const ap::PoseMethod method = ap::MakePoseMethod(a->method.Options(a->engine.Load()));
         std::unique_ptr<ap::PoseEngine> engine = ap::MakeEngine(method, o);
+        // The input frame by frame: a CSV read as it goes, a BVH take whole (its trackers are
+        // computed from the whole take, and its body is the ground truth).
         ap::TakeTrackers take;
+        std::unique_ptr<ap::TrackingCsvReader> csv;
+        ap::TrackerFrame frame;
+        bool pending = false;  // `frame` holds the CSV's first frame, read ahead
+        std::size_t next = 0;
+        const auto next_frame = [&] {
+          if (pending) {
+            pending = false;
+            return true;
+          }
+          if (csv) return csv->Next(&frame);
+          if (next == take.tracking.frames.size()) return false;
+          frame = take.tracking.frames[next++];
+          return true;
+        };
+        int num_trackers;
         if (bvh_in) {  // the trackers the method reads (a four-input model's pelvis too)
           take = ap::TrackersFromBvh(a->input, a->map, a->fps_override, engine->num_trackers());
-        } else {
-          take.tracking = ap::ReadTrackingCsv(a->input);
+          num_trackers = take.tracking.num_trackers;
+        } else {  // the first frame (an error where there is none) says how many trackers
+          csv = std::make_unique<ap::TrackingCsvReader>(a->input);
+          pending = csv->Next(&frame);
+          num_trackers = csv->num_trackers();
         }
-        if (engine->num_trackers() != take.tracking.num_trackers)
+        if (engine->num_trackers() != num_trackers)
           throw ap::Error(method.label + " takes " + std::to_string(engine->num_trackers()) +
-                          " trackers; " + a->input + " has " +
-                          std::to_string(take.tracking.num_trackers));
-        std::string positions_csv = "time";
-        for (const std::string& name : ap::Smpl22().names)
-          for (const char* c : {"_x", "_y", "_z"}) positions_csv += "," + name + c;
-        positions_csv += "\n";
-        ap::Motion out;
-        out.skeleton = ap::Smpl22();
-        out.fps = o.model_fps;
+                          " trackers; " + a->input + " has " + std::to_string(num_trackers));
+        // The output as it comes: the BVH at the model's rate and the positions are streamed;
+        // the whole take is kept only for --fps (resampled at the end) and for a BVH input's
+        // accuracy and --png.
+        std::optional<ap::BvhStreamWriter> bvh;
+        if (!(a->fps > 0)) {
+          ap::BvhWriteOptions wo;
+          wo.positions = ap::BvhPositionChannels::kRootOnly;   // AppendBodyFrame's other joints
+          bvh.emplace(a->out, ap::Smpl22(), o.model_fps, wo);  //   sit at their offsets
+        }
+        std::optional<PositionsCsv> positions;
+        if (!a->positions.empty()) positions.emplace(a->positions);
+        const bool keep = a->fps > 0 || bvh_in;
+        ap::Motion out, one;
+        out.skeleton = one.skeleton = ap::Smpl22();
+        out.fps = one.fps = o.model_fps;
+        std::size_t frames_in = 0, frames_out = 0;
         double seconds = 0;
-        for (const ap::TrackerFrame& f : take.tracking.frames) {
+        while (next_frame()) {
+          ++frames_in;
           const auto t0 = std::chrono::steady_clock::now();
-          engine->Push(f);
+          engine->Push(frame);
           seconds += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-          if (out.num_frames + engine->produced().size() > ap::kMaxTrackingFrames)
+          frames_out += engine->produced().size();
+          if (frames_out > ap::kMaxTrackingFrames)
             throw ap::Error(a->input + ": the input makes more than " +
                             std::to_string(ap::kMaxTrackingFrames) +
                             " model frames; split the recording");
           for (const ap::BodyPose& b : engine->produced()) {
-            ap::AppendBodyFrame(b, &out);
-            if (!a->positions.empty()) AppendPositionsLine(b, &positions_csv);
+            if (keep) ap::AppendBodyFrame(b, &out);
+            if (bvh) {
+              one.rotations.clear();
+              one.translations.clear();
+              one.num_frames = 0;
+              ap::AppendBodyFrame(b, &one);
+              bvh->Append(one);
+            }
+            if (positions) positions->Append(b);
           }
         }
-        if (out.num_frames == 0) throw ap::Error(a->input + ": no frames came out");
-        const ap::Motion written = a->fps > 0 ? ap::Resample(out, a->fps) : out;
-        ap::WriteBvh(a->out, written);
-        if (!a->positions.empty()) ap::WriteFileAtomic(a->positions, positions_csv);
+        if (frames_out == 0) throw ap::Error(a->input + ": no frames came out");
+        std::size_t written_frames = frames_out;
+        double written_fps = o.model_fps;
+        if (bvh) {
+          bvh->Commit();
+        } else {
+          const ap::Motion written = ap::Resample(out, a->fps);
+          ap::WriteBvh(a->out, written);
+          written_frames = written.num_frames;
+          written_fps = written.fps;
+        }
+        if (positions) positions->Commit();
         std::printf(
             "%s: %zu frames at %g Hz from %zu input frames; %.1f us per model frame "
             "(%s, FK, IK) on one core\n",
-            a->out.c_str(), written.num_frames, written.fps, take.tracking.frames.size(),
-            1e6 * seconds / static_cast<double>(out.num_frames), a->method.method.c_str());
+            a->out.c_str(), written_frames, written_fps, frames_in,
+            1e6 * seconds / static_cast<double>(frames_out), a->method.method.c_str());
         const ap::EngineStats& st = engine->stats();
         if (st.dropped_backwards || st.invalid_samples || st.resets)
           std::printf(

@@ -5,11 +5,12 @@
 //   onnx_reference dump MODEL OUTDIR   float32 .f32 files and reference.json (shapes) in OUTDIR
 //   onnx_reference bench MODEL         "full-window PRECISION MS" and "streaming-step PRECISION
 //                                      MS" per call (a 40-frame window; a step on a full cache),
-//                                      best of 5, at f32 and the precisions this CPU runs fast
+//                                      CPU time, best of 5, at f32 and the precisions this CPU
+//                                      runs fast
 #include <algorithm>
-#include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <ctime>
 #include <fstream>
 #include <nlohmann/json.hpp>
 #include <string>
@@ -90,15 +91,22 @@ int Dump(const std::string& model, const std::string& dir) {
   return 0;
 }
 
-// Best of 5 rounds of `n` calls of f, in ms per call.
+// This process's CPU time in ms: unlike the wall clock, it does not count the time other
+// processes of a shared machine hold the core (ort.mjs measures the same).
+double CpuMs() {
+  timespec t{};
+  clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &t);
+  return 1e3 * static_cast<double>(t.tv_sec) + 1e-6 * static_cast<double>(t.tv_nsec);
+}
+
+// Best of 5 rounds of `n` calls of f, in CPU ms per call.
 template <class Fn>
 double BestMs(int n, Fn f) {
   double best = 1e30;
   for (int round = 0; round < 5; ++round) {
-    const auto t0 = std::chrono::steady_clock::now();
+    const double t0 = CpuMs();
     for (int i = 0; i < n; ++i) f(i);
-    const std::chrono::duration<double, std::milli> dt = std::chrono::steady_clock::now() - t0;
-    best = std::min(best, dt.count() / n);
+    best = std::min(best, (CpuMs() - t0) / n);
   }
   return best;
 }

@@ -3,7 +3,7 @@
 //       dump) within 1e-4: full window (8 windows as one batch, a 10-frame window) or streaming
 //       (150 steps, the caches fed back), by the graph's inputs
 //   node ort.mjs bench NODE_MODULES GRAPH.onnx REFDIR   ms per call (a 40-frame window, or a
-//       step on a full cache) on one thread (intra_op 1), best of 5, on REFDIR's frames
+//       step on a full cache) on one thread (intra_op 1), CPU time, best of 5, on REFDIR's frames
 import { readFileSync } from 'node:fs';
 import { createRequire } from 'node:module';
 import path from 'node:path';
@@ -87,9 +87,12 @@ if (mode === 'parity') {
   const best = async (n, call) => {
     let ms = Infinity;
     for (let round = 0; round < 5; ++round) {
-      const t0 = process.hrtime.bigint();
+      // This process's CPU time (all its threads), as onnx_reference: a shared machine's other
+      // processes do not count.
+      const t0 = process.cpuUsage();
       for (let i = 0; i < n; ++i) await call(i);
-      ms = Math.min(ms, Number(process.hrtime.bigint() - t0) / 1e6 / n);
+      const t = process.cpuUsage(t0);
+      ms = Math.min(ms, (t.user + t.system) / 1e3 / n);
     }
     return ms;
   };

@@ -28,6 +28,7 @@ constexpr const char* kTake = "/usr/share/assimp/models/BVH/01_01.bvh";
 constexpr int kWindows = 8;         // full windows, ending at frames spread over the take
 constexpr int kShortFrames = 10;    // one growing window (the stream's start)
 constexpr int kStreamFrames = 150;  // streaming steps: the cache fills (40) and slides
+constexpr int kLateStart = 20;      // a second stream over the same frames from this one on
 
 ap::PoseNetwork LoadF32(const std::string& model) {
   ap::LoadOptions o;
@@ -67,6 +68,10 @@ int Dump(const std::string& model, const std::string& dir) {
   ap::PoseNetwork::Stream stream = net.NewStream();  // the layer cache for the causal variant
   for (int t = 0; t < kStreamFrames; ++t)
     stream.Push(stream_in.data() + t * F, stream_out.data() + t * O);
+  std::vector<float> late_out(static_cast<std::size_t>((kStreamFrames - kLateStart) * O));
+  ap::PoseNetwork::Stream late = net.NewStream();
+  for (int t = kLateStart; t < kStreamFrames; ++t)
+    late.Push(stream_in.data() + t * F, late_out.data() + (t - kLateStart) * O);
   Write(dir + "/windows.f32", windows);
   Write(dir + "/window_out.f32", window_out);
   Write(dir + "/window_targets.f32", targets);  // the take's own pose at each window's end
@@ -74,6 +79,7 @@ int Dump(const std::string& model, const std::string& dir) {
   Write(dir + "/short_out.f32", short_out);
   Write(dir + "/stream_in.f32", stream_in);
   Write(dir + "/stream_out.f32", stream_out);
+  Write(dir + "/late_out.f32", late_out);
   const ap::NetworkConfig& c = net.config();
   const nlohmann::json j = {{"model", model},
                             {"take", kTake},
@@ -84,7 +90,8 @@ int Dump(const std::string& model, const std::string& dir) {
                             {"d_model", c.d_model},
                             {"windows", kWindows},
                             {"short_frames", kShortFrames},
-                            {"stream_frames", kStreamFrames}};
+                            {"stream_frames", kStreamFrames},
+                            {"late_start", kLateStart}};
   std::ofstream(dir + "/reference.json") << j.dump(2) << "\n";
   std::printf("wrote %s: %d windows of %d frames, a %d-frame window, %d streaming steps of %s\n",
               dir.c_str(), kWindows, W, kShortFrames, kStreamFrames, model.c_str());

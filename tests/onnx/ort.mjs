@@ -67,19 +67,32 @@ if (mode === 'parity') {
     console.log(`onnxruntime full window vs engine on ${ref.take}: ${ref.windows} windows of ${W} ` +
       `frames max |diff| ${d1.toExponential(2)}, a ${ref.short_frames}-frame window ${d2.toExponential(2)}`);
   } else {
-    const feats = read('stream_in.f32'), want = read('stream_out.f32');
-    let state = freshState(1, ref.layers, W, ref.d_model);
-    const got = new Float32Array(ref.stream_frames * O);
-    for (let t = 0; t < ref.stream_frames; ++t) {
-      const r = await session.run(stepFeeds(f32(feats.subarray(t * F, (t + 1) * F), [1, F]), state));
-      got.set(r.pose.data, t * O);
+    // Two streams in one batch: row 0 from the first frame, row 1 from frame late_start on (a
+    // reset row: zero caches, past_frames 0; zeros before), each against the engine's stream.
+    const feats = read('stream_in.f32'), want = read('stream_out.f32'), late = read('late_out.f32');
+    const T = ref.stream_frames, L = ref.late_start, rowCache = ref.layers * (W - 1) * ref.d_model;
+    let state = freshState(2, ref.layers, W, ref.d_model);
+    const got = new Float32Array(T * O), gotLate = new Float32Array((T - L) * O);
+    const x = new Float32Array(2 * F);
+    for (let t = 0; t < T; ++t) {
+      x.set(feats.subarray(t * F, (t + 1) * F), 0);
+      if (t >= L) x.set(feats.subarray(t * F, (t + 1) * F), F);
+      if (t === L) {
+        for (const k of ['past_keys', 'past_values']) state[k].data.fill(0, rowCache);
+        state.past_frames.data[1] = 0n;
+      }
+      const r = await session.run(stepFeeds(f32(x, [2, F]), state));
+      got.set(r.pose.data.subarray(0, O), t * O);
+      if (t >= L) gotLate.set(r.pose.data.subarray(O, 2 * O), (t - L) * O);
       state = nextState(r);
     }
-    const frames = Number(state.past_frames.data[0]);
-    if (frames !== W - 1) throw new Error(`frames output ${frames} after a full cache, want ${W - 1}`);
+    const frames = state.past_frames.data;
+    if (frames[0] !== BigInt(W - 1) || frames[1] !== BigInt(W - 1))
+      throw new Error(`frames output ${frames} after full caches, want ${W - 1} each`);
     compare('streaming steps', got, want);
-    console.log(`onnxruntime streaming step vs engine on ${ref.take}: ${ref.stream_frames} steps ` +
-      `(caches fed back) max |diff| ${worst.toExponential(2)}`);
+    compare(`the stream started at frame ${L} in the same batch`, gotLate, late);
+    console.log(`onnxruntime streaming step vs engine on ${ref.take}: ${T} steps (caches fed ` +
+      `back), a second stream from frame ${L} in the same batch: max |diff| ${worst.toExponential(2)}`);
   }
 } else {
   // The engine's own bench (onnx_reference bench) times the same calls on the same kind of data.

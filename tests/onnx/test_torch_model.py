@@ -68,20 +68,29 @@ class TorchModelMatchesEngine(unittest.TestCase):
         self.assertLess(worst(short, read("short_out.f32", 1, O)), TOL)
 
     def test_streaming_steps(self):
+        # Two streams in one batch: row 0 from the first frame, row 1 reset at frame late_start.
         r, read = self.ref, self.read
-        F, W, O, T = r["input_dim"], r["window"], r["output_dim"], r["stream_frames"]
+        F, W, O, T, L = r["input_dim"], r["window"], r["output_dim"], r["stream_frames"], r["late_start"]
         x, want = read("stream_in.f32", T, F), read("stream_out.f32", T, O)
-        keys = values = torch.zeros(1, r["layers"], W - 1, r["d_model"])
-        frames = torch.zeros(1, dtype=torch.int64)
-        got = []
+        keys = values = torch.zeros(2, r["layers"], W - 1, r["d_model"])
+        frames = torch.zeros(2, dtype=torch.int64)
+        got, late = [], []
         with torch.no_grad():
             for t in range(T):
-                out, keys, values, frames = self.model.step(x[t : t + 1], keys, values, frames)
-                got.append(out)
+                if t == L:
+                    keys, values = keys.clone(), values.clone()
+                    keys[1], values[1], frames[1] = 0, 0, 0
+                rows = torch.cat([x[t : t + 1], x[t : t + 1] if t >= L else torch.zeros(1, F)])
+                out, keys, values, frames = self.model.step(rows, keys, values, frames)
+                got.append(out[:1])
+                late += [out[1:]] if t >= L else []
         d = worst(torch.cat(got), want)
-        print(f"\ntorch streaming steps vs engine: {T} steps, max |diff| {d:.2e}")
+        d_late = worst(torch.cat(late), read("late_out.f32", T - L, O))
+        print(f"\ntorch streaming steps vs engine: {T} steps, max |diff| {d:.2e}; "
+              f"a stream from frame {L} in the same batch {d_late:.2e}")
         self.assertLess(d, TOL)
-        self.assertEqual(frames.item(), W - 1)
+        self.assertLess(d_late, TOL)
+        self.assertEqual(frames.tolist(), [W - 1, W - 1])
 
     def test_fine_tune_and_write_back(self):
         r, read = self.ref, self.read

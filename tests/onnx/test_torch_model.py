@@ -131,6 +131,32 @@ class TorchModelMatchesEngine(unittest.TestCase):
         with torch.no_grad():
             self.assertLess(worst(FullWindow(again)(x), got), 1e-6)
 
+    def test_translation_ablation(self):
+        # The shipped weights with a (random) translation decoder: 135 outputs, engine and PyTorch
+        # agree on windows and streaming steps.
+        base = AvatarPoser.load(MODEL)
+        torch.manual_seed(1)
+        model = AvatarPoser(dict(base.arch, predict_translation=True)).eval()
+        missing = model.load_state_dict(base.state_dict(), strict=False).missing_keys
+        self.assertTrue(missing and all(k.startswith("translation_decoder.") for k in missing))
+        config = json.loads(base.metadata["config"])
+        config["model"]["predict_translation"] = True
+        model.metadata = dict(base.metadata, config=json.dumps(config))
+        path = os.path.join(self.tmp, "translation.safetensors")
+        model.save(path)
+        r, read = dump(path, os.path.join(self.tmp, "translation"))
+        self.assertEqual(r["output_dim"], 135)
+        F, W, O, T = r["input_dim"], r["window"], r["output_dim"], r["stream_frames"]
+        with torch.no_grad():
+            got = FullWindow(model)(read("windows.f32", r["windows"], W, F))
+            keys = values = torch.zeros(1, r["layers"], W - 1, r["d_model"])
+            frames, steps, x = torch.zeros(1, dtype=torch.int64), [], read("stream_in.f32", T, F)
+            for t in range(T):
+                out, keys, values, frames = model.step(x[t : t + 1], keys, values, frames)
+                steps.append(out)
+        self.assertLess(worst(got, read("window_out.f32", r["windows"], O)), TOL)
+        self.assertLess(worst(torch.cat(steps), read("stream_out.f32", T, O)), TOL)
+
     def test_paper_variant(self):
         # The shipped weights run as the paper variant (full attention): engine and PyTorch agree.
         model = AvatarPoser.load(MODEL)

@@ -11,6 +11,7 @@
 
 #include "core/atomic_file.h"
 #include "core/error.h"
+#include "core/input_limits.h"
 
 namespace ap {
 
@@ -128,21 +129,39 @@ std::int64_t SafeTensors::Entry::numel() const {
 }
 
 SafeTensors SafeTensors::Load(const std::string& path) {
+  CheckFileSize(path);  // before anything is read
   std::ifstream in(path, std::ios::binary);
   if (!in) Fail(path, "cannot open weights file");
   in.seekg(0, std::ios::end);
   const std::streamoff size = in.tellg();
   if (size < 0) Fail(path, "cannot read weights file");
   in.seekg(0, std::ios::beg);
-  std::vector<std::uint8_t> bytes(static_cast<std::size_t>(size));
-  if (size > 0 && !in.read(reinterpret_cast<char*>(bytes.data()), size)) Fail(path, "read error");
-  return Parse(bytes.data(), bytes.size(), path);
+  // The header, validated against the file's size, then the data section straight into place.
+  std::uint8_t len[8] = {};
+  if (size >= 8 && !in.read(reinterpret_cast<char*>(len), 8)) Fail(path, "read error");
+  const std::uint64_t n = HeaderLength(len, static_cast<std::size_t>(size), path);
+  std::string header(static_cast<std::size_t>(n), '\0');
+  if (n > 0 && !in.read(&header[0], static_cast<std::streamsize>(n))) Fail(path, "read error");
+  SafeTensors st =
+      FromHeader(header.data(), header.size(), static_cast<std::size_t>(size) - 8 - n, path);
+  st.data_.resize(static_cast<std::size_t>(size) - 8 - n);
+  if (!st.data_.empty() && !in.read(reinterpret_cast<char*>(st.data_.data()),
+                                    static_cast<std::streamsize>(st.data_.size())))
+    Fail(path, "read error");
+  return st;
 }
 
 SafeTensors SafeTensors::Parse(const std::uint8_t* data, std::size_t size,
                                const std::string& origin) {
-  SafeTensors st;
-  st.origin_ = origin;
+  const std::uint64_t n = HeaderLength(data, size, origin);
+  const char* hb = reinterpret_cast<const char*>(data + 8);
+  SafeTensors st = FromHeader(hb, static_cast<std::size_t>(n), size - 8 - n, origin);
+  st.data_.assign(data + 8 + n, data + size);
+  return st;
+}
+
+std::uint64_t SafeTensors::HeaderLength(const std::uint8_t* data, std::size_t size,
+                                        const std::string& origin) {
   if (size < 8)
     Fail(origin, "truncated: " + std::to_string(size) +
                      " bytes, a safetensors file starts with an 8-byte header length");
@@ -152,11 +171,16 @@ SafeTensors SafeTensors::Parse(const std::uint8_t* data, std::size_t size,
   if (n > size - 8)
     Fail(origin, "truncated: header says " + std::to_string(n) + " bytes of JSON, the file has " +
                      std::to_string(size - 8) + " after the length");
-  const char* hb = reinterpret_cast<const char*>(data + 8);
+  return n;
+}
+
+SafeTensors SafeTensors::FromHeader(const char* hb, std::size_t n, std::size_t data_size,
+                                    const std::string& origin) {
+  SafeTensors st;
+  st.origin_ = origin;
   nlohmann::json header = nlohmann::json::parse(hb, hb + n, nullptr, false);
   if (header.is_discarded()) Fail(origin, "header is not valid JSON");
   if (!header.is_object()) Fail(origin, "header must be a JSON object");
-  const std::size_t data_size = size - 8 - static_cast<std::size_t>(n);
   std::vector<std::pair<std::size_t, std::size_t>> ranges;
   for (auto it = header.begin(); it != header.end(); ++it) {
     const std::string& name = it.key();
@@ -209,7 +233,6 @@ SafeTensors SafeTensors::Parse(const std::uint8_t* data, std::size_t size,
   std::sort(ranges.begin(), ranges.end());
   for (std::size_t i = 1; i < ranges.size(); ++i)
     if (ranges[i].first < ranges[i - 1].second) Fail(origin, "tensor data ranges overlap");
-  st.data_.assign(data + 8 + n, data + size);
   return st;
 }
 

@@ -35,7 +35,9 @@ class SafeTensors {
   };
 
   // Reads and validates a whole file (header, every entry's dtype, shape and byte range, which
-  // must lie inside the data section, match dtype x shape and not overlap).
+  // must lie inside the data section, match dtype x shape and not overlap). A file over
+  // kMaxInputBytes (core/input_limits.h) is refused before it is read; the data section is read
+  // once, after the header was validated.
   static SafeTensors Load(const std::string& path);
   // The same from bytes; `origin` names the source in error messages.
   static SafeTensors Parse(const std::uint8_t* data, std::size_t size,
@@ -53,6 +55,12 @@ class SafeTensors {
   std::vector<float> Floats(const std::string& name, const std::vector<std::int64_t>& shape) const;
 
  private:
+  // The JSON header's length from the first 8 bytes, checked against `size` and the limit.
+  static std::uint64_t HeaderLength(const std::uint8_t* data, std::size_t size,
+                                    const std::string& origin);
+  // The entries of an n-byte JSON header, validated against a data section of data_size bytes.
+  static SafeTensors FromHeader(const char* json, std::size_t n, std::size_t data_size,
+                                const std::string& origin);
   std::string origin_;
   std::vector<std::uint8_t> data_;  // the data section only
   std::map<std::string, Entry> entries_;

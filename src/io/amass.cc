@@ -43,46 +43,48 @@ AmassSequence LoadAmass(const std::string& path, const AmassOptions& options) {
   if (BaseName(path) == "shape.npz")
     Fail(path, "not a motion: shape.npz holds only the body shape (betas, gender)");
   const Skeleton& skel = ChooseSkeleton(options, path);
-  NpzArchive npz = ReadNpzMembers(
-      path, {"poses", "trans", "betas", "gender", "mocap_framerate", "mocap_frame_rate"});
-  auto poses_it = npz.find("poses");
-  if (poses_it == npz.end())
-    Fail(path, "not a motion: no 'poses' array (members: " + JoinNames(ListNpz(path)) + ")");
-  const NpyArray& poses = poses_it->second;
+  // Every member's header first: shapes are checked against each other (and each member's
+  // data against its size, by NpzReader) before anything is inflated.
+  NpzReader npz(path);
+  const NpyArray* poses = npz.Header("poses");
+  if (!poses)
+    Fail(path, "not a motion: no 'poses' array (members: " + JoinNames(npz.names()) + ")");
 
   // poses: N x K (K >= 66, K % 3 == 0) or N x M x 3 (M >= 22).
   std::size_t n = 0, stride = 0;
-  if (poses.ndim() == 2 && poses.shape[1] >= 66 && poses.shape[1] % 3 == 0) {
-    n = poses.shape[0];
-    stride = poses.shape[1];
-  } else if (poses.ndim() == 3 && poses.shape[1] >= 22 && poses.shape[2] == 3) {
-    n = poses.shape[0];
-    stride = poses.shape[1] * 3;
+  if (poses->ndim() == 2 && poses->shape[1] >= 66 && poses->shape[1] % 3 == 0) {
+    n = poses->shape[0];
+    stride = poses->shape[1];
+  } else if (poses->ndim() == 3 && poses->shape[1] >= 22 && poses->shape[2] == 3) {
+    n = poses->shape[0];
+    stride = poses->shape[1] * 3;
   } else {
-    Fail(poses.origin, "expected N x 156 (or N x 66 or more) axis-angle values, found shape " +
-                           poses.shape_string());
+    Fail(poses->origin, "expected N x 156 (or N x 66 or more) axis-angle values, found shape " +
+                            poses->shape_string());
   }
-  const std::vector<double> pose_values = poses.ToDoubles();
+  const NpyArray* trans = npz.Header("trans");
+  if (!trans) Fail(path, "not a motion: no 'trans' array");
+  if (trans->ndim() != 2 || trans->shape[0] != n || trans->shape[1] != 3)
+    Fail(trans->origin, "expected shape (" + std::to_string(n) + ", 3) to match poses, found " +
+                            trans->shape_string());
+  const char* fps_name = npz.Header("mocap_framerate") ? "mocap_framerate" : "mocap_frame_rate";
+  const NpyArray* fps_header = npz.Header(fps_name);
+  if (!fps_header) Fail(path, "no 'mocap_framerate'");
+  if (fps_header->size() != 1)
+    Fail(fps_header->origin, "expected a single value, found shape " + fps_header->shape_string());
+  const NpyArray* betas = npz.Header("betas");
+  const NpyArray* gender = npz.Header("gender");
 
-  auto trans_it = npz.find("trans");
-  if (trans_it == npz.end()) Fail(path, "not a motion: no 'trans' array");
-  const NpyArray& trans = trans_it->second;
-  if (trans.ndim() != 2 || trans.shape[0] != n || trans.shape[1] != 3)
-    Fail(trans.origin, "expected shape (" + std::to_string(n) + ", 3) to match poses, found " +
-                           trans.shape_string());
-  const std::vector<double> trans_values = trans.ToDoubles();
-
-  auto fps_it = npz.find("mocap_framerate");
-  if (fps_it == npz.end()) fps_it = npz.find("mocap_frame_rate");
-  if (fps_it == npz.end()) Fail(path, "no 'mocap_framerate'");
-  const double fps = fps_it->second.ToScalar();
+  const std::vector<double> pose_values = npz.Read("poses").ToDoubles();
+  const std::vector<double> trans_values = npz.Read("trans").ToDoubles();
+  const double fps = npz.Read(fps_name).ToScalar();
   if (!std::isfinite(fps) || fps <= 0)
-    Fail(fps_it->second.origin, "frame rate must be positive, found " + std::to_string(fps));
+    Fail(fps_header->origin, "frame rate must be positive, found " + std::to_string(fps));
 
   AmassSequence seq;
   seq.source_fps = fps;
-  if (auto it = npz.find("betas"); it != npz.end()) seq.betas = it->second.ToDoubles();
-  if (auto it = npz.find("gender"); it != npz.end()) seq.gender = it->second.ToString();
+  if (betas) seq.betas = npz.Read("betas").ToDoubles();
+  if (gender) seq.gender = npz.Read("gender").ToString();
 
   int step = options.frame_step;
   if (options.target_fps > 0) {
@@ -107,10 +109,10 @@ AmassSequence LoadAmass(const std::string& path, const AmassOptions& options) {
     const double* t = trans_values.data() + src * 3;
     for (std::size_t k = 0; k < 3 * J; ++k)
       if (!std::isfinite(p[k]))
-        Fail(poses.origin, "frame " + std::to_string(src) + " has a non-finite value");
+        Fail(poses->origin, "frame " + std::to_string(src) + " has a non-finite value");
     for (std::size_t k = 0; k < 3; ++k)
       if (!std::isfinite(t[k]))
-        Fail(trans.origin, "frame " + std::to_string(src) + " has a non-finite value");
+        Fail(trans->origin, "frame " + std::to_string(src) + " has a non-finite value");
     Mat3* R = m.rotations.data() + f * J;
     Vec3* T = m.translations.data() + f * J;
     R[0] = C * AxisAngleToMatrix(Vec3(p[0], p[1], p[2]));

@@ -7,12 +7,14 @@
 #include <cmath>
 #include <cstdint>
 #include <cstring>
+#include <limits>
 #include <nlohmann/json.hpp>
 #include <set>
 #include <vector>
 
 #include "core/atomic_file.h"
 #include "core/error.h"
+#include "core/input_limits.h"
 #include "core/rotation.h"
 #include "io/export.h"
 
@@ -361,6 +363,200 @@ void WriteGltf(const std::string& path, const Motion& motion, const GltfOptions&
     throw Error(path + ": " + e.what());
   }
   WriteFileAtomic(path, bytes);
+}
+
+// ---- reading ----
+
+namespace {
+
+std::uint32_t GetU32(const std::string& b, std::size_t at) {
+  std::uint32_t v = 0;
+  for (int i = 0; i < 4; ++i) v |= std::uint32_t(static_cast<unsigned char>(b[at + i])) << (8 * i);
+  return v;
+}
+
+// a * b, saturated (sizes beyond 2^64 are only ever compared with limits).
+std::uint64_t SatMul(std::uint64_t a, std::uint64_t b) {
+  return b != 0 && a > std::numeric_limits<std::uint64_t>::max() / b
+             ? std::numeric_limits<std::uint64_t>::max()
+             : a * b;
+}
+
+// The non-negative integer `key` of `obj` (`fallback` when absent).
+std::uint64_t Count(const json& obj, const char* key, const std::string& where,
+                    std::uint64_t fallback = 0) {
+  const auto it = obj.find(key);
+  if (it == obj.end()) return fallback;
+  if (!it->is_number_unsigned() && !(it->is_number_integer() && it->get<std::int64_t>() >= 0))
+    throw Error(where + ": '" + key + "' must be a non-negative integer");
+  return it->get<std::uint64_t>();
+}
+
+const json& Array(const json& doc, const char* key, const std::string& where) {
+  static const json kEmpty = json::array();
+  const auto it = doc.find(key);
+  if (it == doc.end()) return kEmpty;
+  if (!it->is_array()) throw Error(where + ": '" + key + "' must be an array");
+  for (const json& e : *it)
+    if (!e.is_object()) throw Error(where + ": every entry of '" + key + "' must be an object");
+  return *it;
+}
+
+// The bytes a buffer's source holds: the BIN chunk (buffer 0 of a .glb, without a uri; `bin`
+// null for a .gltf) or the decoded length of a base64 data: URI.
+std::uint64_t BufferSource(const json& buffer, std::size_t i, const std::uint64_t* bin,
+                           const std::string& where) {
+  const std::string w = where + ": buffer " + std::to_string(i);
+  const auto uri = buffer.find("uri");
+  if (uri == buffer.end()) {
+    if (i != 0 || !bin) throw Error(w + " has no uri and is not a .glb's BIN chunk");
+    return *bin;
+  }
+  if (!uri->is_string()) throw Error(w + ": 'uri' must be a string");
+  const std::string& u = uri->get_ref<const std::string&>();
+  const std::size_t comma = u.find(',');
+  const std::string head = u.substr(0, comma);
+  if (comma == std::string::npos || head.compare(0, 5, "data:") != 0 || head.size() < 12 ||
+      head.compare(head.size() - 7, 7, ";base64") != 0)
+    throw Error(w +
+                ": only base64 data: URIs are read (the viewer page holds one file; write a "
+                ".glb)");
+  const std::size_t text = u.size() - comma - 1;
+  std::size_t pad = 0;
+  while (pad < 2 && pad < text && u[u.size() - 1 - pad] == '=') ++pad;
+  const std::uint64_t whole = text / 4 * 3 - (text % 4 == 0 ? pad : 0);
+  return whole + (text % 4 > 1 ? text % 4 - 1 : 0);
+}
+
+std::uint64_t ComponentBytes(const json& accessor, const std::string& where) {
+  switch (Count(accessor, "componentType", where)) {
+    case 5120:
+    case 5121:
+      return 1;
+    case 5122:
+    case 5123:
+      return 2;
+    case 5125:
+    case 5126:
+      return 4;
+    default:
+      throw Error(where + ": unknown componentType");
+  }
+}
+
+std::uint64_t Components(const json& accessor, const std::string& where) {
+  const auto t = accessor.find("type");
+  if (t != accessor.end() && t->is_string()) {
+    const std::string& s = t->get_ref<const std::string&>();
+    if (s == "SCALAR") return 1;
+    if (s == "VEC2") return 2;
+    if (s == "VEC3") return 3;
+    if (s == "VEC4" || s == "MAT2") return 4;
+    if (s == "MAT3") return 9;
+    if (s == "MAT4") return 16;
+  }
+  throw Error(where + ": 'type' must be SCALAR, VEC2, VEC3, VEC4, MAT2, MAT3 or MAT4");
+}
+
+void CheckDocument(const json& doc, const std::uint64_t* bin, const std::string& where) {
+  if (!doc.is_object()) throw Error(where + ": the glTF JSON must be an object");
+  std::vector<std::uint64_t> buffers;
+  const json& bs = Array(doc, "buffers", where);
+  for (std::size_t i = 0; i < bs.size(); ++i) {
+    const std::string w = where + ": buffer " + std::to_string(i);
+    const std::uint64_t length = Count(bs[i], "byteLength", w);
+    CheckInputSize(w, "claims", length);
+    const std::uint64_t have = BufferSource(bs[i], i, bin, where);
+    if (length > have)
+      throw Error(w + " claims " + std::to_string(length) + " bytes, its source holds " +
+                  std::to_string(have));
+    buffers.push_back(length);
+  }
+  std::vector<std::uint64_t> views;
+  const json& vs = Array(doc, "bufferViews", where);
+  for (std::size_t i = 0; i < vs.size(); ++i) {
+    const std::string w = where + ": bufferView " + std::to_string(i);
+    const std::uint64_t buffer = Count(vs[i], "buffer", w, buffers.size());
+    if (buffer >= buffers.size()) throw Error(w + ": no such buffer");
+    const std::uint64_t offset = Count(vs[i], "byteOffset", w);
+    const std::uint64_t length = Count(vs[i], "byteLength", w);
+    if (offset > buffers[buffer] || length > buffers[buffer] - offset)
+      throw Error(w + " (bytes " + std::to_string(offset) + " + " + std::to_string(length) +
+                  ") lies outside its buffer of " + std::to_string(buffers[buffer]));
+    views.push_back(length);
+  }
+  std::uint64_t total = 0;
+  const json& as = Array(doc, "accessors", where);
+  for (std::size_t i = 0; i < as.size(); ++i) {
+    const std::string w = where + ": accessor " + std::to_string(i);
+    const std::uint64_t element = SatMul(ComponentBytes(as[i], w), Components(as[i], w));
+    const std::uint64_t count = Count(as[i], "count", w);
+    const std::uint64_t bytes = SatMul(count, element);
+    total = bytes > std::numeric_limits<std::uint64_t>::max() - total
+                ? std::numeric_limits<std::uint64_t>::max()
+                : total + bytes;
+    CheckInputSize(where, "the accessors need", total);
+    if (!as[i].contains("bufferView")) continue;
+    const std::uint64_t view = Count(as[i], "bufferView", w);
+    if (view >= views.size()) throw Error(w + ": no such bufferView");
+    const std::uint64_t stride = Count(vs[view], "byteStride", w, element);
+    const std::uint64_t end =
+        count == 0 ? 0 : Count(as[i], "byteOffset", w) + SatMul(count - 1, stride) + element;
+    if (end > views[view])
+      throw Error(w + " needs " + std::to_string(end) + " bytes of bufferView " +
+                  std::to_string(view) + ", which holds " + std::to_string(views[view]));
+  }
+}
+
+json ParseJson(const char* begin, const char* end, const std::string& where) {
+  json doc = json::parse(begin, end, nullptr, false);
+  if (doc.is_discarded()) throw Error(where + ": the glTF JSON does not parse");
+  return doc;
+}
+
+}  // namespace
+
+void CheckGltf(const std::string& bytes, const std::string& where) {
+  CheckInputSize(where, "the file is", bytes.size());
+  if (bytes.compare(0, 4, "glTF") != 0) {
+    CheckDocument(ParseJson(bytes.data(), bytes.data() + bytes.size(), where), nullptr, where);
+    return;
+  }
+  if (bytes.size() < 20) throw Error(where + ": truncated .glb header");
+  if (GetU32(bytes, 4) != 2) throw Error(where + ": not a glTF 2.0 .glb");
+  if (GetU32(bytes, 8) != bytes.size())
+    throw Error(where + ": the .glb header says " + std::to_string(GetU32(bytes, 8)) +
+                " bytes, the file has " + std::to_string(bytes.size()));
+  // Chunks: JSON first, then an optional BIN; each inside the file.
+  std::size_t at = 12, json_begin = 0, json_size = 0;
+  std::uint64_t bin = 0;
+  bool has_bin = false;
+  for (int c = 0; c < 2 && at + 8 <= bytes.size(); ++c) {
+    const std::uint64_t length = GetU32(bytes, at), type = GetU32(bytes, at + 4);
+    if (length > bytes.size() - at - 8)
+      throw Error(where + ": a .glb chunk of " + std::to_string(length) +
+                  " bytes lies outside the file");
+    if (type != (c == 0 ? kChunkJson : kChunkBin))
+      throw Error(where + (c == 0 ? ": the first .glb chunk is not JSON"
+                                  : ": the second .glb chunk is not BIN"));
+    if (c == 0) {
+      json_begin = at + 8;
+      json_size = static_cast<std::size_t>(length);
+    } else {
+      bin = length;
+      has_bin = true;
+    }
+    at += 8 + static_cast<std::size_t>(length);
+  }
+  const char* text = bytes.data() + json_begin;
+  CheckDocument(ParseJson(text, text + json_size, where), has_bin ? &bin : nullptr, where);
+}
+
+std::string ReadGltfFile(const std::string& path) {
+  CheckFileSize(path);
+  const std::string bytes = ReadFile(path);
+  CheckGltf(bytes, path);
+  return bytes;
 }
 
 }  // namespace ap

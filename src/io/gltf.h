@@ -18,6 +18,7 @@
 // the scene's frame range (1..250) as it was, and makes the scene's extras custom properties of
 // the Blender scene. So set the scene's frame rate to the file's before importing: keys then land
 // on frames 0..N-1 (scripts/blender-check-gltf.py does so and sets the frame range).
+// Reading: CheckGltf / ReadGltfFile check a file's stated sizes before the viewer page takes it.
 #pragma once
 
 #include <string>
@@ -46,5 +47,17 @@ std::string FormatGltf(const Motion& motion, const GltfOptions& options = {});
 // written atomically (temporary file, then rename): on failure (ap::Error naming the path) an
 // existing file is left as it was.
 void WriteGltf(const std::string& path, const Motion& motion, const GltfOptions& options = {});
+
+// Reading (`avatarposer view`, whose page hands the file to three.js's GLTFLoader): checks that
+// what a .glb or .gltf states fits what it holds, so that a small file cannot make the loader
+// allocate gigabytes. A .glb's header length is the file's, its chunks lie inside it, JSON
+// first; every buffer's byteLength fits the BIN chunk or its base64 data: URI (other URIs: the
+// page holds one file); every bufferView lies inside its buffer and every accessor inside its
+// bufferView; the accessors together (those without a bufferView are allocated as zeros) need
+// at most kMaxInputBytes (core/input_limits.h). Throws ap::Error naming `where`.
+void CheckGltf(const std::string& bytes, const std::string& where);
+// The bytes of a .glb or .gltf file of at most kMaxInputBytes (checked before it is read),
+// after CheckGltf.
+std::string ReadGltfFile(const std::string& path);
 
 }  // namespace ap

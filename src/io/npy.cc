@@ -15,6 +15,7 @@
 
 #include "core/atomic_file.h"
 #include "core/error.h"
+#include "core/input_limits.h"
 
 namespace ap {
 namespace {
@@ -380,6 +381,103 @@ std::string TempPathFor(const std::string& path) {
          std::to_string(counter++);
 }
 
+// ---- .npy header ----
+
+// Where an .npy's header dict and its data begin.
+struct NpyPrefix {
+  std::size_t dict_begin = 0, data_begin = 0;
+};
+
+// The magic, version and header length of an .npy of `size` bytes; `bytes` holds at least its
+// first min(size, 12).
+NpyPrefix ParsePrefix(const std::uint8_t* bytes, std::size_t size, const std::string& where) {
+  if (size < kMagicLen || std::memcmp(bytes, kMagic, kMagicLen) != 0) {
+    if (size >= 2 && bytes[0] == 'P' && bytes[1] == 'K')
+      Fail(where, "bad magic: this is a zip (.npz) file, not a .npy file");
+    Fail(where, size < kMagicLen ? "truncated: too short for the .npy magic"
+                                 : "bad magic: not a .npy file (expected \\x93NUMPY)");
+  }
+  if (size < 10) Fail(where, "truncated header: " + std::to_string(size) + " bytes");
+  const unsigned major = bytes[6], minor = bytes[7];
+  std::size_t header_len = 0, start = 0;
+  if (major == 1) {
+    header_len = static_cast<std::size_t>(LoadLE(bytes + 8, 2));
+    start = 10;
+  } else if (major == 2 || major == 3) {
+    if (size < 12) Fail(where, "truncated header: " + std::to_string(size) + " bytes");
+    header_len = static_cast<std::size_t>(LoadLE(bytes + 8, 4));
+    start = 12;
+  } else {
+    Fail(where,
+         "unsupported .npy format version " + std::to_string(major) + "." + std::to_string(minor));
+  }
+  if (header_len > size - start)
+    Fail(where, "truncated header: it claims " + std::to_string(header_len) + " bytes, " +
+                    std::to_string(size - start) + " present");
+  return {start, start + header_len};
+}
+
+// The array the header dict describes (dtype, order, shape; no data); `bytes` holds the .npy
+// up to pre.data_begin.
+NpyArray ParseHeaderDict(const std::uint8_t* bytes, const NpyPrefix& pre,
+                         const std::string& where) {
+  const char* h = reinterpret_cast<const char*>(bytes + pre.dict_begin);
+  HeaderParser p(h, h + (pre.data_begin - pre.dict_begin), where);
+  NpyArray a;
+  bool have_descr = false, have_order = false, have_shape = false;
+  std::string descr;
+  p.Expect('{', "at the start of the header dict");
+  while (!p.Accept('}')) {
+    const std::string key = p.String();
+    p.Expect(':', "after a key");
+    if (key == "descr") {
+      if (p.Peek() == '[' || p.Peek() == '{')
+        Fail(where, "unsupported dtype: structured arrays are not supported");
+      descr = p.String();
+      have_descr = true;
+    } else if (key == "fortran_order") {
+      a.fortran_order = p.Bool();
+      have_order = true;
+    } else if (key == "shape") {
+      a.shape = p.Shape();
+      have_shape = true;
+    } else {
+      p.Bad("unexpected key '" + key + "'");
+    }
+    if (!p.Accept(',')) {
+      p.Expect('}', "to close the header dict");
+      break;
+    }
+  }
+  if (!p.AtEnd()) p.Bad("text after the header dict");
+  if (!have_descr || !have_order || !have_shape)
+    p.Bad(std::string("missing key '") +
+          (!have_descr   ? "descr"
+           : !have_order ? "fortran_order"
+                         : "shape") +
+          "'");
+  ParseDescr(descr, where, &a);
+
+  a.origin = where;
+  return a;
+}
+
+// The data bytes the header's shape and dtype need (overflow-safe), checked against the `have`
+// bytes after the header.
+std::size_t DataBytes(const NpyArray& a, std::size_t have, const std::string& where) {
+  std::size_t count = 1;
+  for (std::size_t d : a.shape)
+    if (MulOverflows(count, d, &count)) Fail(where, "shape " + a.shape_string() + " is too large");
+  std::size_t nbytes = 0;
+  if (MulOverflows(count, a.itemsize, &nbytes))
+    Fail(where, "shape " + a.shape_string() + " is too large");
+  if (nbytes > have)
+    Fail(where, "data shorter than the shape says: shape " + a.shape_string() + " of '" +
+                    a.descr() + "' needs " + std::to_string(nbytes) + " bytes, the file has " +
+                    std::to_string(have));
+  return nbytes;
+}
+
 // ---- zip helpers ----
 
 struct ZipDiscard {
@@ -429,66 +527,165 @@ ZipPtr OpenZipBuffer(const void* bytes, std::size_t size, const std::string& whe
   return ZipPtr(z);
 }
 
-std::vector<std::uint8_t> ReadMember(zip_t* z, zip_uint64_t index, const std::string& where,
-                                     std::size_t max_bytes) {
-  zip_stat_t st;
-  zip_stat_init(&st);
-  if (zip_stat_index(z, index, 0, &st) != 0)
-    Fail(where, std::string("cannot stat member: ") + zip_strerror(z));
-  if ((st.valid & ZIP_STAT_SIZE) && st.size > max_bytes)
-    Fail(where, "member is " + std::to_string(st.size) + " bytes, more than the limit of " +
-                    std::to_string(max_bytes));
-  zip_file_t* f = zip_fopen_index(z, index, 0);
-  if (!f) Fail(where, std::string("cannot open member: ") + zip_strerror(z));
-  std::vector<std::uint8_t> buf;
-  if (st.valid & ZIP_STAT_SIZE)
-    buf.reserve(static_cast<std::size_t>(std::min<zip_uint64_t>(st.size, zip_uint64_t(1) << 28)));
-  constexpr std::size_t kChunk = 1 << 16;
-  while (true) {
-    const std::size_t old = buf.size();
-    buf.resize(old + kChunk);
-    const zip_int64_t n = zip_fread(f, buf.data() + old, kChunk);
-    if (n < 0) {
-      const std::string s = zip_file_strerror(f);
-      zip_fclose(f);
-      Fail(where, "cannot read member (corrupt or truncated zip): " + s);
-    }
-    buf.resize(old + static_cast<std::size_t>(n));
-    if (n == 0) break;
-    if (buf.size() > max_bytes) {
-      zip_fclose(f);
-      Fail(where, "member is larger than the limit of " + std::to_string(max_bytes) + " bytes");
-    }
+// Deflate's densest output: 258 bytes from 2 bits. A zip directory claiming more from a
+// member's compressed bytes is corrupt (or a bomb) and is refused before inflating.
+constexpr std::uint64_t kDeflateMaxRatio = 1032;
+
+// Reads up to n bytes of a member; fewer only at its end.
+std::size_t ReadUpTo(zip_file_t* f, void* out, std::size_t n, const std::string& where) {
+  std::size_t got = 0;
+  while (got < n) {
+    const zip_int64_t r = zip_fread(f, static_cast<char*>(out) + got, n - got);
+    if (r < 0)
+      Fail(where,
+           std::string("cannot read member (corrupt or truncated zip): ") + zip_file_strerror(f));
+    if (r == 0) break;
+    got += static_cast<std::size_t>(r);
   }
-  const int rc = zip_fclose(f);
-  if (rc != 0) Fail(where, "cannot read member: " + ZipErrorString(rc));
-  return buf;
+  return got;
 }
 
-// Reads the .npy members of an open archive; `wanted` null means all.
-NpzArchive ReadArchive(zip_t* z, const std::string& where, const std::vector<std::string>* wanted,
-                       std::size_t max_bytes) {
-  NpzArchive out;
-  const zip_int64_t n = zip_get_num_entries(z, 0);
+struct ZipFileClose {
+  void operator()(zip_file_t* f) const { zip_fclose(f); }
+};
+using ZipFilePtr = std::unique_ptr<zip_file_t, ZipFileClose>;
+
+}  // namespace
+
+// ---- NpzReader ----
+
+struct NpzReader::Member {
+  zip_uint64_t index = 0;
+  std::string where;       // "file.npz:poses.npy"
+  std::uint64_t size = 0;  // inflated, as the zip directory states
+  std::size_t data_begin = 0, data_bytes = 0;
+  NpyArray header;  // without data
+};
+
+struct NpzReader::Zip {
+  ZipPtr z;
+};
+
+NpzReader::NpzReader(const std::string& path, std::size_t max_bytes)
+    : where_(path), max_bytes_(max_bytes), zip_(new Zip{OpenZipFile(path)}) {
+  List();
+}
+
+NpzReader::NpzReader(const void* bytes, std::size_t size, const std::string& where,
+                     std::size_t max_bytes)
+    : where_(where), max_bytes_(max_bytes), zip_(new Zip{OpenZipBuffer(bytes, size, where)}) {
+  List();
+}
+
+NpzReader::~NpzReader() = default;
+
+void NpzReader::List() {
+  const zip_int64_t n = zip_get_num_entries(zip_->z.get(), 0);
   for (zip_int64_t i = 0; i < n; ++i) {
-    const char* cname = zip_get_name(z, static_cast<zip_uint64_t>(i), 0);
+    const char* cname = zip_get_name(zip_->z.get(), static_cast<zip_uint64_t>(i), 0);
     if (!cname) continue;
     const std::string name = cname;
     if (name.size() < 4 || name.compare(name.size() - 4, 4, ".npy") != 0) continue;
     const std::string key = name.substr(0, name.size() - 4);
-    if (wanted && std::find(wanted->begin(), wanted->end(), key) == wanted->end()) continue;
-    const std::string member_where = where + ":" + name;
-    if (out.count(key)) Fail(member_where, "duplicate member");
-    const std::vector<std::uint8_t> bytes =
-        ReadMember(z, static_cast<zip_uint64_t>(i), member_where, max_bytes);
-    NpyArray a = ParseNpy(bytes.data(), bytes.size(), member_where);
-    a.origin = where + ":" + key;
-    out.emplace(key, std::move(a));
+    if (index_.count(key)) Fail(where_ + ":" + name, "duplicate member");
+    index_[key] = static_cast<zip_uint64_t>(i);
+    names_.push_back(key);
   }
-  return out;
 }
 
-}  // namespace
+const NpyArray* NpzReader::Header(const std::string& name) {
+  if (auto it = headers_.find(name); it != headers_.end()) return &it->second->header;
+  const auto idx = index_.find(name);
+  if (idx == index_.end()) return nullptr;
+  zip_t* z = zip_->z.get();
+  auto m = std::make_unique<Member>();
+  m->index = idx->second;
+  m->where = where_ + ":" + name + ".npy";
+  zip_stat_t st;
+  zip_stat_init(&st);
+  if (zip_stat_index(z, m->index, 0, &st) != 0)
+    Fail(m->where, std::string("cannot stat member: ") + zip_strerror(z));
+  if (!(st.valid & ZIP_STAT_SIZE) || !(st.valid & ZIP_STAT_COMP_SIZE) ||
+      !(st.valid & ZIP_STAT_COMP_METHOD))
+    Fail(m->where, "the zip directory does not state the member's sizes");
+  // The stated sizes, checked before anything is inflated.
+  CheckInputSize(m->where, "the member inflates to", st.size, max_bytes_);
+  if (st.comp_method == ZIP_CM_STORE && st.size != st.comp_size)
+    Fail(m->where, "corrupt zip: a stored member of " + std::to_string(st.comp_size) +
+                       " bytes said to hold " + std::to_string(st.size));
+  if (st.comp_method == ZIP_CM_DEFLATE && st.size / kDeflateMaxRatio > st.comp_size)
+    Fail(m->where, "corrupt zip: " + std::to_string(st.comp_size) +
+                       " deflated bytes cannot inflate to the " + std::to_string(st.size) +
+                       " bytes the zip directory states");
+  m->size = st.size;
+  ZipFilePtr f(zip_fopen_index(z, m->index, 0));
+  if (!f) Fail(m->where, std::string("cannot open member: ") + zip_strerror(z));
+  // The .npy header: its prefix, then the dict (within the member's stated size).
+  std::vector<std::uint8_t> head(static_cast<std::size_t>(std::min<std::uint64_t>(st.size, 12)));
+  if (ReadUpTo(f.get(), head.data(), head.size(), m->where) != head.size())
+    Fail(m->where, "corrupt zip: the member inflates to fewer bytes than stated");
+  const NpyPrefix pre = ParsePrefix(head.data(), static_cast<std::size_t>(st.size), m->where);
+  const std::size_t have = head.size();
+  head.resize(pre.data_begin);
+  if (ReadUpTo(f.get(), head.data() + have, head.size() - have, m->where) != head.size() - have)
+    Fail(m->where, "corrupt zip: the member inflates to fewer bytes than stated");
+  m->header = ParseHeaderDict(head.data(), pre, m->where);
+  m->header.origin = where_ + ":" + name;
+  m->data_begin = pre.data_begin;
+  m->data_bytes =
+      DataBytes(m->header, static_cast<std::size_t>(st.size) - pre.data_begin, m->where);
+  return &headers_.emplace(name, std::move(m)).first->second->header;
+}
+
+NpyArray NpzReader::Read(const std::string& name) {
+  if (!Header(name)) Fail(where_, "no member '" + name + ".npy'");
+  const Member& m = *headers_.at(name);
+  CheckInputSize(where_, "the members read inflate to", read_bytes_ + m.size, max_bytes_);
+  read_bytes_ += m.size;
+  ZipFilePtr f(zip_fopen_index(zip_->z.get(), m.index, 0));
+  if (!f) Fail(m.where, std::string("cannot open member: ") + zip_strerror(zip_->z.get()));
+  NpyArray a = m.header;
+  constexpr std::size_t kChunk = 1 << 16;
+  std::vector<std::uint8_t> scratch(kChunk);
+  auto skip = [&](std::size_t n) {  // reads n bytes into the scratch buffer, returns how many
+    std::size_t got = 0;
+    while (got < n) {
+      const std::size_t r = ReadUpTo(f.get(), scratch.data(), std::min(kChunk, n - got), m.where);
+      if (r == 0) break;
+      got += r;
+    }
+    return got;
+  };
+  a.data.resize(m.data_bytes);
+  if (skip(m.data_begin) != m.data_begin ||
+      ReadUpTo(f.get(), a.data.data(), a.data.size(), m.where) != a.data.size())
+    Fail(m.where, "corrupt zip: the member inflates to fewer bytes than stated");
+  // The rest (ignored, as after a .npy's data) is read to its end, which checks the CRC, but
+  // never beyond the size the directory states.
+  const std::uint64_t rest = m.size - m.data_begin - m.data_bytes;
+  if (skip(static_cast<std::size_t>(rest)) != rest || skip(1) != 0)
+    Fail(m.where, "corrupt zip: the member does not inflate to the " + std::to_string(m.size) +
+                      " bytes stated");
+  const int rc = zip_fclose(f.release());
+  if (rc != 0) Fail(m.where, "cannot read member: " + ZipErrorString(rc));
+  return a;
+}
+
+NpzArchive NpzReader::ReadAll(const std::vector<std::string>* wanted) {
+  std::vector<std::string> keys;
+  for (const std::string& k : names_)
+    if (!wanted || std::find(wanted->begin(), wanted->end(), k) != wanted->end()) keys.push_back(k);
+  // Every header first: a member that cannot be read is refused before any is inflated.
+  std::uint64_t total = 0;
+  for (const std::string& k : keys) {
+    Header(k);
+    total += headers_.at(k)->size;
+    CheckInputSize(where_, "the members read inflate to", total, max_bytes_);
+  }
+  NpzArchive out;
+  for (const std::string& k : keys) out.emplace(k, Read(k));
+  return out;
+}
 
 // ---- NpyArray ----
 
@@ -644,85 +841,16 @@ NpyArray NpyArray::FromBytes(const std::string& bytes) {
 
 NpyArray ParseNpy(const void* bytes_in, std::size_t size, const std::string& where) {
   const auto* bytes = static_cast<const std::uint8_t*>(bytes_in);
-  if (size < kMagicLen || std::memcmp(bytes, kMagic, kMagicLen) != 0) {
-    if (size >= 2 && bytes[0] == 'P' && bytes[1] == 'K')
-      Fail(where, "bad magic: this is a zip (.npz) file, not a .npy file");
-    Fail(where, size < kMagicLen ? "truncated: too short for the .npy magic"
-                                 : "bad magic: not a .npy file (expected \\x93NUMPY)");
-  }
-  if (size < 10) Fail(where, "truncated header: " + std::to_string(size) + " bytes");
-  const unsigned major = bytes[6], minor = bytes[7];
-  std::size_t header_len = 0, start = 0;
-  if (major == 1) {
-    header_len = static_cast<std::size_t>(LoadLE(bytes + 8, 2));
-    start = 10;
-  } else if (major == 2 || major == 3) {
-    if (size < 12) Fail(where, "truncated header: " + std::to_string(size) + " bytes");
-    header_len = static_cast<std::size_t>(LoadLE(bytes + 8, 4));
-    start = 12;
-  } else {
-    Fail(where,
-         "unsupported .npy format version " + std::to_string(major) + "." + std::to_string(minor));
-  }
-  if (header_len > size - start)
-    Fail(where, "truncated header: it claims " + std::to_string(header_len) + " bytes, " +
-                    std::to_string(size - start) + " present");
-  const char* h = reinterpret_cast<const char*>(bytes + start);
-  HeaderParser p(h, h + header_len, where);
-
-  NpyArray a;
-  bool have_descr = false, have_order = false, have_shape = false;
-  std::string descr;
-  p.Expect('{', "at the start of the header dict");
-  while (!p.Accept('}')) {
-    const std::string key = p.String();
-    p.Expect(':', "after a key");
-    if (key == "descr") {
-      if (p.Peek() == '[' || p.Peek() == '{')
-        Fail(where, "unsupported dtype: structured arrays are not supported");
-      descr = p.String();
-      have_descr = true;
-    } else if (key == "fortran_order") {
-      a.fortran_order = p.Bool();
-      have_order = true;
-    } else if (key == "shape") {
-      a.shape = p.Shape();
-      have_shape = true;
-    } else {
-      p.Bad("unexpected key '" + key + "'");
-    }
-    if (!p.Accept(',')) {
-      p.Expect('}', "to close the header dict");
-      break;
-    }
-  }
-  if (!p.AtEnd()) p.Bad("text after the header dict");
-  if (!have_descr || !have_order || !have_shape)
-    p.Bad(std::string("missing key '") +
-          (!have_descr   ? "descr"
-           : !have_order ? "fortran_order"
-                         : "shape") +
-          "'");
-  ParseDescr(descr, where, &a);
-
-  std::size_t count = 1;
-  for (std::size_t d : a.shape)
-    if (MulOverflows(count, d, &count)) Fail(where, "shape " + a.shape_string() + " is too large");
-  std::size_t nbytes = 0;
-  if (MulOverflows(count, a.itemsize, &nbytes))
-    Fail(where, "shape " + a.shape_string() + " is too large");
-  const std::size_t have = size - start - header_len;
-  if (nbytes > have)
-    Fail(where, "data shorter than the shape says: shape " + a.shape_string() + " of '" + descr +
-                    "' needs " + std::to_string(nbytes) + " bytes, the file has " +
-                    std::to_string(have));
-  const std::uint8_t* d = bytes + start + header_len;
+  const NpyPrefix pre = ParsePrefix(bytes, size, where);
+  NpyArray a = ParseHeaderDict(bytes, pre, where);
+  const std::size_t nbytes = DataBytes(a, size - pre.data_begin, where);
+  const std::uint8_t* d = bytes + pre.data_begin;
   a.data.assign(d, d + nbytes);
-  a.origin = where;
   return a;
 }
 
 NpyArray ReadNpy(const std::string& path) {
+  CheckFileSize(path);
   std::ifstream in(path, std::ios::binary);
   if (!in) Fail(path, std::string("cannot open: ") + std::strerror(errno));
   std::string bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
@@ -774,35 +902,20 @@ void WriteNpy(const std::string& path, const NpyArray& array) {
 
 // ---- .npz ----
 
-NpzArchive ReadNpz(const std::string& path, std::size_t max_member_bytes) {
-  ZipPtr z = OpenZipFile(path);
-  return ReadArchive(z.get(), path, nullptr, max_member_bytes);
+NpzArchive ReadNpz(const std::string& path, std::size_t max_bytes) {
+  return NpzReader(path, max_bytes).ReadAll(nullptr);
 }
 
 NpzArchive ReadNpzMembers(const std::string& path, const std::vector<std::string>& names,
-                          std::size_t max_member_bytes) {
-  ZipPtr z = OpenZipFile(path);
-  return ReadArchive(z.get(), path, &names, max_member_bytes);
+                          std::size_t max_bytes) {
+  return NpzReader(path, max_bytes).ReadAll(&names);
 }
 
-std::vector<std::string> ListNpz(const std::string& path) {
-  ZipPtr z = OpenZipFile(path);
-  std::vector<std::string> names;
-  const zip_int64_t n = zip_get_num_entries(z.get(), 0);
-  for (zip_int64_t i = 0; i < n; ++i) {
-    const char* c = zip_get_name(z.get(), static_cast<zip_uint64_t>(i), 0);
-    if (!c) continue;
-    const std::string name = c;
-    if (name.size() >= 4 && name.compare(name.size() - 4, 4, ".npy") == 0)
-      names.push_back(name.substr(0, name.size() - 4));
-  }
-  return names;
-}
+std::vector<std::string> ListNpz(const std::string& path) { return NpzReader(path).names(); }
 
 NpzArchive ParseNpz(const void* bytes, std::size_t size, const std::string& where,
-                    std::size_t max_member_bytes) {
-  ZipPtr z = OpenZipBuffer(bytes, size, where);
-  return ReadArchive(z.get(), where, nullptr, max_member_bytes);
+                    std::size_t max_bytes) {
+  return NpzReader(bytes, size, where, max_bytes).ReadAll(nullptr);
 }
 
 void WriteNpz(const std::string& path, const NpzArchive& arrays, bool compress) {

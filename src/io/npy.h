@@ -6,8 +6,11 @@
 #include <cstddef>
 #include <cstdint>
 #include <map>
+#include <memory>
 #include <string>
 #include <vector>
+
+#include "core/input_limits.h"
 
 namespace ap {
 
@@ -75,6 +78,7 @@ using NpzArchive = std::map<std::string, NpyArray>;  // member name without ".np
 // arrays, data shorter than the shape says); never crashes on any input. Bytes after the data
 // are ignored.
 NpyArray ParseNpy(const void* bytes, std::size_t size, const std::string& where);
+// ParseNpy of a file of at most kMaxInputBytes (checked before it is read).
 NpyArray ReadNpy(const std::string& path);
 
 // The exact bytes np.save writes for this array (format 1.0, or 2.0 for huge headers).
@@ -82,19 +86,55 @@ std::string SerializeNpy(const NpyArray& array);
 // Writes a .npy file atomically (temp file, then rename). Throws ap::Error on failure.
 void WriteNpy(const std::string& path, const NpyArray& array);
 
-// Reads every "*.npy" member of an .npz (zip, stored or deflated); other members are skipped.
-// A member whose uncompressed size exceeds max_member_bytes is an error.
-constexpr std::size_t kNpzDefaultMaxMemberBytes = std::size_t(1) << 34;
-NpzArchive ReadNpz(const std::string& path,
-                   std::size_t max_member_bytes = kNpzDefaultMaxMemberBytes);
+// An .npz (zip, stored or deflated) opened for reading: a member's header (dtype, shape) is read
+// without inflating its data, so that sizes and shapes are checked before anything large is
+// allocated. Each member's stated size is checked against the zip directory (a deflated member
+// cannot inflate more than 1032-fold, a stored one is its own size) and its header's shape
+// against that size; the members read (Read) may inflate to at most `max_bytes` in all
+// (kMaxInputBytes, core/input_limits.h). Errors name the file, the member, the size and the limit.
+class NpzReader {
+ public:
+  explicit NpzReader(const std::string& path, std::size_t max_bytes = kMaxInputBytes);
+  // An .npz held in memory (the fuzzer, embedded data); `bytes` must outlive the reader.
+  NpzReader(const void* bytes, std::size_t size, const std::string& where,
+            std::size_t max_bytes = kMaxInputBytes);
+  ~NpzReader();
+  NpzReader(const NpzReader&) = delete;
+  NpzReader& operator=(const NpzReader&) = delete;
+
+  // The "*.npy" members' names without ".npy", in zip order (other members are skipped).
+  const std::vector<std::string>& names() const { return names_; }
+  // The member's array without its data (dtype, shape, order, origin "file.npz:poses"), read
+  // and checked against the member's size; null when there is no such member.
+  const NpyArray* Header(const std::string& name);
+  // The member's array with its data. Throws ap::Error for a missing member.
+  NpyArray Read(const std::string& name);
+  // Every member (`wanted` null) or the named ones present: all headers, then the data.
+  NpzArchive ReadAll(const std::vector<std::string>* wanted);
+
+ private:
+  struct Member;
+  struct Zip;
+  void List();
+  std::string where_;
+  std::size_t max_bytes_;
+  std::unique_ptr<Zip> zip_;
+  std::vector<std::string> names_;
+  std::map<std::string, std::uint64_t> index_;
+  std::map<std::string, std::unique_ptr<Member>> headers_;
+  std::uint64_t read_bytes_ = 0;
+};
+
+// Reads every "*.npy" member of an .npz (NpzReader::ReadAll).
+NpzArchive ReadNpz(const std::string& path, std::size_t max_bytes = kMaxInputBytes);
 // Reads only the named members (names without ".npy"); missing names are simply absent.
 NpzArchive ReadNpzMembers(const std::string& path, const std::vector<std::string>& names,
-                          std::size_t max_member_bytes = kNpzDefaultMaxMemberBytes);
+                          std::size_t max_bytes = kMaxInputBytes);
 // Member names (without ".npy") of an .npz, without reading the arrays.
 std::vector<std::string> ListNpz(const std::string& path);
 // The same from an .npz held in memory (for the fuzzer and for embedded data).
 NpzArchive ParseNpz(const void* bytes, std::size_t size, const std::string& where,
-                    std::size_t max_member_bytes = kNpzDefaultMaxMemberBytes);
+                    std::size_t max_bytes = kMaxInputBytes);
 
 // Writes an .npz (members "name.npy", as np.savez, or deflated as np.savez_compressed when
 // `compress`), atomically: a temp file in the same folder, then rename. Throws ap::Error.

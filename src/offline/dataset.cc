@@ -18,6 +18,7 @@
 
 #include "core/atomic_file.h"
 #include "core/error.h"
+#include "core/input_limits.h"
 #include "runtime/features.h"
 
 namespace ap {
@@ -25,6 +26,9 @@ namespace ap {
 namespace {
 
 constexpr char kMagic[9] = "APDSET01";
+// The JSON header (about 100 bytes a sequence: 0.3 MB for the 2,768 takes of P1-train) is
+// parsed into a tree several times its size; the data itself is mapped, never copied.
+constexpr std::uint64_t kMaxDatasetHeaderBytes = std::uint64_t(16) << 20;
 
 // Per-frame widths of the arrays, in file order.
 std::vector<std::pair<std::string, std::size_t>> ArrayWidths(int feature_dim) {
@@ -167,8 +171,8 @@ std::shared_ptr<const Dataset> Dataset::FromBytes(std::shared_ptr<const char> by
   // Every size the file states is checked against what the file holds before it is used.
   if (size < 16) throw Error(path + ": truncated or corrupt dataset header");
   std::memcpy(&len, bytes.get() + 8, 8);
-  if (len > (1u << 30) || len > size - 16)
-    throw Error(path + ": truncated or corrupt dataset header");
+  if (len > size - 16) throw Error(path + ": truncated or corrupt dataset header");
+  CheckInputSize(path, "the dataset header claims", len, kMaxDatasetHeaderBytes);
   const std::string header(bytes.get() + 16, static_cast<std::size_t>(len));
   auto ds = std::make_shared<Dataset>();
   std::size_t total = 0;

@@ -9,10 +9,10 @@
 #include <string>
 
 #include "command.h"
-#include "core/atomic_file.h"
 #include "core/error.h"
 #include "core/motion.h"
 #include "io/export.h"
+#include "io/gltf.h"
 #include "offline/metrics.h"
 #include "viz/viewer_page.h"
 
@@ -39,7 +39,7 @@ int Run(const Args& a) {
                        " (put the ground truth in it: avatarposer convert PRED OUT" + ext +
                        " --gt GT)");
     o.title = a.title.empty() ? ap::tool::BaseName(a.in) : a.title;
-    WriteGltfViewerPage(a.out, ReadFile(a.in), o);
+    WriteGltfViewerPage(a.out, ReadGltfFile(a.in), o);
     std::printf("wrote %s: %s through GLTFLoader\n", a.out.c_str(), a.in.c_str());
     return 0;
   }

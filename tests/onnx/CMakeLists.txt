@@ -30,8 +30,8 @@ if(NOT AP_ONNX_PYTHON OR NOT AP_ONNX_NODE OR NOT TARGET avatarposer_python)
 endif()
 
 # Our engine's windows and outputs (onnx_reference.cc), then both exports of the shipped model.
-add_test(NAME onnx_reference COMMAND ${CMAKE_COMMAND} -E env
-  bash -c "mkdir -p ${out} && $<TARGET_FILE:onnx_reference> dump ${model} ${out}")
+add_test(NAME onnx_reference
+  COMMAND bash -c "mkdir -p ${out} && $<TARGET_FILE:onnx_reference> dump ${model} ${out}")
 set(env AVATARPOSER_PYTHON=${AP_ONNX_PYTHON})
 add_test(NAME onnx_export_full COMMAND ${CMAKE_COMMAND} -E env ${env}
   bash -c "mkdir -p ${out} && $<TARGET_FILE:avatarposer> onnx ${model} ${out}/full.onnx")

@@ -8,7 +8,7 @@ set -euo pipefail
 pkgs=(cmake ninja-build g++ clang libclang-rt-14-dev libfuzzer-14-dev libeigen3-dev libzip-dev
   libpng-dev zlib1g-dev libcli11-dev nlohmann-json3-dev libgtest-dev libgmock-dev
   libbenchmark-dev assimp-testmodels xz-utils liblo-dev liblo-tools
-  chromium nodejs libtorch-dev libgloo-dev time
+  chromium nodejs libtorch-dev libgloo-dev time iproute2
   emscripten libfast-float-dev libwebsockets-dev libssl-dev openssl
   python3-pybind11 python3-numpy python3-dev python3-torch python3-onnx mono-mcs mono-runtime)
 # npm installs the glTF validator (below) and rebuilds the viewer bundle (viewer/build.sh);

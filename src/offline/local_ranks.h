@@ -22,6 +22,13 @@ int RunLocalRanks(const std::vector<std::string>& args, int nproc, double grace_
 std::vector<std::string> EnvironmentWith(
     const std::vector<std::pair<std::string, std::string>>& set);
 
+// The cores this process may run on (its CPU affinity, what `nproc` prints), at least 1.
+int AvailableCores();
+
+// run.threads of each of `nproc` ranks on this machine where the config does not give it: the
+// available cores shared among them, at least 1 each.
+int DefaultRankThreads(int nproc);
+
 // A TCP port on 127.0.0.1 that is free now (the kernel's pick for port 0): MASTER_PORT.
 int FreeLoopbackPort();
 

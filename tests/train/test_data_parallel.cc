@@ -1,7 +1,10 @@
 // Data-parallel training (offline/train/distributed.h, `avatarposer train --nproc`): ranks over
 // Gloo on localhost give the run of one process on the same windows, resume on another world
-// size, and end with an error, not a hang, when a rank dies or stops.
+// size, and end with an error, not a hang, when a rank dies or stops; --nproc shares the cores
+// among the ranks; the real torchrun, and two ranks on two "machines" (network namespaces), give
+// the losses of --nproc 2.
 #include <fcntl.h>
+#include <sched.h>
 #include <signal.h>
 #include <sys/wait.h>
 #include <unistd.h>
@@ -21,6 +24,7 @@
 #include <vector>
 
 #include "../motion_fixtures.h"
+#include "../run_command.h"
 #include "core/safetensors.h"
 #include "offline/local_ranks.h"
 #include "offline/train/trainer.h"
@@ -31,6 +35,7 @@ namespace fs = std::filesystem;
 using Clock = std::chrono::steady_clock;
 
 const std::string kTool = std::string(AP_BIN_DIR) + "/avatarposer";
+const std::string kTrainer = std::string(AP_BIN_DIR) + "/avatarposer-train";
 
 // A small streaming model on synthetic data, without dropout (each rank draws its own masks, so
 // only a dropout-free run can equal one process's).
@@ -280,6 +285,136 @@ TEST(DataParallel, MisuseIsAClearError) {
                                  60)));
   EXPECT_NE(ap::test::Slurp(dir / "nested.log").find("already a rank"), std::string::npos)
       << ap::test::Slurp(dir / "nested.log");
+}
+
+// The run.threads a finished run used (its last checkpoint's config).
+int RunThreads(const fs::path& out_dir) {
+  return ap::TrainConfig::FromFile((out_dir / "checkpoint" / "config.json").string()).run.threads;
+}
+
+// --nproc N: each rank gets the cores / N threads (at least 1) where neither the config nor a
+// --set gives run.threads (the default of 2 per rank oversubscribes a small machine).
+TEST(DataParallel, NprocSharesTheCoresUnlessRunThreadsIsGiven) {
+  const ap::test::TempDir tmp("ap_ddp_threads");
+  const fs::path dir = tmp.path();
+  const fs::path with = WriteConfig(dir, 1, 32), without = dir / "no-threads.json";
+  std::string text = ap::test::Slurp(with);
+  const std::string threads = "\"threads\": 1, ";
+  ASSERT_NE(text.find(threads), std::string::npos);
+  std::ofstream(without) << text.erase(text.find(threads), threads.size());
+  EXPECT_TRUE(ap::TrainConfig::Gives(with.string(), {}, "run.threads"));
+  EXPECT_FALSE(ap::TrainConfig::Gives(without.string(), {}, "run.threads"));
+  EXPECT_TRUE(ap::TrainConfig::Gives(without.string(), {"run.threads=3"}, "run.threads"));
+  EXPECT_FALSE(ap::TrainConfig::Gives(without.string(), {"run.threadsx=3"}, "run.threads"));
+
+  cpu_set_t set;
+  CPU_ZERO(&set);
+  ASSERT_EQ(::sched_getaffinity(0, sizeof set, &set), 0);
+  const int cores = CPU_COUNT(&set);
+  ASSERT_TRUE(Succeeded(Train({"train", "--config", without.string(), "--nproc", "2", "--set",
+                               "run.out_dir=" + (dir / "shared").string()},
+                              dir / "shared.log")))
+      << ap::test::Slurp(dir / "shared.log");
+  EXPECT_EQ(RunThreads(dir / "shared"), std::max(1, cores / 2)) << cores << " cores";
+  ASSERT_TRUE(Succeeded(Train({"train", "--config", without.string(), "--nproc", "2", "--set",
+                               "run.threads=3", "--set", "run.out_dir=" + (dir / "set").string()},
+                              dir / "set.log")))
+      << ap::test::Slurp(dir / "set.log");
+  EXPECT_EQ(RunThreads(dir / "set"), 3);
+}
+
+// Each logged iteration's losses (loss, loss_ori, loss_rot, loss_fk) in a run's log.csv.
+std::vector<std::vector<double>> Losses(const fs::path& out_dir) {
+  std::istringstream in(ap::test::Slurp(out_dir / "log.csv"));
+  std::string line;
+  std::getline(in, line);
+  EXPECT_EQ(line.rfind("iteration,wall_s,loss,loss_ori,loss_rot,loss_fk,", 0), 0u) << line;
+  std::vector<std::vector<double>> rows;
+  while (std::getline(in, line)) {
+    std::vector<std::string> f;
+    std::istringstream fields(line);
+    for (std::string x; std::getline(fields, x, ',');) f.push_back(x);
+    if (f.size() < 6) continue;
+    rows.push_back({std::stod(f[2]), std::stod(f[3]), std::stod(f[4]), std::stod(f[5])});
+  }
+  return rows;
+}
+
+// The largest difference between two runs' logged losses (both must log every iteration).
+double LossDifference(const fs::path& a, const fs::path& b, std::size_t iterations) {
+  const auto la = Losses(a), lb = Losses(b);
+  EXPECT_EQ(la.size(), iterations);
+  EXPECT_EQ(lb.size(), iterations);
+  double worst = 0;
+  for (std::size_t i = 0; i < std::min(la.size(), lb.size()); ++i)
+    for (std::size_t k = 0; k < 4; ++k) worst = std::max(worst, std::abs(la[i][k] - lb[i][k]));
+  return worst;
+}
+
+// The reference: 3 iterations of --nproc 2 into dir/nproc.
+void TrainWithNproc(const std::string& cfg, const fs::path& dir) {
+  ASSERT_TRUE(Succeeded(Train({"train", "--config", cfg, "--nproc", "2", "--set",
+                               "run.out_dir=" + (dir / "nproc").string()},
+                              dir / "nproc.log")))
+      << ap::test::Slurp(dir / "nproc.log");
+}
+
+// The python3 whose torch has torchrun (torch.distributed.run), or "". Debian's python3-torch is
+// /usr/bin/python3's; another python3 first on the PATH may not have it.
+std::string TorchrunPython() {
+  for (const char* py : {"/usr/bin/python3", "python3"})
+    if (ap::test::RunCommand(std::string(py) + " -c 'import torch.distributed.run' 2>/dev/null")
+            .exit_code == 0)
+      return py;
+  return "";
+}
+
+// The real torchrun (python3 -m torch.distributed.run, static rendezvous: its agent serves the
+// store) starting avatarposer-train on 2 ranks: the losses of --nproc 2.
+TEST(DataParallel, TorchrunGivesTheLossesOfNproc) {
+  const std::string python = TorchrunPython();
+  if (python.empty())
+    GTEST_SKIP() << "torchrun is missing: no python3 imports torch.distributed.run "
+                    "(scripts/install-deps.sh installs python3-torch)";
+  const ap::test::TempDir tmp("ap_ddp_torchrun");
+  const fs::path dir = tmp.path();
+  const std::string cfg = WriteConfig(dir, 3, 32).string();
+  TrainWithNproc(cfg, dir);
+  // --redirects/--tee 2 (stderr): Debian 12's torchrun (torch 1.13 on Python 3.11) fails on its
+  // default 0, which Python 3.11's Flag iteration no longer yields.
+  const ap::test::CommandResult r = ap::test::RunCommand(
+      python + " -m torch.distributed.run --nproc_per_node 2 --master_addr 127.0.0.1" +
+      " --master_port " + std::to_string(ap::FreeLoopbackPort()) +
+      " --redirects 2 --tee 2 --log_dir '" + (dir / "torchrun-logs").string() + "' --no_python '" +
+      kTrainer + "' train --config '" + cfg +
+      "' --set 'run.out_dir=" + (dir / "torchrun").string() + "' 2>&1");
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_NE(
+      ap::test::Slurp(dir / "torchrun" / "checkpoint" / "state.json").find("\"world_size\": 2"),
+      std::string::npos);
+  const double d = LossDifference(dir / "nproc", dir / "torchrun", 3);
+  std::cout << "torchrun against --nproc 2: losses within " << d << "\n";
+  EXPECT_LE(d, 1e-5);
+}
+
+// Rank 0 and rank 1 in two network namespaces joined by a veth pair (two_machines.sh), started
+// with docs/training.md's two-machine commands: the losses of --nproc 2.
+TEST(DataParallel, TwoMachinesGiveTheLossesOfNproc) {
+  const ap::test::TempDir tmp("ap_ddp_machines");
+  const fs::path dir = tmp.path();
+  const std::string cfg = WriteConfig(dir, 3, 32).string();
+  const ap::test::CommandResult r = ap::test::RunCommand(
+      "bash '" + std::string(AP_SOURCE_DIR) + "/tests/train/two_machines.sh' '" + kTool + "' '" +
+      cfg + "' '" + (dir / "machines").string() + "' '" + dir.string() + "' 2>&1");
+  if (r.exit_code == 77) GTEST_SKIP() << r.output;
+  ASSERT_EQ(r.exit_code, 0) << r.output << ap::test::Slurp(dir / "rank0.log")
+                            << ap::test::Slurp(dir / "rank1.log");
+  EXPECT_NE(ap::test::Slurp(dir / "rank0.log").find("world size 2"), std::string::npos)
+      << ap::test::Slurp(dir / "rank0.log");
+  TrainWithNproc(cfg, dir);
+  const double d = LossDifference(dir / "nproc", dir / "machines", 3);
+  std::cout << "two namespaces against --nproc 2: losses within " << d << "\n";
+  EXPECT_LE(d, 1e-5);
 }
 
 }  // namespace

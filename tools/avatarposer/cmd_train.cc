@@ -57,7 +57,8 @@ ap::tool::Registration train_reg(
       app.add_option("--set", *sets, "override a config value: section.key=value (repeatable)");
       app.add_option("--nproc", *nproc,
                      "data-parallel processes on this machine (torchrun's environment; "
-                     "run.threads is per process, train.batch is that of all together)")
+                     "run.threads is per process, by default the cores / N, and train.batch "
+                     "that of all together)")
           ->check(CLI::Range(1, 64));
       return [config, sets, nproc]() -> int {
 #ifdef AP_HAVE_TORCH
@@ -70,6 +71,10 @@ ap::tool::Registration train_reg(
           ap::TrainConfig::FromFile(*config, *sets).Validate();
           std::vector<std::string> args = {ap::tool::SelfPath(), "train", "--config", *config};
           for (const std::string& s : *sets) args.insert(args.end(), {"--set", s});
+          // The ranks share this machine's cores unless the config or a --set says otherwise.
+          if (!ap::TrainConfig::Gives(*config, *sets, "run.threads"))
+            args.insert(args.end(),
+                        {"--set", "run.threads=" + std::to_string(ap::DefaultRankThreads(*nproc))});
           return ap::RunLocalRanks(args, *nproc);
         }
         ap::TuneMallocForTraining();

@@ -250,6 +250,17 @@ TrainConfig TrainConfig::FromFile(const std::string& path, const std::vector<std
   return FromJson(ReadFile(path, "config file"), sets, path);
 }
 
+bool TrainConfig::Gives(const std::string& path, const std::vector<std::string>& sets,
+                        const std::string& key) {
+  for (const std::string& set : sets)
+    if (set.compare(0, key.size() + 1, key + "=") == 0) return true;
+  const json in = json::parse(ReadFile(path, "config file"), nullptr, false, true);
+  const std::size_t dot = key.find('.');
+  const std::string section = key.substr(0, dot), name = key.substr(dot + 1);
+  return in.is_object() && in.contains(section) && in[section].is_object() &&
+         in[section].contains(name);
+}
+
 void TrainConfig::Validate() const {
   auto need = [](bool ok, const std::string& what) {
     if (!ok) throw Error("config: " + what);

@@ -1,6 +1,7 @@
 // c10d process groups and the bucketed gradient all-reduce; see distributed.h.
 #include "offline/train/distributed.h"
 
+#include <torch/csrc/distributed/c10d/PrefixStore.hpp>
 #include <torch/csrc/distributed/c10d/ProcessGroupGloo.hpp>
 #include <torch/csrc/distributed/c10d/TCPStore.hpp>
 // libtorch's own targets define USE_C10D_GLOO, and USE_C10D_NCCL where it was built with NCCL
@@ -59,6 +60,11 @@ RankEnv RankEnvFromEnvironment() {
   e.local_rank = static_cast<int>(EnvInt("LOCAL_RANK", e.rank, 0, 4095));
   if (const char* a = std::getenv("MASTER_ADDR"); a != nullptr && *a != '\0') e.master_addr = a;
   e.master_port = static_cast<int>(EnvInt("MASTER_PORT", 29500, 1, 65535));
+  if (const char* a = std::getenv("TORCHELASTIC_USE_AGENT_STORE"); a && std::string(a) == "True") {
+    e.agent_store = true;
+    e.store_prefix =
+        "/worker/attempt_" + std::to_string(EnvInt("TORCHELASTIC_RESTART_COUNT", 0, 0, 1 << 30));
+  }
   return e;
 }
 
@@ -81,11 +87,13 @@ DataParallel::DataParallel(const RankEnv& env, torch::Device device, double time
   try {
     c10d::TCPStoreOptions so;
     so.port = static_cast<std::uint16_t>(env.master_port);
-    so.isServer = env.rank == 0;
+    so.isServer = env.rank == 0 && !env.agent_store;
     so.numWorkers = static_cast<std::size_t>(env.world);
-    so.waitWorkers = true;
+    so.waitWorkers = !env.agent_store;
     so.timeout = timeout;
     group_->store = c10::make_intrusive<c10d::TCPStore>(env.master_addr, so);
+    if (env.agent_store)
+      group_->store = c10::make_intrusive<c10d::PrefixStore>(env.store_prefix, group_->store);
     if (device.is_cuda()) {
 #ifdef USE_C10D_NCCL
       auto opts = c10d::ProcessGroupNCCL::Options::create();

@@ -20,14 +20,19 @@ struct RankEnv {
   int rank = 0, world = 1, local_rank = 0;
   std::string master_addr = "127.0.0.1";
   int master_port = 29500;
+  // torchrun's static rendezvous (its default, TORCHELASTIC_USE_AGENT_STORE=True): its agent
+  // already serves the store at MASTER_ADDR:MASTER_PORT, so every rank is a client, its keys
+  // under "/worker/attempt_<TORCHELASTIC_RESTART_COUNT>/" as PyTorch's ranks put them.
+  bool agent_store = false;
+  std::string store_prefix;
 };
 // Throws ap::Error naming the variable when one is malformed or they disagree.
 RankEnv RankEnvFromEnvironment();
 
 class DataParallel {
  public:
-  // Joins the run's process group (rank 0 serves the rendezvous store at MASTER_ADDR:
-  // MASTER_PORT); NCCL when `device` is CUDA, else Gloo. Every collective fails with an
+  // Joins the run's process group (rank 0, or torchrun's agent, serves the rendezvous store at
+  // MASTER_ADDR:MASTER_PORT); NCCL when `device` is CUDA, else Gloo. Every collective fails with an
   // ap::Error after `timeout_s` instead of waiting for a rank that died or hangs.
   DataParallel(const RankEnv& env, torch::Device device, double timeout_s);
   ~DataParallel();

@@ -102,6 +102,10 @@ struct TrainConfig {
   static TrainConfig FromJson(const std::string& json, const std::vector<std::string>& sets = {},
                               const std::string& origin = "config");
   static TrainConfig FromFile(const std::string& path, const std::vector<std::string>& sets = {});
+  // Whether the config file at `path` or one of `sets` gives "section.key" a value (else it
+  // keeps its default): `train --nproc` sets run.threads only where neither does.
+  static bool Gives(const std::string& path, const std::vector<std::string>& sets,
+                    const std::string& key);
   // Throws ap::Error when a value is out of range.
   void Validate() const;
 };

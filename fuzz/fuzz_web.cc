@@ -3,9 +3,12 @@
 // and out of it, and WebSocket fragments of up to four connections through WebReceiver (joining,
 // the size bound, the rate limit) into Server::HandleWebEvent, the parser, the plausibility checks
 // and the pose engine, as the bridge's thread hands them over. Nothing may crash; a path that
-// resolves must be a regular page file inside the folder; every frame is used or counted.
+// resolves must be a regular page file inside the folder; every frame is used or counted. Users
+// are bound to their connection (serve/access.h); a connection may close (the bridge's kClosed
+// event: its users leave) and its number is then used again.
 // Input: records of [kind][time step ms][length, 2 bytes LE][bytes]; kind bit 0: 0 a request
-// path, 1 a WebSocket fragment; bit 1 final; bit 2 binary; bits 3-4 the connection.
+// path, 1 a WebSocket fragment; bit 1 final; bit 2 binary; bits 3-4 the connection; bit 5 (with
+// bit 0): the connection closes instead.
 #include <sys/stat.h>
 #include <unistd.h>
 
@@ -15,8 +18,11 @@
 #include <cstdlib>
 #include <cstring>
 #include <fstream>
+#include <memory>
 #include <string>
+#include <vector>
 
+#include "runtime/engine_group.h"
 #include "runtime/procedural_pose.h"
 #include "serve/server.h"
 #include "serve/web_bridge.h"
@@ -59,7 +65,10 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
   o.vmc.clear();
   o.log_every_s = 0;
   o.log = [](const std::string&) {};
-  ap::serve::Server server(ap::MakeProceduralEngine(), o);
+  o.access.bind_users = 1;
+  std::vector<std::unique_ptr<ap::PoseEngine>> engines;
+  for (int i = 0; i < 2; ++i) engines.push_back(ap::MakeProceduralEngine());
+  ap::serve::Server server(std::make_unique<ap::EngineGroup>(std::move(engines)), o);
   ap::serve::WebReceiver rx[4] = {{1024, 50}, {1024, 50}, {1024, 50}, {1024, 50}};
   double now_s = 0;
   long messages = 0, binary = 0;
@@ -87,6 +96,14 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
       continue;
     }
     const int connection = (kind >> 3) & 3;
+    if (kind & 32) {
+      ap::serve::WebBridge::Event closed;
+      closed.kind = ap::serve::WebBridge::Event::Kind::kClosed;
+      closed.connection = connection + 1;
+      server.HandleWebEvent(closed);
+      rx[connection] = ap::serve::WebReceiver(1024, 50);
+      continue;
+    }
     const bool final = kind & 2, is_binary = kind & 4;
     const auto r = rx[connection].Receive(bytes.data(), bytes.size(), final, is_binary, now_s);
     if (r != ap::serve::WebReceiver::Result::kText && r != ap::serve::WebReceiver::Result::kBinary)
@@ -107,7 +124,7 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
   }
   const ap::serve::ServeStats& s = server.stats();
   if (s.poses_sent > s.web_frames || s.json_frames != 0 || s.bad_messages < binary ||
-      (messages == 0 && s.web_frames != 0))
+      server.num_users() > 2 || (messages == 0 && s.web_frames != 0))
     std::abort();
   return 0;
 }

@@ -110,6 +110,12 @@ ParsedFrame ParseJsonFrame(const std::string& line, Coords coords) {
     out.user = u->get<std::string>();
     if (const std::string bad = CheckUser(out.user); !bad.empty()) throw Error("\"user\": " + bad);
   }
+  if (auto k = j.find("key"); k != j.end()) {
+    if (!k->is_string() || k->get_ref<const std::string&>().size() > 256)
+      throw Error("\"key\" must be a string of at most 256 bytes");
+    out.key = k->get<std::string>();
+    out.has_key = true;
+  }
   for (int i = 0; i < 4; ++i) {
     auto it = j.find(kTrackerNames[i]);
     if (it == j.end()) {

@@ -4,13 +4,15 @@
 //      "pelvis":{...}}
 //     "t" (seconds, increasing) is optional: without it the receive time is used; a tracker
 //     that is missing or null is lost for that frame; "user" (optional) names whose trackers
-//     they are, for a server animating several people; unknown keys are ignored.
+//     they are, for a server animating several people; "key" the shared key (access.h); unknown
+//     keys are ignored.
 //   OSC: /avatarposer/tracker ,sfffffff name px py pz qw qx qy qz  (name head|left|right|pelvis)
 //        /avatarposer/lost ,s name
 //        /avatarposer/frame ,d t  (or ,f t, or no argument: the receive time) closes the frame;
 //        a tracker not sent since the previous frame is lost in it.
 //        Each also with the user first: ,ssfffffff user name ..., ,ss user name, ,sd user t, ,s
 //        user.
+//        /avatarposer/key ,s key: the shared key of the messages after it in the same packet.
 // Poses are device poses in the input's coordinate convention; parsing converts them to the
 // project frame (coords.h). Calibration runs after this.
 #pragma once
@@ -32,6 +34,8 @@ struct ParsedFrame {
   TrackerFrame frame;     // device poses in the project frame; lost trackers have valid false
   bool has_time = false;  // false: frame.time is unset, the caller uses the receive time
   std::string user;       // "" when the frame names none
+  bool has_key = false;   // "key": the shared key it carries (access.h)
+  std::string key;
 };
 
 // A user name as input may give it: 1 to 64 printable ASCII characters. Returns what is wrong,

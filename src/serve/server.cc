@@ -103,6 +103,11 @@ struct Server::User {
   sockaddr_in from{};
   bool has_from = false;
   long connection = 0;  // the web bridge's WebSocket its frames came over last (0: none)
+  // Bound (AccessOptions::bind_users): only this source may write to it, the UDP address (IP
+  // and port) or the WebSocket (owner_connection > 0) that made it.
+  bool bound = false;
+  sockaddr_in owner{};
+  long owner_connection = 0;
   std::unique_ptr<OscSender> vrchat, vmc;  // to its own address, for "sender" targets
 };
 
@@ -110,7 +115,11 @@ struct Server::Impl {
   explicit Impl(Coords in) : coords(in) {}
   Coords coords;
   lo_server osc = nullptr;
-  std::map<std::string, OscFrameAssembler> assemblers;  // per user, while a frame is open
+  // Per source IP and user, while a frame is open.
+  std::map<std::pair<std::uint32_t, std::string>, OscFrameAssembler> assemblers;
+  std::unique_ptr<Access> access;
+  bool has_osc_key = false;  // /avatarposer/key earlier in the packet being dispatched
+  std::string osc_key;
   // An output target: a fixed address (every user's bodies go there), or each user's sender.
   struct Target {
     std::unique_ptr<OscSender> fixed;
@@ -118,7 +127,7 @@ struct Server::Impl {
     int port = 0;
   } vrchat, vmc;
   std::string lo_error;
-  long bad_logged = 0, send_errors_logged = 0, refused_logged = 0;
+  long bad_logged = 0, send_errors_logged = 0, refused_logged = 0, access_logged = 0;
   std::vector<User> users;  // one per place of the group
   std::map<std::string, int> place_of;
   struct Queued {
@@ -177,11 +186,16 @@ int OnFrame(const char*, const char* types, lo_arg** argv, int argc, lo_message,
   return 0;
 }
 
+int OnKey(const char*, const char*, lo_arg** argv, int, lo_message, void* data) {
+  static_cast<Server*>(data)->OscKey(ArgString(argv[0]));
+  return 0;
+}
+
 int OnUnknown(const char* path, const char* types, lo_arg**, int, lo_message, void* data) {
   static_cast<Server*>(data)->BadMessage(
       std::string("OSC ") + path + " ," + (types ? types : "") +
       ": not an avatarposer message (/avatarposer/tracker ,[s]sfffffff, /avatarposer/lost "
-      ",[s]s, /avatarposer/frame ,[s]d; the leading s: a user)");
+      ",[s]s, /avatarposer/frame ,[s]d; the leading s: a user; /avatarposer/key ,s)");
   return 0;
 }
 
@@ -214,6 +228,8 @@ Server::Server(std::unique_ptr<EngineGroup> users, ServeOptions options)
     throw Error("serve: a T-pose capture lasts (0, 60] seconds");
   if (!(options_.user_timeout_s > 0)) throw Error("serve: the user timeout must be positive");
   impl_ = std::make_unique<Impl>(options_.in);
+  impl_->access = std::make_unique<Access>(ResolveAccess(options_.access, options_.listen_host));
+  options_.web.allow = impl_->access->options().allow;
   impl_->users.resize(static_cast<std::size_t>(group_->max_users()));
   // The outputs first: a bad address is refused before any socket is opened.
   const auto target = [](const std::string& spec, Impl::Target* t) {
@@ -262,6 +278,7 @@ Server::Server(std::unique_ptr<EngineGroup> users, ServeOptions options)
       lo_server_add_method(impl_->osc, "/avatarposer/lost", types, OnLost, data);
     for (const char* types : {"d", "", "sd", "s"})
       lo_server_add_method(impl_->osc, "/avatarposer/frame", types, OnFrame, data);
+    lo_server_add_method(impl_->osc, "/avatarposer/key", "s", OnKey, data);
     lo_server_add_method(impl_->osc, nullptr, nullptr, OnUnknown, data);
   }
   if (options_.web.port >= 0) {
@@ -315,8 +332,28 @@ const WebBridge* Server::web() const { return impl_->web.get(); }
 
 int Server::Place(const std::string& user, Clock::time_point now, const sockaddr_in* from,
                   long connection) {
+  // A user who has timed out leaves first (and with it its binding to a source).
+  if (const auto it = impl_->place_of.find(user); it != impl_->place_of.end())
+    ExpireUser(it->second, now);
   if (const auto it = impl_->place_of.find(user); it != impl_->place_of.end()) {
     User& u = impl_->users[static_cast<std::size_t>(it->second)];
+    const bool owner = u.owner_connection > 0
+                           ? connection == u.owner_connection
+                           : connection == 0 && from &&
+                                 from->sin_addr.s_addr == u.owner.sin_addr.s_addr &&
+                                 from->sin_port == u.owner.sin_port;
+    if (u.bound && !owner) {
+      ++stats_.refused_owner;
+      if (impl_->access_logged++ < 10)
+        Log("serve: a frame for user " + Label(user) + " from " +
+            (connection > 0 ? "WebSocket connection " + std::to_string(connection)
+             : from         ? AddressText(*from)
+                            : std::string("an unknown source")) +
+            " dropped: the user belongs to " +
+            (u.owner_connection > 0 ? "WebSocket connection " + std::to_string(u.owner_connection)
+                                    : AddressText(u.owner)));
+      return -1;
+    }
     u.last_seen = now;
     u.connection = connection;
     const bool moved = from && (!u.has_from || u.from.sin_addr.s_addr != from->sin_addr.s_addr);
@@ -330,10 +367,22 @@ int Server::Place(const std::string& user, Clock::time_point now, const sockaddr
     return it->second;
   }
   ExpireUsers(now);
+  int held = 0;  // users the source holds now
+  for (const User& u : impl_->users)
+    held += from && u.present && u.has_from && u.from.sin_addr.s_addr == from->sin_addr.s_addr;
+  if (!impl_->access->Join(from, held, now)) {
+    ++stats_.refused_joins;
+    if (impl_->access_logged++ < 10)
+      Log("serve: user " + Label(user) + " refused: its source " + AddressText(*from) + " holds " +
+          std::to_string(held) + " users or made new ones too fast (--per-source-users, " +
+          "--per-source-joins)");
+    return -1;
+  }
   int place = -1;
   for (std::size_t p = 0; p < impl_->users.size() && place < 0; ++p)
     if (!impl_->users[p].present) place = static_cast<int>(p);
   if (place < 0) {
+    ++stats_.frames_refused;
     if (impl_->refused_logged++ < 5)
       Log("serve: user " + Label(user) + " refused: all " + std::to_string(group_->max_users()) +
           " places are taken (--max-users)");
@@ -343,6 +392,10 @@ int Server::Place(const std::string& user, Clock::time_point now, const sockaddr
   u = User{};
   u.name = user;
   u.present = true;
+  u.last_seen = now;
+  u.bound = impl_->access->options().bind_users > 0 && (from || connection > 0);
+  if (from) u.owner = *from;
+  u.owner_connection = connection;
   impl_->place_of[user] = place;
   PoseEngine& e = group_->engine(place);
   e.SetCalibration(calibration_);  // a new stream, at the size of the flags or the file
@@ -361,33 +414,39 @@ void Server::Leave(int place, const char* why) {
   User& u = impl_->users[static_cast<std::size_t>(place)];
   Log("serve: user " + Label(u.name) + " left (" + why + ")");
   impl_->place_of.erase(u.name);
-  impl_->assemblers.erase(u.name);
+  for (auto it = impl_->assemblers.begin(); it != impl_->assemblers.end();)
+    it = it->first.second == u.name ? impl_->assemblers.erase(it) : std::next(it);
   group_->Reset(place);
   u = User{};
   ++stats_.users_left;
 }
 
+void Server::ExpireUser(int place, Clock::time_point now) {
+  const User& u = impl_->users[static_cast<std::size_t>(place)];
+  if (u.present && !u.queued &&
+      now - u.last_seen > std::chrono::duration<double>(options_.user_timeout_s))
+    Leave(place, ("no frames for " + Fixed(options_.user_timeout_s, 0) + " s").c_str());
+}
+
 void Server::ExpireUsers(Clock::time_point now) {
-  const auto timeout = std::chrono::duration<double>(options_.user_timeout_s);
-  for (std::size_t p = 0; p < impl_->users.size(); ++p) {
-    const User& u = impl_->users[p];
-    if (u.present && !u.queued && now - u.last_seen > timeout)
-      Leave(static_cast<int>(p),
-            ("no frames for " + Fixed(options_.user_timeout_s, 0) + " s").c_str());
-  }
+  for (std::size_t p = 0; p < impl_->users.size(); ++p) ExpireUser(static_cast<int>(p), now);
 }
 
 bool Server::HandleFrame(TrackerFrame devices, bool has_time, Clock::time_point received,
                          const char* source, const std::string& user, const sockaddr_in* from,
                          long connection) {
   Flush();
-  Queue(user, devices, has_time, received, source, from, connection);
+  Queue(user, devices, has_time, received, source, from, connection, nullptr);
   return Flush() > 0;
 }
 
 void Server::Queue(const std::string& user, TrackerFrame devices, bool has_time,
                    Clock::time_point received, const char* source, const sockaddr_in* from,
-                   long connection) {
+                   long connection, const std::string* key) {
+  if (const Access::Verdict v =
+          impl_->access->Frame(from, key != nullptr, key ? *key : "", received);
+      v != Access::Verdict::kOk)
+    return Refuse(v, from, std::string("a ") + source + " frame");
   if (!has_time) devices.time = std::chrono::duration<double>(received - start_).count();
   ++frames_in_;
   ++window_frames_;
@@ -399,10 +458,7 @@ void Server::Queue(const std::string& user, TrackerFrame devices, bool has_time,
     ++stats_.json_frames;
   }
   const int place = Place(user, received, from, connection);
-  if (place < 0) {
-    ++stats_.frames_refused;
-    return;
-  }
+  if (place < 0) return;
   if (impl_->users[static_cast<std::size_t>(place)].queued) Flush();  // one frame per user
   impl_->users[static_cast<std::size_t>(place)].queued = true;
   const EngineStats& st = group_->engine(place).stats();
@@ -472,17 +528,54 @@ void Server::Send(int place, const BodyPose& body, Clock::time_point received, c
         (body.tracking ? "" : ", tracking lost") + "): recv->send " + Fixed(us, 1) + " us");
 }
 
+void Server::Refuse(Access::Verdict why, const sockaddr_in* from, const std::string& what) {
+  const char* reason = "";
+  switch (why) {
+    case Access::Verdict::kOk:
+      return;
+    case Access::Verdict::kNotAllowed:
+      ++stats_.refused_not_allowed;
+      reason = "its source is outside --allow";
+      break;
+    case Access::Verdict::kBadKey:
+      ++stats_.refused_key;
+      reason = "it carries no shared key or a wrong one";
+      break;
+    case Access::Verdict::kOverRate:
+      ++stats_.refused_rate;
+      reason = "its source sends more frames a second than --per-source-rate";
+      break;
+  }
+  if (impl_->access_logged++ < 10)
+    Log("serve: " + what + " from " + (from ? AddressText(*from) : std::string("in-process")) +
+        " dropped: " + reason + (impl_->access_logged == 10 ? " (no more of these)" : ""));
+}
+
+void Server::OscKey(const std::string& key) {
+  impl_->has_osc_key = true;
+  impl_->osc_key = key;
+}
+
 void Server::OscTracker(const std::string& user, const std::string& name, const Vec3& p,
                         const Quat& q) {
+  if (!impl_->access->KeyOk(impl_->has_osc_key, impl_->osc_key))
+    return Refuse(Access::Verdict::kBadKey, impl_->from, "OSC /avatarposer/tracker");
   if (const std::string bad = user.empty() ? "" : CheckUser(user); !bad.empty())
     return BadMessage("OSC /avatarposer/tracker: " + bad);
   if (const std::string bad = CheckSample(name, p, q); !bad.empty())
     return BadMessage("OSC /avatarposer/tracker: " + bad);
-  auto it = impl_->assemblers.find(user);
+  const auto at = std::make_pair(impl_->from ? impl_->from->sin_addr.s_addr : 0u, user);
+  auto it = impl_->assemblers.find(at);
   if (it == impl_->assemblers.end()) {
-    if (impl_->assemblers.size() >= 2 * impl_->users.size() + 1)
+    // Open frames are bounded in all and per source IP (a source may hold that many users).
+    const int per_source = impl_->access->options().users_per_source;
+    const auto from_here =
+        std::count_if(impl_->assemblers.begin(), impl_->assemblers.end(),
+                      [&](const auto& open) { return open.first.first == at.first; });
+    if (impl_->assemblers.size() >= 2 * impl_->users.size() + 1 ||
+        (per_source > 0 && from_here > per_source))
       return BadMessage("OSC /avatarposer/tracker: too many users' frames open at once");
-    it = impl_->assemblers.emplace(user, OscFrameAssembler(impl_->coords)).first;
+    it = impl_->assemblers.emplace(at, OscFrameAssembler(impl_->coords)).first;
   }
   if (!it->second.Tracker(name, p, q))
     BadMessage("OSC /avatarposer/tracker: unknown tracker '" + name +
@@ -490,15 +583,20 @@ void Server::OscTracker(const std::string& user, const std::string& name, const 
 }
 
 void Server::OscLost(const std::string& user, const std::string& name) {
+  if (!impl_->access->KeyOk(impl_->has_osc_key, impl_->osc_key))
+    return Refuse(Access::Verdict::kBadKey, impl_->from, "OSC /avatarposer/lost");
   if (TrackerIndex(name) < 0)
     return BadMessage("OSC /avatarposer/lost: unknown tracker '" + name + "'");
-  if (const auto it = impl_->assemblers.find(user); it != impl_->assemblers.end())
+  if (const auto it = impl_->assemblers.find(
+          std::make_pair(impl_->from ? impl_->from->sin_addr.s_addr : 0u, user));
+      it != impl_->assemblers.end())
     it->second.Lost(name);  // a frame not yet open has every tracker lost already
 }
 
 void Server::OscFrame(const std::string& user, bool has_time, double t) {
   const auto received = Clock::now();
-  const auto it = impl_->assemblers.find(user);
+  const auto it =
+      impl_->assemblers.find(std::make_pair(impl_->from ? impl_->from->sin_addr.s_addr : 0u, user));
   TrackerFrame f = it != impl_->assemblers.end() ? it->second.Close(t)
                                                  : OscFrameAssembler(impl_->coords).Close(t);
   if (it != impl_->assemblers.end()) impl_->assemblers.erase(it);
@@ -506,7 +604,8 @@ void Server::OscFrame(const std::string& user, bool has_time, double t) {
     return BadMessage("OSC /avatarposer/frame: " + bad);
   if (const std::string bad = has_time ? CheckTime(t) : ""; !bad.empty())
     return BadMessage("OSC /avatarposer/frame: " + bad);
-  Queue(user, f, has_time, received, "osc", impl_->from, 0);
+  Queue(user, f, has_time, received, "osc", impl_->from, 0,
+        impl_->has_osc_key ? &impl_->osc_key : nullptr);
 }
 
 // The socket readers queue what every waiting datagram holds; Run flushes it as one batch.
@@ -535,8 +634,11 @@ void Server::HandleOscDatagram(char* data, std::size_t size, const sockaddr_in* 
 
 void Server::QueueOscDatagram(char* data, std::size_t size, const sockaddr_in* from) {
   if (!impl_->osc) return BadMessage("OSC: this server has no OSC input");
+  if (!impl_->access->Allowed(from))
+    return Refuse(Access::Verdict::kNotAllowed, from, "an OSC packet");
   impl_->lo_error.clear();
   impl_->from = from;
+  impl_->has_osc_key = false;
   std::string* const outer = g_lo_error;
   g_lo_error = &impl_->lo_error;
   const int used = lo_server_dispatch_data(impl_->osc, data, size);
@@ -573,6 +675,9 @@ void Server::HandleJsonDatagram(const char* data, std::size_t size, Clock::time_
 
 void Server::QueueJsonDatagram(const char* data, std::size_t size, Clock::time_point received,
                                const sockaddr_in* from, long connection) {
+  if (!impl_->access->Allowed(from))
+    return Refuse(Access::Verdict::kNotAllowed, from,
+                  connection > 0 ? "a WebSocket message" : "a JSON datagram");
   std::size_t start = 0;
   while (start < size) {
     std::size_t end = start;
@@ -584,7 +689,7 @@ void Server::QueueJsonDatagram(const char* data, std::size_t size, Clock::time_p
     try {
       ParsedFrame f = ParseJsonFrame(line, options_.in);
       Queue(f.user, f.frame, f.has_time, received, connection > 0 ? "websocket" : "json", from,
-            connection);
+            connection, f.has_key ? &f.key : nullptr);
     } catch (const Error& e) {
       BadMessage(std::string(connection > 0 ? "WebSocket" : "JSON") + " line: " + e.what());
     }
@@ -611,6 +716,11 @@ void Server::QueueWebEvent(const WebBridge::Event& e) {
       BadMessage("WebSocket connection " + std::to_string(e.connection) + ": a binary message (" +
                  std::to_string(e.text.size()) + " bytes); send JSON lines as text");
       break;
+    case WebBridge::Event::Kind::kClosed:
+      for (std::size_t p = 0; p < impl_->users.size(); ++p)
+        if (impl_->users[p].present && impl_->users[p].connection == e.connection)
+          Leave(static_cast<int>(p), "its WebSocket closed");
+      break;
     case WebBridge::Event::Kind::kText:
       QueueJsonDatagram(e.text.data(), e.text.size(), e.received, &e.peer, e.connection);
       break;
@@ -632,6 +742,15 @@ void Server::StatusLine(bool final) {
       " send errors); users " + std::to_string(num_users()) + " (joined " +
       std::to_string(stats_.users_joined) + ", left " + std::to_string(stats_.users_left) +
       ", frames refused " + std::to_string(stats_.frames_refused) + ")";
+  const AccessOptions& a = impl_->access->options();
+  const long refused = stats_.refused_not_allowed + stats_.refused_key + stats_.refused_rate +
+                       stats_.refused_owner + stats_.refused_joins;
+  if (refused > 0 || !a.allow.empty() || !a.key.empty() || a.bind_users > 0)
+    s += "; access refused " + std::to_string(stats_.refused_not_allowed) +
+         " from outside --allow, " + std::to_string(stats_.refused_key) + " without the key, " +
+         std::to_string(stats_.refused_rate) + " over a source's rate, " +
+         std::to_string(stats_.refused_owner) + " for another source's user, " +
+         std::to_string(stats_.refused_joins) + " new users over a source's limit";
   if (impl_->web) {
     const WebStats& w = stats_.web = impl_->web->stats();
     s += "; web: " + std::to_string(w.http_requests) + " page requests (" +

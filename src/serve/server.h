@@ -18,6 +18,7 @@
 #include "runtime/coords.h"
 #include "runtime/engine_group.h"
 #include "runtime/pose_engine.h"
+#include "serve/access.h"
 #include "serve/web_bridge.h"
 
 namespace ap::serve {
@@ -45,6 +46,9 @@ struct ServeOptions {
   double log_every_s = 5.0;  // a status line this often (0: none)
   bool log_frames = false;   // one line per pose sent, with its receive->send time
   WebOptions web;            // the web bridge (--web): off unless web.port >= 0
+  // Who may send frames (--allow, the shared key, binding users to their source, per-source
+  // limits); its defaults depend on listen_host (ResolveAccess).
+  AccessOptions access;
   std::function<void(const std::string&)> log;  // default: stderr
 };
 
@@ -56,7 +60,13 @@ struct ServeStats {
   long poses_sent = 0;      // poses sent (one per input frame that made one)
   long vrchat_messages = 0, vmc_messages = 0, send_errors = 0;
   long users_joined = 0, users_left = 0;
-  long frames_refused = 0;        // frames of users who found every place taken
+  long frames_refused = 0;  // frames of users who found every place taken
+  // Frames (or, for a source outside --allow, whole datagrams and WebSocket messages) dropped by
+  // the access checks (access.h): from outside --allow, without the shared key or with a wrong
+  // one, over their source's frame rate, for a user another source holds, and new users over
+  // their source's limits.
+  long refused_not_allowed = 0, refused_key = 0, refused_rate = 0, refused_owner = 0,
+       refused_joins = 0;
   std::vector<float> latency_us;  // receive -> send, one per pose sent (the first 1e6)
   WebStats web;  // the web bridge's counts (updated with each status line and at the end)
   double LatencyMean() const;
@@ -90,7 +100,8 @@ class Server {
   int num_users() const;  // users present now
 
   // One input frame of `user` (device poses in the project frame), received at `received` from
-  // `from` (nullptr: unknown); used by the socket handlers and by tests. Returns true when a
+  // `from` (nullptr: an in-process caller, which the address checks let through; the key is
+  // still required); used by tests. Returns true when a
   // pose was sent for it. `connection` (> 0) is the web bridge's WebSocket the frame came over:
   // the user's bodies also go back there (BodyMessage).
   bool HandleFrame(TrackerFrame devices, bool has_time, Clock::time_point received,
@@ -112,20 +123,26 @@ class Server {
   void OscTracker(const std::string& user, const std::string& name, const Vec3& p, const Quat& q);
   void OscLost(const std::string& user, const std::string& name);
   void OscFrame(const std::string& user, bool has_time, double t);
+  void OscKey(const std::string& key);  // /avatarposer/key: the key of the rest of the packet
 
  private:
   struct Impl;
   struct User;
-  // Queues a frame for the next Flush (flushing first when the user already has one queued).
+  // Queues a frame for the next Flush (flushing first when the user already has one queued),
+  // once the access checks let it through (`key`: the one it carries, nullptr: none).
   void Queue(const std::string& user, TrackerFrame devices, bool has_time,
              Clock::time_point received, const char* source, const sockaddr_in* from,
-             long connection);
+             long connection, const std::string* key);
+  // Counts (and logs, the first few) a frame or datagram the access checks dropped.
+  void Refuse(Access::Verdict why, const sockaddr_in* from, const std::string& what);
   // Pushes the queued frames, one batch, and sends the bodies; returns the poses sent.
   int Flush();
-  // The user's place, joining when new (-1 when every place is taken).
+  // The user's place, joining when new; -1 (counted) when every place is taken, when the user
+  // belongs to another source, or when its source may make no more users.
   int Place(const std::string& user, Clock::time_point now, const sockaddr_in* from,
             long connection);
   void Leave(int place, const char* why);
+  void ExpireUser(int place, Clock::time_point now);  // leaves when silent for the timeout
   void ExpireUsers(Clock::time_point now);
   void Send(int place, const BodyPose& body, Clock::time_point received, const char* source);
   void QueueJsonDatagram(const char* data, std::size_t size, Clock::time_point received,

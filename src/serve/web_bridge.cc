@@ -209,7 +209,11 @@ struct WebBridge::Impl {
 
 int WebBridge::Impl::Http(lws* wsi, const std::string& uri) {
   WebFile f;
-  if (lws_hdr_total_length(wsi, WSI_TOKEN_GET_URI) <= 0) {
+  const sockaddr_in peer = PeerAddress(wsi);
+  if (!AllowedSource(o.allow, &peer)) {
+    f.status = HTTP_STATUS_FORBIDDEN;
+    f.why = "outside --allow";
+  } else if (lws_hdr_total_length(wsi, WSI_TOKEN_GET_URI) <= 0) {
     f.status = HTTP_STATUS_METHOD_NOT_ALLOWED;
     f.why = "only GET";
   } else {
@@ -220,7 +224,7 @@ int WebBridge::Impl::Http(lws* wsi, const std::string& uri) {
     if (f.status != 200) ++s.http_refused;
   });
   if (f.status != 200) {
-    LogRefusal("refused " + Printable(uri, 200) + " from " + AddressText(PeerAddress(wsi)) + " (" +
+    LogRefusal("refused " + Printable(uri, 200) + " from " + AddressText(peer) + " (" +
                std::to_string(f.status) + ": " + f.why + ")");
     lws_return_http_status(wsi, static_cast<unsigned>(f.status), nullptr);
     return lws_http_transaction_completed(wsi) ? -1 : 0;
@@ -248,6 +252,11 @@ int WebBridge::Impl::Callback(lws* wsi, lws_callback_reasons reason, void* user,
     case LWS_CALLBACK_HTTP_FILE_COMPLETION:
       return lws_http_transaction_completed(wsi) ? -1 : 0;
     case LWS_CALLBACK_FILTER_PROTOCOL_CONNECTION: {
+      if (const sockaddr_in peer = PeerAddress(wsi); !AllowedSource(o.allow, &peer)) {
+        Count([](WebStats& s) { ++s.connections_refused; });
+        LogRefusal("refused a WebSocket from " + AddressText(peer) + ": outside --allow");
+        return 1;
+      }
       const std::string uri = Header(wsi, WSI_TOKEN_GET_URI);
       if (uri != "/ws") {
         Count([](WebStats& s) {
@@ -371,6 +380,11 @@ int WebBridge::Impl::Callback(lws* wsi, lws_callback_reasons reason, void* user,
       const long id = c->id;
       const long unsent = static_cast<long>(c->out.size());
       Log("connection " + std::to_string(id) + " from " + AddressText(c->peer) + " closed");
+      Event e;
+      e.kind = Event::Kind::kClosed;
+      e.connection = id;
+      e.peer = c->peer;
+      Push(std::move(e));
       *slot = nullptr;
       connections.erase(id);
       Count([&](WebStats& s) {

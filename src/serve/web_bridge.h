@@ -17,6 +17,7 @@
 
 #include "runtime/coords.h"
 #include "runtime/tracking.h"
+#include "serve/access.h"
 
 namespace ap::serve {
 
@@ -35,12 +36,16 @@ struct WebOptions {
   // and port are the Host it connects to), so another site open in a browser on the PC cannot
   // send poses; true (--web-any-origin): from any page.
   bool any_origin = false;
+  // Page requests and WebSocket connections from outside these networks are refused (403, or
+  // the upgrade refused) and counted; empty: from anywhere. Server sets it from --allow.
+  std::vector<Cidr> allow;
 };
 
 struct WebStats {
   long http_requests = 0, http_refused = 0;  // page requests, and those refused (403/404/405)
   long connections = 0, connections_open = 0;
-  long connections_refused = 0;  // over --web-max-clients, or from another site's page
+  long connections_refused = 0;  // over --web-max-clients, from another site's page, or from
+                                 // outside --allow (also counted in http_refused for a page)
   long messages = 0;             // WebSocket messages handed to the server
   long oversized = 0, rate_limited = 0, idle_closed = 0;
   long bodies_sent = 0, bodies_dropped = 0;  // dropped: the connection closed or fell behind
@@ -74,7 +79,7 @@ class WebBridge {
  public:
   using Clock = std::chrono::steady_clock;
   struct Event {
-    enum class Kind { kText, kBinary, kLog } kind;
+    enum class Kind { kText, kBinary, kLog, kClosed } kind;  // kClosed: `connection` closed
     long connection = 0;  // 1, 2, ...: which WebSocket connection
     std::string text;     // the message, or the log line
     Clock::time_point received;

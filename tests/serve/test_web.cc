@@ -442,6 +442,42 @@ TEST(WebServe, AWebSocketFromAnotherSitesPageIsRefused) {
   EXPECT_TRUE(c.Upgrade("/ws", "https://evil.example"));
 }
 
+// --allow holds for the page and the WebSocket (refused from outside); the shared key for each
+// message ("key" as in a UDP frame): without it no body comes back.
+TEST(WebServe, AllowAndTheSharedKeyHoldForThePageAndTheWebSocket) {
+  PageFolder page;
+  std::string log;
+  ServeOptions o = WebOptionsFor(page, page.dir / "cert", &log);
+  o.access.allow = {Cidr::Parse("10.0.0.0/8")};
+  {
+    WebServer s(o);
+    WebClient get(s.server.web_port(), true);
+    EXPECT_EQ(get.Get("/index.html").status, 403);
+    WebClient ws(s.server.web_port(), true);
+    EXPECT_FALSE(ws.Upgrade());
+    const ServeStats& st = s.Stop();
+    EXPECT_EQ(st.web.http_refused, 1);
+    EXPECT_EQ(st.web.connections_refused, 1);
+    EXPECT_NE(log.find("refused a WebSocket from 127.0.0.1"), std::string::npos) << log;
+  }
+  o.access.allow = {Cidr::Parse("127.0.0.0/8")};
+  o.access.key = "s3cret";
+  WebServer s(o);
+  WebClient c(s.server.web_port(), true);
+  ASSERT_TRUE(c.Upgrade());
+  ASSERT_TRUE(c.SendFrame(Frame(0.0, 0, "quest")));
+  EXPECT_EQ(c.ReadText(300).opcode, -1);  // no key: no body
+  std::string keyed = Frame(1 / 30.0, 0, "quest");
+  keyed.insert(1, "\"key\":\"s3cret\",");
+  ASSERT_TRUE(c.SendFrame(keyed));
+  EXPECT_EQ(c.ReadText().opcode, 1);
+  const ServeStats& st = s.Stop();
+  SCOPED_TRACE(log);
+  EXPECT_EQ(st.refused_key, 1);
+  EXPECT_EQ(st.web_frames, 1);
+  EXPECT_EQ(st.poses_sent, 1);
+}
+
 TEST(WebServe, ConnectionsRateAndIdleTimeAreBounded) {
   PageFolder page;
   std::string log;

@@ -6,6 +6,8 @@
 #include <csignal>
 #include <cstdio>
 #include <filesystem>
+#include <string>
+#include <vector>
 
 #include "command.h"
 #include "core/error.h"
@@ -49,6 +51,9 @@ ap::tool::Registration reg(
         bool web_plain = false;
         ap::serve::WebOptions web_limits;
         double stature = 0, arm_span = 0;
+        std::vector<std::string> allow;
+        std::string shared_key, shared_key_file, bind_users;
+        ap::serve::AccessOptions access;
       };
       auto a = std::make_shared<Args>();
       a->method.Add(app);
@@ -91,6 +96,30 @@ ap::tool::Registration reg(
                      "a user who sends nothing for S seconds leaves, freeing its place")
           ->capture_default_str()
           ->check(ap::tool::FiniteRange(0.1, 86400));
+      app.add_option("--allow", a->allow,
+                     "accept frames, the page and WebSockets only from this IPv4 address or "
+                     "network ADDR[/BITS] (repeatable; default: from anywhere)");
+      app.add_option("--shared-key-file", a->shared_key_file,
+                     "frames must carry the key on this file's first line (JSON \"key\", OSC "
+                     "/avatarposer/key); a file keeps it out of ps");
+      app.add_option("--shared-key", a->shared_key,
+                     "the shared key itself (visible in ps: for tests; prefer --shared-key-file)");
+      app.add_option("--bind-users", a->bind_users,
+                     "on: a user belongs to the source (UDP address and port, or WebSocket) that "
+                     "made it until it times out (default: on unless --listen is loopback)")
+          ->check(CLI::IsMember({"on", "off"}));
+      app.add_option("--per-source-users", a->access.users_per_source,
+                     "users one source IP may hold at once (0: no limit; default: 4 unless "
+                     "--listen is loopback)")
+          ->check(CLI::Range(0, 4096));
+      app.add_option("--per-source-joins", a->access.joins_per_s,
+                     "new users a second one source IP may make (0: no limit; default: 1 unless "
+                     "--listen is loopback)")
+          ->check(ap::tool::FiniteRange(0, 1e6));
+      app.add_option("--per-source-rate", a->access.frames_per_s,
+                     "frames a second one source IP may send, all inputs together (0: no limit; "
+                     "default: 600 unless --listen is loopback)")
+          ->check(ap::tool::FiniteRange(0, 1e7));
       app.add_option("--web", a->web,
                      "serve the WebXR page (HTTPS) and its WebSocket (/ws) on this TCP port of "
                      "--listen's address")
@@ -137,6 +166,8 @@ ap::tool::Registration reg(
           "  avatarposer serve --calibration configs/calibration.json --height 1.80\n"
           "  avatarposer serve --coords unity --vrchat 192.168.1.20:9000 --no-vmc\n"
           "  avatarposer serve --listen 0.0.0.0 --vrchat sender:9000 --vmc sender:39539 --tpose 3\n"
+          "  avatarposer serve --listen 0.0.0.0 --allow 192.168.1.0/24 --shared-key-file ~/ap.key "
+          "--web 8443 --vrchat sender:9000   (a Quest on a home network)\n"
           "  avatarposer serve --listen 0.0.0.0 --web 8443 --vrchat sender:9000   (the page: "
           "https://THIS-PC:8443/)\n"
           "  avatarposer serve --web 8080 --web-plain   (adb reverse tcp:8080 tcp:8080; "
@@ -158,6 +189,19 @@ ap::tool::Registration reg(
             throw ap::tool::UsageError(std::string(flag) + ": " + e.what());
           }
         }
+        o.access = a->access;
+        for (const std::string& net : a->allow) {
+          try {
+            o.access.allow.push_back(ap::serve::Cidr::Parse(net));
+          } catch (const ap::Error& e) {
+            throw ap::tool::UsageError(std::string("--allow: ") + e.what());
+          }
+        }
+        if (!a->shared_key.empty() && !a->shared_key_file.empty())
+          throw ap::tool::UsageError("give --shared-key or --shared-key-file, not both");
+        o.access.key =
+            a->shared_key_file.empty() ? a->shared_key : ap::serve::ReadKeyFile(a->shared_key_file);
+        if (!a->bind_users.empty()) o.access.bind_users = a->bind_users == "on" ? 1 : 0;
         o.user_timeout_s = a->user_timeout;
         o.vrchat_head = !a->no_head;
         o.in = ap::ParseCoords(a->coords);

@@ -519,6 +519,9 @@ json ParseJson(const char* begin, const char* end, const std::string& where) {
 void CheckGltf(const std::string& bytes, const std::string& where) {
   CheckInputSize(where, "the file is", bytes.size());
   if (bytes.compare(0, 4, "glTF") != 0) {
+    const std::size_t first = bytes.find_first_not_of(" \t\r\n");
+    if (first == std::string::npos || bytes[first] != '{')
+      throw Error(where + ": not a glTF file (neither a .glb's 'glTF' magic nor .gltf JSON)");
     CheckDocument(ParseJson(bytes.data(), bytes.data() + bytes.size(), where), nullptr, where);
     return;
   }

@@ -626,8 +626,9 @@ const NpyArray* NpzReader::Header(const std::string& name) {
     Fail(m->where, "corrupt zip: the member inflates to fewer bytes than stated");
   const NpyPrefix pre = ParsePrefix(head.data(), static_cast<std::size_t>(st.size), m->where);
   const std::size_t have = head.size();
-  head.resize(pre.data_begin);
-  if (ReadUpTo(f.get(), head.data() + have, head.size() - have, m->where) != head.size() - have)
+  head.resize(pre.data_begin);  // a header shorter than 12 bytes: already read
+  if (head.size() > have &&
+      ReadUpTo(f.get(), head.data() + have, head.size() - have, m->where) != head.size() - have)
     Fail(m->where, "corrupt zip: the member inflates to fewer bytes than stated");
   m->header = ParseHeaderDict(head.data(), pre, m->where);
   m->header.origin = where_ + ":" + name;

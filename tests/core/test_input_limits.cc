@@ -94,6 +94,12 @@ TEST(InputLimits, NpzDirectoryAndHeadersAreCheckedAgainstEachOther) {
              shorter +
                  ":a.npy: data shorter than the shape says: shape (1000000,) of '<f8' needs "
                  "8000000 bytes, the file has 16");
+  // A header length of 0 (the dict ends before the 12 bytes read first).
+  const std::string empty = std::string("\x93NUMPY\x01\x00\x00\x00", 10) + std::string(8, '\0');
+  const std::string no_dict =
+      Write("no-dict.npz", test::ZipOf({{"a.npy", 0, empty, test::Crc32(empty),
+                                         static_cast<std::uint32_t>(empty.size())}}));
+  EXPECT_HAS(ErrorOf([&] { ReadNpz(no_dict); }), no_dict + ":a.npy: malformed .npy header");
   // A directory that states more than deflate can make of the compressed bytes.
   test::ZipMember bomb = test::DeflatedZerosMember("a", test::NpyHeader("<f8", "(2,)"), 16);
   bomb.size = 300u << 20;
@@ -206,6 +212,7 @@ TEST(InputLimits, GltfStatedSizesAreChecked) {
        "only base64 data: URIs are read"},
       {R"({"buffers":[{"byteLength":4,"uri":"data:application/octet-stream;base64,AAA="}]})",
        "buffer 0 claims 4 bytes, its source holds 2"},
+      {"BVH\n", "not a glTF file"},
       {Glb("{}", 16).substr(0, 28), "the .glb header says 48 bytes, the file has 28"},
       {Glb("{}", 16).replace(8, 1, 1, '\x14'), "the .glb header says 20 bytes, the file has 48"},
   };

@@ -2,7 +2,7 @@
 // folder), the WebSocket receive bounds, the body message, the certificate made once and kept,
 // and Server with the bridge on a loopback port: HTTPS page files, refused paths, --cert/--key,
 // WSS frames through the UDP path to VRChat OSC, bodies back on the socket, bad, oversized and
-// too many messages, the connection limit and the idle timeout.
+// too many messages, the connection limit and the idle timeout, --allow and the shared key.
 #include <gtest/gtest.h>
 #include <sys/stat.h>
 

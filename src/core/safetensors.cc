@@ -129,9 +129,9 @@ std::int64_t SafeTensors::Entry::numel() const {
 }
 
 SafeTensors SafeTensors::Load(const std::string& path) {
-  CheckFileSize(path);  // before anything is read
   std::ifstream in(path, std::ios::binary);
   if (!in) Fail(path, "cannot open weights file");
+  CheckFileSize(path);  // before anything is read
   in.seekg(0, std::ios::end);
   const std::streamoff size = in.tellg();
   if (size < 0) Fail(path, "cannot read weights file");

@@ -11,6 +11,7 @@
 #include <random>
 #include <vector>
 
+#include "bench_main.h"
 #include "core/skeleton.h"
 #include "runtime/ik.h"
 
@@ -245,4 +246,4 @@ BENCHMARK(BM_SpineIk);
 
 }  // namespace
 
-BENCHMARK_MAIN();
+int main(int argc, char** argv) { return ap::bench::Main(argc, argv); }

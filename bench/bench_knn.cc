@@ -11,6 +11,7 @@
 #include <memory>
 #include <numeric>
 
+#include "bench_main.h"
 #include "offline/knn_pose.h"
 #include "runtime/kernels.h"
 
@@ -169,4 +170,4 @@ BENCHMARK(BM_KnnQuery_Nanoflann)->Apply(AllStrides)->Unit(benchmark::kMicrosecon
 }  // namespace
 }  // namespace ap
 
-BENCHMARK_MAIN();
+int main(int argc, char** argv) { return ap::bench::Main(argc, argv); }

@@ -20,6 +20,7 @@
 #include <string>
 #include <vector>
 
+#include "bench_main.h"
 #include "core/safetensors.h"
 #include "runtime/kernels.h"
 #include "runtime/network.h"
@@ -35,6 +36,7 @@ namespace {
 using ap::PoseNetwork;
 using ap::StreamMode;
 namespace kn = ap::kernels;
+namespace bench = ap::bench;
 
 // Random weights of the default network (54 -> 256, 3 layers, 8 heads, ff 2048), written with
 // the core safetensors writer in the trainer's format.
@@ -107,11 +109,22 @@ double CpuSeconds() {
   return static_cast<double>(ts.tv_sec) + 1e-9 * static_cast<double>(ts.tv_nsec);
 }
 
-// Rates of this run for the closing summary, by key (the last, measured, run of a benchmark
-// overwrites its estimation runs).
-std::map<std::string, double>& Rates() {
-  static std::map<std::string, double> r;
+// Rates of this run for the closing summary, by key: every timed run of a benchmark with its
+// iteration count. Google Benchmark's estimation runs come first with fewer iterations; the
+// measured runs (one per repetition) all have the final count.
+struct RateRuns {
+  long long iterations = 0;   // the largest count so far: the measured runs'
+  std::vector<double> rates;  // the rates of the runs with that count
+};
+std::map<std::string, RateRuns>& Rates() {
+  static std::map<std::string, RateRuns> r;
   return r;
+}
+void AddRate(const std::string& key, long long iterations, double rate) {
+  RateRuns& r = Rates()[key];
+  if (iterations < r.iterations) return;
+  if (iterations > r.iterations) r = RateRuns{iterations, {}};
+  r.rates.push_back(rate);
 }
 
 // Times the benchmark loop in thread CPU time and records `per_iteration` units per iteration.
@@ -120,7 +133,9 @@ void TimedLoop(benchmark::State& state, const std::string& key, double per_itera
   const double t0 = CpuSeconds();
   for (auto _ : state) body();
   const double el = CpuSeconds() - t0;
-  if (el > 0) Rates()[key] = per_iteration * static_cast<double>(state.iterations()) / el;
+  if (el > 0)
+    AddRate(key, static_cast<long long>(state.iterations()),
+            per_iteration * static_cast<double>(state.iterations()) / el);
 }
 
 const kn::Precision kPrecisions[] = {kn::Precision::kF32, kn::Precision::kBF16,
@@ -175,7 +190,7 @@ double PeakGflops(kn::Precision precision = kn::Precision::kF32) {
   const double g = KernelGflops(kn::BestIsa(), precision, 240, 512, 1024, 0.5);
   std::printf("single-core peak (runtime %s %s product 240x512x1024): %.1f GFLOP/s\n",
               kn::IsaName(kn::BestIsa()), kn::PrecisionName(precision), g);
-  Rates()[std::string("peak/") + kn::PrecisionName(precision)] = g;
+  AddRate(std::string("peak/") + kn::PrecisionName(precision), 1, g);
   return peaks[static_cast<int>(precision)] = g;
 }
 
@@ -385,56 +400,92 @@ BENCHMARK(BM_OutputSmoother);
 
 namespace {
 
-// The closing summary: the figures, each a rate or ratio of this run.
+// The closing summary: the figures, each a rate or ratio of this run, as the median of
+// its measured runs and, where there were several (--benchmark_repetitions), their range.
 void PrintSummary() {
   const auto& r = Rates();
   auto get = [&](const std::string& k) {
     auto it = r.find(k);
-    return it == r.end() ? 0.0 : it->second;
+    return it == r.end() ? bench::Spread{} : bench::SpreadOf(it->second.rates);
+  };
+  // " 1234 [1200..1250]"; a ratio's range is that of its numerator's runs over the median of
+  // its denominator's.
+  auto show = [](const bench::Spread& s, const char* format, double scale = 1) {
+    std::printf(format, s.median / scale);
+    if (s.runs > 1) {
+      std::printf(" [");
+      std::printf(format, s.min / scale);
+      std::printf("..");
+      std::printf(format, s.max / scale);
+      std::printf("]");
+    }
   };
   const std::string isa = kn::IsaName(kn::BestIsa());
-  std::printf("\nsummary (one core, this run; frames/s in thread CPU time)\n");
+  std::size_t runs = 0;
+  for (const auto& [key, v] : r) runs = std::max(runs, v.rates.size());
+  std::printf(
+      "\nsummary (one core; frames/s in thread CPU time; the median of %zu runs [min..max])\n",
+      runs);
   for (const char* v : {"paper", "streaming"}) {
     std::printf("  %-9s  40-frame forward:", v);
-    double best = 0;
+    bench::Spread best;
     for (kn::Precision p : kPrecisions) {
-      const double f = get(std::string("forward40/") + v + "/" + isa + "/" + kn::PrecisionName(p));
-      best = std::max(best, f);
-      if (f > 0) std::printf("  %s %.0f", kn::PrecisionName(p), f);
+      const bench::Spread f =
+          get(std::string("forward40/") + v + "/" + isa + "/" + kn::PrecisionName(p));
+      if (f.median > best.median) best = f;
+      if (f.runs == 0) continue;
+      std::printf("  %s ", kn::PrecisionName(p));
+      show(f, "%.0f");
     }
-    const double torch = std::max(get(std::string("torch/") + v + "/onednn"),
-                                  get(std::string("torch/") + v + "/ops"));
-    if (torch > 0) std::printf("  | libtorch %.0f | fastest / libtorch %.1fx", torch, best / torch);
+    bench::Spread torch = get(std::string("torch/") + v + "/onednn");
+    const bench::Spread ops = get(std::string("torch/") + v + "/ops");
+    if (ops.median > torch.median) torch = ops;
+    if (torch.runs > 0) {
+      std::printf("  | libtorch ");
+      show(torch, "%.0f");
+      std::printf(" | fastest / libtorch ");
+      show(best, "%.1fx", torch.median);
+    }
     std::printf("\n");
   }
   std::printf("  streaming step (layer cache), 1 user:");
   for (kn::Precision p : kPrecisions) {
-    const double f =
+    const bench::Spread f =
         get(std::string("step/streaming/layer-cache/") + isa + "/" + kn::PrecisionName(p));
-    if (f > 0) std::printf("  %s %.0f", kn::PrecisionName(p), f);
+    if (f.runs == 0) continue;
+    std::printf("  %s ", kn::PrecisionName(p));
+    show(f, "%.0f");
   }
-  const double torch_s = std::max(get("torch/streaming/onednn"), get("torch/streaming/ops"));
-  if (torch_s > 0) {
+  bench::Spread torch_s = get("torch/streaming/onednn");
+  const bench::Spread ops_s = get("torch/streaming/ops");
+  if (ops_s.median > torch_s.median) torch_s = ops_s;
+  if (torch_s.runs > 0) {
     std::printf("  | vs libtorch's forward:");
     for (kn::Precision p : kPrecisions) {
-      const double f =
+      const bench::Spread f =
           get(std::string("step/streaming/layer-cache/") + isa + "/" + kn::PrecisionName(p));
-      if (f > 0) std::printf("  %s %.1fx", kn::PrecisionName(p), f / torch_s);
+      if (f.runs == 0) continue;
+      std::printf("  %s ", kn::PrecisionName(p));
+      show(f, "%.1fx", torch_s.median);
     }
   }
   std::printf("\n  user-frames/s (StreamBatch):\n");
   for (kn::Precision p : kPrecisions) {
     std::printf("    %-5s", kn::PrecisionName(p));
     for (int n : {1, 4, 16, 64, 256}) {
-      const double f = get("batch/" + std::to_string(n) + "/" + kn::PrecisionName(p));
-      if (f > 0) std::printf("  N=%d %.0f", n, f);
+      const bench::Spread f = get("batch/" + std::to_string(n) + "/" + kn::PrecisionName(p));
+      if (f.runs == 0) continue;
+      std::printf("  N=%d ", n);
+      show(f, "%.0f");
     }
     std::printf("\n");
   }
   std::printf("  peak GFLOP/s:");
   for (kn::Precision p : kPrecisions) {
-    const double g = get(std::string("peak/") + kn::PrecisionName(p));
-    if (g > 0) std::printf("  %s %.1f", kn::PrecisionName(p), g);
+    const bench::Spread g = get(std::string("peak/") + kn::PrecisionName(p));
+    if (g.runs == 0) continue;
+    std::printf("  %s ", kn::PrecisionName(p));
+    show(g, "%.1f");
   }
   std::printf("\n");
 }
@@ -442,10 +493,7 @@ void PrintSummary() {
 }  // namespace
 
 int main(int argc, char** argv) {
-  benchmark::Initialize(&argc, argv);
-  if (benchmark::ReportUnrecognizedArguments(argc, argv)) return 1;
-  benchmark::RunSpecifiedBenchmarks();
-  PrintSummary();
-  benchmark::Shutdown();
-  return 0;
+  const int status = ap::bench::Main(argc, argv);
+  if (status == 0) PrintSummary();
+  return status;
 }

@@ -7,6 +7,7 @@
 #include <chrono>
 #include <cstdlib>
 
+#include "bench_main.h"
 #include "offline/train/model.h"
 #include "offline/train/synthetic_source.h"
 #include "offline/train/trainer.h"
@@ -138,4 +139,4 @@ BENCHMARK(BM_TrainStepPaper)->Arg(0)->Unit(benchmark::kMillisecond)->Iterations(
 
 }  // namespace
 
-BENCHMARK_MAIN();
+int main(int argc, char** argv) { return ap::bench::Main(argc, argv); }

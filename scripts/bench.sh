@@ -8,44 +8,74 @@
 #  3. training throughput of both variants with libtorch's and oneDNN's sgemm rates;
 #  4. the whole pipeline (features, network, FK, IK) per frame on a real take;
 #  5. data-parallel training: 1 process x 2 threads against 2 processes x 1 thread
-#     (scripts/bench-data-parallel.sh);
+#     (scripts/bench-data-parallel.sh, REPS times);
 #  6. start-up: `avatarposer --version` and `inspect` (no libtorch), and the trainer binary's
-#     --version (the one that links libtorch), best of 20 runs, with their peak memory;
+#     --version (the one that links libtorch), best, median and range of 20 runs, with their
+#     peak memory;
 #  7. the runtime in WebAssembly (make web) in node and headless Chromium against the native one, the shipped
 #     model on one core: the network step and the engine's frame at f32 and int8, and the ratio;
 #  8. the ONNX export (avatarposer onnx, docs/onnx.md) in onnxruntime (node, one thread) against
 #     our engine: the full window and the streaming step, ms per model frame, and the ratios.
+# Sections 1-5 run each figure REPS times (default 3; a figure of a busy machine moves by 15%
+# between runs minutes apart) and report the median and the range [min..max]: the benchmarks'
+# own table (bench/bench_main.h: Google Benchmark's aggregates in place of the runs, then the
+# median [min..max] of every figure), bench_runtime's closing summary, and the lines that close
+# sections 4 and 5; section 6 adds the median and range of its 20 runs to the best.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 BIN=${BIN:-build/bin}
 MODEL=${MODEL:-models/avatarposer.safetensors}
+REPS=${REPS:-3}
+spread() {  # numbers on stdin -> "median [min..max]" (format $1)
+  sort -g | awk -v f="$1" '{ v[NR] = $1 } END {
+    m = NR % 2 ? v[(NR + 1) / 2] : (v[NR / 2] + v[NR / 2 + 1]) / 2
+    printf f " [" f ".." f "]", m, v[1], v[NR] }'
+}
 echo "machine: $(nproc) cores, $(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2 | sed 's/^ //')"
 echo
 echo "== 1. runtime network (one core), f32 / bf16 / int8, one and many users, vs libtorch"
-taskset -c 0 "$BIN/bench_runtime" --benchmark_min_time=0.3
+taskset -c 0 "$BIN/bench_runtime" --benchmark_min_time=0.3 --benchmark_repetitions="$REPS"
 echo
 echo "== 2. IK"
-taskset -c 0 "$BIN/bench_ik"
+taskset -c 0 "$BIN/bench_ik" --benchmark_repetitions="$REPS"
 if [ -x "$BIN/bench_train" ]; then
   echo
   echo "== 3. training throughput (windows/s) and BLAS rates"
-  AP_BENCH_THREADS=${AP_BENCH_THREADS:-1} "$BIN/bench_train" --benchmark_filter='TrainStep.*/1/|Sgemm|Mm'
+  AP_BENCH_THREADS=${AP_BENCH_THREADS:-1} "$BIN/bench_train" --benchmark_filter='TrainStep.*/1/|Sgemm|Mm' \
+    --benchmark_repetitions="$REPS"
 fi
 if [ -f "$MODEL" ]; then
   echo
-  echo "== 4. whole pipeline on a real take (assimp-testmodels 01_01.bvh)"
-  taskset -c 0 "$BIN/avatarposer" run --model "$MODEL" --input /usr/share/assimp/models/BVH/01_01.bvh \
-    --out "$(mktemp -d)/bench.bvh"
+  echo "== 4. whole pipeline on a real take (assimp-testmodels 01_01.bvh), $REPS runs"
+  take_dir=$(mktemp -d)
+  per_frame=""
+  for _ in $(seq "$REPS"); do
+    line=$(taskset -c 0 "$BIN/avatarposer" run --model "$MODEL" \
+      --input /usr/share/assimp/models/BVH/01_01.bvh --out "$take_dir/bench.bvh" | sed -n 1p)
+    echo "  $line"
+    per_frame+=$(sed -E 's/.*; ([0-9.]+) us per model frame.*/\1/' <<<"$line")$'\n'
+  done
+  rm -rf "$take_dir"
+  echo "  us per model frame: $(printf '%s' "$per_frame" | spread '%.1f')"
 fi
 if [ -x "$BIN/bench_train" ]; then
   echo
-  echo "== 5. data-parallel training, 1 process x 2 threads vs 2 processes x 1 thread"
-  BIN="$BIN" bash scripts/bench-data-parallel.sh
+  echo "== 5. data-parallel training, 1 process x 2 threads vs 2 processes x 1 thread, $REPS runs"
+  dp=""
+  for _ in $(seq "$REPS"); do
+    run_out=$(BIN="$BIN" bash scripts/bench-data-parallel.sh)
+    sed 's/^/  /' <<<"$run_out"
+    # "windows/s: 1x2 A, 2x1 B, ratio 2x1 / 1x2 = R" -> "A B R"
+    dp+=$(sed -n 's/^windows\/s: 1x2 \([0-9.]*\), 2x1 \([0-9.]*\), .* = \([0-9.]*\)$/\1 \2 \3/p' <<<"$run_out")$'\n'
+  done
+  echo "  windows/s 1x2 $(awk 'NF { print $1 }' <<<"$dp" | spread '%.1f')," \
+    "2x1 $(awk 'NF { print $2 }' <<<"$dp" | spread '%.1f')," \
+    "ratio 2x1 / 1x2 $(awk 'NF { print $3 }' <<<"$dp" | spread '%.2f')"
 fi
 echo
-echo "== 6. start-up (best of 20; only avatarposer-train links libtorch)"
-startup() {  # label, command...: the best wall time of 20 runs and the peak RSS of the last
-  local label=$1 best=999999 t0 t1 ms rss
+echo "== 6. start-up (best, then median [min..max] of 20; only avatarposer-train links libtorch)"
+startup() {  # label, command...: the wall times of 20 runs and the peak RSS of the last
+  local label=$1 best=999999 t0 t1 ms rss all=""
   shift
   for _ in $(seq 20); do
     t0=$(date +%s%N)
@@ -53,13 +83,15 @@ startup() {  # label, command...: the best wall time of 20 runs and the peak RSS
     t1=$(date +%s%N)
     ms=$(( (t1 - t0) / 1000 ))
     [ "$ms" -lt "$best" ] && best=$ms
+    all+="$(awk -v us="$ms" 'BEGIN { print us / 1000 }')"$'\n'
   done
   local tmp
   tmp=$(mktemp)
   /usr/bin/time -f '%M' -o "$tmp" "$@" >/dev/null 2>&1 || true
   rss=$(tail -1 "$tmp")
   rm -f "$tmp"
-  printf '  %-44s %8.1f ms  %6d KB peak RSS\n' "$label" "$(awk -v us="$best" 'BEGIN { print us / 1000 }')" "$rss"
+  printf '  %-44s %8.1f ms  %6d KB peak RSS  (%s ms)\n' "$label" \
+    "$(awk -v us="$best" 'BEGIN { print us / 1000 }')" "$rss" "$(printf '%s' "$all" | spread '%.1f')"
 }
 startup "avatarposer --version" "$BIN/avatarposer" --version
 startup "avatarposer inspect 01_01.bvh" "$BIN/avatarposer" inspect /usr/share/assimp/models/BVH/01_01.bvh

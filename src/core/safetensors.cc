@@ -12,6 +12,7 @@
 #include "core/atomic_file.h"
 #include "core/error.h"
 #include "core/input_limits.h"
+#include "core/json_limits.h"
 
 namespace ap {
 
@@ -178,7 +179,7 @@ SafeTensors SafeTensors::FromHeader(const char* hb, std::size_t n, std::size_t d
                                     const std::string& origin) {
   SafeTensors st;
   st.origin_ = origin;
-  nlohmann::json header = nlohmann::json::parse(hb, hb + n, nullptr, false);
+  nlohmann::json header = ParseJsonBounded(hb, hb + n, origin);
   if (header.is_discarded()) Fail(origin, "header is not valid JSON");
   if (!header.is_object()) Fail(origin, "header must be a JSON object");
   std::vector<std::pair<std::size_t, std::size_t>> ranges;

@@ -15,6 +15,7 @@
 #include "core/atomic_file.h"
 #include "core/error.h"
 #include "core/input_limits.h"
+#include "core/json_limits.h"
 #include "core/rotation.h"
 #include "io/export.h"
 
@@ -509,7 +510,7 @@ void CheckDocument(const json& doc, const std::uint64_t* bin, const std::string&
 }
 
 json ParseJson(const char* begin, const char* end, const std::string& where) {
-  json doc = json::parse(begin, end, nullptr, false);
+  json doc = ParseJsonBounded(begin, end, where);
   if (doc.is_discarded()) throw Error(where + ": the glTF JSON does not parse");
   return doc;
 }

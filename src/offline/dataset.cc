@@ -19,6 +19,7 @@
 #include "core/atomic_file.h"
 #include "core/error.h"
 #include "core/input_limits.h"
+#include "core/json_limits.h"
 #include "runtime/features.h"
 
 namespace ap {
@@ -185,7 +186,8 @@ std::shared_ptr<const Dataset> Dataset::FromBytes(std::shared_ptr<const char> by
     return v.get<std::uint64_t>();
   };
   try {
-    const auto h = nlohmann::json::parse(header);
+    const auto h = ParseJsonBounded(header.begin(), header.end(), path);
+    if (h.is_discarded()) throw Error(path + ": bad dataset header: not JSON");
     if (count(h.at("version"), "version") != 1) throw Error(path + ": unsupported dataset version");
     ds->info_.fps = h.at("fps").get<double>();
     const auto trackers = count(h.at("num_trackers"), "num_trackers");

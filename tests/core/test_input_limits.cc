@@ -159,6 +159,17 @@ TEST(InputLimits, SafetensorsOverTheLimitIsRefusedBeforeReading) {
   // The same header in a file without its data: refused from the header, nothing allocated.
   const std::string small = Write("short.safetensors", bytes);
   EXPECT_HAS(ErrorOf([&] { SafeTensors::Load(small); }), "truncated: its data ends at byte");
+  // A header of 1.1 million values (2.2 MB, some 40 MB parsed) is refused while it is parsed.
+  std::string values = R"({"a":[0)";
+  for (int i = 0; i < 1100000; ++i) values += ",0";
+  values += "]}";
+  std::string many(8, '\0');
+  for (int i = 0; i < 8; ++i) many[i] = static_cast<char>((values.size() >> (8 * i)) & 0xFF);
+  const std::string many_path = Write("many.safetensors", many + values);
+  EXPECT_HAS(ErrorOf([&] { SafeTensors::Load(many_path); }),
+             many_path + ": the JSON header holds more than 1048576 values");
+  EXPECT_HAS(ErrorOf([&] { CheckGltf(values, "many.gltf"); }),
+             "many.gltf: the JSON header holds more than 1048576 values");
   // A header read first, then the data: an honest file loads as before.
   SafeTensorsWriter w;
   const std::vector<float> v = {1, 2, 3};

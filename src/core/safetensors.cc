@@ -18,7 +18,9 @@ namespace ap {
 
 namespace {
 
-constexpr std::uint64_t kMaxHeader = 100u << 20;  // as the reference implementation
+// The reference implementation allows 100 MiB; ours hold a few kB (the config, the self-check),
+// and a header is parsed into a tree several times its size.
+constexpr std::uint64_t kMaxHeader = std::uint64_t(16) << 20;
 
 [[noreturn]] void Fail(const std::string& origin, const std::string& what) {
   throw Error(origin + ": " + what);
@@ -168,7 +170,7 @@ std::uint64_t SafeTensors::HeaderLength(const std::uint8_t* data, std::size_t si
                      " bytes, a safetensors file starts with an 8-byte header length");
   std::uint64_t n = 0;
   for (int i = 7; i >= 0; --i) n = n << 8 | data[i];
-  if (n > kMaxHeader) Fail(origin, "header length " + std::to_string(n) + " is implausibly large");
+  CheckInputSize(origin, "the header length is implausibly large:", n, kMaxHeader);
   if (n > size - 8)
     Fail(origin, "truncated: header says " + std::to_string(n) + " bytes of JSON, the file has " +
                      std::to_string(size - 8) + " after the length");

@@ -115,6 +115,14 @@ TEST(InputLimitsPeak, SafetensorsIsRefusedBySeal) {
       Write(dir, "huge.safetensors", bytes + json, 8 + json.size() + 640000000ull);
   ExpectRefusedWithin(dir, "seal '" + path + "' --out '" + (dir / "out.safetensors") + "'",
                       path + ": the file is");
+  // A header length of 64 MiB (the reference implementation allows 100) in a 65 MiB file.
+  std::string len(8, '\0');
+  len[3] = 4;  // 4 << 24
+  const std::string header = Write(dir, "header.safetensors", len, 65u << 20);
+  ExpectRefusedWithin(dir, "seal '" + header + "' --out '" + (dir / "out.safetensors") + "'",
+                      header +
+                          ": the header length is implausibly large: 67108864 bytes (64 MiB), "
+                          "more than the limit of 16 MiB");
 }
 
 TEST(InputLimitsPeak, ApdsHeaderIsRefusedByEval) {

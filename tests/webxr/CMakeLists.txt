@@ -17,6 +17,7 @@ if(TARGET avatarposer)
       COMMAND ${CMAKE_COMMAND} -E env NODE=${AP_NODE}
         bash ${CMAKE_CURRENT_SOURCE_DIR}/run.sh ${mode} $<TARGET_FILE_DIR:avatarposer> ${AP_WEB_DIR}
         ${CMAKE_CURRENT_BINARY_DIR}/out-${mode})
-    set_tests_properties(webxr_${name} PROPERTIES TIMEOUT 180 LABELS webxr)
+    # One at a time: each drives a Chromium that renders in software.
+    set_tests_properties(webxr_${name} PROPERTIES TIMEOUT 300 LABELS webxr RUN_SERIAL ON)
   endwhile()
 endif()

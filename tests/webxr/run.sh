@@ -7,8 +7,9 @@
 # --coords openxr`), with the left controller disconnected for one second (IWER's `connected`).
 # The page reads them back through WebXR (viewer pose, grip spaces), and
 #   local: runs the runtime in WebAssembly in the page (served by python3's http.server);
-#   serve: sends the frames to `avatarposer serve --web` over WSS (its self-signed certificate),
-#          draws the bodies serve sends back, and oscdump (liblo-tools) listens as VRChat.
+#   serve: sends the frames to `avatarposer serve --web --shared-key K` over WSS (its self-signed
+#          certificate; the key from the page's #key=K), draws the bodies serve sends back, and
+#          oscdump (liblo-tools) listens as VRChat.
 # Checks: the page's bodies equal `avatarposer run --calibration xr` on the same device poses
 # (MPJPE <= 0.5 cm over the bodies matched by time, lost controller included), the poses read
 # back equal the poses set, the controller was seen lost, and (serve) VRChat OSC tracker
@@ -22,7 +23,7 @@ HERE=$(cd "$(dirname "$0")" && pwd)
 AP="$BIN/avatarposer"
 NODE=${NODE:-node}
 TAKE=${AP_WEBXR_TAKE:-/usr/share/assimp/models/BVH/01_01.bvh}
-ROWS=${AP_WEBXR_ROWS:-720} # 6 s of the 120 Hz take, one row per XR frame
+ROWS=${AP_WEBXR_ROWS:-480} # 4 s of the 120 Hz take, one row per XR frame
 fail() {
   echo "webxr test ($MODE) FAILED: $*" >&2
   exit 1
@@ -76,10 +77,11 @@ else
   OSC=$(free_port)
   oscdump -L "$OSC" >"$OUT/oscdump.log" 2>&1 &
   pids+=($!)
-  XDG_CONFIG_HOME="$OUT/config" timeout 120 "$AP" serve --web "$PORT" --web-root "$SITE" --port 0 --osc-port -1 \
-    --vrchat "127.0.0.1:$OSC" --no-vmc --floor on --duration 100 --log-every 0 >"$OUT/serve.log" 2>&1 &
+  XDG_CONFIG_HOME="$OUT/config" timeout 220 "$AP" serve --web "$PORT" --web-root "$SITE" --port 0 --osc-port -1 \
+    --vrchat "127.0.0.1:$OSC" --no-vmc --floor on --duration 200 --log-every 0 \
+    --shared-key webxr-test-key >"$OUT/serve.log" 2>&1 &
   pids+=($!)
-  URL="https://127.0.0.1:$PORT/index.html?selftest=take-xr.txt&ref=take-ref.txt&send"
+  URL="https://127.0.0.1:$PORT/index.html?selftest=take-xr.txt&ref=take-ref.txt&send#key=webxr-test-key"
   flags="--ignore-certificate-errors"
 fi
 for _ in $(seq 100); do
@@ -87,7 +89,7 @@ for _ in $(seq 100); do
   sleep 0.1
 done
 
-CHROMIUM_EXTRA_FLAGS="$flags" timeout 110 "$NODE" "$HERE/../viewer/cdp.js" --timeout 100 --size 960x540 \
+CHROMIUM_EXTRA_FLAGS="$flags" timeout 200 "$NODE" "$HERE/../viewer/cdp.js" --timeout 190 --size 640x360 \
   "$URL" "$OUT/webxr-$MODE.png" | tee "$OUT/cdp-$MODE.log" || fail "chromium run failed (see above)"
 title=$(sed -n 's/^title: //p' "$OUT/cdp-$MODE.log")
 # "ok rows R bodies B matched N mpjpe M cm max X cm lost L readback E mm A deg"
@@ -110,5 +112,5 @@ if [ "$MODE" = serve ]; then
   [ "$n" -gt 100 ] || fail "oscdump received $n VRChat tracker messages (serve.log: $(tail -3 "$OUT/serve.log"))"
   echo "VRChat OSC: $n tracker messages at oscdump"
 fi
-[ "$(wc -c <"$OUT/webxr-$MODE.png")" -gt 20000 ] || fail "webxr-$MODE.png is suspiciously small"
+[ "$(wc -c <"$OUT/webxr-$MODE.png")" -gt 10000 ] || fail "webxr-$MODE.png is suspiciously small"
 echo "webxr test ($MODE) passed: $title; screenshot $OUT/webxr-$MODE.png"

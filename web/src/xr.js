@@ -7,7 +7,8 @@
 //
 // Without a headset (no WebXR, or ?emulate), the page installs IWER (Meta's WebXR emulation
 // runtime) as a Meta Quest 3, with its dev UI to move the emulated devices.
-// URL options: ?emulate, ?send (start in "Send to PC" mode), ?height=1.80, ?selftest=CSV&ref=CSV
+// URL options: ?emulate, ?send (start in "Send to PC" mode), ?height=1.80, #key=KEY (serve's
+// --shared-key, sent in each frame), ?selftest=CSV&ref=CSV
 // (tests/web/run-webxr.sh: replays a device-pose CSV through the emulated devices and compares
 // the bodies with `avatarposer run`'s; selftest.js).
 import {
@@ -30,6 +31,7 @@ import {
 import { SkeletonView, makeLabel, makeTracker } from '../../viewer/src/scene.js';
 
 const params = new URLSearchParams(location.search);
+const SHARED_KEY = new URLSearchParams(location.hash.slice(1)).get('key');
 const $ = (id) => document.getElementById(id);
 const TRACKERS = ['head', 'left', 'right'];
 const HEAD_JOINT = 15;
@@ -256,10 +258,12 @@ class PcLink {
     this.state = 'connecting';
   }
 
-  // One frame of device poses (OpenXR convention) at time t.
+  // One frame of device poses (OpenXR convention) at time t, with serve's shared key when the
+  // page's address carries one (#key=..., a fragment: the browser never sends it in a request).
   send(t, devices) {
     if (this.socket.readyState !== WebSocket.OPEN) return false;
     const frame = { v: 1, t };
+    if (SHARED_KEY) frame.key = SHARED_KEY;
     TRACKERS.forEach((name, i) => {
       frame[name] = devices[i].valid ? { p: devices[i].p, q: devices[i].q } : null;
     });
@@ -314,6 +318,7 @@ class LivePage {
     this.body = null;
     this.link = null;
     this.selftest = null;
+    this.selftestFrames = 0;
   }
 
   async start() {
@@ -402,7 +407,8 @@ class LivePage {
     this.scene.frameCamera(body);
     this.scene.showTrackers(this.devices, !!frame);
     this.updateStatus();
-    this.scene.render();
+    // The self-test draws one frame in 30 (software rendering would pace the replay).
+    if (!this.selftest || this.selftest.done || ++this.selftestFrames % 30 === 0) this.scene.render();
   }
 
   step(t, devices) {
@@ -426,7 +432,8 @@ class LivePage {
     if (this.link) mode = `Send to PC: ${this.link.state}, ${this.link.sent} frames sent, ${this.link.bodies} bodies back`;
     const text = `${mode}\n${fps.toFixed(0)} fps; ${seen} (${this.hands ? 'hands' : 'controllers'})`;
     $('stats').textContent = text + (tpose.state !== 'none' ? `\nT-pose: ${tpose.state} ${tpose.message || ''}` : '');
-    this.scene.setLabel(tpose.state === 'capturing' ? 'T-pose: hold still' : `${this.stepMs.toFixed(2)} ms  ${fps.toFixed(0)} fps`);
+    const engine = this.link ? 'PC' : `${this.stepMs.toFixed(2)} ms`;
+    this.scene.setLabel(tpose.state === 'capturing' ? 'T-pose: hold still' : `${engine}  ${fps.toFixed(0)} fps`);
   }
 }
 

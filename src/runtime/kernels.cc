@@ -1063,6 +1063,38 @@ const std::uint32_t* ConvertRows(const float* a, int lda, int m, const PackedLin
   return t.words.data();
 }
 
+#if AP_HAVE_AVX512_KERNELS || AP_HAVE_SIMD128_KERNELS
+// Linear's operands as the kernels read them (each kernel sets the panel and columns it runs):
+// float32 rows, or the rows converted to bf16 pairs / int8 quadruples with their scales.
+Block LinearOperands(const float* a, int lda, const std::uint32_t* aq, const float* ascale,
+                     const PackedLinear& w, float* c, int ldc, const float* r, int ldr, bool relu) {
+  Block q{};
+  q.w = &w;
+  q.c = c;
+  q.ldc = ldc;
+  q.r = r;
+  q.ldr = ldr;
+  q.relu = relu;
+  switch (w.precision()) {
+    case Precision::kF32:
+      q.a = a;
+      q.lda = lda;
+      q.kg = w.k();
+      break;
+    case Precision::kBF16:
+      q.aq = aq;
+      q.lda = q.kg = (w.k() + 1) / 2;
+      break;
+    case Precision::kInt8:
+      q.aq = aq;
+      q.ascale = ascale;
+      q.lda = q.kg = (w.k() + 3) / 4;
+      break;
+  }
+  return q;
+}
+#endif
+
 }  // namespace
 
 void Linear(const float* a, int lda, int m, const PackedLinear& w, float* c, int ldc,
@@ -1072,54 +1104,26 @@ void Linear(const float* a, int lda, int m, const PackedLinear& w, float* c, int
   const float* ascale = ThreadRows().scales.data();
 #if AP_HAVE_AVX512_KERNELS
   if (w.isa() == Isa::kAvx512) {
-    Block q{};
-    q.w = &w;
-    q.c = c;
-    q.ldc = ldc;
-    q.r = r;
-    q.ldr = ldr;
-    q.relu = relu;
+    const Block q = LinearOperands(a, lda, aq, ascale, w, c, ldc, r, ldr, relu);
     switch (w.precision()) {
       case Precision::kF32:
-        q.a = a;
-        q.lda = lda;
-        q.kg = w.k();
         return LinearAvx512<RunF32, 0>(q, m);
       case Precision::kBF16:
-        q.aq = aq;
-        q.lda = q.kg = (w.k() + 1) / 2;
         return LinearAvx512<RunBf16, 0>(q, m);
       case Precision::kInt8:
-        q.aq = aq;
-        q.ascale = ascale;
-        q.lda = q.kg = (w.k() + 3) / 4;
         return LinearAvx512<RunInt8, 16>(q, m);
     }
   }
 #endif
 #if AP_HAVE_SIMD128_KERNELS
   if (w.isa() == Isa::kSimd128) {
-    Block q{};
-    q.w = &w;
-    q.c = c;
-    q.ldc = ldc;
-    q.r = r;
-    q.ldr = ldr;
-    q.relu = relu;
+    const Block q = LinearOperands(a, lda, aq, ascale, w, c, ldc, r, ldr, relu);
     switch (w.precision()) {
       case Precision::kF32:
-        q.a = a;
-        q.lda = lda;
-        q.kg = w.k();
         return LinearSimd128<RunF32Simd, 2, 3>(q, m);
       case Precision::kBF16:
-        q.aq = aq;
-        q.lda = q.kg = (w.k() + 1) / 2;
         return LinearSimd128<RunBf16Simd, 2, 3>(q, m);
       case Precision::kInt8:
-        q.aq = aq;
-        q.ascale = ascale;
-        q.lda = q.kg = (w.k() + 3) / 4;
         return LinearSimd128<RunInt8Simd, 1, 2>(q, m);
     }
   }

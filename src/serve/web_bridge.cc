@@ -11,7 +11,9 @@
 #include "serve/web_bridge.h"
 
 #include <arpa/inet.h>
+#include <ifaddrs.h>
 #include <libwebsockets.h>
+#include <net/if.h>
 #include <netdb.h>
 #include <sys/eventfd.h>
 #include <sys/socket.h>
@@ -506,11 +508,35 @@ int WebBridge::port() const { return impl_->port; }
 const std::string& WebBridge::fingerprint() const { return impl_->tls.fingerprint; }
 int WebBridge::wake_fd() const { return impl_->wake; }
 
+std::vector<std::string> PageAddresses(const std::string& scheme, const std::string& host,
+                                       int port) {
+  const std::string tail = ":" + std::to_string(port) + "/";
+  if (host != "0.0.0.0") return {scheme + "://" + host + tail};
+  std::vector<std::string> out;
+  ifaddrs* list = nullptr;
+  if (getifaddrs(&list) != 0) return {scheme + "://" + host + tail};
+  for (const ifaddrs* i = list; i; i = i->ifa_next) {
+    if (!i->ifa_addr || i->ifa_addr->sa_family != AF_INET || !(i->ifa_flags & IFF_UP)) continue;
+    char text[INET_ADDRSTRLEN];
+    const auto* a = reinterpret_cast<const sockaddr_in*>(i->ifa_addr);
+    if (inet_ntop(AF_INET, &a->sin_addr, text, sizeof text))
+      out.push_back(scheme + "://" + text + tail);
+  }
+  freeifaddrs(list);
+  if (out.empty()) out.push_back(scheme + "://" + host + tail);
+  return out;
+}
+
 std::string WebBridge::Description() const {
   const Impl& m = *impl_;
   const std::string at = m.host + ":" + std::to_string(m.port);
   std::string s = "web page " + m.scheme + "://" + at + "/ (from " + m.root + "), WebSocket " +
                   (m.o.plain ? "ws" : "wss") + "://" + at + "/ws";
+  if (m.host == "0.0.0.0") {
+    s += " (every interface: open";
+    for (const std::string& url : PageAddresses(m.scheme, m.host, m.port)) s += " " + url;
+    s += ")";
+  }
   if (m.o.plain) return s + " (plain HTTP: a secure context only as http://localhost)";
   return s + "; certificate " + m.tls.cert + (m.tls.made ? " (made now: " + m.tls.note + ")" : "") +
          ", SHA-256 fingerprint " + m.tls.fingerprint;

@@ -75,6 +75,12 @@ class WebReceiver {
 // convention), metres.
 std::string BodyMessage(const std::string& user, const BodyPose& body, Coords coords);
 
+// The page's addresses, SCHEME://HOST:PORT/: one for a host, or for 0.0.0.0 (every interface)
+// one per IPv4 address of this machine that is up, loopback included, so that a person knows
+// what to type into the headset's browser.
+std::vector<std::string> PageAddresses(const std::string& scheme, const std::string& host,
+                                       int port);
+
 class WebBridge {
  public:
   using Clock = std::chrono::steady_clock;

@@ -6,6 +6,7 @@
 #include <gtest/gtest.h>
 #include <sys/stat.h>
 
+#include <algorithm>
 #include <atomic>
 #include <cstdlib>
 #include <filesystem>
@@ -192,6 +193,15 @@ ServeOptions WebOptionsFor(const PageFolder& page, const std::string& cert_dir, 
   o.web.cert_dir = cert_dir;
   o.log = [log](const std::string& line) { *log += line + "\n"; };
   return o;
+}
+
+TEST(WebServe, PageAddressesNameWhatToOpen) {
+  EXPECT_EQ(PageAddresses("https", "127.0.0.1", 8443),
+            std::vector<std::string>{"https://127.0.0.1:8443/"});
+  // Every interface: this machine's addresses, loopback among them, never 0.0.0.0 itself.
+  const std::vector<std::string> all = PageAddresses("https", "0.0.0.0", 8443);
+  EXPECT_NE(std::find(all.begin(), all.end(), "https://127.0.0.1:8443/"), all.end());
+  EXPECT_EQ(std::find(all.begin(), all.end(), "https://0.0.0.0:8443/"), all.end());
 }
 
 TEST(WebServe, HttpsServesThePageFilesWithTheirTypes) {

@@ -319,6 +319,7 @@ class LivePage {
     this.link = null;
     this.selftest = null;
     this.selftestFrames = 0;
+    this.statusTime = -Infinity;
   }
 
   async start() {
@@ -406,7 +407,12 @@ class LivePage {
     this.scene.showBody(body || null, $('own-body').checked);
     this.scene.frameCamera(body);
     this.scene.showTrackers(this.devices, !!frame);
-    this.updateStatus();
+    // The status lines and the mirror's label four times a second, not every frame (the label
+    // is a new canvas texture whenever its text changes).
+    if (!(time - this.statusTime < 250)) {
+      this.statusTime = time;
+      this.updateStatus();
+    }
     // The self-test draws one frame in 30 (software rendering would pace the replay).
     if (!this.selftest || this.selftest.done || ++this.selftestFrames % 30 === 0) this.scene.render();
   }

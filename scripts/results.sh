@@ -3,8 +3,9 @@
 # when its model file is missing (every learned method with the same budget, below), export
 # it, evaluate it on P1 and P2 (with and without IK) into results/<protocol>/<method>.json,
 # then write docs/results.md and docs/images/results-*.png with `avatarposer report`.
-# Whatever exists is kept (checkpoints resume, models and results are not redone), so an
-# interrupted run goes on where it stopped; delete a file to redo it.
+# Whatever exists is kept (checkpoints resume, models and results are not redone; a method with
+# results on every protocol needs neither its model nor the test sets), so an interrupted run goes
+# on where it stopped; delete a file to redo it.
 #
 #   scripts/results.sh                              # every method
 #   METHODS="avatarposer knn" scripts/results.sh    # some of them (the page lists every method
@@ -75,10 +76,13 @@ method() {
 }
 field() { method "$1" | cut -d'|' -f"$2"; }
 
+# The protocols on which method $1 has no results yet.
+missing() { for p in $PROTOCOLS; do [ -f "$RESULTS/$p/$1.json" ] || echo "$p"; done; }
+
 [ -x "$AP" ] || { echo "results.sh: no $AP (make, or set AP=)" >&2; exit 1; }
 for m in $METHODS; do method "$m" >/dev/null; done
 for m in $METHODS; do
-  for p in $PROTOCOLS; do
+  for p in $(missing "$m"); do
     [ -f "$(data_of "$p" "$m")" ] || { echo "results.sh: no $(data_of "$p" "$m") (make prepared prepared-4)" >&2; exit 1; }
   done
 done
@@ -86,6 +90,8 @@ mkdir -p models/table runs/table
 for p in $PROTOCOLS; do mkdir -p "$RESULTS/$p"; done
 
 for m in $METHODS; do
+  todo=$(missing "$m")
+  [ -n "$todo" ] || { echo "== $m: results exist on every protocol"; continue; }
   train=$(field "$m" 3)
   eval_opts=$(field "$m" 4)
   if [ -n "$train" ]; then
@@ -98,9 +104,8 @@ for m in $METHODS; do
     fi
     eval_opts="--model $model"
   fi
-  for p in $PROTOCOLS; do
+  for p in $todo; do
     out=$RESULTS/$p/$m.json
-    [ -f "$out" ] && { echo "== $m on $p: $out exists"; continue; }
     echo "== $m on $p"
     # shellcheck disable=SC2086
     "$AP" eval $eval_opts --data "$(data_of "$p" "$m")" --ik both --trace "$(trace_of "$p")" \

@@ -116,7 +116,26 @@ ReportPass ParsePass(const nlohmann::json& j, const std::string& key, const std:
   p.mean = MetricsFromJson(j, where);
   if (!j.contains("n_sequences") || !j["n_sequences"].is_number_unsigned())
     throw Error(where + ": no 'n_sequences' (a count)");
-  p.n_sequences = j["n_sequences"].get<std::size_t>();
+  const std::size_t n_sequences = j["n_sequences"].get<std::size_t>();
+  if (!j.contains("per_sequence") || !j["per_sequence"].is_array())
+    throw Error(where + ": no 'per_sequence' (an array of each take's metrics, as avatarposer " +
+                "eval --json writes it)");
+  std::size_t frames = 0;
+  for (std::size_t i = 0; i < j["per_sequence"].size(); ++i) {
+    const nlohmann::json& e = j["per_sequence"][i];
+    std::string entry = where + ": per_sequence[" + std::to_string(i) + "]";
+    if (e.is_object() && e.contains("name") && e["name"].is_string())
+      entry += " (" + e["name"].get<std::string>() + ")";
+    SequenceMetrics take = MetricsFromJson(e, entry);
+    take.name = GetString(e, "name", entry, true);
+    if (take.name.empty()) throw Error(entry + ": empty 'name'");
+    frames += take.frames;
+    p.takes.push_back(std::move(take));
+  }
+  if (p.takes.size() != n_sequences || frames != p.mean.frames)
+    throw Error(where + ": 'per_sequence' holds " + std::to_string(p.takes.size()) + " takes of " +
+                std::to_string(frames) + " frames, but 'n_sequences' and 'n_frames' are " +
+                std::to_string(n_sequences) + " and " + std::to_string(p.mean.frames));
   p.ik = key == "no_ik" ? "off" : GetString(j, "ik", where, false);
   if (p.ik.empty()) p.ik = "on";
   p.per_joint = j.contains("per_joint_mpjpe_cm");
@@ -164,28 +183,51 @@ ReportData LoadReportData(const std::string& dir) {
     if (!present.count(name)) continue;
     ReportProtocol p;
     p.name = name;
-    std::string first;  // the file the others must agree with
-    std::size_t seqs = 0, frames = 0;
+    std::string first;                   // the file the others must agree with
+    std::vector<SequenceMetrics> takes;  // its takes
+    std::size_t frames = 0;
     for (const ReportMethod& m : d.methods) {
       const fs::path path = fs::path(dir) / name / (m.name + ".json");
       p.entries.push_back(LoadEntry(path, m, name));
       for (const auto* pass : {&p.entries.back().ik, &p.entries.back().no_ik}) {
         if (!*pass) continue;
+        const std::vector<SequenceMetrics>& t = (*pass)->takes;
         if (first.empty()) {
           first = path.string();
-          seqs = (*pass)->n_sequences;
+          takes = t;
           frames = (*pass)->mean.frames;
-        } else if ((*pass)->n_sequences != seqs || (*pass)->mean.frames != frames) {
-          throw Error(path.string() + ": " + std::to_string((*pass)->n_sequences) + " sequences, " +
-                      std::to_string((*pass)->mean.frames) + " frames, but " + first + " has " +
-                      std::to_string(seqs) + " and " + std::to_string(frames) +
-                      ": not the same test set");
+          continue;
         }
+        if (t.size() != takes.size() || (*pass)->mean.frames != frames)
+          throw Error(path.string() + ": " + std::to_string(t.size()) + " sequences, " +
+                      std::to_string((*pass)->mean.frames) + " frames, but " + first + " has " +
+                      std::to_string(takes.size()) + " and " + std::to_string(frames) +
+                      ": not the same test set");
+        for (std::size_t k = 0; k < t.size(); ++k)
+          if (t[k].name != takes[k].name || t[k].frames != takes[k].frames)
+            throw Error(path.string() + ": per_sequence[" + std::to_string(k) + "] is " +
+                        t[k].name + " (" + std::to_string(t[k].frames) + " frames), but " + first +
+                        " has " + takes[k].name + " (" + std::to_string(takes[k].frames) +
+                        " frames): not the same test set");
       }
     }
     d.protocols.push_back(std::move(p));
   }
   return d;
+}
+
+std::string TakeSource(const std::string& take) {
+  const std::size_t slash = take.find('/');
+  return slash == std::string::npos ? "" : take.substr(0, slash);
+}
+
+std::vector<ReportSource> SourceMeans(const std::vector<SequenceMetrics>& takes) {
+  std::map<std::string, std::vector<SequenceMetrics>> by_source;
+  for (const SequenceMetrics& t : takes) by_source[TakeSource(t.name)].push_back(t);
+  std::vector<ReportSource> sources;
+  for (const auto& [name, of_source] : by_source)
+    sources.push_back({name, of_source.size(), AverageMetrics(of_source)});
+  return sources;
 }
 
 namespace {
@@ -300,58 +342,112 @@ std::string Cell(std::string s) {  // a Markdown table cell: no pipes, no line b
 struct Column {
   const char* head;
   double SequenceMetrics::*member;
+  bool per_source;  // also in the per-source table
 };
-const Column kColumns[] = {{"MPJRE (deg)", &SequenceMetrics::mpjre_deg},
-                           {"MPJPE (cm)", &SequenceMetrics::mpjpe_cm},
-                           {"MPJVE (cm/s)", &SequenceMetrics::mpjve_cms},
-                           {"Jitter (10^2 m/s^3)", &SequenceMetrics::jitter},
-                           {"H-PE (cm)", &SequenceMetrics::hpe_cm},
-                           {"U-PE (cm)", &SequenceMetrics::upe_cm},
-                           {"L-PE (cm)", &SequenceMetrics::lpe_cm},
-                           {"Root-PE (cm)", &SequenceMetrics::rootpe_cm},
-                           {"Foot skating (cm/s)", &SequenceMetrics::foot_skate_cms},
-                           {"Floor penetration (cm)", &SequenceMetrics::floor_penetration_cm}};
+const Column kColumns[] = {
+    {"MPJRE (deg)", &SequenceMetrics::mpjre_deg, false},
+    {"MPJPE (cm)", &SequenceMetrics::mpjpe_cm, true},
+    {"MPJVE (cm/s)", &SequenceMetrics::mpjve_cms, true},
+    {"Jitter (10^2 m/s^3)", &SequenceMetrics::jitter, false},
+    {"H-PE (cm)", &SequenceMetrics::hpe_cm, false},
+    {"U-PE (cm)", &SequenceMetrics::upe_cm, false},
+    {"L-PE (cm)", &SequenceMetrics::lpe_cm, true},
+    {"Root-PE (cm)", &SequenceMetrics::rootpe_cm, false},
+    {"Foot skating (cm/s)", &SequenceMetrics::foot_skate_cms, true},
+    {"Floor penetration (cm)", &SequenceMetrics::floor_penetration_cm, true}};
 
+// A row of a method table: one pass of one method.
 struct Row {
   std::size_t method;
   const ReportPass* pass;
 };
 
-std::string Table(const ReportData& d, const ReportProtocol& p, double jitter_gt) {
+// Every method's passes, with IK first.
+std::vector<Row> Rows(const ReportData& d, const ReportProtocol& p) {
   std::vector<Row> rows;
   for (std::size_t i = 0; i < d.methods.size(); ++i)
     for (const auto* pass : {&p.entries[i].ik, &p.entries[i].no_ik})
       if (*pass) rows.push_back({i, &**pass});
-  // The best of each column: the lowest error; for jitter the closest to the ground truth's.
-  std::vector<double> best(std::size(kColumns));
-  for (std::size_t c = 0; c < std::size(kColumns); ++c) {
-    const bool jitter = kColumns[c].member == &SequenceMetrics::jitter;
-    double b = std::numeric_limits<double>::infinity();
-    for (const Row& r : rows) {
-      if (d.methods[r.method].inputs != 3) continue;  // more input: not ranked
-      const double v = r.pass->mean.*kColumns[c].member;
-      b = std::min(b, jitter ? std::abs(v - jitter_gt) : v);
-    }
-    best[c] = b;
-  }
+  return rows;
+}
+
+// A column of a method table: its head and one value per row. The best is the lowest value, or
+// the closest to `target` where there is one.
+struct TableColumn {
+  std::string head;
+  std::vector<double> values;
+  std::optional<double> target;
+};
+
+// Method, kind and IK, then the columns; the best of each column in bold, among the methods that
+// read three trackers (the others are not ranked).
+std::string MethodTable(const ReportData& d, const std::vector<Row>& rows,
+                        const std::vector<TableColumn>& columns) {
+  const auto score = [](const TableColumn& c, double v) {
+    return c.target ? std::abs(v - *c.target) : v;
+  };
+  std::vector<double> best(columns.size(), std::numeric_limits<double>::infinity());
+  for (std::size_t c = 0; c < columns.size(); ++c)
+    for (std::size_t r = 0; r < rows.size(); ++r)
+      if (d.methods[rows[r].method].inputs == 3)
+        best[c] = std::min(best[c], score(columns[c], columns[c].values[r]));
   std::ostringstream o;
   o << "| Method | Kind | IK |";
-  for (const Column& c : kColumns) o << " " << c.head << " |";
+  for (const TableColumn& c : columns) o << " " << Cell(c.head) << " |";
   o << "\n|---|---|---|";
-  for (std::size_t c = 0; c < std::size(kColumns); ++c) o << "---:|";
+  for (std::size_t c = 0; c < columns.size(); ++c) o << "---:|";
   o << "\n";
-  for (const Row& r : rows) {
-    const ReportMethod& m = d.methods[r.method];
-    o << "| " << Cell(m.label) << " | " << m.kind << " | " << Cell(r.pass->ik) << " |";
-    for (std::size_t c = 0; c < std::size(kColumns); ++c) {
-      const double v = r.pass->mean.*kColumns[c].member;
-      const bool jitter = kColumns[c].member == &SequenceMetrics::jitter;
-      const double score = jitter ? std::abs(v - jitter_gt) : v;
-      const bool is_best = Fmt(score) == Fmt(best[c]) && rows.size() > 1 && m.inputs == 3;
+  for (std::size_t r = 0; r < rows.size(); ++r) {
+    const ReportMethod& m = d.methods[rows[r].method];
+    o << "| " << Cell(m.label) << " | " << m.kind << " | " << Cell(rows[r].pass->ik) << " |";
+    for (std::size_t c = 0; c < columns.size(); ++c) {
+      const double v = columns[c].values[r];
+      const bool is_best =
+          Fmt(score(columns[c], v)) == Fmt(best[c]) && rows.size() > 1 && m.inputs == 3;
       o << " " << (is_best ? "**" + Fmt(v) + "**" : Fmt(v)) << " |";
     }
     o << "\n";
   }
+  return o.str();
+}
+
+std::string Table(const ReportData& d, const ReportProtocol& p, double jitter_gt) {
+  const std::vector<Row> rows = Rows(d, p);
+  std::vector<TableColumn> columns;
+  for (const Column& c : kColumns) {
+    TableColumn t{c.head, {}, std::nullopt};
+    if (c.member == &SequenceMetrics::jitter) t.target = jitter_gt;  // the closest is best
+    for (const Row& r : rows) t.values.push_back(r.pass->mean.*c.member);
+    columns.push_back(std::move(t));
+  }
+  return MethodTable(d, rows, columns);
+}
+
+// The per-source columns of kColumns, each per source, after a line naming the sources; "" when
+// the takes come from one source.
+std::string SourceTable(const ReportData& d, const ReportProtocol& p) {
+  const std::vector<ReportSource> sources = SourceMeans(p.entries.front().primary().takes);
+  if (sources.size() < 2) return "";
+  const std::vector<Row> rows = Rows(d, p);
+  std::vector<std::vector<ReportSource>> means;  // per row: its pass's SourceMeans
+  for (const Row& r : rows) means.push_back(SourceMeans(r.pass->takes));
+  std::vector<TableColumn> columns;
+  for (const Column& c : kColumns) {
+    if (!c.per_source) continue;
+    for (std::size_t s = 0; s < sources.size(); ++s) {
+      TableColumn t{sources[s].name + " " + c.head, {}, std::nullopt};
+      for (const std::vector<ReportSource>& m : means) t.values.push_back(m[s].mean.*c.member);
+      columns.push_back(std::move(t));
+    }
+  }
+  std::ostringstream o;
+  o << "Per source (the first folder of the take names), each averaged over its own takes: ";
+  for (std::size_t s = 0; s < sources.size(); ++s)
+    o << (s ? "; " : "") << "`" << sources[s].name << "`, " << sources[s].takes
+      << (sources[s].takes == 1 ? " take, " : " takes, ") << sources[s].mean.frames
+      << " frames (ground truth's floor penetration "
+      << Fmt(sources[s].mean.floor_penetration_gt_cm) << " cm)";
+  o << ".\n\n" << MethodTable(d, rows, columns);
   return o.str();
 }
 
@@ -420,7 +516,10 @@ std::string ReportMarkdown(const ReportData& d, const std::vector<ReportPlot>& p
        "wrists, and a four-input method's body onto its tracked pelvis (`docs/ik.md`); `off` is "
        "the method's pose alone. Best of each column in bold "
        "(for Jitter: closest to the ground truth's); a method that reads more trackers than the "
-       "head and both hands is listed but not ranked. Budgets and commands are at the end.\n";
+       "head and both hands is listed but not ranked. Where a protocol's test takes come from more "
+       "than one source (the first folder of their names), a second table gives MPJPE, MPJVE, "
+       "L-PE, foot skating and floor penetration per source, each averaged over that source's "
+       "takes, best in bold the same way. Budgets and commands are at the end.\n";
   const std::string dir = image_dir.empty() ? "" : image_dir + "/";
   for (const ReportProtocol& p : d.protocols) {
     std::string title;
@@ -428,11 +527,13 @@ std::string ReportMarkdown(const ReportData& d, const std::vector<ReportPlot>& p
       if (name == p.name) title = t;
     const ReportPass& any = p.entries.front().primary();
     o << "\n## " << title << "\n\n"
-      << any.n_sequences << " test takes, " << any.mean.frames << " frames";
+      << any.takes.size() << " test takes, " << any.mean.frames << " frames";
     if (!p.entries.front().data.empty()) o << ", `" << p.entries.front().data << "`";
     o << ". Ground truth's jitter: " << Fmt(any.mean.jitter_gt)
       << "; its floor penetration: " << Fmt(any.mean.floor_penetration_gt_cm) << " cm.\n\n"
       << Table(d, p, any.mean.jitter_gt);
+    const std::string by_source = SourceTable(d, p);
+    if (!by_source.empty()) o << "\n" << by_source;
     const std::string orderings = Orderings(d, p);
     if (!orderings.empty()) o << "\nThe paper's orderings on these data:\n\n" << orderings;
     for (const ReportPlot& plot : plots)

@@ -1,7 +1,8 @@
 // The comparison tables of docs/results.md (`avatarposer report`, run by scripts/results.sh):
 // reads every method's evaluation JSON on every protocol (DIR/<protocol>/<method>.json, written
 // by `avatarposer eval --json`) and the methods' descriptions (DIR/methods.json), and writes one
-// Markdown table per protocol, checks of the paper's orderings, the budgets and commands, and
+// Markdown table per protocol (and, where its takes come from more than one source, a table of
+// the main metrics per source), checks of the paper's orderings, the budgets and commands, and
 // PNG plots the page embeds (per-joint MPJPE bars, error over time on one take).
 //
 // methods.json: {"methods": [{"name": "avatarposer", "label": "AvatarPoser", "kind": "ours",
@@ -36,9 +37,9 @@ struct ReportMethod {
 // One pass of an eval JSON ("no_ik" or "ik").
 struct ReportPass {
   SequenceMetrics mean;
-  std::string ik;  // "off" or the IK method
-  std::size_t n_sequences = 0;
-  bool per_joint = false;  // the JSON had per_joint_mpjpe_cm
+  std::vector<SequenceMetrics> takes;  // its "per_sequence": each take's metrics and name
+  std::string ik;                      // "off" or the IK method
+  bool per_joint = false;              // the JSON had per_joint_mpjpe_cm
   std::optional<ErrorTrace> trace;
 };
 
@@ -63,9 +64,24 @@ struct ReportData {
 const std::vector<std::pair<std::string, std::string>>& ReportProtocols();
 
 // Reads DIR. Throws ap::Error naming the file for: a missing DIR, methods.json or result file,
-// bad JSON, a missing key, an unknown method kind or protocol folder, no protocol folder, and
-// results of one protocol that are not on the same test set (sequence or frame counts differ).
+// bad JSON, a missing key, an unknown method kind or protocol folder, no protocol folder, a
+// missing or malformed "per_sequence" (naming the entry; its takes must add up to the pass's
+// n_sequences and n_frames), and results of one protocol that are not on the same test set
+// (other takes, or takes of other lengths).
 ReportData LoadReportData(const std::string& dir);
+
+// The source of a take: the first folder of its name ("salsa" for "salsa/01.bvh"; "" when the
+// name has none).
+std::string TakeSource(const std::string& take);
+
+struct ReportSource {
+  std::string name;  // TakeSource of its takes
+  std::size_t takes = 0;
+  SequenceMetrics mean;  // over its takes, each counting once as in the pass's mean; frames: total
+};
+// The sources of `takes` in name order, each with the mean of its takes (AverageMetrics, the
+// rule of the pass's mean: for a single source it is the pass's mean).
+std::vector<ReportSource> SourceMeans(const std::vector<SequenceMetrics>& takes);
 
 struct ReportPlot {
   std::string protocol, file, caption;  // file: a name inside the images folder

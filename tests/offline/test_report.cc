@@ -5,6 +5,7 @@
 
 #include <filesystem>
 #include <fstream>
+#include <functional>
 #include <nlohmann/json.hpp>
 #include <sstream>
 
@@ -24,25 +25,37 @@ void Write(const fs::path& path, const std::string& text) {
   std::ofstream(path) << text;
 }
 
-// One pass of an eval JSON with MPJPE `mpjpe` and H-PE `hpe`; MPJRE, MPJVE and Jitter follow
-// MPJPE, the other metrics are the same for every method.
+// The scalar metrics of a pass or a take of `frames` frames with MPJPE `mpjpe`, H-PE `hpe` and
+// L-PE `lpe`: MPJRE, MPJVE and Jitter follow MPJPE, foot skating and floor penetration follow
+// L-PE, the other metrics are the same everywhere.
+json Metrics(double mpjpe, double hpe, double lpe, int frames) {
+  return {{"mpjre_deg", mpjpe + 1},
+          {"mpjre_geodesic_deg", 6.0},
+          {"mpjpe_cm", mpjpe},
+          {"mpjve_cms", 2 * mpjpe},
+          {"jitter", 2.5 + mpjpe / 10},
+          {"jitter_gt", 2.5},
+          {"hpe_cm", hpe},
+          {"upe_cm", 4.0},
+          {"lpe_cm", lpe},
+          {"rootpe_cm", 8.0},
+          {"foot_skate_cms", 3 * lpe},
+          {"floor_penetration_cm", lpe / 4},
+          {"floor_penetration_gt_cm", 0.1},
+          {"n_frames", frames}};
+}
+
+// One pass of an eval JSON with MPJPE `mpjpe` and H-PE `hpe` (L-PE 7 cm) on two takes of one
+// source, take1 and take2, of 50 frames each and with the same metrics.
 json Pass(double mpjpe, double hpe, const std::string& ik, bool trace) {
-  json j = {{"mpjre_deg", mpjpe + 1},
-            {"mpjre_geodesic_deg", 6.0},
-            {"mpjpe_cm", mpjpe},
-            {"mpjve_cms", 2 * mpjpe},
-            {"jitter", 2.5 + mpjpe / 10},
-            {"jitter_gt", 2.5},
-            {"hpe_cm", hpe},
-            {"upe_cm", 4.0},
-            {"lpe_cm", 7.0},
-            {"rootpe_cm", 8.0},
-            {"foot_skate_cms", 9.0},
-            {"floor_penetration_cm", 0.5},
-            {"floor_penetration_gt_cm", 0.1},
-            {"n_sequences", 2},
-            {"n_frames", 100},
-            {"ik", ik}};
+  json j = Metrics(mpjpe, hpe, 7.0, 100);
+  j["n_sequences"] = 2;
+  j["ik"] = ik;
+  for (const std::string take : {"take1", "take2"}) {
+    json t = Metrics(mpjpe, hpe, 7.0, 50);
+    t["name"] = take;
+    j["per_sequence"].push_back(t);
+  }
   std::vector<double> joints(smpl::kNumJoints, mpjpe);
   joints[20] = joints[21] = hpe;
   j["per_joint_mpjpe_cm"] = joints;
@@ -116,6 +129,7 @@ TEST(Report, TablesOrderingsBudgetsAndPlots) {
   EXPECT_NE(md.find("## P2: "), std::string::npos);
   EXPECT_EQ(md.find("## AMASS-P1"), std::string::npos);
   EXPECT_NE(md.find("2 test takes, 100 frames, `data/prepared/p1.apds`"), std::string::npos);
+  EXPECT_EQ(md.find("Per source"), std::string::npos);  // the takes are of one source
   // Rows: ours with IK then without, GRU, the ablation; best MPJPE (3.50 on P1) and H-PE bold.
   const std::string row_ik =
       "| AvatarPoser | ours | analytic | **4.50** | **3.50** | **7.00** | **2.85** | **1.25** |";
@@ -195,6 +209,135 @@ TEST(Report, TablesOrderingsBudgetsAndPlots) {
   EXPECT_GT(second_colour, first_colour);
 }
 
+struct Take {
+  std::string name;
+  int frames;
+  double mpjpe, lpe;
+};
+// A pass over `takes` (H-PE 1 cm) whose mean MPJPE and L-PE are `mpjpe` and `lpe`, worked out by
+// hand (each take counts once).
+json TakesPass(const std::vector<Take>& takes, double mpjpe, double lpe, const std::string& ik) {
+  int frames = 0;
+  for (const Take& t : takes) frames += t.frames;
+  json j = Metrics(mpjpe, 1.0, lpe, frames);
+  j["n_sequences"] = takes.size();
+  j["ik"] = ik;
+  for (const Take& t : takes) {
+    json e = Metrics(t.mpjpe, 1.0, t.lpe, t.frames);
+    e["name"] = t.name;
+    j["per_sequence"].push_back(e);
+  }
+  return j;
+}
+
+TEST(Report, TakeSourceIsTheFirstFolder) {
+  EXPECT_EQ(TakeSource("salsa/01.bvh"), "salsa");
+  EXPECT_EQ(TakeSource("dataset-2/sub/dataset-2_walk_001.bvh"), "dataset-2");
+  EXPECT_EQ(TakeSource("take1"), "");
+}
+
+// P2 with two sources, salsa (2 takes of 100 and 300 frames) and martial (1 take): a table per
+// source after the main one, each source's numbers the mean over its takes (not over frames),
+// the best of each column bold among the three-tracker methods.
+TEST(Report, PerSourceTables) {
+  const fs::path dir = fs::path(test::ScratchDir().path()) / "report-sources";
+  fs::remove_all(dir);
+  json methods = Methods();
+  methods["methods"].push_back({{"name", "four"},
+                                {"label", "Four inputs"},
+                                {"kind", "ours"},
+                                {"budget", ""},
+                                {"train", ""},
+                                {"model", ""},
+                                {"inputs", 4}});
+  Write(dir / "methods.json", methods.dump());
+  // MPJPE and L-PE of salsa/01, salsa/02 and martial/01, and their means over the three takes.
+  const auto pass = [](const std::array<double, 3>& mpjpe, const std::array<double, 3>& lpe,
+                       double mean_mpjpe, double mean_lpe, const std::string& ik) {
+    return TakesPass({{"martial/01.bvh", 200, mpjpe[2], lpe[2]},
+                      {"salsa/01.bvh", 100, mpjpe[0], lpe[0]},
+                      {"salsa/02.bvh", 300, mpjpe[1], lpe[1]}},
+                     mean_mpjpe, mean_lpe, ik);
+  };
+  Write(dir / "p2" / "ours.json", json{{"ik", pass({2, 4, 9}, {4, 8, 12}, 5, 8, "analytic")},
+                                       {"no_ik", pass({3, 5, 10}, {4, 8, 12}, 6, 8, "off")}}
+                                      .dump());
+  Write(dir / "p2" / "gru.json",
+        json{{"ik", pass({6, 10, 5}, {2, 6, 16}, 7, 8, "analytic")}}.dump());
+  Write(dir / "p2" / "nostab.json",
+        json{{"ik", pass({8, 8, 11}, {10, 10, 10}, 9, 10, "analytic")}}.dump());
+  Write(dir / "p2" / "four.json",
+        json{{"ik", pass({1, 1, 1}, {1, 1, 1}, 1, 1, "analytic")}}.dump());
+  const fs::path out = dir.parent_path() / "report-sources-page" / "results.md";
+  fs::create_directories(out.parent_path());
+  ReportOptions o;
+  o.results_dir = dir.string();
+  o.out = out.string();
+  WriteReport(o);
+  const std::string md = ap::test::Slurp(out);
+  const auto caption = md.find(
+      "Per source (the first folder of the take names), each averaged over its own takes: "
+      "`martial`, 1 take, 200 frames (ground truth's floor penetration 0.10 cm); `salsa`, 2 "
+      "takes, 400 frames (ground truth's floor penetration 0.10 cm).\n\n"
+      "| Method | Kind | IK | martial MPJPE (cm) | salsa MPJPE (cm) | martial MPJVE (cm/s) | "
+      "salsa MPJVE (cm/s) | martial L-PE (cm) | salsa L-PE (cm) | martial Foot skating (cm/s) | "
+      "salsa Foot skating (cm/s) | martial Floor penetration (cm) | salsa Floor penetration (cm) "
+      "|\n|---|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n");
+  ASSERT_NE(caption, std::string::npos) << md;
+  EXPECT_GT(caption,
+            md.find("| AvatarPoser | ours | analytic | **6.00** | **5.00** |"));  // main table
+  EXPECT_LT(caption, md.find("The paper's orderings"));
+  const std::string table = md.substr(caption);
+  // Salsa's MPJPE of ours with IK: (2 + 4) / 2 = 3 (over frames it would be 3.5).
+  for (const std::string row :
+       {"| AvatarPoser | ours | analytic | 9.00 | **3.00** | 18.00 | **6.00** | 12.00 | 6.00 | "
+        "36.00 | 18.00 | 3.00 | 1.50 |\n",
+        "| AvatarPoser | ours | off | 10.00 | 4.00 | 20.00 | 8.00 | 12.00 | 6.00 | 36.00 | 18.00 "
+        "| 3.00 | 1.50 |\n",
+        "| GRU | baseline | analytic | **5.00** | 8.00 | **10.00** | 16.00 | 16.00 | **4.00** | "
+        "48.00 | **12.00** | 4.00 | **1.00** |\n",
+        "| No Stabilizer | ablation | analytic | 11.00 | 8.00 | 22.00 | 16.00 | **10.00** | 10.00 "
+        "| **30.00** | 30.00 | **2.50** | 2.50 |\n",
+        // Lowest everywhere, but it reads four trackers: not ranked.
+        "| Four inputs | ours | analytic | 1.00 | 1.00 | 2.00 | 2.00 | 1.00 | 1.00 | 3.00 | 3.00 | "
+        "0.25 | 0.25 |\n"})
+    EXPECT_NE(table.find(row), std::string::npos) << row << "\n" << table;
+}
+
+// One source: its mean is the pass's mean in every metric (the rule of the main table: each
+// take counts once, whatever its length), and the page has no per-source table.
+TEST(Report, OneSourceMeansAreThePassMeans) {
+  const fs::path dir = fs::path(test::ScratchDir().path()) / "report-one-source";
+  fs::remove_all(dir);
+  Write(dir / "methods.json", Methods().dump());
+  // MPJPE (2 + 6) / 2 = 4 and L-PE (4 + 8) / 2 = 6 (over frames: 5 and 7).
+  const json pass =
+      TakesPass({{"salsa/01.bvh", 100, 2, 4}, {"salsa/02.bvh", 300, 6, 8}}, 4, 6, "analytic");
+  for (const std::string m : {"ours", "gru", "nostab"})
+    Write(dir / "p1" / (m + ".json"), json{{"ik", pass}}.dump());
+  const ReportData d = LoadReportData(dir.string());
+  const ReportPass& p = *d.protocols.at(0).entries.at(0).ik;
+  const std::vector<ReportSource> sources = SourceMeans(p.takes);
+  ASSERT_EQ(sources.size(), 1u);
+  EXPECT_EQ(sources[0].name, "salsa");
+  EXPECT_EQ(sources[0].takes, 2u);
+  EXPECT_EQ(sources[0].mean.frames, p.mean.frames);
+  for (double SequenceMetrics::*m :
+       {&SequenceMetrics::mpjre_deg, &SequenceMetrics::mpjre_geodesic_deg,
+        &SequenceMetrics::mpjpe_cm, &SequenceMetrics::mpjve_cms, &SequenceMetrics::jitter,
+        &SequenceMetrics::jitter_gt, &SequenceMetrics::hpe_cm, &SequenceMetrics::upe_cm,
+        &SequenceMetrics::lpe_cm, &SequenceMetrics::rootpe_cm, &SequenceMetrics::foot_skate_cms,
+        &SequenceMetrics::floor_penetration_cm, &SequenceMetrics::floor_penetration_gt_cm})
+    EXPECT_DOUBLE_EQ(sources[0].mean.*m, p.mean.*m);
+  EXPECT_DOUBLE_EQ(sources[0].mean.mpjpe_cm, 4.0);
+  EXPECT_DOUBLE_EQ(sources[0].mean.lpe_cm, 6.0);
+  const std::string md = ReportMarkdown(d, {}, "images", "scripts/results.sh");
+  EXPECT_NE(md.find("| AvatarPoser | ours | analytic | **5.00** | **4.00** | **8.00** |"),
+            std::string::npos)
+      << md;
+  EXPECT_EQ(md.find("Per source"), std::string::npos) << md;
+}
+
 std::string ErrorOf(const fs::path& dir) {
   try {
     LoadReportData(dir.string());
@@ -246,12 +389,38 @@ TEST(Report, BadInputGivesClearErrors) {
   fs::remove_all(dir / "p2");
   EXPECT_TRUE(Has(ErrorOf(dir), "no protocol folder")) << ErrorOf(dir);
 
-  dir = MakeResults("report-other-test-set");
-  j = json::parse(ap::test::Slurp(dir / "p1" / "gru.json"));
-  j["ik"]["n_sequences"] = 3;
-  Write(dir / "p1" / "gru.json", j.dump());
-  e = ErrorOf(dir);
-  EXPECT_TRUE(Has(e, "p1/gru.json: 3 sequences, 100 frames, but")) << e;
+  // per_sequence: missing, a malformed entry (named by index and take), takes that do not add up.
+  const auto gru_error = [&](const std::string& name, const std::function<void(json&)>& edit) {
+    const fs::path d = MakeResults(name);
+    json g = json::parse(ap::test::Slurp(d / "p2" / "gru.json"));
+    edit(g["ik"]);
+    Write(d / "p2" / "gru.json", g.dump());
+    return ErrorOf(d);
+  };
+  e = gru_error("report-no-per-sequence", [](json& p) { p.erase("per_sequence"); });
+  EXPECT_TRUE(Has(e, "p2/gru.json: ik: no 'per_sequence' (an array of each take's metrics")) << e;
+  e = gru_error("report-take-no-key", [](json& p) { p["per_sequence"][1].erase("lpe_cm"); });
+  EXPECT_TRUE(Has(e, "p2/gru.json: ik: per_sequence[1] (take2): no 'lpe_cm'")) << e;
+  e = gru_error("report-take-no-name", [](json& p) { p["per_sequence"][0].erase("name"); });
+  EXPECT_TRUE(Has(e, "p2/gru.json: ik: per_sequence[0]: no 'name'")) << e;
+  e = gru_error("report-take-number", [](json& p) { p["per_sequence"][0] = 3; });
+  EXPECT_TRUE(Has(e, "p2/gru.json: ik: per_sequence[0]: not a JSON object of metrics")) << e;
+  e = gru_error("report-take-missing", [](json& p) { p["per_sequence"].erase(1); });
+  EXPECT_TRUE(Has(e,
+                  "p2/gru.json: ik: 'per_sequence' holds 1 takes of 50 frames, but "
+                  "'n_sequences' and 'n_frames' are 2 and 100"))
+      << e;
+
+  // Results of one protocol on other takes, or on more of them.
+  e = gru_error("report-other-takes", [](json& p) { p["per_sequence"][1]["name"] = "take3"; });
+  EXPECT_TRUE(Has(e, "p2/gru.json: per_sequence[1] is take3 (50 frames), but ")) << e;
+  EXPECT_TRUE(Has(e, "p2/ours.json has take2 (50 frames): not the same test set")) << e;
+  e = gru_error("report-other-test-set", [](json& p) {
+    p["per_sequence"].push_back(p["per_sequence"][0]);
+    p["n_sequences"] = 3;
+    p["n_frames"] = 150;
+  });
+  EXPECT_TRUE(Has(e, "p2/gru.json: 3 sequences, 150 frames, but")) << e;
   EXPECT_TRUE(Has(e, "not the same test set")) << e;
 
   dir = MakeResults("report-bad-kind");

@@ -20,6 +20,7 @@
 #include "core/error.h"
 #include "core/input_limits.h"
 #include "core/json_limits.h"
+#include "offline/metrics.h"
 #include "runtime/features.h"
 
 namespace ap {
@@ -292,8 +293,34 @@ WindowSampler::WindowSampler(std::shared_ptr<const Dataset> data,
                              std::vector<std::size_t> sequences, SamplerOptions options)
     : data_(std::move(data)), sequences_(std::move(sequences)), options_(options) {}
 
+namespace {
+
+// The ground truth's foot contacts (left, right) of the window frames at sequence times
+// t0 + k * speed, k < T, from its joint positions; the apparent speed of a foot is its speed in
+// the sequence times the playback speed.
+void WindowContacts(const SequenceView& s, double fps, double t0, double speed, std::size_t T,
+                    float* out) {
+  const auto position = [&](std::size_t f, int j) {
+    const float* p = s.positions + (f * smpl::kNumJoints + static_cast<std::size_t>(j)) * 3;
+    return Vec3(p[0], p[1], p[2]);
+  };
+  for (std::size_t k = 0; k < T; ++k) {
+    const double t = t0 + static_cast<double>(k) * speed;
+    std::size_t a = std::min(static_cast<std::size_t>(std::max(t, 0.0)), s.frames - 1);
+    if (a + 1 >= s.frames) a = s.frames >= 2 ? s.frames - 2 : 0;  // the last frame: the step before
+    const std::size_t b = std::min(a + 1, s.frames - 1);
+    for (int side = 0; side < 2; ++side) {
+      const int j = side == 0 ? smpl::kLeftFoot : smpl::kRightFoot;
+      out[2 * k + static_cast<std::size_t>(side)] =
+          FootStands(position(a, j), position(b, j), fps * speed) ? 1.f : 0.f;
+    }
+  }
+}
+
+}  // namespace
+
 void WindowSampler::Sample(std::uint64_t first, int batch, int window, float* features,
-                           float* targets) {
+                           float* targets, float* contacts) {
   if (window < 1) throw Error("WindowSampler: window must be at least 1 frame");
   const std::size_t T = static_cast<std::size_t>(window);
   // Cumulative window counts of the usable sequences.
@@ -321,7 +348,10 @@ void WindowSampler::Sample(std::uint64_t first, int batch, int window, float* fe
     float* y = targets + static_cast<std::size_t>(b) * T * kTargetDim;
     std::copy_n(s.features + start * D, T * D, x);
     std::copy_n(s.targets + start * kTargetDim, T * kTargetDim, y);
-    if (options_.augment) Remake(s, start, T, rng, x, y);
+    double t0 = static_cast<double>(start), speed = 1;
+    if (options_.augment) speed = Remake(s, start, T, rng, x, y, &t0);
+    float* c = contacts ? contacts + static_cast<std::size_t>(b) * T * 2 : nullptr;
+    if (c) WindowContacts(s, data_->info().fps, t0, speed, T, c);
     if (options_.augment) {
       const Mat3 yaw = AxisRotation(1, 2 * kPi * unit(rng));
       const double m = options_.max_shift_m;
@@ -331,6 +361,8 @@ void WindowSampler::Sample(std::uint64_t first, int batch, int window, float* fe
       if (options_.mirror && unit(rng) < 0.5) {
         MirrorFeatures(x, T, n);
         MirrorTargets(y, T);
+        if (c)
+          for (std::size_t k = 0; k < T; ++k) std::swap(c[2 * k], c[2 * k + 1]);
       }
       if (options_.max_twist_deg > 0 || options_.max_twist_rate_dps > 0) {
         const std::vector<int>& joints = TrackerJoints(n);
@@ -350,12 +382,14 @@ void WindowSampler::Sample(std::uint64_t first, int batch, int window, float* fe
   }
 }
 
-void WindowSampler::Remake(const SequenceView& s, std::size_t start, std::size_t T,
-                           std::mt19937_64& rng, float* x, float* y) {
+double WindowSampler::Remake(const SequenceView& s, std::size_t start, std::size_t T,
+                             std::mt19937_64& rng, float* x, float* y, double* t0_out) {
   const SamplerOptions& o = options_;
   const bool speed = o.min_speed != 1 || o.max_speed != 1;
   const bool body = o.max_stature_m > 0 || o.max_limb_ratio > 0;
-  if (!speed && !body && !o.device.any()) return;
+  *t0_out = static_cast<double>(start);
+  double playback = 1;
+  if (!speed && !body && !o.device.any()) return playback;
   std::uniform_real_distribution<double> unit(0.0, 1.0);
   const auto between = [&](double lo, double hi) { return lo + (hi - lo) * unit(rng); };
   const int n = data_->info().num_trackers;
@@ -376,11 +410,14 @@ void WindowSampler::Remake(const SequenceView& s, std::size_t start, std::size_t
     // later where the window begins the sequence (frame 0 has no frame before it).
     const double t = speed || v < 1 ? t0 : std::max(static_cast<double>(start), 1.0);
     SynthesizeWindow(s, t, v, p, n, T, poses.data(), y);
+    *t0_out = t;
+    playback = v;
   } else {
     PosesFromFeatures(s, n, start, T, poses.data());
   }
   if (o.device.any()) PerturbTrackers(o.device, T, n, rng, poses.data());
   FeaturesFromPoses(poses.data(), T, n, x);
+  return playback;
 }
 
 DatasetPart LoadDatasetPart(const std::string& spec, double val_fraction,

@@ -118,13 +118,16 @@ class WindowSampler : public WindowSource {
   WindowSampler(std::shared_ptr<const Dataset> data, std::vector<std::size_t> sequences,
                 SamplerOptions options);
   int feature_dim() const override { return data_->feature_dim(); }
-  void Sample(std::uint64_t first, int batch, int window, float* features, float* targets) override;
+  void Sample(std::uint64_t first, int batch, int window, float* features, float* targets,
+              float* contacts = nullptr) override;
 
  private:
   // The speed, body and device augmentations: re-makes window x (features) and y (targets) of
   // sequence s from frame `start`, T frames, drawing from `rng`; nothing when they are off.
-  void Remake(const SequenceView& s, std::size_t start, std::size_t T, std::mt19937_64& rng,
-              float* x, float* y);
+  // Returns the playback speed (frames of the sequence per window frame) and sets *t0 to the
+  // sequence time of the window's first frame.
+  double Remake(const SequenceView& s, std::size_t start, std::size_t T, std::mt19937_64& rng,
+                float* x, float* y, double* t0);
   std::shared_ptr<const Dataset> data_;
   std::vector<std::size_t> sequences_;
   SamplerOptions options_;

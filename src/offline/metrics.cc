@@ -98,7 +98,7 @@ SequenceMetrics ComputeMetrics(const std::string& name, const std::vector<Vec3>&
         m.joint_ve_cms[j] += e;
       }
       for (int j : {10, 11}) {
-        if ((gt_pos[(t + 1) * kJ + j] - gt_pos[t * kJ + j]).norm() >= 0.01) continue;
+        if (!FootStands(gt_pos[t * kJ + j], gt_pos[(t + 1) * kJ + j], fps)) continue;
         Vec3 dp = pred_pos[(t + 1) * kJ + j] - pred_pos[t * kJ + j];
         dp.y() = 0;
         skate += dp.norm();

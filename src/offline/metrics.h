@@ -14,6 +14,14 @@
 
 namespace ap {
 
+// A foot stands in a frame when its foot joint (10/11) moves less than 1 cm to the next frame at
+// 60 Hz (kFootContactSpeed m/s): the rule of the foot-skating metric (PROTOCOLS.md), also the
+// trainer's foot-contact labels (WindowSource contacts).
+inline constexpr double kFootContactSpeed = 0.6;
+inline bool FootStands(const Vec3& here, const Vec3& next, double fps) {
+  return (next - here).norm() * fps < kFootContactSpeed;
+}
+
 struct SequenceMetrics {
   std::string name;
   std::size_t frames = 0;

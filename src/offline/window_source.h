@@ -16,12 +16,14 @@ class WindowSource {
   // windows of `window` consecutive frames, row-major:
   //   features[b][t][feature_dim()]  tracker features (avatarposer-facts.md layout)
   //   targets[b][t][132]             6D pelvis global orientation, then 21 x 6D local rotations
+  //   contacts[b][t][2]              when not null: 1 where the ground truth's left / right foot
+  //                                  stands (FootStands, offline/metrics.h), else 0
   // The frame the paper's model predicts is t = window - 1; the streaming variant uses all t.
   // Window k depends only on the source (its data, options and seed) and k, never on what was
   // drawn before: data-parallel ranks each fill their own slice of a batch, and a resumed run
   // (of any world size) draws the windows its iteration names.
-  virtual void Sample(std::uint64_t first, int batch, int window, float* features,
-                      float* targets) = 0;
+  virtual void Sample(std::uint64_t first, int batch, int window, float* features, float* targets,
+                      float* contacts = nullptr) = 0;
 };
 
 // The seed of window k's random generator in a stream seeded by `seed` (SplitMix64 of both, so

@@ -596,6 +596,13 @@ bool FootPlantJob::Validate(std::string* why) const {
                   "the contact and release thresholds must be finite and >= 0");
   if (release_height < contact_height)
     return Fail(why, "FootPlantJob", "release_height must be at least contact_height");
+  if (!(stand_probability_off >= 0 && stand_probability_off <= stand_probability_on &&
+        stand_probability_on <= 1))
+    return Fail(why, "FootPlantJob", "the stand probabilities must satisfy 0 <= off <= on <= 1");
+  if (stand_probability)
+    for (int side = 0; side < 2; ++side)
+      if (!(stand_probability[side] >= 0 && stand_probability[side] <= 1))
+        return Fail(why, "FootPlantJob", "a stand probability is not in [0, 1]");
   return true;
 }
 
@@ -622,12 +629,17 @@ bool FootPlantJob::Run() const {
     const Vec3 now = f.planted ? f.anchor : ankle + eased * f.release_offset;
     // A leg that cannot reach its anchor any more lets go too (it would stretch straight).
     const double reach = 0.999 * (skel.offsets[leg.elbow].norm() + skel.offsets[leg.wrist].norm());
-    if (f.planted && (height > release_height || horizontal(ankle - f.anchor) > release_distance ||
-                      (f.anchor - pose.p[leg.shoulder]).norm() > reach)) {
+    const bool lifted = stand_probability && stand_probability[side] < stand_probability_off;
+    const bool stands = stand_probability ? stand_probability[side] >= stand_probability_on &&
+                                                height < release_height
+                                          : height < contact_height && speed < contact_speed;
+    if (f.planted &&
+        (lifted || height > release_height || horizontal(ankle - f.anchor) > release_distance ||
+         (f.anchor - pose.p[leg.shoulder]).norm() > reach)) {
       f.planted = false;
       f.release_offset = f.anchor - ankle;
       f.release_left_s = ease_s;
-    } else if (!f.planted && height < contact_height && speed < contact_speed) {
+    } else if (!f.planted && stands) {
       f.planted = true;
       f.anchor = now;  // where the foot is, so planting never jumps
       f.release_left_s = 0;

@@ -141,6 +141,12 @@ struct FootPlantJob {
   double contact_height = 0.03, contact_speed = 0.3;
   double release_height = 0.06, release_distance = 0.1;
   double ease_s = 0.15;  // seconds to ease a released foot back onto the pose's
+  // When not null: the model's probabilities that the left and right feet stand (a network
+  // with foot contacts). They replace the speed test: a foot within release_height of the floor
+  // is planted once its probability reaches stand_probability_on, and released when it falls
+  // below stand_probability_off (or by the height, distance and reach tests above).
+  const double* stand_probability = nullptr;
+  double stand_probability_on = 0.5, stand_probability_off = 0.3;
   bool Validate(std::string* why) const;
   // Plants or eases the feet in place; false (nothing changed) when Validate fails.
   bool Run() const;

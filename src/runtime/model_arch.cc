@@ -43,6 +43,7 @@ const Field kFields[] = {
     {"stabilizer", &ModelArch::stabilizer, false},
     {"predict_translation", &ModelArch::predict_translation, false},
     {"latent_dim", &ModelArch::latent_dim, false},
+    {"foot_contacts", &ModelArch::foot_contacts, false},
 };
 
 constexpr std::int64_t kMaxMagnitude = std::int64_t{1} << 30;

@@ -34,12 +34,17 @@ struct ModelArch {
   bool stabilizer = true;
   bool predict_translation = false;
   int latent_dim = 32;  // vae: size of the latent code z (0 at inference)
+  // Also predict whether each foot stands (outputs foot_contact_column() and the one after it:
+  // left and right logits), trained on the ground truth's contacts; the runtime's foot planting
+  // holds a foot while its probability says it stands (docs/training.md "Foot contacts").
+  bool foot_contacts = false;
 
   bool causal() const { return variant == Variant::kStreaming; }
   bool transformer() const { return variant == Variant::kPaper || variant == Variant::kStreaming; }
   // Trained on every frame of the window (else on its last frame).
   bool all_frames() const { return variant == Variant::kStreaming || variant == Variant::kGru; }
-  int output_dim() const { return predict_translation ? 135 : 132; }
+  int foot_contact_column() const { return predict_translation ? 135 : 132; }
+  int output_dim() const { return foot_contact_column() + (foot_contacts ? 2 : 0); }
   // Width of the hidden state the heads read.
   int heads_input() const { return variant == Variant::kVae ? d_model + latent_dim : d_model; }
 };

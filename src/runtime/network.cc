@@ -109,11 +109,12 @@ struct PoseNetwork::Weights {
   std::vector<LayerWeights> layers;  // transformer
   std::vector<GruLayerWeights> gru;  // gru
   PackedLinear cond0, cond2;         // vae: condition_encoder.{0,2}
-  // stabilizer.0, joint_rotation_decoder.0 and translation_decoder.0 (those present) stacked:
-  // [Hs + Hd + Ht, heads_input]
+  // stabilizer.0, joint_rotation_decoder.0, translation_decoder.0 and foot_contact_decoder.0
+  // (those present) stacked: [Hs + Hd + Ht + Hc, heads_input]
   PackedLinear head0;
-  PackedLinear stab2, dec2, trans2;  // [6, Hs], [126, Hd], [3, Ht]
-  int hs = 0, ht = 0;                // rows of the stabilizer / translation hidden layers (0: none)
+  PackedLinear stab2, dec2, trans2, contact2;  // [6, Hs], [126, Hd], [3, Ht], [2, Hc]
+  // Rows of the stabilizer / translation / foot-contact hidden layers (0: none).
+  int hs = 0, ht = 0, hc = 0;
 };
 
 namespace {
@@ -122,7 +123,8 @@ using Weights = PoseNetwork::Weights;
 
 // Rows of the heads' stacked hidden layer, or of the VAE's condition hidden layer if wider.
 std::size_t HiddenFloats(const NetworkConfig& c) {
-  return static_cast<std::size_t>(2 * c.stabilizer_hidden + c.decoder_hidden);
+  return static_cast<std::size_t>((c.foot_contacts ? 3 : 2) * c.stabilizer_hidden +
+                                  c.decoder_hidden);
 }
 
 // Buffers for one window computation (Forward, exact streams) with up to `window` frames.
@@ -208,7 +210,7 @@ void PelvisFromHeadChain(const float* head6d, const float* local126, float* out6
 void Heads(const Weights& w, float* hid, const float* h, int ldh, const float* features, int ldf,
            float* out, int ldo, int m) {
   const NetworkConfig& c = w.cfg;
-  const int hd = c.decoder_hidden, H = w.hs + hd + w.ht;
+  const int hd = c.decoder_hidden, H = w.hs + hd + w.ht + w.hc;
   kernels::Linear(h, ldh, m, w.head0, hid, H, nullptr, 0, true);
   kernels::Linear(hid + w.hs, H, m, w.dec2, out + 6, ldo, nullptr, 0, false);
   if (c.stabilizer)
@@ -218,6 +220,9 @@ void Heads(const Weights& w, float* hid, const float* h, int ldh, const float* f
       PelvisFromHeadChain(features + i * ldf, out + i * ldo + 6, out + i * ldo);
   if (c.predict_translation)
     kernels::Linear(hid + w.hs + hd, H, m, w.trans2, out + 132, ldo, nullptr, 0, false);
+  if (c.foot_contacts)
+    kernels::Linear(hid + w.hs + hd + w.ht, H, m, w.contact2, out + c.foot_contact_column(), ldo,
+                    nullptr, 0, false);
 }
 
 // One frame's heads (Forward, exact streams, GRU, VAE).
@@ -376,13 +381,16 @@ std::shared_ptr<const Weights> BuildWeights(const SafeTensors& st, const std::st
     if (c.stabilizer) stack("stabilizer", Hs);
     stack("joint_rotation_decoder", Hd);
     if (c.predict_translation) stack("translation_decoder", Hs);
+    if (c.foot_contacts) stack("foot_contact_decoder", Hs);
     w->hs = c.stabilizer ? c.stabilizer_hidden : 0;
     w->ht = c.predict_translation ? c.stabilizer_hidden : 0;
+    w->hc = c.foot_contacts ? c.stabilizer_hidden : 0;
     w->head0.Pack(h0.data(), h0b.data(), static_cast<int>(h0b.size()), c.heads_input(), w->isa);
   }
   if (c.stabilizer) linear(w->stab2, "stabilizer.2", 6, Hs);
   linear(w->dec2, "joint_rotation_decoder.2", 126, Hd);
   if (c.predict_translation) linear(w->trans2, "translation_decoder.2", 3, Hs);
+  if (c.foot_contacts) linear(w->contact2, "foot_contact_decoder.2", 2, Hs);
 
   for (const std::string& name : st.Names())
     if (!expected.count(name))
@@ -541,8 +549,8 @@ void PoseNetwork::Forward(const float* window, int frames, float* out) {
 double PoseNetwork::ForwardFlops(int frames) const {
   const NetworkConfig& c = w_->cfg;
   const double T = frames, D = c.d_model, F = c.input_dim, FF = c.ff;
-  const double heads_flops = 2.0 * c.heads_input() * (w_->hs + c.decoder_hidden + w_->ht) +
-                             2.0 * (6 * w_->hs + 126 * c.decoder_hidden + 3 * w_->ht);
+  const double heads_flops = 2.0 * c.heads_input() * (w_->hs + c.decoder_hidden + w_->ht + w_->hc) +
+                             2.0 * (6 * w_->hs + 126 * c.decoder_hidden + 3 * w_->ht + 2 * w_->hc);
   if (c.variant == Variant::kVae)
     return 2.0 * c.window * F * c.decoder_hidden + 2.0 * c.decoder_hidden * D + heads_flops;
   if (c.variant == Variant::kGru)

@@ -65,8 +65,9 @@ class PoseNetwork {
   struct Scratch;
   class StreamBatch;
   // Outputs: 6D pelvis orientation + 21 x 6D local rotations (132), then, when the config
-  // predicts the translation, the pelvis position minus the head position (world, metres).
-  static constexpr int kMaxOutputDim = 135;
+  // predicts the translation, the pelvis position minus the head position (world, metres), then,
+  // when it predicts foot contacts, the left and right feet's contact logits.
+  static constexpr int kMaxOutputDim = 137;
   int output_dim() const { return config().output_dim(); }
 
   // Reads and validates a safetensors file: throws ap::Error naming the file when it is missing

@@ -37,7 +37,8 @@ PoseEngine::PoseEngine(std::unique_ptr<FrameModel> model, EngineOptions options)
     : model_(std::move(model)),
       options_(options),
       smoothing_(options.smoothing ? *options.smoothing : Checked(model_).smoothing()),
-      smoother_(smoothing_, Checked(model_).output_dim()) {
+      smoother_(smoothing_, Checked(model_).output_dim() -
+                                (OutputsFootContacts(model_->output_dim()) ? 2 : 0)) {
   if (!(options_.model_fps >= 1 && options_.model_fps <= 1000))
     throw Error("PoseEngine: model_fps must be in [1, 1000], got " +
                 std::to_string(options_.model_fps));
@@ -263,7 +264,8 @@ void PoseEngine::CompleteTick(int k, const float* model_out) {
   const Vec3 zero = Vec3::Zero();
   ForwardKinematics(skel, b.local.data(), &zero, 1, b.global.data(), b.position.data());
   b.root_translation = cur[0].position - b.position[smpl::kHead];
-  if (model_->output_dim() > kTargetDim)  // the model's own pelvis position relative to the head
+  const int dim = model_->output_dim();
+  if (OutputsTranslation(dim))  // the model's own pelvis position relative to the head
     b.root_translation +=
         Vec3(out[132], out[133], out[134]) - (b.position[smpl::kPelvis] - b.position[smpl::kHead]);
   if (options_.pelvis_ik && model_->num_trackers() > 3) {
@@ -313,6 +315,12 @@ void PoseEngine::CompleteTick(int k, const float* model_out) {
       plant.legs = floor;
       plant.dt = 1.0 / options_.model_fps;
       plant.state = &plant_;
+      double stands[2];
+      if (OutputsFootContacts(dim)) {
+        for (int side = 0; side < 2; ++side)
+          stands[side] = 1 / (1 + std::exp(-static_cast<double>(out[dim - 2 + side])));
+        plant.stand_probability = stands;
+      }
       plant.Run();
       floor.Run();  // a held foot whose pose turns could put its toes through the floor
     }

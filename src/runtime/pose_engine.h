@@ -27,14 +27,20 @@
 namespace ap {
 
 // A per-frame pose model: features of one model frame in, 132 targets (6D pelvis global
-// orientation, 21 x 6D local rotations) out, then, for a model with output_dim() 135, the
+// orientation, 21 x 6D local rotations) out, then, for a model with output_dim() 135 or 137, the
 // pelvis position minus the head position (world, metres), which then places the body instead
-// of the head. It keeps whatever history it needs (the network's window of 40 frames, a GRU's
-// state); Reset starts a new stream (growing windows). smoothing() is the output filter the
-// model asks for (the trained network's, from its weights file; none for the baselines).
+// of the head, and for one with output_dim() 134 or 137 the feet's contact logits (left, right),
+// which then plant the feet (EngineOptions::foot_plant). It keeps whatever history it needs (the
+// network's window of 40 frames, a GRU's state); Reset starts a new stream (growing windows).
+// smoothing() is the output filter the model asks for (the trained network's, from its weights
+// file; none for the baselines). What a model's output_dim() holds beyond the 132 targets (the
+// sizes tell: 3 or 2 more each).
+inline bool OutputsTranslation(int output_dim) { return output_dim == 135 || output_dim == 137; }
+inline bool OutputsFootContacts(int output_dim) { return output_dim == 134 || output_dim == 137; }
+
 class FrameModel {
  public:
-  static constexpr int kMaxOutputDim = 135;
+  static constexpr int kMaxOutputDim = 137;
   virtual ~FrameModel() = default;
   virtual int num_trackers() const = 0;
   virtual int output_dim() const { return 132; }

@@ -282,6 +282,74 @@ TEST(Sampler, MirrorAugmentationMirrorsHalfTheWindows) {
   EXPECT_GT(plain_count, 2);
 }
 
+// The ground truth's foot contacts: the left foot stands, the right one swings (the right hip
+// turns back and forth), so the left foot's contacts are all 1 and the right one's mostly 0;
+// mirrored windows swap them, and a faster playback makes the same swing count as faster.
+Motion RightLegSwing(std::size_t frames) {
+  Motion m = test::RestMotion(frames);
+  for (std::size_t f = 0; f < frames; ++f)
+    m.rotations[f * kJoints + smpl::kRightHip] =
+        AxisRotation(0, 0.6 * std::sin(2 * kPi * 1.5 * static_cast<double>(f) / 60));
+  return m;
+}
+
+TEST(Sampler, ContactsAreTheGroundTruthsStandingFeet) {
+  const std::string path = test::ScratchDir() / "contacts.apds";
+  DatasetInfo info;
+  info.description = "test";
+  WriteDataset(path, info, {MakeSequence(RightLegSwing(400), "swing", 3)});
+  const auto ds = Dataset::Load(path);
+  const int B = 16, T = 40;
+  std::vector<float> x(B * T * 54), y(B * T * 132), c(B * T * 2, -1.f);
+  const auto stands = [&](int side) {
+    int n = 0;
+    for (int k = 0; k < B * T; ++k) n += c[2 * k + side] == 1.f;
+    return n;
+  };
+  SamplerOptions plain;
+  plain.augment = false;
+  WindowSampler s(ds, {0}, plain);
+  s.Sample(0, B, T, x.data(), y.data(), c.data());
+  for (float v : c) ASSERT_TRUE(v == 0.f || v == 1.f);
+  EXPECT_EQ(stands(0), B * T);
+  // The swing's peak foot speed is about 2.8 m/s; it is below 0.6 m/s only near its turns.
+  EXPECT_GT(stands(1), 0);
+  EXPECT_LT(stands(1), B * T / 4);
+  // Without the contacts argument the windows are the same.
+  std::vector<float> x2(x.size()), y2(y.size());
+  s.Sample(0, B, T, x2.data(), y2.data());
+  EXPECT_EQ(x, x2);
+  EXPECT_EQ(y, y2);
+
+  SamplerOptions fast = plain;
+  fast.augment = true;
+  fast.min_speed = fast.max_speed = 2;  // twice as fast: fewer frames slow enough to stand
+  WindowSampler f(ds, {0}, fast);
+  const int right_plain = stands(1);
+  f.Sample(0, B, T, x.data(), y.data(), c.data());
+  EXPECT_EQ(stands(0), B * T);
+  EXPECT_LT(stands(1), right_plain);
+
+  SamplerOptions mirrored = plain;
+  mirrored.augment = true;
+  mirrored.mirror = true;
+  WindowSampler m(ds, {0}, mirrored);
+  m.Sample(0, B, T, x.data(), y.data(), c.data());
+  int left_stands = 0, right_stands = 0;  // windows whose left / right foot stands throughout
+  for (int b = 0; b < B; ++b) {
+    bool left = true, right = true;
+    for (int t = 0; t < T; ++t) {
+      left = left && c[(b * T + t) * 2] == 1.f;
+      right = right && c[(b * T + t) * 2 + 1] == 1.f;
+    }
+    left_stands += left;
+    right_stands += right;
+  }
+  EXPECT_EQ(left_stands + right_stands, B);
+  EXPECT_GT(left_stands, 0);
+  EXPECT_GT(right_stands, 0);
+}
+
 TEST(Sampler, TwistRateTurnsTheTrackersAcrossTheWindow) {
   const auto ds = Dataset::Load(WriteSmall("twist-rate.apds"));
   SamplerOptions plain, turning;

@@ -3,6 +3,8 @@
 // Jacobian matches finite differences and its error falls; LM converges; Validate explains.
 #include <gtest/gtest.h>
 
+#include <functional>
+
 #include <algorithm>
 #include <cmath>
 #include <random>
@@ -764,7 +766,9 @@ struct Glide {
   std::vector<Vec3> ankle, pose_ankle;
   std::vector<bool> planted;
 };
-Glide GlideThroughPlant(double speed, int frames, double lift_at_frame = -1) {
+// With `stands`: the model's probability, per frame, that both feet stand.
+Glide GlideThroughPlant(double speed, int frames, double lift_at_frame = -1,
+                        const std::function<double(int)>& stands = {}) {
   std::vector<Mat3> rest(kJ, Mat3::Identity());
   for (int side = 0; side < 2; ++side) {
     rest[smpl::kLeftHip + side] = AxisRotation(0, -0.35);
@@ -784,6 +788,11 @@ Glide GlideThroughPlant(double speed, int frames, double lift_at_frame = -1) {
     job.legs.local_rotations = L.data();
     job.legs.root_translation = root;
     job.state = &state;
+    double p[2];
+    if (stands) {
+      p[0] = p[1] = stands(f);
+      job.stand_probability = p;
+    }
     EXPECT_TRUE(job.Run());
     g.ankle.push_back(RunFk(L, root).p[smpl::kLeftAnkle]);
     g.pose_ankle.push_back(RunFk(rest, root).p[smpl::kLeftAnkle]);
@@ -835,6 +844,29 @@ TEST(FootPlant, LeavesSteppingAndLiftedFeetAlone) {
   EXPECT_LT((jump.ankle[59] - jump.pose_ankle[59]).norm(), 1e-9);
 }
 
+// With the model's stand probabilities the feet stand when the model says so, whatever their
+// speed: planted from the first frame at 0.6 m/s (too fast for the speed rule), held while the
+// probability stays above stand_probability_off, released as it falls below; never planted
+// when the model says the feet are lifted, however slowly they move.
+TEST(FootPlant, StandProbabilitiesDecideContacts) {
+  const Glide held = GlideThroughPlant(0.6, 20, -1, [](int f) { return f < 6 ? 0.9 : 0.1; });
+  for (int f = 0; f < 6; ++f) {
+    EXPECT_TRUE(held.planted[f]) << f;
+    EXPECT_LT((held.ankle[f] - held.ankle[0]).norm(), 1e-6) << f;
+  }
+  EXPECT_FALSE(held.planted[6]);
+  const Glide hysteresis = GlideThroughPlant(0.15, 20, -1, [](int f) { return f < 2 ? 0.9 : 0.4; });
+  for (int f = 0; f < 20; ++f) EXPECT_TRUE(hysteresis.planted[f]) << f;
+  const Glide late = GlideThroughPlant(0.15, 20, -1, [](int f) { return f < 5 ? 0.4 : 0.9; });
+  EXPECT_FALSE(late.planted[4]);  // 0.4 never plants
+  EXPECT_TRUE(late.planted[5]);
+  const Glide lifted = GlideThroughPlant(0.05, 30, -1, [](int) { return 0.1; });
+  for (int f = 0; f < 30; ++f) {
+    EXPECT_FALSE(lifted.planted[f]) << f;
+    EXPECT_LT((lifted.ankle[f] - lifted.pose_ankle[f]).norm(), 1e-12);
+  }
+}
+
 TEST(FootPlant, ValidateRejectsBadJobsWithAReason) {
   std::vector<Mat3> L(kJ, Mat3::Identity());
   FootPlantState state;
@@ -858,6 +890,15 @@ TEST(FootPlant, ValidateRejectsBadJobsWithAReason) {
   EXPECT_FALSE(job.Validate(&why));
   EXPECT_FALSE(job.Run());
   job.contact_speed = 0.5;
+  const double bad[2] = {0.5, 1.5};
+  job.stand_probability = bad;
+  EXPECT_FALSE(job.Validate(&why));
+  EXPECT_NE(why.find("stand probability"), std::string::npos) << why;
+  job.stand_probability = nullptr;
+  job.stand_probability_off = 0.7;  // above stand_probability_on
+  EXPECT_FALSE(job.Validate(&why));
+  EXPECT_NE(why.find("stand probabilities"), std::string::npos) << why;
+  job.stand_probability_off = 0.3;
   job.legs.floor_y = std::nan("");
   EXPECT_FALSE(job.Validate(&why));
 }

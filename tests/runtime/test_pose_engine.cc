@@ -79,6 +79,41 @@ TEST(PoseEngine, AModelsOwnPelvisPositionPlacesTheBody) {
   EXPECT_GT((engine.pose().position[15] - f.trackers[0].position).norm(), 0.01);
 }
 
+// A model that also says whether the feet stand (134 outputs: two contact logits).
+class ContactModel : public RestModel {
+ public:
+  explicit ContactModel(float logit) : logit_(logit) {}
+  int output_dim() const override { return 134; }
+  void Push(const float* features, float* out) override {
+    RestModel::Push(features, out);
+    out[132] = out[133] = logit_;
+  }
+
+ private:
+  float logit_;
+};
+
+// The body glides along +x at 0.6 m/s (too fast for the speed rule of the foot planting) with
+// its feet on the floor: a model that says the feet stand holds them where they landed, one that
+// says they are lifted, and one without contacts, let them slide with the body.
+TEST(PoseEngine, AModelsFootContactsPlantTheFeet) {
+  EngineOptions o;
+  o.floor_ik = o.foot_plant = true;
+  o.floor_y = Smpl22().RestPositions()[smpl::kLeftFoot].y() - kSmplFootContact;
+  const auto left_foot_travel = [&](std::unique_ptr<FrameModel> model) {
+    PoseEngine engine(std::move(model), o);
+    Vec3 first = Vec3::Zero();
+    for (int f = 0; f < 6; ++f) {
+      EXPECT_EQ(engine.Push(RestTrackers(f / 60.0, Vec3(0.01 * f, 0, 0))), 1);
+      if (f == 0) first = engine.pose().position[smpl::kLeftFoot];
+    }
+    return (engine.pose().position[smpl::kLeftFoot] - first).norm();
+  };
+  EXPECT_LT(left_foot_travel(std::make_unique<ContactModel>(8.f)), 1e-6);
+  EXPECT_NEAR(left_foot_travel(std::make_unique<ContactModel>(-8.f)), 0.05, 1e-6);
+  EXPECT_NEAR(left_foot_travel(std::make_unique<RestModel>()), 0.05, 1e-6);
+}
+
 // A four-input stand-in (head, wrists, pelvis): the rest pose as RestModel predicts it.
 class FourInputModel : public RestModel {
  public:

@@ -137,10 +137,10 @@ torch::Tensor SlidingReference(AvatarPoserNet& net, const torch::Tensor& x, int 
     return F::linear(torch::relu(F::linear(h, p->l0->weight, p->l0->bias)), p->l2->weight,
                      p->l2->bias);
   };
-  if (!m.predict_translation)
-    return torch::cat({mlp(net->stabilizer), mlp(net->joint_rotation_decoder)}, -1);
-  return torch::cat(
-      {mlp(net->stabilizer), mlp(net->joint_rotation_decoder), mlp(net->translation_decoder)}, -1);
+  std::vector<torch::Tensor> out = {mlp(net->stabilizer), mlp(net->joint_rotation_decoder)};
+  if (m.predict_translation) out.push_back(mlp(net->translation_decoder));
+  if (m.foot_contacts) out.push_back(mlp(net->foot_contact_decoder));
+  return torch::cat(out, -1);
 }
 
 void CheckParity(const ModelConfig& m, const std::string& name) {
@@ -253,6 +253,13 @@ TEST(RuntimeParity, PredictTranslation) {
   ModelConfig m = Small(Variant::kStreaming);
   m.predict_translation = true;
   CheckParity(m, "small_predict_translation");
+}
+TEST(RuntimeParity, FootContacts) {
+  ModelConfig m = Small(Variant::kStreaming);
+  m.foot_contacts = true;
+  CheckParity(m, "small_foot_contacts");
+  m.predict_translation = true;  // both extra heads: translation, then contacts
+  CheckParity(m, "small_translation_and_foot_contacts");
 }
 // The derived pelvis orientation of the no-Stabilizer ablation: with the predicted chain equal
 // to the true one, it is the true pelvis orientation.

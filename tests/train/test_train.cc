@@ -151,21 +151,67 @@ TEST(TrainLoss, VelocityTermSeesOnlyFrameToFrameChange) {
   // still): no velocity error.
   torch::Tensor still = target.clone();
   still.narrow(1, 6 * smpl::kRightShoulder, 6) += torch::tensor({0.f, 0.3f, 0.f, -0.3f, 0.f, 0.f});
-  EXPECT_NEAR(AvatarPoserLoss(still, target, with, fk, T).total.item<double>(),
-              AvatarPoserLoss(still, target, without, fk, T).total.item<double>(), 1e-6);
+  EXPECT_NEAR(AvatarPoserLoss(still, target, with, fk, ModelArch{}, T).total.item<double>(),
+              AvatarPoserLoss(still, target, without, fk, ModelArch{}, T).total.item<double>(),
+              1e-6);
   // An error that changes from frame to frame: the term adds to the loss, and only with
   // windows (window 1 treats the rows as unrelated frames).
   torch::Tensor moving = target.clone();
   for (int64_t f = 0; f < B * T; ++f)
     moving[f].narrow(0, 6 * smpl::kLeftShoulder, 6) +=
         torch::tensor({0.f, 0.3f, 0.f, -0.3f, 0.f, 0.f}) * static_cast<float>(f % 2);
-  const double base = AvatarPoserLoss(moving, target, without, fk, T).total.item<double>();
-  EXPECT_GT(AvatarPoserLoss(moving, target, with, fk, T).total.item<double>(), base + 1e-3);
-  EXPECT_NEAR(AvatarPoserLoss(moving, target, with, fk, 1).total.item<double>(), base, 1e-6);
+  const double base =
+      AvatarPoserLoss(moving, target, without, fk, ModelArch{}, T).total.item<double>();
+  EXPECT_GT(AvatarPoserLoss(moving, target, with, fk, ModelArch{}, T).total.item<double>(),
+            base + 1e-3);
+  EXPECT_NEAR(AvatarPoserLoss(moving, target, with, fk, ModelArch{}, 1).total.item<double>(), base,
+              1e-6);
   // The paper model predicts one frame per window: the term is a configuration error there.
   EXPECT_THROW(TrainConfig::FromJson(R"({"loss": {"w_vel": 1}})"), Error);
   EXPECT_NO_THROW(
       TrainConfig::FromJson(R"({"model": {"variant": "streaming"}, "loss": {"w_vel": 1}})"));
+}
+
+// The foot-contact terms: the cross-entropy of the logits against the ground truth's contacts,
+// and the slide of a foot that stands in two consecutive frames (body under the head); neither
+// is there without foot_contacts.
+TEST(TrainLoss, FootContactTermsSeeContactsAndSlidingFeet) {
+  torch::manual_seed(5);
+  const int64_t T = 6, N = 2 * T;
+  const TorchFk fk(torch::kCPU);
+  torch::Tensor target = torch::zeros({N, 132});
+  target.narrow(1, 0, 132).view({N, 22, 6}).select(2, 0).fill_(1);
+  target.narrow(1, 0, 132).view({N, 22, 6}).select(2, 4).fill_(1);  // identity rotations
+  ModelArch arch;
+  arch.variant = Variant::kStreaming;
+  arch.foot_contacts = true;
+  torch::Tensor still = torch::cat({target, torch::zeros({N, 2})}, 1);
+  torch::Tensor contacts = torch::ones({N, 2});
+  LossConfig w;
+  w.w_slide = 1;
+  LossParts at_rest = AvatarPoserLoss(still, target, w, fk, arch, T, contacts);
+  EXPECT_NEAR(at_rest.contact.item<double>(), std::log(2.0), 1e-6);  // logit 0: p = 1/2
+  EXPECT_NEAR(at_rest.slide.item<double>(), 0, 1e-9);
+  // The left knee bends more and more: the left foot slides relative to the head.
+  torch::Tensor bending = still.clone();
+  for (int64_t n = 0; n < N; ++n) {
+    const double a = 0.05 * static_cast<double>(n % T);
+    torch::Tensor k = bending.narrow(0, n, 1).narrow(1, 6 * smpl::kLeftKnee, 6);
+    k.copy_(torch::tensor({1.0, 0.0, 0.0, 0.0, std::cos(a), std::sin(a)}).view({1, 6}));
+  }
+  LossParts sliding = AvatarPoserLoss(bending, target, w, fk, arch, T, contacts);
+  EXPECT_GT(sliding.slide.item<double>(), 1e-3);
+  // Where the ground truth's foot does not stand, its sliding is not counted.
+  torch::Tensor left_lifted = contacts.clone();
+  left_lifted.select(1, 0).fill_(0);
+  EXPECT_NEAR(AvatarPoserLoss(bending, target, w, fk, arch, T, left_lifted).slide.item<double>(), 0,
+              1e-9);
+  // Confident right logits lower the cross-entropy.
+  torch::Tensor sure = still.clone();
+  sure.narrow(1, arch.foot_contact_column(), 2).fill_(8);
+  EXPECT_LT(AvatarPoserLoss(sure, target, w, fk, arch, T, contacts).contact.item<double>(), 1e-3);
+  EXPECT_THROW(AvatarPoserLoss(still, target, w, fk, arch, T), Error);  // contacts needed
+  EXPECT_FALSE(AvatarPoserLoss(target, target, w, fk, ModelArch{}, T).contact.defined());
 }
 
 TEST(TrainModel, TorchFkMatchesCoreFk) {
@@ -281,7 +327,8 @@ TEST(TrainLoop, LossDropsOnSyntheticData) {
   std::getline(log, line);
   EXPECT_EQ(
       line,
-      "iteration,wall_s,loss,loss_ori,loss_rot,loss_fk,lr,val_mpjpe_cm,val_mpjre_deg,world_size");
+      "iteration,wall_s,loss,loss_ori,loss_rot,loss_fk,lr,val_mpjpe_cm,val_mpjre_deg,world_size,"
+      "loss_contact,loss_slide,val_contact_accuracy");
   while (std::getline(log, line)) ++rows;
   EXPECT_EQ(rows, 15);
   fs::remove_all(dir);
@@ -328,6 +375,15 @@ TEST(TrainLoop, VaeBaselineTrains) {
 }
 TEST(TrainLoop, NoStabilizerAblationTrains) {
   TrainsAndLoads("nostab", Variant::kPaper, [](TrainConfig* c) { c->model.stabilizer = false; });
+}
+TEST(TrainLoop, FootContactModelTrains) {
+  TrainsAndLoads("contacts", Variant::kStreaming, [](TrainConfig* c) {
+    c->model.foot_contacts = true;
+    c->loss.w_slide = 1;
+  });
+  EXPECT_THROW(TrainConfig::FromJson("{}", {"loss.w_slide=1"}), Error);  // needs foot_contacts
+  EXPECT_THROW(TrainConfig::FromJson("{}", {"model.foot_contacts=true", "loss.w_contact=-1"}),
+               Error);
 }
 TEST(TrainLoop, PelvisRegressionAblationTrains) {
   TrainsAndLoads("pelvis", Variant::kPaper,
@@ -431,6 +487,18 @@ TEST(TrainLoop, InitFromStartsFromTheGivenWeights) {
         }
   }
   fs::remove_all(fourth);
+  // A network with foot contacts from one without: every tensor of the file, and the new head.
+  const fs::path fifth = RunDir("init_e");
+  TrainConfig contacts = SmallRun(fifth.string(), Variant::kPaper, 0);
+  contacts.model.foot_contacts = true;
+  contacts.train.init_from = init.string();
+  OpenWindowSources(contacts, &train, &val);
+  RunTraining(contacts, *train, val.get());
+  const auto with_contacts = AllTensors(fifth / "model.safetensors");
+  ASSERT_EQ(with_contacts.size(), want.size() + 4);
+  for (const auto& [name, v] : want) EXPECT_EQ(v, with_contacts.at(name)) << name;
+  EXPECT_EQ(with_contacts.count("foot_contact_decoder.2.weight"), 1u);
+  fs::remove_all(fifth);
   EXPECT_EQ(TrainConfig::FromJson("{}", {"train.init_from=x.safetensors"}).train.init_from,
             "x.safetensors");
   EXPECT_FALSE(TrainConfig::FromJson("{}").data.mirror);

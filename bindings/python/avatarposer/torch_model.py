@@ -7,7 +7,8 @@
 
 Input ``x`` [batch, frames, input_dim] tracker features (avatarposer-facts.md layout); output
 per frame: 6D pelvis orientation, 21 x 6D local rotations (132 values), then, for a model that
-predicts it, the pelvis position minus the head position (3 more).
+predicts it, the pelvis position minus the head position (3 more), then, for a model with foot
+contacts, the left and right feet's contact logits (2 more).
 """
 
 import json
@@ -180,16 +181,21 @@ class AvatarPoser(nn.Module):
         self.joint_rotation_decoder = Mlp(d, arch["decoder_hidden"], 126)
         if arch.get("predict_translation", False):
             self.translation_decoder = Mlp(d, arch["stabilizer_hidden"], 3)
+        if arch.get("foot_contacts", False):
+            self.foot_contact_decoder = Mlp(d, arch["stabilizer_hidden"], 2)
         self.metadata = {}
 
     @property
     def output_dim(self):
-        return 135 if hasattr(self, "translation_decoder") else 132
+        return (132 + 3 * hasattr(self, "translation_decoder") +
+                2 * hasattr(self, "foot_contact_decoder"))
 
     def heads(self, h):
         out = [self.stabilizer(h), self.joint_rotation_decoder(h)]
         if hasattr(self, "translation_decoder"):
             out.append(self.translation_decoder(h))
+        if hasattr(self, "foot_contact_decoder"):
+            out.append(self.foot_contact_decoder(h))
         return torch.cat(out, -1)
 
     def attention_mask(self, t, queries):

@@ -24,8 +24,9 @@ json ToJsonObject(const TrainConfig& c) {
   j["model"] = ModelArchToJson(c.model);
   j["model"]["dropout"] = c.model.dropout;
   j["model"]["last_frame_fast_path"] = c.model.last_frame_fast_path;
-  j["loss"] = {{"w_ori", c.loss.w_ori},     {"w_rot", c.loss.w_rot}, {"w_fk", c.loss.w_fk},
-               {"w_trans", c.loss.w_trans}, {"w_kl", c.loss.w_kl},   {"w_vel", c.loss.w_vel}};
+  j["loss"] = {{"w_ori", c.loss.w_ori},         {"w_rot", c.loss.w_rot},    {"w_fk", c.loss.w_fk},
+               {"w_trans", c.loss.w_trans},     {"w_kl", c.loss.w_kl},      {"w_vel", c.loss.w_vel},
+               {"w_contact", c.loss.w_contact}, {"w_slide", c.loss.w_slide}};
   j["train"] = {{"batch", c.train.batch},
                 {"iterations", c.train.iterations},
                 {"lr", c.train.lr},
@@ -106,6 +107,8 @@ TrainConfig FromJsonObject(const json& j) {
   Get(j, "loss", "w_trans", &c.loss.w_trans);
   Get(j, "loss", "w_kl", &c.loss.w_kl);
   Get(j, "loss", "w_vel", &c.loss.w_vel);
+  Get(j, "loss", "w_contact", &c.loss.w_contact);
+  Get(j, "loss", "w_slide", &c.loss.w_slide);
   Get(j, "train", "batch", &c.train.batch);
   Get(j, "train", "iterations", &c.train.iterations);
   Get(j, "train", "lr", &c.train.lr);
@@ -268,6 +271,10 @@ void TrainConfig::Validate() const {
   need(model.latent_dim >= 1, "model.latent_dim must be >= 1");
   need(loss.w_trans >= 0 && loss.w_kl >= 0 && loss.w_vel >= 0,
        "loss.w_trans, loss.w_kl and loss.w_vel must be >= 0");
+  need(loss.w_contact >= 0 && loss.w_slide >= 0, "loss.w_contact and loss.w_slide must be >= 0");
+  need(loss.w_slide == 0 || (model.foot_contacts && model.all_frames()),
+       "loss.w_slide needs model.foot_contacts and a model that predicts every frame of the "
+       "window (streaming or gru)");
   need(loss.w_vel == 0 || model.all_frames(),
        std::string("loss.w_vel needs a model that predicts every frame of the window (streaming "
                    "or gru), not \"") +

@@ -345,6 +345,9 @@ AvatarPoserNetImpl::AvatarPoserNetImpl(const ModelConfig& cfg) : cfg_(cfg) {
   if (cfg.predict_translation)
     translation_decoder =
         register_module("translation_decoder", Mlp(heads_in, cfg.stabilizer_hidden, 3));
+  if (cfg.foot_contacts)
+    foot_contact_decoder =
+        register_module("foot_contact_decoder", Mlp(heads_in, cfg.stabilizer_hidden, 2));
 }
 
 torch::Tensor AvatarPoserNetImpl::Hidden(const torch::Tensor& x, bool all_frames, bool fast_last,
@@ -392,8 +395,10 @@ torch::Tensor AvatarPoserNetImpl::Heads(const torch::Tensor& h, const torch::Ten
   torch::Tensor local = joint_rotation_decoder(h);
   torch::Tensor ori =
       cfg_.stabilizer ? stabilizer(h) : PelvisFromHeadTorch(x_frames.narrow(-1, 0, 6), local);
-  if (!cfg_.predict_translation) return torch::cat({ori, local}, -1);
-  return torch::cat({ori, local, translation_decoder(h)}, -1);
+  std::vector<torch::Tensor> parts = {ori, local};
+  if (cfg_.predict_translation) parts.push_back(translation_decoder(h));
+  if (cfg_.foot_contacts) parts.push_back(foot_contact_decoder(h));
+  return torch::cat(parts, -1);
 }
 
 torch::Tensor AvatarPoserNetImpl::forward(const torch::Tensor& x) {
@@ -481,7 +486,8 @@ torch::Tensor TorchFk::Positions(const torch::Tensor& R) const {
 }
 
 LossParts AvatarPoserLoss(const torch::Tensor& pred, const torch::Tensor& target,
-                          const LossConfig& w, const TorchFk& fk, int64_t window) {
+                          const LossConfig& w, const TorchFk& fk, const ModelArch& arch,
+                          int64_t window, const torch::Tensor& contacts) {
   const int64_t N = pred.size(0);
   LossParts l;
   l.ori = (pred.narrow(1, 0, 6) - target.narrow(1, 0, 6)).abs().mean();
@@ -495,16 +501,40 @@ LossParts AvatarPoserLoss(const torch::Tensor& pred, const torch::Tensor& target
   }
   l.fk = (p_pred - p_gt).abs().mean();
   l.total = w.w_ori * l.ori + w.w_rot * l.rot + w.w_fk * l.fk;
-  if (w.w_vel > 0 && window > 1) {
-    const auto step = [&](const torch::Tensor& p) {
-      torch::Tensor q = p.view({N / window, window, 22, 3});
-      return q.narrow(1, 1, window - 1) - q.narrow(1, 0, window - 1);
-    };
+  // Frame-to-frame change of positions [N, J, 3] within each window: [N / window, window - 1, J,
+  // 3].
+  const auto step = [&](const torch::Tensor& p) {
+    torch::Tensor q = p.view({N / window, window, p.size(1), 3});
+    return q.narrow(1, 1, window - 1) - q.narrow(1, 0, window - 1);
+  };
+  if (w.w_vel > 0 && window > 1)
     l.total = l.total + w.w_vel * (step(p_pred) - step(p_gt)).abs().mean();
-  }
-  if (pred.size(1) == 135) {  // regressed pelvis position relative to the head
+  if (arch.predict_translation) {  // regressed pelvis position relative to the head
     torch::Tensor rel = p_gt.select(1, 0) - p_gt.select(1, smpl::kHead);
     l.total = l.total + w.w_trans * (pred.narrow(1, 132, 3) - rel).abs().mean();
+  }
+  if (arch.foot_contacts) {
+    if (!contacts.defined() || contacts.numel() != 2 * N)
+      throw Error("AvatarPoserLoss: a foot-contact model needs the windows' contacts [N, 2]");
+    const torch::Tensor c = contacts.view({N, 2});
+    l.contact =
+        torch::binary_cross_entropy_with_logits(pred.narrow(1, arch.foot_contact_column(), 2), c);
+    l.total = l.total + w.w_contact * l.contact;
+    if (w.w_slide > 0 && window > 1) {
+      // The body hangs under the tracked head, so a foot's world motion is the head's plus its
+      // own relative to the head: the ground truth's foot stands still where it touches, and a
+      // prediction's foot slides by its head-relative change minus the ground truth's.
+      const auto foot_from_head = [&](const torch::Tensor& p) {
+        return torch::stack({p.select(1, smpl::kLeftFoot), p.select(1, smpl::kRightFoot)}, 1) -
+               p.select(1, smpl::kHead).unsqueeze(1);
+      };
+      const torch::Tensor slide = (step(foot_from_head(p_pred)) - step(foot_from_head(p_gt)))
+                                      .norm(2, -1);  // [N / window, window - 1, 2]
+      const torch::Tensor both = c.view({N / window, window, 2});
+      const torch::Tensor held = both.narrow(1, 1, window - 1) * both.narrow(1, 0, window - 1);
+      l.slide = (slide * held).sum() / held.sum().clamp_min(1.0);
+      l.total = l.total + w.w_slide * l.slide;
+    }
   }
   return l;
 }
@@ -547,6 +577,9 @@ void LoadSafetensors(AvatarPoserNet& model, const std::string& path) {
       item.value().copy_(w);
       continue;
     }
+    // A network without foot contacts into one with them: the new head starts from its
+    // initialisation, everything else from the file.
+    if (item.key().rfind("foot_contact_decoder.", 0) == 0 && !st.Has(item.key())) continue;
     std::vector<float> v = st.Floats(item.key(), shape);
     item.value().copy_(torch::from_blob(v.data(), item.value().sizes(), torch::kFloat));
   }

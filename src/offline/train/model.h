@@ -129,6 +129,7 @@ class AvatarPoserNetImpl : public torch::nn::Module {
   Gru gru{nullptr};
   Mlp condition_encoder{nullptr}, posterior_encoder{nullptr};
   Mlp stabilizer{nullptr}, joint_rotation_decoder{nullptr}, translation_decoder{nullptr};
+  Mlp foot_contact_decoder{nullptr};
 
  private:
   // Hidden states [B, T, H] (all frames) or [B, H]; for the VAE [B, d_model + latent_dim].
@@ -164,13 +165,19 @@ class TorchFk {
 
 struct LossParts {
   torch::Tensor total, ori, rot, fk;
+  torch::Tensor contact, slide;  // foot_contacts only (slide: with w_slide and window > 1)
 };
-// pred [N, 132 or 135], target [N, 132]: w_ori L1(6D pelvis) + w_rot L1(21 x 6D) +
-// w_fk L1(FK positions) (+ w_trans L1(pelvis - head position) with 135 outputs). With
+// pred [N, arch.output_dim()], target [N, 132]: w_ori L1(6D pelvis) + w_rot L1(21 x 6D) +
+// w_fk L1(FK positions) (+ w_trans L1(pelvis - head position) with predict_translation). With
 // `window` > 1 the N rows are N / window windows of consecutive frames, and w_vel adds the L1
-// of the FK positions' frame-to-frame change against the ground truth's.
+// of the FK positions' frame-to-frame change against the ground truth's. With foot_contacts,
+// `contacts` [N, 2] holds the ground truth's (0 or 1, left and right): w_contact times the
+// binary cross-entropy of the contact logits, and w_slide times the mean distance a foot that
+// stands in two consecutive frames slides between them, relative to the ground truth's, with the
+// body under the head (metres per frame).
 LossParts AvatarPoserLoss(const torch::Tensor& pred, const torch::Tensor& target,
-                          const LossConfig& w, const TorchFk& fk, int64_t window = 1);
+                          const LossConfig& w, const TorchFk& fk, const ModelArch& arch,
+                          int64_t window = 1, const torch::Tensor& contacts = {});
 
 // Writes the model's parameters (and the training config as "__metadata__") to safetensors.
 void ExportSafetensors(AvatarPoserNet& model, const TrainConfig& cfg, long long iteration,

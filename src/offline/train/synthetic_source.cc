@@ -6,6 +6,7 @@
 
 #include "core/error.h"
 #include "core/skeleton.h"
+#include "offline/metrics.h"
 
 namespace ap {
 
@@ -89,13 +90,22 @@ SyntheticWindowSource::SyntheticWindowSource(int sequences, int frames, std::uin
         for (int i = 0; i < 6; ++i) targ[f * 132 + 6 * j + i] = static_cast<float>(d[i]);
       }
     }
+    std::vector<float> contact(static_cast<std::size_t>(frames) * 2);
+    for (int f = 0; f < frames; ++f) {
+      const int a = f + 1 < frames ? f : f - 1;
+      for (int side = 0; side < 2; ++side) {
+        const int j = side == 0 ? smpl::kLeftFoot : smpl::kRightFoot;
+        contact[f * 2 + side] = FootStands(gpos[a * J + j], gpos[(a + 1) * J + j], fps) ? 1.f : 0.f;
+      }
+    }
     features_.push_back(std::move(feat));
     targets_.push_back(std::move(targ));
+    contacts_.push_back(std::move(contact));
   }
 }
 
 void SyntheticWindowSource::Sample(std::uint64_t first, int batch, int window, float* features,
-                                   float* targets) {
+                                   float* targets, float* contacts) {
   if (window < 1 || window > frames_ - 1)
     throw Error("synthetic source: window " + std::to_string(window) +
                 " does not fit sequences of " + std::to_string(frames_) + " frames");
@@ -107,6 +117,7 @@ void SyntheticWindowSource::Sample(std::uint64_t first, int batch, int window, f
     const int s = seq(rng), f0 = start(rng);
     std::copy_n(&features_[s][f0 * fd], window * fd, features + b * window * fd);
     std::copy_n(&targets_[s][f0 * 132], window * 132, targets + b * window * 132);
+    if (contacts) std::copy_n(&contacts_[s][f0 * 2], window * 2, contacts + b * window * 2);
   }
 }
 

@@ -22,11 +22,13 @@ class SyntheticWindowSource : public WindowSource {
   // `pelvis`: add the pelvis as a fourth tracker (72 features).
   SyntheticWindowSource(int sequences, int frames, std::uint64_t seed, bool pelvis = false);
   int feature_dim() const override { return feature_dim_; }
-  void Sample(std::uint64_t first, int batch, int window, float* features, float* targets) override;
+  void Sample(std::uint64_t first, int batch, int window, float* features, float* targets,
+              float* contacts = nullptr) override;
 
  private:
   int feature_dim_ = 54, frames_ = 0;
-  std::vector<std::vector<float>> features_, targets_;  // per sequence, [frame][dim]
+  // Per sequence, [frame][dim]; contacts [frame][2] (FootStands of the motion's feet).
+  std::vector<std::vector<float>> features_, targets_, contacts_;
   std::uint64_t seed_ = 0;
 };
 

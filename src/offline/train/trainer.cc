@@ -69,20 +69,24 @@ std::string FormatDuration(double s) {
 // A batch of windows as device tensors.
 struct Batch {
   torch::Tensor features, targets;  // [B, T, F], [B, T, 132]
+  torch::Tensor contacts;           // [B, T, 2] when asked for (foot_contacts), else undefined
 };
 
 // Windows first .. first + batch - 1 of the source's stream.
 Batch SampleBatch(WindowSource& src, std::uint64_t first, int batch, int window,
-                  torch::Device device) {
+                  torch::Device device, bool contacts = false) {
   const int F = src.feature_dim();
   torch::Tensor f = torch::empty({batch, window, F}, torch::kFloat);
   torch::Tensor t = torch::empty({batch, window, 132}, torch::kFloat);
-  src.Sample(first, batch, window, f.data_ptr<float>(), t.data_ptr<float>());
-  return {f.to(device), t.to(device)};
+  torch::Tensor c = contacts ? torch::empty({batch, window, 2}, torch::kFloat) : torch::Tensor();
+  src.Sample(first, batch, window, f.data_ptr<float>(), t.data_ptr<float>(),
+             contacts ? c.data_ptr<float>() : nullptr);
+  return {f.to(device), t.to(device), contacts ? c.to(device) : c};
 }
 
 struct ValMetrics {
   double mpjpe_cm = 0, mpjre_deg = 0;
+  double contact_accuracy = -1;  // foot_contacts: the share of feet whose stand is predicted
 };
 
 // pred, target [N, 132] on the CPU: FK on SMPL-22, predicted head placed on the true head.
@@ -120,8 +124,8 @@ ValMetrics Metrics(const torch::Tensor& pred, const torch::Tensor& target) {
 
 class Validator {
  public:
-  Validator(WindowSource& val, int windows, int window, torch::Device device)
-      : data_(SampleBatch(val, 0, windows, window, device)) {}
+  Validator(WindowSource& val, int windows, int window, torch::Device device, const ModelArch& arch)
+      : arch_(arch), data_(SampleBatch(val, 0, windows, window, device, arch.foot_contacts)) {}
   ValMetrics Run(AvatarPoserNet& model) {
     model->eval();
     std::vector<torch::Tensor> preds;
@@ -133,12 +137,19 @@ class Validator {
             model->ForwardLast(data_.features.narrow(0, s, std::min<int64_t>(256, V - s))));
     }
     model->train();
-    torch::Tensor pred = torch::cat(preds, 0).narrow(1, 0, 132).to(torch::kCPU);
+    torch::Tensor out = torch::cat(preds, 0).to(torch::kCPU);
     torch::Tensor target = data_.targets.select(1, data_.targets.size(1) - 1).to(torch::kCPU);
-    return Metrics(pred, target);
+    ValMetrics m = Metrics(out.narrow(1, 0, 132), target);
+    if (arch_.foot_contacts) {
+      torch::Tensor stands = out.narrow(1, arch_.foot_contact_column(), 2) > 0;
+      torch::Tensor truth = data_.contacts.select(1, data_.contacts.size(1) - 1).to(torch::kCPU);
+      m.contact_accuracy = (stands == (truth > 0.5)).to(torch::kDouble).mean().item<double>();
+    }
+    return m;
   }
 
  private:
+  ModelArch arch_;
   Batch data_;
 };
 
@@ -390,7 +401,8 @@ int RunTraining(const TrainConfig& cfg, WindowSource& train, WindowSource* val,
 
   std::unique_ptr<Validator> validator;
   if (val && lead)
-    validator = std::make_unique<Validator>(*val, cfg.run.val_windows, cfg.model.window, device);
+    validator =
+        std::make_unique<Validator>(*val, cfg.run.val_windows, cfg.model.window, device, cfg.model);
 
   const fs::path log_path = out / "log.csv";
   std::ofstream log;
@@ -400,7 +412,7 @@ int RunTraining(const TrainConfig& cfg, WindowSource& train, WindowSource* val,
     if (!log) throw Error(log_path.string() + ": cannot write the training log");
     if (new_log)
       log << "iteration,wall_s,loss,loss_ori,loss_rot,loss_fk,lr,val_mpjpe_cm,val_mpjre_deg,"
-             "world_size\n";
+             "world_size,loss_contact,loss_slide,val_contact_accuracy\n";
   }
 
   TrainSummary sum;
@@ -412,7 +424,7 @@ int RunTraining(const TrainConfig& cfg, WindowSource& train, WindowSource* val,
   const auto t_run = Clock::now();
   double step_s = 0;
   long long steps = 0, interval_n = 0;
-  torch::Tensor acc = torch::zeros({4}, torch::TensorOptions().device(device));
+  torch::Tensor acc = torch::zeros({6}, torch::TensorOptions().device(device));
   bool first_logged = false;
   double last_loss = NAN;
 
@@ -424,23 +436,30 @@ int RunTraining(const TrainConfig& cfg, WindowSource& train, WindowSource* val,
     // This rank's slice of the iteration's B windows.
     const std::uint64_t first = static_cast<std::uint64_t>(it) * static_cast<std::uint64_t>(B) +
                                 static_cast<std::uint64_t>(env.rank) * local_batch;
-    Batch batch = SampleBatch(train, first, local_batch, T, device);
+    Batch batch = SampleBatch(train, first, local_batch, T, device, cfg.model.foot_contacts);
     AvatarPoserNetImpl::TrainOutput fwd = model->ForwardTrain(batch.features, batch.targets);
-    torch::Tensor pred = fwd.pred, target = batch.targets;
+    torch::Tensor pred = fwd.pred, target = batch.targets, contacts = batch.contacts;
     if (cfg.model.all_frames()) {
       pred = pred.reshape({-1, cfg.model.output_dim()});
       target = target.reshape({-1, 132});
+      if (contacts.defined()) contacts = contacts.reshape({-1, 2});
     } else {
       target = target.select(1, T - 1);
+      if (contacts.defined()) contacts = contacts.select(1, T - 1);
     }
-    LossParts loss = AvatarPoserLoss(pred, target, cfg.loss, fk, cfg.model.all_frames() ? T : 1);
+    LossParts loss = AvatarPoserLoss(pred, target, cfg.loss, fk, cfg.model,
+                                     cfg.model.all_frames() ? T : 1, contacts);
     if (fwd.kl.defined()) loss.total = loss.total + cfg.loss.w_kl * fwd.kl;
     opt.zero_grad();
     loss.total.backward();
     if (dp) dp->FinishGradients();  // the mean over the ranks: the gradient of all B windows
     opt.step();
     if (average && it + 1 > cfg.train.average_from) average->Add(model);
-    acc += torch::stack({loss.total, loss.ori, loss.rot, loss.fk}).detach();
+    const torch::Tensor none = torch::zeros({}, loss.total.options());
+    acc += torch::stack({loss.total, loss.ori, loss.rot, loss.fk,
+                         loss.contact.defined() ? loss.contact : none,
+                         loss.slide.defined() ? loss.slide : none})
+               .detach();
     ++interval_n;
     ++steps;
     step_s += Seconds(t0, Clock::now());
@@ -460,23 +479,31 @@ int RunTraining(const TrainConfig& cfg, WindowSource& train, WindowSource* val,
         first_logged = true;
       }
       sum.last_loss = m[0];
-      std::string vp, vr;
+      const auto text = [](const char* format, double v) {
+        char b[32];
+        std::snprintf(b, sizeof b, format, v);
+        return std::string(b);
+      };
+      std::string vp, vr, vc;
       if (validator && val_step) {
         const ValMetrics vm = validator->Run(result());
         sum.val_mpjpe_cm = vm.mpjpe_cm;
         sum.val_mpjre_deg = vm.mpjre_deg;
-        char b1[32], b2[32];
-        std::snprintf(b1, sizeof b1, "%.4f", vm.mpjpe_cm);
-        std::snprintf(b2, sizeof b2, "%.4f", vm.mpjre_deg);
-        vp = b1;
-        vr = b2;
+        vp = text("%.4f", vm.mpjpe_cm);
+        vr = text("%.4f", vm.mpjre_deg);
+        if (vm.contact_accuracy >= 0) vc = text("%.4f", vm.contact_accuracy);
       }
       if (lead) {
         const double wall = st.wall_s + Seconds(t_run, Clock::now());
         char row[256];
         std::snprintf(row, sizeof row, "%lld,%.3f,%.6f,%.6f,%.6f,%.6f,%.3g,", done, wall, m[0],
                       m[1], m[2], m[3], lr);
-        log << row << vp << "," << vr << "," << W << "\n" << std::flush;
+        const bool with_contacts = cfg.model.foot_contacts;
+        const bool slide = with_contacts && cfg.loss.w_slide > 0;
+        log << row << vp << "," << vr << "," << W << ","
+            << (with_contacts ? text("%.6f", m[4]) : "") << "," << (slide ? text("%.6f", m[5]) : "")
+            << "," << vc << "\n"
+            << std::flush;
       }
       acc.zero_();
       interval_n = 0;

@@ -30,6 +30,10 @@ struct LossConfig {
   // Models that predict every frame: L1 of the frame-to-frame change of the FK positions
   // against the ground truth's (metres per frame); 0: off.
   double w_vel = 0.0;
+  // model.foot_contacts: the contact logits' binary cross-entropy, and the sliding of feet that
+  // stand in the ground truth (AvatarPoserLoss; every-frame models only).
+  double w_contact = 0.1;
+  double w_slide = 0.0;
 };
 
 struct OptimConfig {

@@ -1,7 +1,8 @@
 // Test helpers shared by the core, offline and tool tests: those of file_fixtures.h (a
 // temporary folder, a file's bytes), base64 decoding, a synthetic SMPL-22 walk, random SMPL-22
-// motions and AMASS .npz archives written member by member (poses, trans, betas, gender,
-// mocap_framerate, dmpls, as AMASS distributes them), independently of the project's AMASS export.
+// motions, an SMPL take on a body of another shape, and AMASS .npz archives written member by
+// member (poses, trans, betas, gender, mocap_framerate, dmpls, as AMASS distributes them),
+// independently of the project's AMASS export.
 #pragma once
 
 #include <cmath>
@@ -117,6 +118,55 @@ inline Motion RandomSmplMotion(std::size_t frames, double fps, unsigned seed) {
           j == 0 ? Vec3(0.3 * u(rng), 0.9 + 0.1 * u(rng), 0.01 * static_cast<double>(f))
                  : m.skeleton.offsets[j]);
     }
+  return m;
+}
+
+// An SMPL-22 take of known, smooth rotations on a body of another shape: every joint turns about
+// all three of its axes (twists included) around a pose of its own (the spine's less), the knees
+// and elbows bend about SMPL's hinges, every bone is 0.8-1.25 times SMPL's length and turned by up
+// to `bone_turn_deg` (as body shapes differ), and the root walks, turns and sways. With
+// `straight_arms` the elbows stay straight (identity) all through.
+inline Motion ShapedSmplTake(std::size_t frames, double fps, unsigned seed,
+                             double bone_turn_deg = 0, bool straight_arms = false) {
+  constexpr int J = smpl::kNumJoints;
+  std::mt19937 rng(seed);
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  auto random_vec = [&] { return Vec3(u(rng), u(rng), u(rng)); };
+  Motion m = RestMotion(frames, fps);
+  for (int j = 1; j < J; ++j) {
+    const Vec3 axis = Vec3(u(rng), u(rng), 1.0).normalized();
+    const double turn = Deg2Rad(bone_turn_deg) * std::abs(u(rng)), length = 1.025 + 0.225 * u(rng);
+    m.skeleton.offsets[j] = length * (Eigen::AngleAxisd(turn, axis) * m.skeleton.offsets[j]);
+  }
+  std::vector<Vec3> mean(J), amplitude(J), rate(J), phase(J);
+  for (int j = 0; j < J; ++j) {
+    // The spine bends over three joints: less at each, so that the body stays upright.
+    const bool spine = j == smpl::kSpine1 || j == smpl::kSpine2 || j == smpl::kSpine3;
+    mean[j] = (spine ? 0.1 : 0.2) * random_vec();
+    amplitude[j] = (spine ? 0.15 : 0.4) * random_vec();
+    rate[j] = 2.0 * Vec3::Ones() + random_vec();
+    phase[j] = 3.0 * random_vec();
+  }
+  for (std::size_t f = 0; f < frames; ++f) {
+    const double t = static_cast<double>(f) / fps;
+    Mat3* r = &m.rotations[f * J];
+    for (int j = 0; j < J; ++j) {
+      const Vec3 s = (rate[j] * t + phase[j]).array().sin();
+      r[j] = AxisAngleToMatrix(Vec3(mean[j] + amplitude[j].cwiseProduct(s)));
+    }
+    for (int knee : {smpl::kLeftKnee, smpl::kRightKnee})  // the shin swings back
+      r[knee] = AxisRotation(0, 0.8 + 0.6 * std::sin(2 * t + knee)) *
+                AxisRotation(1, 0.15 * std::sin(3 * t + knee));
+    for (int elbow : {smpl::kLeftElbow, smpl::kRightElbow}) {  // the forearm swings forward
+      const double side = elbow == smpl::kLeftElbow ? -1.0 : 1.0;
+      r[elbow] = AxisRotation(0, 0.4 * std::sin(2.5 * t + elbow)) *
+                 AxisRotation(1, side * (0.9 + 0.5 * std::sin(2 * t + elbow)));
+      if (straight_arms) r[elbow] = Mat3::Identity();
+    }
+    r[smpl::kPelvis] = AxisRotation(1, 0.5 * t) * r[smpl::kPelvis];
+    m.translations[f * J] = Vec3(std::sin(0.5 * t), 0.9 + 0.03 * std::sin(4 * t), 0.8 * t);
+    for (int j = 1; j < J; ++j) m.translations[f * J + j] = m.skeleton.offsets[j];
+  }
   return m;
 }
 

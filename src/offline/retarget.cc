@@ -1,9 +1,11 @@
 // Retargeting onto SMPL-22; see retarget.h for the method.
 #include "offline/retarget.h"
 
+#include <Eigen/Eigenvalues>
 #include <Eigen/SVD>
 #include <algorithm>
 #include <cctype>
+#include <cmath>
 #include <cstdio>
 #include <nlohmann/json.hpp>
 
@@ -145,6 +147,10 @@ bool IsTrunk(int k) {
   return k == smpl::kPelvis || k == smpl::kSpine1 || k == smpl::kSpine2 || k == smpl::kSpine3;
 }
 
+double AngleDeg(const Vec3& a, const Vec3& b) {
+  return Rad2Deg(std::atan2(a.cross(b).norm(), a.dot(b)));
+}
+
 // Wahba's problem: the rotation C minimising sum w |C a - b|^2 over direction pairs (a in SMPL's
 // joint frame, b in the source joint's frame), from H = sum w a b^T (Kabsch, by SVD).
 Mat3 SolveWahba(const Mat3& H) {
@@ -155,16 +161,26 @@ Mat3 SolveWahba(const Mat3& H) {
   return V * D * U.transpose();
 }
 
+// Weight of the reference frame's axes (the "mean pose is SMPL's rest" rule, which decides only
+// what the geometry leaves free: it is 1% of a bone direction's weight).
+constexpr double kReferenceWeight = 0.01;
+
 // Direction pairs of one joint, gathered over the take: each observed world direction is taken
 // into the source joint's frame, so the fit is a constant rotation of that frame.
 struct FrameFit {
   Mat3 H = Mat3::Zero();
   Vec3 primary_target = Vec3::Zero();  // SMPL-frame bone direction that must come out exact
   Vec3 primary_sum = Vec3::Zero();     // its observations in the source frame, summed
+  // How firmly the geometry holds each rotation axis (SMPL joint frame): sum w (I - a a^T), the
+  // curvature of the fit's cost; and the same of the rule's terms, which is a multiple of I.
+  Mat3 geometry_hold = Mat3::Zero();
+  double rule_hold = 0;
   void Add(const Vec3& target, const Vec3& observed_local, double weight) {
     const double n = observed_local.norm();
     if (!(n > 1e-12) || !(weight > 0)) return;  // a zero-length bone has no direction
-    H += weight * target.normalized() * (observed_local / n).transpose();
+    const Vec3 a = target.normalized();
+    H += weight * a * (observed_local / n).transpose();
+    geometry_hold += weight * (Mat3::Identity() - a * a.transpose());
   }
   void AddPrimary(const Vec3& target, const Vec3& observed_local) {
     const double n = observed_local.norm();
@@ -172,6 +188,11 @@ struct FrameFit {
     primary_target = target.normalized();
     primary_sum += observed_local / n;
     Add(target, observed_local, 1.0);
+  }
+  // The rule: the reference joint's frame R (seen in the source joint's frame) is SMPL's rest.
+  void AddReference(const Mat3& R) {
+    for (int i = 0; i < 3; ++i) H += kReferenceWeight * Vec3::Unit(i) * R.col(i).transpose();
+    rule_hold += 2 * kReferenceWeight;  // sum over the axes of (I - e e^T) = 2 I
   }
   // The fitted rotation, turned so the primary bone's mean direction matches exactly.
   Mat3 Solve() const {
@@ -181,10 +202,6 @@ struct FrameFit {
     return C;
   }
 };
-
-// Weight of the reference frame's axes (the "mean pose is SMPL's rest" rule, which decides only
-// what the geometry leaves free: it is 1% of a bone direction's weight).
-constexpr double kReferenceWeight = 0.01;
 
 std::string Lower(std::string s) {
   for (char& c : s) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
@@ -227,6 +244,62 @@ std::pair<Vec3, double> HingeAxis(const Vec3& a, const Vec3& b, const Vec3& c) {
   return {n, n.squaredNorm()};
 }
 
+// The rule's share of the decision on a rotation axis above which the axis is reported as left
+// to the rule (UndeterminedRotation): the geometry holds it less than three times as firmly.
+constexpr double kNoteRuleShare = 0.25;
+
+// Appends what the geometry gathered in `fit` leaves to the rule for SMPL joint k: the rotation
+// axes on which the rule's share of the decision, rule / (rule + geometry), is kNoteRuleShare or
+// more.
+void NoteUndetermined(int k, const FrameFit& fit, std::vector<UndeterminedRotation>* out) {
+  if (!(fit.rule_hold > 0)) return;  // no reference joint: nothing was left to the rule
+  const Eigen::SelfAdjointEigenSolver<Mat3> eig(fit.geometry_hold);  // ascending
+  auto share = [&](int i) {
+    return fit.rule_hold / (fit.rule_hold + std::max(eig.eigenvalues()[i], 0.0));
+  };
+  UndeterminedRotation u;
+  u.joint = k;
+  u.free_axes = 0;
+  for (int i = 0; i < 3; ++i) u.free_axes += share(i) >= kNoteRuleShare ? 1 : 0;
+  if (u.free_axes == 0) return;
+  u.rule_share = share(0);
+  const std::vector<std::string>& names = Smpl22().names;
+  u.what = names[static_cast<std::size_t>(k)];
+  if (u.free_axes == 1) {
+    u.axis = eig.eigenvectors().col(0);
+    u.twist = fit.primary_sum.norm() > 0 &&
+              std::abs(u.axis.dot(fit.primary_target)) > 0.866;  // within 30 deg of the bone
+    const Hinge h = HingeOf(k);
+    char buf[160];
+    if (u.twist && h.middle >= 0) {
+      // The hold on the twist, per frame, is the mean squared sine of the bend.
+      const double per_frame = eig.eigenvalues()[0] * 2 * kReferenceWeight / fit.rule_hold;
+      std::snprintf(buf, sizeof buf,
+                    ": twist about its bone, for the %s hardly bends (like a steady %.1f deg bend)",
+                    names[static_cast<std::size_t>(h.middle)].c_str(),
+                    Rad2Deg(std::asin(std::sqrt(std::clamp(per_frame, 0.0, 1.0)))));
+    } else if (u.twist) {
+      std::snprintf(buf, sizeof buf, ": twist about its bone (nothing in the rig shows its roll)");
+    } else {
+      int i;
+      const double along = u.axis.cwiseAbs().maxCoeff(&i);
+      if (along > 0.95)  // head with eyes: the pitch about X (left-right), which needs the face
+        std::snprintf(buf, sizeof buf, ": rotation about its %c axis", "XYZ"[i]);
+      else
+        std::snprintf(buf, sizeof buf, ": rotation about (%.2f, %.2f, %.2f) in its frame",
+                      u.axis.x(), u.axis.y(), u.axis.z());
+    }
+    u.what += buf;
+  } else if (u.free_axes == 3) {
+    u.what += ": its whole frame (no mapped joint beyond it, such as toes, fingers or eyes)";
+  } else {
+    u.what += ": two of its frame's three axes";
+  }
+  u.what += ", " + std::to_string(static_cast<int>(std::lround(100 * u.rule_share))) +
+            "% from the take's mean pose";
+  out->push_back(std::move(u));
+}
+
 // The constant rotations C_k (G_smpl = G_src C_k) that give each SMPL joint SMPL's own frame,
 // root to leaves, from the take's geometry:
 // - the bone to the joint's mapped child points along SMPL's rest bone (exactly, on average);
@@ -267,8 +340,33 @@ std::array<int, 22> SourceIndex(const Skeleton& S, const JointMap& map) {
   return idx;
 }
 
+// MeasureSmplRest, from the source joint of each SMPL joint.
+SmplRestDeviation RestDeviation(const Skeleton& S, const std::array<int, 22>& idx) {
+  const std::vector<Vec3> P = Smpl22().RestPositions(), Q = S.RestPositions();
+  auto at = [&](int k) { return Q[static_cast<std::size_t>(idx[k])]; };
+  const double body = (at(smpl::kHead) - at(smpl::kPelvis)).norm();
+  SmplRestDeviation worst;
+  for (int k = 1; k < 22; ++k) {
+    if (idx[k] < 0) {
+      if (worst.unmapped < 0) worst.unmapped = k;
+      continue;
+    }
+    const int a = MappedAncestor(idx, k);
+    const Vec3 bone = at(k) - at(a);
+    const double deg = bone.norm() > 0.005 * body ? AngleDeg(bone, P[k] - P[a]) : 180.0;
+    if (deg > worst.deg) worst.deg = deg, worst.joint = k;
+  }
+  return worst;
+}
+
+bool IsSmplRest(const SmplRestDeviation& d) {
+  return d.unmapped < 0 && d.deg <= kSmplRestToleranceDeg;
+}
+
+// `undetermined`, where not null, gets what the geometry left to the rule (NoteUndetermined).
 std::array<Mat3, 22> CanonicalOffsets(const Skeleton& S, const std::array<int, 22>& idx,
-                                      const std::vector<TakePose>& takes) {
+                                      const std::vector<TakePose>& takes,
+                                      std::vector<UndeterminedRotation>* undetermined) {
   const std::vector<Vec3> P = Smpl22().RestPositions();
   const std::size_t J = S.names.size();
   std::vector<std::vector<int>> children(J);
@@ -346,12 +444,11 @@ std::array<Mat3, 22> CanonicalOffsets(const Skeleton& S, const std::array<int, 2
         }
         if (eye_l.size() == 1 && eye_r.size() == 1)
           fit.Add(Vec3::UnitX(), Gt * (pos(eye_l[0]) - pos(eye_r[0])), 1.0);
-        if (ref >= 0) {
-          const Mat3 R = Gt * Gs[f * J + static_cast<std::size_t>(idx[ref])] * C[ref];
-          for (int i = 0; i < 3; ++i) fit.Add(Vec3::Unit(i), R.col(i), kReferenceWeight);
-        }
+        if (ref >= 0)
+          fit.AddReference(Gt * Gs[f * J + static_cast<std::size_t>(idx[ref])] * C[ref]);
       }
     C[k] = fit.Solve();
+    if (undetermined) NoteUndetermined(k, fit, undetermined);
   }
   return C;
 }
@@ -361,10 +458,6 @@ double Percentile(std::vector<double> v, double q) {
   const std::size_t i = static_cast<std::size_t>(q * static_cast<double>(v.size() - 1));
   std::nth_element(v.begin(), v.begin() + static_cast<std::ptrdiff_t>(i), v.end());
   return v[i];
-}
-
-double AngleDeg(const Vec3& a, const Vec3& b) {
-  return Rad2Deg(std::atan2(a.cross(b).norm(), a.dot(b)));
 }
 
 }  // namespace
@@ -417,6 +510,9 @@ RetargetResult Retarget(const Motion& src, const JointMap& map, const RetargetOp
   const Skeleton& T = Smpl22();
   const std::string err = S.Validate();
   if (!err.empty()) throw Error("retarget: source skeleton: " + err);
+  if (options.rig_offsets && options.estimate_frames)
+    throw Error(
+        "retarget: the rig's frames are given (rig_offsets); they cannot also be estimated");
   RetargetResult r;
   r.source_index = SourceIndex(S, map);
   const auto& idx = r.source_index;
@@ -431,7 +527,17 @@ RetargetResult Retarget(const Motion& src, const JointMap& map, const RetargetOp
   const std::vector<Vec3>& Ps = pose[0].P;
   const std::size_t F = src.num_frames, J = S.names.size();
   CheckNotMirrored(Ps, F, J, idx, map);
-  r.offset = options.rig_offsets ? *options.rig_offsets : CanonicalOffsets(S, idx, pose);
+  r.rest = RestDeviation(S, idx);
+  if (options.rig_offsets) {
+    r.frames = RetargetResult::Frames::kGiven;
+    r.offset = *options.rig_offsets;
+  } else if (IsSmplRest(r.rest) && !options.estimate_frames) {
+    r.frames = RetargetResult::Frames::kKept;
+    r.offset.fill(Mat3::Identity());
+  } else {
+    r.frames = RetargetResult::Frames::kEstimated;
+    r.offset = CanonicalOffsets(S, idx, pose, &r.undetermined);
+  }
 
   // Body size from bone lengths along the source's chains (pose and joint-frame independent):
   // trunk chain plus mean leg.
@@ -513,12 +619,21 @@ std::array<Mat3, 22> EstimateRigOffsets(const std::vector<Motion>& takes, const 
     if (RigKey(m.skeleton) != key)
       throw Error("retarget: the takes given for one rig have different skeletons");
   const std::array<int, 22> idx = SourceIndex(S, map);
+  if (IsSmplRest(RestDeviation(S, idx))) {
+    std::array<Mat3, 22> kept;
+    kept.fill(Mat3::Identity());
+    return kept;
+  }
   std::vector<TakePose> poses(takes.size());
   for (std::size_t i = 0; i < takes.size(); ++i) {
     poses[i].frames = takes[i].num_frames;
     takes[i].GlobalPose(&poses[i].G, &poses[i].P);
   }
-  return CanonicalOffsets(S, idx, poses);
+  return CanonicalOffsets(S, idx, poses, nullptr);
+}
+
+SmplRestDeviation MeasureSmplRest(const Skeleton& skeleton, const JointMap& map) {
+  return RestDeviation(skeleton, SourceIndex(skeleton, map));
 }
 
 std::string RigKey(const Skeleton& s) {

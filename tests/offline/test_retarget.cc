@@ -302,26 +302,208 @@ INSTANTIATE_TEST_SUITE_P(
                       RigCase{"/usr/share/assimp/models/BVH/01_01.bvh", 0}));
 
 // An SMPL-22 take already in SMPL's frames (as `convert` writes an AMASS sequence to BVH, every
-// joint mapped by the "smpl" map) keeps its rotations within 5 deg, and a turned rig of it gives
-// the same take as the unturned one.
+// joint mapped by the "smpl" map) keeps its rotations exactly; with its frames estimated, a
+// turned rig of it gives the same take as the unturned one.
 TEST(Retarget, SmplFramesComeBackOnAnyRig) {
   const std::string path = Resolve("/usr/share/assimp/models/BVH/01_01.bvh");
   ASSERT_TRUE(std::filesystem::exists(path)) << path;
   const Motion smpl = Retarget(ReadBvhMotion(path), JointMap::BuiltIn("cmu-31")).motion;
   const JointMap map = JointMap::Detect(smpl.skeleton);
   ASSERT_EQ(map.name, "smpl");
-  const Motion again = Retarget(smpl, map).motion;
-  const auto [dp, dr] = Difference(smpl, again);
-  std::printf("[ smpl ] SMPL frames in: positions %.3f cm, local rotations %.2f deg\n", 100 * dp,
+  const auto [dp, dr] = Difference(smpl, Retarget(smpl, map).motion);
+  std::printf("[ smpl ] SMPL frames in: positions %.1e cm, local rotations %.1e deg\n", 100 * dp,
               dr);
-  EXPECT_LT(dp, 0.02);  // the trunk follows the line to the head, not its short bones
-  EXPECT_LT(dr, 5.0);
+  EXPECT_LT(dp, 1e-9);
+  EXPECT_LT(dr, 1e-9);
+  RetargetOptions o;
+  o.estimate_frames = true;
+  const Motion estimated = Retarget(smpl, map, o).motion;
   for (unsigned seed : {4u, 5u}) {
-    const auto [tp, tr] = Difference(again, Retarget(ReRig(smpl, 90.0, seed), map).motion);
+    const auto [tp, tr] = Difference(estimated, Retarget(ReRig(smpl, 90.0, seed), map).motion);
     std::printf("[ smpl ] turned rig, seed %u: positions %.2e cm, local rotations %.2e deg\n", seed,
                 100 * tp, tr);
-    EXPECT_LT(tp, 0.005);
-    EXPECT_LT(tr, 3.0);
+    EXPECT_LT(tp, 1e-5);
+    EXPECT_LT(tr, 1e-3);
+  }
+}
+
+// An SMPL take (ShapedSmplTake) as `avatarposer convert` writes it, through the project's BVH
+// writer with its defaults, and read back as `avatarposer retarget` reads it.
+Motion ThroughBvh(const Motion& m, const std::string& name) {
+  const std::string path = test::ScratchDir().path() + "/" + name + ".bvh";
+  WriteBvh(path, m);
+  return ReadBvhMotion(path);
+}
+
+// The same take turned as a whole: the root's rotation and path turned by `world`.
+Motion TurnedTake(Motion m, const Mat3& world) {
+  for (std::size_t f = 0; f < m.num_frames; ++f) {
+    m.rotations[f * kJoints] = world * m.rotations[f * kJoints];
+    m.translations[f * kJoints] = world * m.translations[f * kJoints];
+  }
+  return m;
+}
+
+double RotationDeg(const Mat3& a, const Mat3& b) {
+  return Rad2Deg(MatrixToAxisAngle(Mat3(a.transpose() * b)).norm());
+}
+
+// Mean and largest angle between the local rotations of two SMPL-22 motions.
+std::pair<double, double> RotationError(const Motion& a, const Motion& b) {
+  double sum = 0, max = 0;
+  for (std::size_t i = 0; i < a.rotations.size(); ++i) {
+    const double d = RotationDeg(a.rotations[i], b.rotations[i]);
+    sum += d;
+    max = std::max(max, d);
+  }
+  return {sum / static_cast<double>(a.rotations.size()), max};
+}
+
+// BVH text keeps 6 significant digits of each Euler angle in degrees, at most 0.5e-3 deg off for
+// angles of 100 deg or more: with three per joint, a rotation read back is within 1.5e-3 deg.
+constexpr double kBvhRotationDeg = 1.5e-3;
+
+// Issue 32: an SMPL take written to BVH and read back through the "smpl" map kept its positions
+// but its rotations changed by 15-23 deg (the frames were estimated from the take's mean pose).
+// A rig that is SMPL-22 in SMPL's rest pose, whatever its bone lengths and with bones turned by
+// a few degrees as body shapes turn them, keeps its frames: the rotations come back within BVH
+// text precision, the positions are the same rotations on SMPL's body, also when the take is
+// turned as a whole.
+TEST(Retarget, AnSmplTakeKeepsItsRotations) {
+  const Mat3 yaw = AxisRotation(1, Deg2Rad(130)), tipped = AxisRotation(0, Deg2Rad(-90)) * yaw;
+  const struct {
+    const char* name;
+    double bone_turn_deg;
+    Mat3 world;
+  } cases[] = {
+      {"plain", 0, Mat3::Identity()}, {"yawed", 0, yaw}, {"tipped", 0, tipped}, {"shape", 4, yaw}};
+  for (const auto& c : cases) {
+    SCOPED_TRACE(c.name);
+    const Motion truth = TurnedTake(test::ShapedSmplTake(240, 60, 7, c.bone_turn_deg), c.world);
+    const Motion src = ThroughBvh(truth, c.name);
+    const JointMap map = JointMap::BuiltIn("smpl");
+    const RetargetResult r = Retarget(src, map);
+    EXPECT_EQ(r.frames, RetargetResult::Frames::kKept);
+    EXPECT_LT(r.rest.deg, c.bone_turn_deg + 1e-3);
+    EXPECT_TRUE(r.undetermined.empty());
+    for (const Mat3& c_k : r.offset) EXPECT_TRUE(c_k.isIdentity(0));
+    const auto [mean, max] = RotationError(r.motion, truth);
+    EXPECT_LT(max, kBvhRotationDeg);
+    // Exactly the rotations read from the file (ReadBvhMotion keeps the file's depth-first order).
+    double from_file = 0;
+    for (std::size_t f = 0; f < src.num_frames; ++f)
+      for (int k = 0; k < kJoints; ++k)
+        from_file = std::max(
+            from_file,
+            RotationDeg(r.motion.rotations[f * kJoints + k],
+                        src.rotations[f * kJoints + src.skeleton.Find(Smpl22().names[k])]));
+    EXPECT_LT(from_file, 1e-9);
+    // Positions: those rotations on SMPL's body, the root's path scaled by the height ratio,
+    // lifted to the floor by one constant.
+    Motion expected = truth;
+    expected.skeleton = Smpl22();
+    for (std::size_t f = 0; f < truth.num_frames; ++f)
+      for (int k = 0; k < kJoints; ++k)
+        expected.translations[f * kJoints + k] =
+            k == 0 ? r.unit_scale * r.height_ratio * truth.translations[f * kJoints]
+                   : Smpl22().offsets[k];
+    const std::vector<Vec3> pe = test::JointPositions(expected),
+                            pr = test::JointPositions(r.motion);
+    const Vec3 lift = pr[0] - pe[0];
+    EXPECT_LT(std::abs(lift.x()) + std::abs(lift.z()), 1e-5);
+    double position = 0;
+    for (std::size_t i = 0; i < pe.size(); ++i)
+      position = std::max(position, (pr[i] - pe[i] - lift).norm());
+    EXPECT_LT(position, 1e-4);
+    // Frames estimated on request (what every SMPL take got before), and for a rig of these takes.
+    RetargetOptions o;
+    o.estimate_frames = true;
+    const RetargetResult est = Retarget(src, map, o);
+    EXPECT_EQ(est.frames, RetargetResult::Frames::kEstimated);
+    const auto [est_mean, est_max] = RotationError(est.motion, truth);
+    for (const Mat3& c_k : EstimateRigOffsets({src}, map)) EXPECT_TRUE(c_k.isIdentity(0));
+    std::printf(
+        "[ smpl take ] %-6s rest %.2f deg from SMPL's; rotations kept: mean %.1e, max %.1e deg "
+        "(positions %.1e m); estimated (--estimate-frames, as before): mean %.2f, max %.1f deg\n",
+        c.name, r.rest.deg, mean, max, position, est_mean, est_max);
+  }
+}
+
+// A rig that is not SMPL's rest pose (the same take with every joint frame turned by up to 90
+// deg, offsets included) still has its frames estimated, as before: it gives what estimating the
+// unturned take gives, and says what the geometry left to the mean pose.
+TEST(Retarget, AnotherRigStillHasItsFramesEstimated) {
+  const Motion src = ThroughBvh(test::ShapedSmplTake(240, 60, 8), "rig");
+  const JointMap map = JointMap::BuiltIn("smpl");
+  RetargetOptions o;
+  o.estimate_frames = true;
+  const Motion estimated = Retarget(src, map, o).motion;
+  for (unsigned seed : {11u, 12u}) {
+    const Motion turned = ReRig(src, 90.0, seed);
+    EXPECT_GT(MeasureSmplRest(turned.skeleton, map).deg, kSmplRestToleranceDeg);
+    const RetargetResult r = Retarget(turned, map);
+    EXPECT_EQ(r.frames, RetargetResult::Frames::kEstimated);
+    const auto [dp, dr] = Difference(estimated, r.motion);
+    std::printf(
+        "[ smpl take ] turned rig, seed %u: estimated, %.2e cm, %.2e deg from the forced "
+        "estimate\n",
+        seed, 100 * dp, dr);
+    EXPECT_LT(dp, 1e-5);
+    EXPECT_LT(dr, 1e-3);
+    // The roll of the spine, neck and collars and the frames of toes, head and wrists are
+    // always the rule's in this rig (it has no finger, toe or eye joints); the limbs' hinges
+    // bend enough to be the geometry's.
+    std::vector<std::string> notes;
+    for (const UndeterminedRotation& u : r.undetermined) notes.push_back(u.what);
+    auto noted = [&](int k) {
+      return std::any_of(r.undetermined.begin(), r.undetermined.end(),
+                         [&](const UndeterminedRotation& u) { return u.joint == k; });
+    };
+    for (int k : {smpl::kSpine1, smpl::kNeck, smpl::kLeftFoot, smpl::kHead, smpl::kRightWrist})
+      EXPECT_TRUE(noted(k)) << Smpl22().names[k];
+    for (int k : {smpl::kLeftHip, smpl::kLeftKnee, smpl::kLeftShoulder, smpl::kRightElbow})
+      EXPECT_FALSE(noted(k)) << Smpl22().names[k];
+  }
+}
+
+// Arms straight all through leave the elbow hinge, so the twist of upper arm and forearm, to the
+// take's mean pose: the report says so, naming the elbow.
+TEST(Retarget, StraightArmsAreReportedUndetermined) {
+  const Motion src = ThroughBvh(test::ShapedSmplTake(240, 60, 9, 0, true), "straight");
+  RetargetOptions o;
+  o.estimate_frames = true;
+  const RetargetResult r = Retarget(src, JointMap::BuiltIn("smpl"), o);
+  for (int k : {smpl::kLeftShoulder, smpl::kLeftElbow, smpl::kRightShoulder, smpl::kRightElbow}) {
+    const auto u = std::find_if(r.undetermined.begin(), r.undetermined.end(),
+                                [&](const UndeterminedRotation& n) { return n.joint == k; });
+    ASSERT_NE(u, r.undetermined.end()) << Smpl22().names[k];
+    std::printf("[ straight arms ] %s\n", u->what.c_str());
+    EXPECT_TRUE(u->twist);
+    EXPECT_EQ(u->free_axes, 1);
+    EXPECT_GT(u->rule_share, 0.5);
+    const std::string elbow = k % 2 == 0 ? "left_elbow" : "right_elbow";
+    EXPECT_NE(u->what.find("twist about its bone, for the " + elbow + " hardly bends"),
+              std::string::npos)
+        << u->what;
+  }
+  // Kept frames leave nothing to the rule.
+  EXPECT_TRUE(Retarget(src, JointMap::BuiltIn("smpl")).undetermined.empty());
+}
+
+TEST(Retarget, RigFramesCannotAlsoBeEstimated) {
+  const Motion src = test::ShapedSmplTake(20, 60, 10);
+  std::array<Mat3, 22> given;
+  given.fill(Mat3::Identity());
+  RetargetOptions o;
+  o.rig_offsets = &given;
+  EXPECT_EQ(Retarget(src, JointMap::BuiltIn("smpl"), o).frames, RetargetResult::Frames::kGiven);
+  o.estimate_frames = true;
+  try {
+    Retarget(src, JointMap::BuiltIn("smpl"), o);
+    FAIL() << "accepted rig_offsets with estimate_frames";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("cannot also be estimated"), std::string::npos)
+        << e.what();
   }
 }
 

@@ -40,6 +40,30 @@ void DrawComparison(const ap::Motion& src, const ap::RetargetResult& r,
   std::printf("\n");
 }
 
+// How the SMPL frames were found, and what the take's geometry left to the mean-pose rule.
+void PrintFrames(const ap::RetargetResult& r, bool asked) {
+  const std::vector<std::string>& names = ap::Smpl22().names;
+  if (r.frames == ap::RetargetResult::Frames::kKept) {
+    std::printf(
+        "joint frames: kept, the rig is SMPL-22 in SMPL's rest pose (bones within %.2f deg of "
+        "SMPL's, at most %g); the rotations are the take's (--estimate-frames to estimate them)\n",
+        r.rest.deg, ap::kSmplRestToleranceDeg);
+    return;
+  }
+  std::printf("joint frames: estimated from the take's geometry (");
+  if (asked)
+    std::printf("--estimate-frames");
+  else if (r.rest.unmapped >= 0)
+    std::printf("the map leaves out %s", names[r.rest.unmapped].c_str());
+  else
+    std::printf("rest pose %.1f deg from SMPL's, at %s", r.rest.deg, names[r.rest.joint].c_str());
+  std::printf(")\n");
+  if (r.undetermined.empty()) return;
+  std::printf(
+      "undetermined by the take's geometry, so set from its mean pose (docs/retarget.md):\n");
+  for (const ap::UndeterminedRotation& u : r.undetermined) std::printf("  %s\n", u.what.c_str());
+}
+
 ap::tool::Registration reg(
     "retarget", "Retarget a humanoid BVH take to the SMPL-22 skeleton (BVH, metres)",
     [](CLI::App& app) {
@@ -52,6 +76,10 @@ ap::tool::Registration reg(
       app.add_option("--map", *map, "joint map: auto, bandai, cmu-daz, cmu-31, smpl or a JSON file")
           ->capture_default_str();
       app.add_option("--fps-override", *fps, "use this frame rate instead of the header's");
+      auto estimate = std::make_shared<bool>(false);
+      app.add_flag("--estimate-frames", *estimate,
+                   "estimate the SMPL joint frames from the take's geometry even when the rig "
+                   "already is SMPL-22 in SMPL's rest pose (whose rotations are kept otherwise)");
       auto png = std::make_shared<std::string>();
       auto frames = std::make_shared<std::vector<std::size_t>>();
       app.add_option("--png", *png, "also draw source (orange) over SMPL-22 (blue) to this PNG");
@@ -66,7 +94,9 @@ ap::tool::Registration reg(
         const ap::Motion src = ap::ReadBvhMotion(*in, o);
         const ap::JointMap m =
             *map == "auto" ? ap::JointMap::Detect(src.skeleton) : ap::JointMap::Resolve(*map);
-        const ap::RetargetResult r = ap::Retarget(src, m, {});
+        ap::RetargetOptions ro;
+        ro.estimate_frames = *estimate;
+        const ap::RetargetResult r = ap::Retarget(src, m, ro);
         ap::WriteBvh(*out, r.motion);
         const ap::RetargetReport q = ap::EvaluateRetarget(src, r);
         if (!png->empty()) DrawComparison(src, r, *frames, *in, *png);
@@ -78,6 +108,7 @@ ap::tool::Registration reg(
             out->c_str(), r.motion.num_frames, r.motion.fps, m.name.c_str(),
             r.unit_scale * r.height_ratio, q.mean_bone_angle_deg, q.max_tracker_offset_drift_deg,
             q.hinge_axis_error_deg, q.thigh_twist_deg);
+        PrintFrames(r, *estimate);
         return 0;
       };
     });

@@ -37,7 +37,9 @@ double StatureFactor(double stature_m) {
 void SynthesizeWindow(const SequenceView& s, double t0, double speed, const BodyProportions& body,
                       int n, std::size_t frames, TrackerPose* poses, float* targets) {
   const double last = t0 + (static_cast<double>(frames) - 1) * speed;
-  if (!(speed > 0) || t0 - speed < 0 || last > static_cast<double>(s.frames) - 1 + 1e-6)
+  // The same rounding tolerance at both ends: the sampler's fastest fitting speed puts them on
+  // the sequence's first and last frames to within it.
+  if (!(speed > 0) || t0 - speed < -1e-6 || last > static_cast<double>(s.frames) - 1 + 1e-6)
     throw Error("SynthesizeWindow: sequence '" + s.name + "' has " + std::to_string(s.frames) +
                 " frames, the window needs times " + std::to_string(t0 - speed) + " to " +
                 std::to_string(last));
@@ -47,7 +49,7 @@ void SynthesizeWindow(const SequenceView& s, double t0, double speed, const Body
   std::vector<Mat3> local(22), global(22);
   std::vector<Vec3> position(22);
   for (std::size_t f = 0; f <= frames; ++f) {
-    const double t = t0 + (static_cast<double>(f) - 1) * speed;
+    const double t = std::max(0.0, t0 + (static_cast<double>(f) - 1) * speed);
     const std::size_t a = std::min(static_cast<std::size_t>(t), s.frames - 1);
     const std::size_t b = std::min(a + 1, s.frames - 1);
     const double w = t - static_cast<double>(a);

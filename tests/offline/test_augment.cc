@@ -178,6 +178,28 @@ TEST(Augment, SamplerSpeedRangeChangesTheTrackerSpeed) {
   EXPECT_GT(hi, 1.5);
 }
 
+// A sequence barely longer than the window plays at the fastest speed that fits, its times on
+// its first and last frames to within rounding: every window is drawn (a 126-frame take and
+// 120-frame windows once failed with "needs times -0.000000 to 125.000000").
+TEST(Augment, ASequenceJustLongerThanTheWindowFitsAtAnySpeed) {
+  TempDir dir;
+  for (std::size_t frames : {41, 121, 126, 127}) {
+    const std::string path = dir.path() + "/short" + std::to_string(frames) + ".apds";
+    WriteDataset(path, DatasetInfo{}, {MakeSequence(RandomSmplMotion(frames, 60, 2), "s", kN)});
+    const auto data = Dataset::Load(path);
+    const int T = frames > 100 ? 120 : 40;
+    SamplerOptions o;
+    o.min_speed = 0.8;
+    o.max_speed = 1.25;
+    o.min_stature_m = 1.6;
+    o.max_stature_m = 1.85;
+    WindowSampler sampler(data, {0}, o);
+    std::vector<float> x(64 * T * kD), y(64 * T * kTargetDim), c(64 * T * 2);
+    EXPECT_NO_THROW(sampler.Sample(0, 64, T, x.data(), y.data(), c.data())) << frames;
+    for (float v : x) ASSERT_TRUE(std::isfinite(v)) << frames;
+  }
+}
+
 TEST(Augment, DeviceOffsetIsConstantAndBounded) {
   Fixture fx;
   const std::size_t T = 40;

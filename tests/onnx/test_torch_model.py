@@ -132,8 +132,9 @@ class TorchModelMatchesEngine(unittest.TestCase):
             self.assertLess(worst(FullWindow(again)(x), got), 1e-6)
 
     def test_translation_ablation(self):
-        # The shipped weights with a (random) translation decoder: 135 outputs, engine and PyTorch
-        # agree on windows and streaming steps.
+        # The shipped weights with a (random) translation decoder: 3 more outputs (before the
+        # foot contacts' when the model has them), engine and PyTorch agree on windows and
+        # streaming steps.
         base = AvatarPoser.load(MODEL)
         torch.manual_seed(1)
         model = AvatarPoser(dict(base.arch, predict_translation=True)).eval()
@@ -145,7 +146,7 @@ class TorchModelMatchesEngine(unittest.TestCase):
         path = os.path.join(self.tmp, "translation.safetensors")
         model.save(path)
         r, read = dump(path, os.path.join(self.tmp, "translation"))
-        self.assertEqual(r["output_dim"], 135)
+        self.assertEqual(r["output_dim"], base.output_dim + 3)
         F, W, O, T = r["input_dim"], r["window"], r["output_dim"], r["stream_frames"]
         with torch.no_grad():
             got = FullWindow(model)(read("windows.f32", r["windows"], W, F))

@@ -499,6 +499,18 @@ TEST(TrainLoop, InitFromStartsFromTheGivenWeights) {
   for (const auto& [name, v] : want) EXPECT_EQ(v, with_contacts.at(name)) << name;
   EXPECT_EQ(with_contacts.count("foot_contact_decoder.2.weight"), 1u);
   fs::remove_all(fifth);
+  // train.trainable: three steps teach the new head alone; the pose network stays the file's.
+  contacts.train.iterations = 3;
+  contacts.train.trainable = {"foot_contact_decoder."};
+  RunTraining(contacts, *train, val.get());
+  const auto head_only = AllTensors(fifth / "model.safetensors");
+  for (const auto& [name, v] : want) EXPECT_EQ(v, head_only.at(name)) << name;
+  EXPECT_NE(head_only.at("foot_contact_decoder.2.weight"),
+            with_contacts.at("foot_contact_decoder.2.weight"));
+  fs::remove_all(fifth);
+  contacts.train.trainable = {"no_such_layer."};
+  EXPECT_THROW(RunTraining(contacts, *train, val.get()), Error);
+  fs::remove_all(fifth);
   EXPECT_EQ(TrainConfig::FromJson("{}", {"train.init_from=x.safetensors"}).train.init_from,
             "x.safetensors");
   EXPECT_FALSE(TrainConfig::FromJson("{}").data.mirror);

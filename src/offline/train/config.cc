@@ -38,7 +38,8 @@ json ToJsonObject(const TrainConfig& c) {
                 {"adam_eps", c.train.eps},
                 {"weight_decay", c.train.weight_decay},
                 {"average_from", c.train.average_from},
-                {"init_from", c.train.init_from}};
+                {"init_from", c.train.init_from},
+                {"trainable", c.train.trainable}};
   j["run"] = {{"seed", c.run.seed},
               {"threads", c.run.threads},
               {"device", c.run.device},
@@ -121,6 +122,7 @@ TrainConfig FromJsonObject(const json& j) {
   Get(j, "train", "weight_decay", &c.train.weight_decay);
   Get(j, "train", "average_from", &c.train.average_from);
   Get(j, "train", "init_from", &c.train.init_from);
+  Get(j, "train", "trainable", &c.train.trainable);
   Get(j, "run", "seed", &c.run.seed);
   Get(j, "run", "threads", &c.run.threads);
   Get(j, "run", "device", &c.run.device);

@@ -369,6 +369,16 @@ int RunTraining(const TrainConfig& cfg, WindowSource& train, WindowSource* val,
       throw Error("train.init_from: " + std::string(e.what()));
     }
   }
+  if (!cfg.train.trainable.empty()) {
+    int trained = 0;
+    for (auto& item : model->named_parameters()) {
+      bool on = false;
+      for (const std::string& prefix : cfg.train.trainable) on |= item.key().rfind(prefix, 0) == 0;
+      item.value().set_requires_grad(on);
+      trained += on;
+    }
+    if (trained == 0) throw Error("config: train.trainable names no parameter of the model");
+  }
   if (dp) {
     // Every rank resumes at the same step and starts from rank 0's weights; their dropout masks
     // differ (each rank its own generator, drawn from the seed, its rank and the step).

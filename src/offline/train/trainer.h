@@ -51,6 +51,9 @@ struct OptimConfig {
   // instead of a random initialisation, e.g. to fine-tune a model on re-prepared data; "": off.
   // A resumed run ignores it (the checkpoint holds the weights).
   std::string init_from;
+  // Train only the parameters whose names start with one of these (e.g. "foot_contact_decoder."
+  // to teach a trained network's new head without changing its pose); empty: all of them.
+  std::vector<std::string> trainable;
 };
 
 struct RunConfig {

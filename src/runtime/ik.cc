@@ -590,7 +590,8 @@ bool FootPlantJob::Validate(std::string* why) const {
   if (!state) return Fail(why, "FootPlantJob", "state is null");
   if (!legs.Validate(why)) return false;
   if (!(dt > 0 && dt <= 10)) return Fail(why, "FootPlantJob", "dt must be in (0, 10] seconds");
-  for (double v : {contact_height, contact_speed, release_height, release_distance, ease_s})
+  for (double v :
+       {contact_height, contact_speed, release_height, release_distance, ease_s, anchor_follow_s})
     if (!(v >= 0 && std::isfinite(v)))
       return Fail(why, "FootPlantJob",
                   "the contact and release thresholds must be finite and >= 0");
@@ -645,6 +646,8 @@ bool FootPlantJob::Run() const {
       f.release_left_s = 0;
     } else if (!f.planted) {
       f.release_left_s = std::max(0.0, f.release_left_s - dt);
+    } else if (anchor_follow_s > 0) {
+      f.anchor += (1 - std::exp(-dt / anchor_follow_s)) * (ankle - f.anchor);
     }
     const Vec3 target = f.planted ? f.anchor : now;
     if (!((target - ankle).norm() > 1e-9)) continue;

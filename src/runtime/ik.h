@@ -141,6 +141,10 @@ struct FootPlantJob {
   double contact_height = 0.03, contact_speed = 0.3;
   double release_height = 0.06, release_distance = 0.1;
   double ease_s = 0.15;  // seconds to ease a released foot back onto the pose's
+  // While a foot is held, its anchor eases toward the pose's ankle with this time constant
+  // (seconds; 0: held where it landed), so a held foot creeps after the pose instead of
+  // keeping the error the pose had when it landed.
+  double anchor_follow_s = 0;
   // When not null: the model's probabilities that the left and right feet stand (a network
   // with foot contacts). They replace the speed test: a foot within release_height of the floor
   // is planted once its probability reaches stand_probability_on, and released when it falls

@@ -315,6 +315,7 @@ void PoseEngine::CompleteTick(int k, const float* model_out) {
       plant.legs = floor;
       plant.dt = 1.0 / options_.model_fps;
       plant.state = &plant_;
+      plant.anchor_follow_s = options_.plant_follow_s;
       double stands[2];
       if (OutputsFootContacts(dim)) {
         for (int side = 0; side < 2; ++side)

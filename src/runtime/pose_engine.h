@@ -62,6 +62,9 @@ struct EngineOptions {
   // With floor_ik: also plant the feet while they stand (FootPlantJob: held where they landed
   // until the pose lifts or carries them away), so they do not slide.
   bool foot_plant = false;
+  // FootPlantJob::anchor_follow_s: a held foot eases toward the pose's over this time (chosen on
+  // the validation takes: as much position error as --floor on, less skating; docs/ik.md).
+  double plant_follow_s = 0.5;
   // Four-input models: place the body by the tracked pelvis (SpineIkJob, before the arm IK), so
   // the pelvis sits on its tracker and the spine bends to reach the tracked head. A lost pelvis
   // tracker hands the placement back to the head over ease_s, and a returning one takes it again.

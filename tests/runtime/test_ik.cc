@@ -768,7 +768,7 @@ struct Glide {
 };
 // With `stands`: the model's probability, per frame, that both feet stand.
 Glide GlideThroughPlant(double speed, int frames, double lift_at_frame = -1,
-                        const std::function<double(int)>& stands = {}) {
+                        const std::function<double(int)>& stands = {}, double follow_s = 0) {
   std::vector<Mat3> rest(kJ, Mat3::Identity());
   for (int side = 0; side < 2; ++side) {
     rest[smpl::kLeftHip + side] = AxisRotation(0, -0.35);
@@ -788,6 +788,7 @@ Glide GlideThroughPlant(double speed, int frames, double lift_at_frame = -1,
     job.legs.local_rotations = L.data();
     job.legs.root_translation = root;
     job.state = &state;
+    job.anchor_follow_s = follow_s;
     double p[2];
     if (stands) {
       p[0] = p[1] = stands(f);
@@ -865,6 +866,20 @@ TEST(FootPlant, StandProbabilitiesDecideContacts) {
     EXPECT_FALSE(lifted.planted[f]) << f;
     EXPECT_LT((lifted.ankle[f] - lifted.pose_ankle[f]).norm(), 1e-12);
   }
+}
+
+// anchor_follow_s: a held foot creeps after the pose's, with that time constant: after 0.5 s
+// (one time constant) of a glide at 0.15 m/s it has come 1 - 1/e of the way from where a held
+// foot would be, less than the pose's foot has moved, and it stays held.
+TEST(FootPlant, AFollowingAnchorCreepsAfterThePose) {
+  const Glide held = GlideThroughPlant(0.15, 32);
+  const Glide follows = GlideThroughPlant(0.15, 32, -1, {}, 0.5);
+  ASSERT_TRUE(follows.planted[31]);
+  const double moved = (follows.ankle[31] - follows.ankle[1]).norm();
+  const double pose_moved = (follows.pose_ankle[31] - follows.pose_ankle[1]).norm();  // 7.5 cm
+  EXPECT_LT((held.ankle[31] - held.ankle[1]).norm(), 1e-6);
+  EXPECT_GT(moved, 0.2 * pose_moved);
+  EXPECT_LT(moved, 0.6 * pose_moved);
 }
 
 TEST(FootPlant, ValidateRejectsBadJobsWithAReason) {

@@ -355,8 +355,9 @@ TEST(ModelArch, JsonRoundTripsEveryField) {
   a.stabilizer = false;
   a.predict_translation = true;
   a.latent_dim = 6;
+  a.foot_contacts = true;
   const nlohmann::json j = ModelArchToJson(a);
-  EXPECT_EQ(j.size(), 12u);
+  EXPECT_EQ(j.size(), 13u);
   EXPECT_EQ(j["variant"], "vae");
   EXPECT_EQ(ModelArchToJson(ModelArchFromJson(j, "model.")), j);
   for (Variant v : {Variant::kPaper, Variant::kStreaming, Variant::kGru, Variant::kVae}) {
@@ -378,6 +379,8 @@ TEST(ModelArch, JsonRoundTripsEveryField) {
   bad = j;
   bad.erase("latent_dim");  // older files: the default
   EXPECT_EQ(ModelArchFromJson(bad, "model.").latent_dim, ModelArch().latent_dim);
+  bad.erase("foot_contacts");  // files from before the contacts: none
+  EXPECT_FALSE(ModelArchFromJson(bad, "model.").foot_contacts);
   bad["stabilizer"] = 1;
   EXPECT_TRUE(Contains(ErrorOf([&] { ModelArchFromJson(bad, "model."); }),
                        "model.stabilizer must be a boolean"));

@@ -100,6 +100,7 @@ TEST(PoseEngine, AModelsFootContactsPlantTheFeet) {
   EngineOptions o;
   o.floor_ik = o.foot_plant = true;
   o.floor_y = Smpl22().RestPositions()[smpl::kLeftFoot].y() - kSmplFootContact;
+  o.plant_follow_s = 0;  // held where they landed
   const auto left_foot_travel = [&](std::unique_ptr<FrameModel> model) {
     PoseEngine engine(std::move(model), o);
     Vec3 first = Vec3::Zero();

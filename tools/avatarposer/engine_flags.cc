@@ -66,6 +66,11 @@ void EngineFlags::Add(CLI::App& app, const std::string& ik_help) {
                  "pose lifts it (no sliding); off (with --ik on only: --ik off is the method's "
                  "pose alone)")
       ->capture_default_str();
+  app.add_option("--plant-follow", plant_follow_s,
+                 "with --floor plant: seconds over which a held foot eases toward the pose's "
+                 "foot (0: held where it landed; docs/ik.md \"Planted feet\")")
+      ->capture_default_str()
+      ->check(CLI::Range(0.0, 10.0));
   app.add_option("--pelvis", pelvis,
                  "four-input models, with --ik on: on: the body is placed by the tracked pelvis "
                  "and the spine bends to meet the tracked head; off: the body hangs under the "
@@ -105,6 +110,7 @@ EngineOptions EngineFlags::Options() const {
     throw ap::tool::UsageError("--floor must be on, plant or off, not '" + floor + "'");
   o.floor_ik = floor != "off" && o.ik;  // --ik off: the method's pose alone
   o.foot_plant = floor == "plant" && o.ik;
+  o.plant_follow_s = plant_follow_s;
   o.pelvis_ik = pelvis == "on" && o.ik;
   if (smoothing != "model") {
     try {

@@ -33,6 +33,7 @@ struct MethodFlags {
 
 struct EngineFlags {
   std::string ik = "on", smoothing = "model", floor = "on", pelvis = "on", precision = "auto";
+  double plant_follow_s = EngineOptions{}.plant_follow_s;  // --plant-follow
   // Adds --ik (described by ik_help), --smoothing, --floor, --pelvis and --precision.
   void Add(CLI::App& app, const std::string& ik_help = "on (analytic), off, adam or lm");
   // Throws ap::Error naming the flag and the value when one is not understood.

@@ -60,9 +60,9 @@ timeout 60 "$AP" trackers "$TAKE" --devices xr --coords openxr --out "$OUT/devic
 timeout 60 "$AP" trackers "$TAKE" --devices xr --out "$OUT/devices.csv" >/dev/null
 cut_take "$OUT/devices-xr.csv" >"$SITE/take-xr.txt"
 cut_take "$OUT/devices.csv" >"$OUT/take.csv"
-# The reference: the native engine with the page's options (the C API's defaults with the floor
-# on, analytic IK, the model's filter), on the same device poses through the same calibration.
-timeout 60 "$AP" run --input "$OUT/take.csv" --calibration xr --floor on --out "$OUT/ref.bvh" \
+# The reference: the native engine with the page's options (the C API's defaults with the feet
+# planted, analytic IK, the model's filter), on the same device poses through the same calibration.
+timeout 60 "$AP" run --input "$OUT/take.csv" --calibration xr --floor plant --out "$OUT/ref.bvh" \
   --positions "$SITE/take-ref.txt" >/dev/null
 
 free_port() { python3 -c 'import socket; s = socket.socket(); s.bind(("127.0.0.1", 0)); print(s.getsockname()[1])'; }
@@ -78,7 +78,7 @@ else
   oscdump -L "$OSC" >"$OUT/oscdump.log" 2>&1 &
   pids+=($!)
   XDG_CONFIG_HOME="$OUT/config" timeout 220 "$AP" serve --web "$PORT" --web-root "$SITE" --port 0 --osc-port -1 \
-    --vrchat "127.0.0.1:$OSC" --no-vmc --floor on --duration 200 --log-every 0 \
+    --vrchat "127.0.0.1:$OSC" --no-vmc --floor plant --duration 200 --log-every 0 \
     --shared-key webxr-test-key >"$OUT/serve.log" 2>&1 &
   pids+=($!)
   URL="https://127.0.0.1:$PORT/index.html?selftest=take-xr.txt&ref=take-ref.txt&send#key=webxr-test-key"

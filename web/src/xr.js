@@ -323,7 +323,7 @@ class LivePage {
   }
 
   async start() {
-    this.engine = await this.runtime.createEngine(this.weights, { coords: 'openxr', floor: 'clamp' });
+    this.engine = await this.runtime.createEngine(this.weights, { coords: 'openxr', floor: 'plant' });
     if (params.has('height')) $('height').value = params.get('height');
     this.applyCalibration();
     $('height').addEventListener('change', () => this.applyCalibration());

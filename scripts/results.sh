@@ -21,7 +21,7 @@ THREADS=${THREADS:-2}
 RESULTS=${RESULTS:-results}
 OUT=${OUT:-docs/results.md}
 IMAGES=${IMAGES:-docs/images}
-ALL="shipped unaugmented four-input avatarposer ik-only knn gru vae-hmd no-stabilizer pelvis-regression no-fk-loss streaming"
+ALL="shipped shipped-plant unaugmented four-input avatarposer ik-only knn gru vae-hmd no-stabilizer pelvis-regression no-fk-loss streaming"
 METHODS=${METHODS:-$ALL}
 
 # The training budget of every learned method of the table (the paper model, the learned
@@ -60,6 +60,7 @@ method() {
   local P=configs/avatarposer-paper.json
   case $1 in
     shipped) echo "AvatarPoser, shipped (streaming, augmented for people and devices)|ours||--model models/avatarposer.safetensors|||" ;;
+    shipped-plant) echo "AvatarPoser, shipped, feet planted (--floor plant)|ours||--model models/avatarposer.safetensors --floor plant|||" ;;
     unaugmented) echo "AvatarPoser, unaugmented (best on its own source; not the default)|ours||--model models/avatarposer-unaugmented.safetensors|||" ;;
     four-input) echo "AvatarPoser, four inputs (+ pelvis tracker; not ranked)|ours||--model models/avatarposer-4input.safetensors|||4" ;;
     avatarposer) echo "AvatarPoser (paper model)|ours|$P||||" ;;
@@ -128,6 +129,10 @@ for m in $ALL; do
     shipped)
       budget="the unaugmented model + 2,500 iterations with every augmentation, in two runs (1,000, then 1,500 at lr 5e-5); output filter chosen on validation (models/README.md)"
       train_cmd="make model  # = make model-unaugmented, then make model-augmented; models/README.md"
+      model_file=models/avatarposer.safetensors ;;
+    shipped-plant)
+      budget="the shipped file, run with --floor plant (feet held where they stand, easing after the pose over 0.5 s; docs/ik.md)"
+      train_cmd="make model  # the shipped file; models/README.md"
       model_file=models/avatarposer.safetensors ;;
     unaugmented)
       budget=$UNAUGMENTED_BUDGET

@@ -95,6 +95,18 @@ json Methods() {
              {"claim", "the Stabilizer helps"}}}}};
 }
 
+// The methods plus a four-input method "four" (listed, never ranked).
+json WithFourInputs(json methods) {
+  methods["methods"].push_back({{"name", "four"},
+                                {"label", "Four inputs"},
+                                {"kind", "ours"},
+                                {"budget", ""},
+                                {"train", ""},
+                                {"model", ""},
+                                {"inputs", 4}});
+  return methods;
+}
+
 // A results folder: P1 and P2, ours with both passes (IK halves the hand error), a GRU
 // baseline that is worse on P1 and better on P2, an ablation that is worse.
 fs::path MakeResults(const std::string& name) {
@@ -141,14 +153,7 @@ TEST(Report, TablesOrderingsBudgetsAndPlots) {
   // A method with more inputs is listed but never bold, even where it is lowest.
   {
     const fs::path dir4 = MakeResults("report-four");
-    json m = Methods();
-    m["methods"].push_back({{"name", "four"},
-                            {"label", "Four inputs"},
-                            {"kind", "ours"},
-                            {"budget", ""},
-                            {"train", ""},
-                            {"model", ""},
-                            {"inputs", 4}});
+    const json m = WithFourInputs(Methods());
     Write(dir4 / "methods.json", m.dump());
     for (const std::string p : {"p1", "p2"})
       Write(dir4 / p / "four.json", json{{"ik", Pass(1.0, 0.5, "analytic", true)}}.dump());
@@ -242,14 +247,7 @@ TEST(Report, TakeSourceIsTheFirstFolder) {
 TEST(Report, PerSourceTables) {
   const fs::path dir = fs::path(test::ScratchDir().path()) / "report-sources";
   fs::remove_all(dir);
-  json methods = Methods();
-  methods["methods"].push_back({{"name", "four"},
-                                {"label", "Four inputs"},
-                                {"kind", "ours"},
-                                {"budget", ""},
-                                {"train", ""},
-                                {"model", ""},
-                                {"inputs", 4}});
+  const json methods = WithFourInputs(Methods());
   Write(dir / "methods.json", methods.dump());
   // MPJPE and L-PE of salsa/01, salsa/02 and martial/01, and their means over the three takes.
   const auto pass = [](const std::array<double, 3>& mpjpe, const std::array<double, 3>& lpe,

@@ -153,7 +153,7 @@ TEST(Report, TablesOrderingsBudgetsAndPlots) {
   // A method with more inputs is listed but never bold, even where it is lowest.
   {
     const fs::path dir4 = MakeResults("report-four");
-    const json m = WithFourInputs(Methods());
+    json m = WithFourInputs(Methods());
     Write(dir4 / "methods.json", m.dump());
     for (const std::string p : {"p1", "p2"})
       Write(dir4 / p / "four.json", json{{"ik", Pass(1.0, 0.5, "analytic", true)}}.dump());

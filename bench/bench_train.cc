@@ -89,7 +89,7 @@ void TrainStep(benchmark::State& state, ap::Variant variant) {
     torch::Tensor target = m.causal() ? t.reshape({-1, 132}) : t.select(1, T - 1);
     if (m.causal()) pred = pred.reshape({-1, 132});
     opt.zero_grad();
-    ap::AvatarPoserLoss(pred, target, w, fk, ModelArch{}).total.backward();
+    ap::AvatarPoserLoss(pred, target, w, fk, ap::ModelArch{}).total.backward();
     opt.step();
   }
   using Clock = std::chrono::steady_clock;
@@ -103,7 +103,7 @@ void TrainStep(benchmark::State& state, ap::Variant variant) {
     auto t2 = Clock::now();
     torch::Tensor target = m.causal() ? t.reshape({-1, 132}) : t.select(1, T - 1);
     if (m.causal()) pred = pred.reshape({-1, 132});
-    ap::LossParts l = ap::AvatarPoserLoss(pred, target, w, fk, ModelArch{});
+    ap::LossParts l = ap::AvatarPoserLoss(pred, target, w, fk, ap::ModelArch{});
     auto t3 = Clock::now();
     opt.zero_grad();
     l.total.backward();

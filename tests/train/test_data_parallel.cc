@@ -152,7 +152,7 @@ TEST(DataParallel, TwoRanksMatchOneProcessOnTheSameWindows) {
             100 * same + 1e-5);
   const std::string log = ap::test::Slurp(dir / "two" / "log.csv");
   EXPECT_NE(log.find("world_size"), std::string::npos) << log;
-  EXPECT_NE(log.find(",2\n"), std::string::npos) << log;  // the log says the world size
+  EXPECT_NE(log.find(",2,,,\n"), std::string::npos) << log;  // the log says the world size
   EXPECT_NE(ap::test::Slurp(dir / "two.log").find("world size 2"), std::string::npos);
 }
 

@@ -238,8 +238,10 @@ Rgb ErrorColor(double value, double max_value) {
 }
 
 Rgb PaletteColor(int i) {
-  static const Rgb kPalette[] = {{40, 100, 200}, {230, 120, 20}, {40, 160, 70},
-                                 {150, 70, 190}, {200, 40, 60},  {30, 160, 170}};
+  // Ten colours, so that the results page's methods (with IK) each have their own.
+  static const Rgb kPalette[] = {{40, 100, 200},  {230, 120, 20}, {40, 160, 70}, {150, 70, 190},
+                                 {200, 40, 60},   {30, 160, 170}, {140, 90, 50}, {225, 110, 180},
+                                 {115, 115, 115}, {175, 175, 30}};
   const int n = static_cast<int>(sizeof(kPalette) / sizeof(kPalette[0]));
   return kPalette[((i % n) + n) % n];
 }

@@ -131,22 +131,21 @@ class TorchModelMatchesEngine(unittest.TestCase):
         with torch.no_grad():
             self.assertLess(worst(FullWindow(again)(x), got), 1e-6)
 
-    def test_translation_ablation(self):
-        # The shipped weights with a (random) translation decoder: 3 more outputs (before the
-        # foot contacts' when the model has them), engine and PyTorch agree on windows and
-        # streaming steps.
+    def with_random_head(self, key, head, extra):
+        """The shipped weights with a (random) extra head switched on by config key `key`:
+        `extra` more outputs; engine and PyTorch agree on windows and streaming steps."""
         base = AvatarPoser.load(MODEL)
         torch.manual_seed(1)
-        model = AvatarPoser(dict(base.arch, predict_translation=True)).eval()
+        model = AvatarPoser(dict(base.arch, **{key: True})).eval()
         missing = model.load_state_dict(base.state_dict(), strict=False).missing_keys
-        self.assertTrue(missing and all(k.startswith("translation_decoder.") for k in missing))
+        self.assertTrue(missing and all(k.startswith(head + ".") for k in missing))
         config = json.loads(base.metadata["config"])
-        config["model"]["predict_translation"] = True
+        config["model"][key] = True
         model.metadata = dict(base.metadata, config=json.dumps(config))
-        path = os.path.join(self.tmp, "translation.safetensors")
+        path = os.path.join(self.tmp, head + ".safetensors")
         model.save(path)
-        r, read = dump(path, os.path.join(self.tmp, "translation"))
-        self.assertEqual(r["output_dim"], base.output_dim + 3)
+        r, read = dump(path, os.path.join(self.tmp, head))
+        self.assertEqual(r["output_dim"], base.output_dim + extra)
         F, W, O, T = r["input_dim"], r["window"], r["output_dim"], r["stream_frames"]
         with torch.no_grad():
             got = FullWindow(model)(read("windows.f32", r["windows"], W, F))
@@ -157,6 +156,14 @@ class TorchModelMatchesEngine(unittest.TestCase):
                 steps.append(out)
         self.assertLess(worst(got, read("window_out.f32", r["windows"], O)), TOL)
         self.assertLess(worst(torch.cat(steps), read("stream_out.f32", T, O)), TOL)
+
+    def test_translation_ablation(self):
+        # The pelvis position relative to the head: 3 more outputs.
+        self.with_random_head("predict_translation", "translation_decoder", 3)
+
+    def test_foot_contacts(self):
+        # The feet's contact logits: 2 more outputs, after the translation's.
+        self.with_random_head("foot_contacts", "foot_contact_decoder", 2)
 
     def test_paper_variant(self):
         # The shipped weights run as the paper variant (full attention): engine and PyTorch agree.
